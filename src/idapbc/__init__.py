@@ -1,0 +1,72 @@
+"""idapbc: IDA-PBC for underactuated mechanical systems, cable-driven robots first.
+
+The flow (``DESIGN.md``): model -> design -> certificate -> compile ->
+controller -> simulate -> trajectory -> report.
+
+>>> import idapbc
+>>> sc = idapbc.load_scenario("planar-ucdr", ["simulation.t_final=2"])
+>>> sc.certificate.ok
+True
+"""
+
+from idapbc.control import IDAPBCController, InputBounds
+from idapbc.design import Certificate, Check, Design, certify, potential_shaping, resolve_target
+from idapbc.errors import (
+    BoundsError,
+    CertificateError,
+    DesignError,
+    EquilibriumError,
+    IdapbcError,
+    ModelError,
+    ScenarioError,
+    SimulationError,
+)
+from idapbc.expr import prove_zero
+from idapbc.model import (
+    CableRobot,
+    MechanicalModel,
+    equilibrium_tools,
+    get_model,
+    left_annihilator,
+    list_models,
+)
+from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
+from idapbc.scenarios import Scenario, list_scenarios, load_scenario
+from idapbc.sim import Trajectory, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BoundsError",
+    "CableRobot",
+    "Certificate",
+    "CertificateError",
+    "Check",
+    "CompiledDesign",
+    "CompiledModel",
+    "Design",
+    "DesignError",
+    "EquilibriumError",
+    "IDAPBCController",
+    "IdapbcError",
+    "InputBounds",
+    "MechanicalModel",
+    "ModelError",
+    "Scenario",
+    "ScenarioError",
+    "SimulationError",
+    "Trajectory",
+    "certify",
+    "compile_design",
+    "compile_model",
+    "equilibrium_tools",
+    "get_model",
+    "left_annihilator",
+    "list_models",
+    "list_scenarios",
+    "load_scenario",
+    "potential_shaping",
+    "prove_zero",
+    "resolve_target",
+    "simulate",
+]

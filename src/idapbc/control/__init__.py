@@ -1,0 +1,6 @@
+"""Controllers: IDA-PBC (2.15) with damping injection, bounds and saturation."""
+
+from idapbc.control._bounds import InputBounds
+from idapbc.control._idapbc import IDAPBCController
+
+__all__ = ["IDAPBCController", "InputBounds"]

@@ -1,0 +1,7 @@
+"""Designs (Md, Vd, J2, Kv), their matching equations and certificates."""
+
+from idapbc.design._certificate import Certificate, Check, certify
+from idapbc.design._design import Design, as_gain_matrix
+from idapbc.design._potential import SHAPES, potential_shaping, resolve_target
+
+__all__ = ["SHAPES", "Certificate", "Check", "Design", "as_gain_matrix", "certify", "potential_shaping", "resolve_target"]

@@ -1,0 +1,44 @@
+"""A wall-clock budget for symbolic work that SymPy cannot bound itself."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = ["BudgetExceeded", "time_limit"]
+
+
+class BudgetExceeded(Exception):
+    """Raised inside a :func:`time_limit` block when its budget runs out."""
+
+
+@contextmanager
+def time_limit(seconds: float | None) -> Iterator[bool]:
+    """Interrupt the block with :class:`BudgetExceeded` after ``seconds``.
+
+    Uses ``SIGALRM`` (``setitimer``), so the limit is enforced only in the main
+    thread of a POSIX process; elsewhere the block runs unbounded and the
+    context value is ``False`` so the caller can say so.
+    """
+    usable = (
+        seconds is not None
+        and seconds > 0
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield False
+        return
+
+    def _raise(signum: int, frame: object) -> None:
+        raise BudgetExceeded(f"symbolic work exceeded its budget of {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, _raise)
+    signal.setitimer(signal.ITIMER_REAL, float(seconds))  # type: ignore[arg-type]
+    try:
+        yield True
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)

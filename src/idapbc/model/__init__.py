@@ -1,0 +1,22 @@
+"""Models: mechanical port-Hamiltonian systems and the cable-robot builder."""
+
+from idapbc.model._annihilator import left_annihilator
+from idapbc.model._cable import KINDS, CableRobot, rotation_matrix
+from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, register_model
+from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
+from idapbc.model._mechanical import MechanicalModel, momentum_symbols
+
+__all__ = [
+    "KINDS",
+    "CableRobot",
+    "EquilibriumTools",
+    "MechanicalModel",
+    "equilibrium_tools",
+    "get_model",
+    "left_annihilator",
+    "list_models",
+    "momentum_symbols",
+    "planar_ucdr_robot",
+    "register_model",
+    "rotation_matrix",
+]

@@ -1,0 +1,184 @@
+"""Scenario configuration: the TOML schema, validation and ``--set`` overrides.
+
+Values in files and overrides are parsed as data (TOML / JSON), never
+evaluated.  In TOML, which has no null, a coordinate left to be solved is
+written as the string ``"null"``; in ``--set`` the JSON ``null`` works too.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from idapbc.errors import ScenarioError
+
+__all__ = ["SCHEMA", "apply_overrides", "parse_override", "validate_config"]
+
+# kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool"
+SCHEMA: dict[str, dict[str, str]] = {
+    "scenario": {"name": "str", "description": "str"},
+    "model": {"name": "str", "params": "params"},
+    "design": {"method": "str", "target": "target", "shape": "str", "gains": "gains", "Kv": "matrix", "invariants": "str"},
+    "bounds": {"lower": "vector_or_number", "upper": "vector_or_number"},
+    "plant": {"params": "params"},
+    "simulation": {"q0": "vector", "p0": "vector", "t_final": "positive", "method": "str", "rtol": "positive",
+                   "atol": "positive", "samples": "int"},
+    "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive"},
+}
+
+CHOICES: dict[str, tuple[str, ...]] = {
+    "design.method": ("potential",),
+    "design.shape": ("lncosh", "quadratic"),
+    "simulation.method": ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"),
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _finite(key: str, v: Any) -> float:
+    if not _is_number(v):
+        raise ScenarioError(f"{key}: expected a number, got {v!r} ({type(v).__name__})")
+    if not math.isfinite(v):
+        raise ScenarioError(f"{key}: {v} is not a finite number")
+    return float(v)
+
+
+def _check_value(key: str, kind: str, v: Any) -> Any:
+    if kind == "str":
+        if not isinstance(v, str):
+            raise ScenarioError(f"{key}: expected a string, got {v!r}")
+        choices = CHOICES.get(key)
+        if choices and v not in choices:
+            raise ScenarioError(f"{key}: {v!r} is not one of {list(choices)}")
+        return v
+    if kind == "number":
+        return _finite(key, v)
+    if kind == "positive":
+        x = _finite(key, v)
+        if x <= 0:
+            raise ScenarioError(f"{key}: expected a positive number, got {v}")
+        return x
+    if kind == "int":
+        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+            raise ScenarioError(f"{key}: expected a positive integer, got {v!r}")
+        return v
+    if kind == "vector":
+        if not isinstance(v, list) or not v:
+            raise ScenarioError(f"{key}: expected a list of numbers, got {v!r}")
+        return [_finite(f"{key}[{i}]", x) for i, x in enumerate(v)]
+    if kind == "vector_or_number":
+        return _finite(key, v) if not isinstance(v, list) else _check_value(key, "vector", v)
+    if kind == "target":
+        if not isinstance(v, list) or not v:
+            raise ScenarioError(f"{key}: expected a list with a number or null (\"null\" in TOML) per coordinate, got {v!r}")
+        out: list[float | None] = []
+        for i, x in enumerate(v):
+            if x is None or x == "null":
+                out.append(None)
+            else:
+                out.append(_finite(f"{key}[{i}]", x))
+        return out
+    if kind == "matrix":
+        if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
+            return [[_finite(f"{key}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)]
+        return _check_value(key, "vector_or_number", v)
+    if kind == "params":
+        if not isinstance(v, dict):
+            raise ScenarioError(f"{key}: expected a table of parameter = number, got {v!r}")
+        return {name: _finite(f"{key}.{name}", x) for name, x in v.items()}
+    if kind == "gains":
+        if _is_number(v) or isinstance(v, list):
+            return {"k": _check_value(key, "vector_or_number", v)}
+        if not isinstance(v, dict):
+            raise ScenarioError(f"{key}: expected a table such as {{k = 0.1}} or {{k3 = 0.1, k4 = 0.1}}, got {v!r}")
+        return {name: _check_value(f"{key}.{name}", "vector_or_number", x) for name, x in v.items()}
+    raise AssertionError(kind)
+
+
+def validate_config(config: Mapping[str, Any], source: str = "scenario") -> dict[str, Any]:
+    """Check sections, keys and value types; return a normalized deep copy."""
+    problems: list[str] = []
+    out: dict[str, Any] = {}
+    for section, body in config.items():
+        if section not in SCHEMA:
+            problems.append(f"{source}: unknown table [{section}]; expected one of {sorted(SCHEMA)}")
+            continue
+        if not isinstance(body, dict):
+            problems.append(f"{source}: [{section}] must be a table, got {body!r}")
+            continue
+        out[section] = {}
+        for key, value in body.items():
+            full = f"{section}.{key}"
+            if key not in SCHEMA[section]:
+                problems.append(f"{source}: unknown key {full!r}; [{section}] takes {sorted(SCHEMA[section])}")
+                continue
+            try:
+                out[section][key] = _check_value(full, SCHEMA[section][key], value)
+            except ScenarioError as exc:
+                problems.extend(f"{source}: {p}" for p in exc.problems)
+    if problems:
+        raise ScenarioError(problems, header=f"{source} is invalid ({len(problems)} problems)")
+    return out
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``key=value`` and parse the value as JSON (bare words are strings)."""
+    if "=" not in text:
+        raise ScenarioError(f"override {text!r} is not of the form key=value (e.g. simulation.t_final=30)")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    raw = raw.strip()
+    if not key:
+        raise ScenarioError(f"override {text!r} has an empty key")
+    try:
+        value = json.loads(raw, parse_constant=lambda c: float(c))
+    except json.JSONDecodeError:
+        value = raw
+    path: list[str] = []
+    for part in key.split("."):
+        if not part:
+            raise ScenarioError(f"override key {key!r} has an empty component")
+        path.append(part)
+    return path, value
+
+
+def _reject_nonfinite(key: str, v: Any) -> None:
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ScenarioError(f"{key}: {v} is not a finite number")
+    if isinstance(v, list):
+        for i, x in enumerate(v):
+            _reject_nonfinite(f"{key}[{i}]", x)
+
+
+def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str] | Mapping[str, Any] | None) -> dict[str, Any]:
+    """Apply ``key=value`` strings (or a mapping of dotted keys) to a config copy."""
+    out = copy.deepcopy(dict(config))
+    if not overrides:
+        return out
+    items = overrides.items() if isinstance(overrides, Mapping) else [parse_override(o) for o in overrides]
+    for key, value in items:
+        path = key.split(".") if isinstance(key, str) else list(key)
+        full = ".".join(path)
+        _reject_nonfinite(full, value)
+        section = path[0]
+        if section not in SCHEMA:
+            raise ScenarioError(f"--set {full}: unknown table {section!r}; expected one of {sorted(SCHEMA)}")
+        if len(path) < 2 or path[1] not in SCHEMA[section]:
+            raise ScenarioError(f"--set {full}: unknown key; [{section}] takes {sorted(SCHEMA[section])}")
+        kind = SCHEMA[section][path[1]]
+        node = out.setdefault(section, {})
+        if len(path) == 2:
+            node[path[1]] = value
+        elif len(path) == 3 and kind in ("params", "gains"):
+            sub = node.get(path[1])
+            if kind == "gains" and not isinstance(sub, dict):
+                sub = {} if sub is None else {"k": sub}
+            node[path[1]] = dict(sub or {}, **{path[2]: value})
+        else:
+            raise ScenarioError(f"--set {full}: {section}.{path[1]} has no sub-keys")
+    return out

@@ -1,0 +1,223 @@
+"""Scenarios: a model, a design, bounds and a simulation set-up, from TOML."""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from idapbc.control import IDAPBCController, InputBounds
+from idapbc.design import Certificate, Design, certify, potential_shaping
+from idapbc.errors import IdapbcError, ModelError, ScenarioError
+from idapbc.model import MechanicalModel, get_model
+from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
+from idapbc.scenarios._config import apply_overrides, validate_config
+from idapbc.sim import Trajectory, simulate
+
+__all__ = ["Scenario", "list_scenarios", "load_scenario"]
+
+_DATA = "idapbc.scenarios.data"
+
+# Names of the shaping gains per invariant set (thesis notation), besides ``k``.
+_GAIN_NAMES = {"chi_psi": ("k3", "k4")}
+
+
+def list_scenarios() -> dict[str, str]:
+    """Built-in scenario names and their descriptions."""
+    out = {}
+    for entry in sorted(resources.files(_DATA).iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            cfg = tomllib.loads(entry.read_text())
+            out[entry.name[:-5]] = cfg.get("scenario", {}).get("description", "")
+    return out
+
+
+def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[str, Any] | None = None) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file, with overrides.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        ``idapbc list`` names the built-in scenarios.
+    overrides : sequence of ``"key=value"`` or mapping of dotted keys
+        E.g. ``["design.target=[3.0,-3.5,null]", "plant.params.m=2.2"]``.
+
+    Examples
+    --------
+    >>> sc = load_scenario("planar-ucdr", ["simulation.t_final=5"])
+    >>> sc.config["simulation"]["t_final"]
+    5.0
+    """
+    text_path = Path(name_or_path)
+    builtin = resources.files(_DATA) / f"{name_or_path}.toml"
+    if text_path.suffix == ".toml" or text_path.exists():
+        if not text_path.is_file():
+            raise ScenarioError(f"scenario file {str(text_path)!r} does not exist")
+        source, text, base = str(text_path), text_path.read_text(), text_path.resolve().parent
+    elif builtin.is_file():
+        source, text, base = f"built-in scenario {name_or_path!r}", builtin.read_text(), None
+    else:
+        raise ScenarioError(f"no scenario named {str(name_or_path)!r}: built-in scenarios are {sorted(list_scenarios())}; "
+                            "or give the path of a .toml file")
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    validate_config(raw, source)
+    merged = apply_overrides(raw, overrides)
+    config = validate_config(merged, source + (" with overrides" if overrides else ""))
+    name = config.get("scenario", {}).get("name", text_path.stem if base else str(name_or_path))
+    return Scenario(name=name, source=source, config=config, base_dir=base)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario; its pieces are built once and reused.
+
+    ``run()`` builds (on first use) model -> design -> certificate -> compile ->
+    controller, then simulates; a second ``run()`` costs only the integration.
+    """
+
+    name: str
+    source: str
+    config: Mapping[str, Any]
+    base_dir: Path | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def _section(self, name: str) -> dict[str, Any]:
+        return dict(self.config.get(name, {}))
+
+    @cached_property
+    def model(self) -> MechanicalModel:
+        sec = self._section("model")
+        if "name" not in sec:
+            raise ScenarioError(f"{self.source}: [model] needs name = \"<catalog name>\"")
+        try:
+            return get_model(sec["name"], sec.get("params"))
+        except ModelError as exc:
+            raise ScenarioError([f"model: {p}" for p in exc.problems]) from exc
+
+    @cached_property
+    def design(self) -> Design:
+        sec = self._section("design")
+        model = self.model
+        if "target" not in sec:
+            raise ScenarioError(f"{self.source}: [design] needs target = [...] ({model.n} entries, \"null\" to solve)")
+        target = sec["target"]
+        if len(target) != model.n:
+            raise ScenarioError(f"design.target has {len(target)} entries, expected {model.n} ({list(model.coordinate_names)})")
+        invariants = sec.get("invariants", next(iter(model.invariants), None))
+        if invariants is not None and invariants not in model.invariants:
+            raise ScenarioError(f"design.invariants: {invariants!r} is not one of {sorted(model.invariants)}")
+        funcs = model.invariants.get(invariants, ()) if invariants else ()
+        gains = self._gains(sec.get("gains", {"k": 1.0}), invariants, len(funcs))
+        start = time.perf_counter()
+        design = potential_shaping(model, target, shape=sec.get("shape", "lncosh"), gains=gains,
+                                   Kv=sec.get("Kv", 1.0), invariants=invariants)
+        self.timings["design_s"] = time.perf_counter() - start
+        return design
+
+    def _gains(self, gains: Mapping[str, Any], invariants: str | None, count: int) -> Any:
+        names = _GAIN_NAMES.get(invariants or "", tuple(f"k{i + 1}" for i in range(count)))
+        unknown = sorted(set(gains) - {"k", *names})
+        if unknown:
+            raise ScenarioError(f"design.gains: unknown gain(s) {unknown}; use k (a number or {count} numbers) or {list(names)}")
+        if "k" in gains:
+            if set(gains) & set(names):
+                raise ScenarioError(f"design.gains: give either k or {list(names)}, not both")
+            return gains["k"]
+        missing = [n for n in names if n not in gains]
+        if missing:
+            raise ScenarioError(f"design.gains: missing {missing} (or give k)")
+        return [gains[n] for n in names]
+
+    @cached_property
+    def certificate(self) -> Certificate:
+        design = self.design
+        start = time.perf_counter()
+        cert = certify(design)
+        self.timings["certify_s"] = time.perf_counter() - start
+        return cert
+
+    @cached_property
+    def compiled(self) -> CompiledDesign:
+        _ = self.certificate  # compile only certified designs
+        start = time.perf_counter()
+        cd = compile_design(self.design)
+        self.timings["compile_s"] = time.perf_counter() - start
+        return cd
+
+    @cached_property
+    def bounds(self) -> InputBounds:
+        sec = self._section("bounds")
+        m = self.model
+        return InputBounds.create(m.m, sec.get("lower"), sec.get("upper"), input_kind=m.input_kind, names=m.input_names)
+
+    @cached_property
+    def controller(self) -> IDAPBCController:
+        return IDAPBCController(self.compiled, self.bounds)
+
+    @cached_property
+    def plant(self) -> tuple[CompiledModel, dict[str, float]]:
+        params = self._section("plant").get("params", {})
+        known = self.model.params
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ScenarioError(f"plant.params: unknown parameter(s) {unknown}; the model's parameters are {sorted(known)}")
+        return self.compiled.model, dict(params)
+
+    def run(self) -> Trajectory:
+        """Simulate the scenario; metrics include certificate, target and timings."""
+        sim = self._section("simulation")
+        model = self.model
+        try:
+            q0 = sim["q0"]
+        except KeyError as exc:
+            raise ScenarioError(f"{self.source}: [simulation] needs q0 ({model.n} numbers)") from exc
+        if len(q0) != model.n:
+            raise ScenarioError(f"simulation.q0 has {len(q0)} entries, expected {model.n} ({list(model.coordinate_names)})")
+        p0 = sim.get("p0", [0.0] * model.n)
+        if len(p0) != model.n:
+            raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
+        controller = self.controller
+        plant, plant_params = self.plant
+        start = time.perf_counter()
+        traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
+                        method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                        samples=sim.get("samples"))
+        timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
+        timings["simulate_s"] = time.perf_counter() - start
+        metrics = dict(traj.metrics)
+        metrics["certificate"] = self.certificate.to_dict()
+        metrics["target"] = list(self.design.target)
+        metrics["timings"] = timings
+        metrics["expectations"] = self._expectations(metrics)
+        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
+                    constants=self.design.constants)
+        return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd,
+                          lengths=traj.lengths, target=traj.target, coordinate_names=traj.coordinate_names,
+                          input_names=traj.input_names, metrics=metrics, meta=meta)
+
+    def _expectations(self, metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+        exp = self._section("expected")
+        out: dict[str, dict[str, Any]] = {}
+        if "final_error_max" in exp:
+            out["final_error_max"] = {"limit": exp["final_error_max"], "ok": metrics["final_error"] <= exp["final_error_max"]}
+        if "min_input_min" in exp:
+            val = float(np.min(metrics["min_input"]))
+            out["min_input_min"] = {"limit": exp["min_input_min"], "ok": val >= exp["min_input_min"]}
+        if "settling_time_max" in exp:
+            st = metrics["settling_time"]
+            out["settling_time_max"] = {"limit": exp["settling_time_max"], "ok": st is not None and st <= exp["settling_time_max"]}
+        return out
+
+
+def describe_error(exc: IdapbcError) -> str:
+    return str(exc)

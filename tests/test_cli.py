@@ -1,0 +1,131 @@
+import json
+
+import numpy as np
+import pytest
+
+from idapbc.cli import main
+from idapbc.scenarios import load_scenario
+from idapbc.sim import Trajectory
+
+
+def run_json(capsys, *args):
+    code = main(["run", "planar-ucdr", "--json", *args])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_default_study_json(capsys):
+    rep = run_json(capsys)
+    assert rep["final_error"] < 1e-3
+    assert all(v > 0 for v in rep["min_input"])
+    assert len(rep["max_input"]) == 2
+    assert all(c["ok"] for c in rep["certificate"].values())
+    assert set(rep["certificate"]) >= {"kinetic_matching (2.16)", "potential_matching (2.17)", "Md_positive_definite",
+                                       "grad_Vd_zero_at_target", "hess_Vd_positive_definite", "target_is_equilibrium (3.12)"}
+    assert len(rep["target"]) == 3
+    assert set(rep["timings"]) == {"design_s", "certify_s", "compile_s", "simulate_s"}
+    assert rep["min_tension"] > 0
+
+
+@pytest.mark.parametrize("target", ["[4.0,-2.0,null]", "[5.0,-4.0,null]", "[2.5,-3.0,null]"])
+def test_other_targets_on_manifold(capsys, target):
+    rep = run_json(capsys, "--set", f"design.target={target}", "--set", "simulation.t_final=30")
+    assert rep["final_error"] < 1e-3
+    assert all(v > 0 for v in rep["min_input"])
+    assert all(c["ok"] for c in rep["certificate"].values())
+
+
+def test_plant_mismatch_override(capsys):
+    rep = run_json(capsys, "--set", "plant.params.m=2.2", "--set", "simulation.t_final=5")
+    assert rep["final_error"] > 1e-3  # potential shaping with a wrong mass settles off target
+
+
+def test_human_summary_and_out_dir(capsys, tmp_path):
+    code = main(["run", "planar-ucdr", "--set", "simulation.t_final=3", "--out", str(tmp_path)])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    assert "final error" in out and "certificate (all ok" in out and "min tension" in out
+    for name in ("trajectory.npz", "report.json", "q.png", "u.png", "Hd.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    traj = Trajectory.load(tmp_path / "trajectory.npz")
+    assert traj.q.shape[1] == 3
+    assert np.isclose(traj.t[-1], 3.0)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("design.nonsense=1", "unknown key"),
+        ("desgin.target=[1,2,3]", "unknown table"),
+        ("simulation.t_final=abc", "simulation.t_final: expected a number"),
+        ("simulation.t_final=-3", "positive"),
+        ("simulation.t_final=NaN", "not a finite number"),
+        ("simulation.q0=[4.0,-2.0]", "simulation.q0 has 2 entries, expected 3"),
+        ("design.target=[4.0,-2.0]", "design.target has 2 entries, expected 3"),
+        ("design.target=[3.0,-3.5,0.3]", "not an equilibrium"),
+        ("design.shape=cubic", "design.shape: 'cubic' is not one of"),
+        ("plant.params.mass=2", "plant.params: unknown parameter"),
+        ("bounds.lower=[-1.0,0.5]", "cable can only pull"),
+        ("design.gains.k9=1", "unknown gain"),
+        ("simulation.q0=[4.0,-2.0,Infinity]", "not a finite number"),
+        ("justakey", "key=value"),
+    ],
+)
+def test_bad_input_exits_2_with_message(capsys, override, message):
+    code = main(["run", "planar-ucdr", "--set", override])
+    _, err = capsys.readouterr()
+    assert code == 2
+    assert message in err
+
+
+def test_unknown_scenario_and_file(capsys, tmp_path):
+    assert main(["run", "no-such-scenario"]) == 2
+    assert "built-in scenarios are" in capsys.readouterr().err
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_scenario_file_roundtrip(capsys, tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(
+        """
+[model]
+name = "planar-ucdr"
+[design]
+target = [4.5, -3.0, "null"]
+shape = "quadratic"
+gains = { k = 0.01 }
+Kv = 1.0
+[simulation]
+q0 = [4.0, -2.5, 0.0]
+t_final = 40.0
+[typo]
+x = 1
+"""
+    )
+    assert main(["run", str(path)]) == 2
+    assert "unknown table [typo]" in capsys.readouterr().err
+    path.write_text(path.read_text().replace("[typo]\nx = 1\n", ""))
+    code = main(["run", str(path), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["final_error"] < 1e-3
+
+
+def test_list(capsys):
+    assert main(["list"]) == 0
+    assert "planar-ucdr" in capsys.readouterr().out
+    assert main(["list", "--json"]) == 0
+    assert "planar-ucdr" in json.loads(capsys.readouterr().out)["scenarios"]
+
+
+def test_python_api_reuses_compiled_loop():
+    sc = load_scenario("planar-ucdr", {"simulation.t_final": 2.0})
+    first = sc.run()
+    compiled = sc.compiled
+    second = sc.run()
+    assert sc.compiled is compiled
+    assert np.array_equal(first.q, second.q)
+    assert first.metrics["final_error"] == second.metrics["final_error"]

@@ -1,0 +1,40 @@
+import sympy as sp
+from hypothesis import given
+from hypothesis import strategies as st
+
+from idapbc.expr import prove_zero
+
+x, y, t = sp.symbols("x y t", real=True)
+
+
+def test_trig_identity_proved():
+    assert prove_zero(sp.sin(t) ** 2 + sp.cos(t) ** 2 - 1).proved
+
+
+def test_sqrt_identity_proved():
+    r = sp.sqrt(x**2 + y**2 + 1)
+    assert prove_zero(sp.diff(r, x) * r - x).proved
+
+
+def test_opaque_function_times_zero_proved():
+    assert prove_zero(sp.tanh(x * y) * (sp.sin(t) ** 2 + sp.cos(t) ** 2 - 1)).proved
+
+
+def test_nonzero_is_not_proved():
+    proof = prove_zero(sp.sin(t) ** 2 - sp.cos(t) ** 2)
+    assert not proof.proved
+    assert proof.status == "unknown"
+
+
+def test_matrix_entries_all_checked():
+    assert not prove_zero(sp.Matrix([0, x - x, sp.sin(t)])).proved
+    assert prove_zero(sp.Matrix([0, x - x])).proved
+
+
+@given(st.lists(st.integers(-3, 3), min_size=3, max_size=3), st.integers(1, 3))
+def test_polynomial_in_sin_cos_reduces(coeffs, power):
+    s, c = sp.sin(t), sp.cos(t)
+    poly = sum(k * s**i * c ** (2 - i) for i, k in enumerate(coeffs))
+    identity = poly * (s**2 + c**2) ** power - poly
+    assert prove_zero(identity).proved
+    assert not prove_zero(identity + s * x).proved
