@@ -42,7 +42,6 @@ def test_controller_holds_equilibrium_with_static_tensions(planar, loop):
 def test_control_law_matches_2_15_symbolically(planar, loop):
     """u = (G^T G)^-1 G^T (grad_q H - grad_q Hd) - Kv G^T M^-1 p for Md = M, J2 = 0."""
     d = loop.design
-    p = sp.Matrix(planar.momenta)
     G = sp.Matrix(planar.G)
     Hd = d.Hd
     gq = sp.Matrix([sp.diff(planar.H - Hd, c) for c in planar.coordinates])

@@ -108,8 +108,7 @@ def _algebraize(expr: sp.Expr) -> tuple[sp.Expr, list[sp.Expr], list[sp.Symbol]]
     for s, c in trig.values():
         relations.append(s**2 + c**2 - 1)
         gens.append(s)
-    for s, c in trig.values():
-        gens.append(c)
+    gens.extend(c for _, c in trig.values())
     gens.extend(opaque.values())
     others = sorted(out.free_symbols - set(gens), key=lambda x: x.name)
     for rel in relations:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 
 import numpy as np
 import sympy as sp
@@ -41,7 +42,7 @@ def clear_row_denominators(Gp: sp.MatrixBase, symbols_positive: bool = True) -> 
 def left_annihilator(
     G: sp.MatrixBase,
     *,
-    sample: "callable | None" = None,
+    sample: Callable[[sp.Expr], list[float]] | None = None,
     clear_denominators: bool = True,
 ) -> sp.ImmutableMatrix:
     """A symbolic left annihilator of ``G`` with full row rank ``n - m``.

@@ -15,9 +15,9 @@ import numpy as np
 
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Certificate, Design, certify, potential_shaping
-from idapbc.errors import IdapbcError, ModelError, ScenarioError
+from idapbc.errors import ModelError, ScenarioError
 from idapbc.model import MechanicalModel, get_model
-from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
+from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.sim import Trajectory, simulate
 
@@ -218,6 +218,3 @@ class Scenario:
             out["settling_time_max"] = {"limit": exp["settling_time_max"], "ok": st is not None and st <= exp["settling_time_max"]}
         return out
 
-
-def describe_error(exc: IdapbcError) -> str:
-    return str(exc)
