@@ -129,3 +129,13 @@ def test_python_api_reuses_compiled_loop():
     assert sc.compiled is compiled
     assert np.array_equal(first.q, second.q)
     assert first.metrics["final_error"] == second.metrics["final_error"]
+
+
+def test_matched_disturbance_from_formulas(tmp_path):
+    sc = load_scenario("planar-ucdr", {"simulation.t_final": 10.0, "disturbance.matched": ["2*sin(3*t)", "0"]})
+    traj = sc.run()
+    assert traj.meta["disturbance"]["matched"] is True
+    assert traj.metrics["final_error"] > 1e-4  # a persistent disturbance keeps the robot moving
+    bad = load_scenario("planar-ucdr", {"disturbance.matched": ["os.system(1)", "0"]})
+    with pytest.raises(Exception, match="disturbance.matched\\[0\\].*only the functions"):
+        bad.run()

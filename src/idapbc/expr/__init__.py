@@ -1,6 +1,7 @@
 """Symbolic utilities shared by every layer (no knowledge of models)."""
 
+from idapbc.expr._parse import FUNCTIONS, ExpressionError, parse_expression, parse_matrix
 from idapbc.expr._timeout import BudgetExceeded, time_limit
 from idapbc.expr._zero import ZeroProof, prove_zero
 
-__all__ = ["BudgetExceeded", "ZeroProof", "prove_zero", "time_limit"]
+__all__ = ["FUNCTIONS", "BudgetExceeded", "ExpressionError", "ZeroProof", "parse_expression", "parse_matrix", "prove_zero", "time_limit"]

@@ -4,10 +4,12 @@ from idapbc.model._annihilator import left_annihilator
 from idapbc.model._cable import KINDS, CableRobot, rotation_matrix
 from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, register_model
 from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
+from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
 
 __all__ = [
     "KINDS",
+    "MODEL_FILE_LOADERS",
     "CableRobot",
     "EquilibriumTools",
     "MechanicalModel",
@@ -15,8 +17,10 @@ __all__ = [
     "get_model",
     "left_annihilator",
     "list_models",
+    "load_model_file",
     "momentum_symbols",
     "planar_ucdr_robot",
     "register_model",
+    "register_model_file",
     "rotation_matrix",
 ]

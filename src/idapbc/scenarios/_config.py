@@ -15,21 +15,32 @@ from typing import Any
 
 from idapbc.errors import ScenarioError
 
-__all__ = ["SCHEMA", "apply_overrides", "parse_override", "validate_config"]
+__all__ = ["CHOICES", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys", "validate_config"]
 
 # kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool"
 SCHEMA: dict[str, dict[str, str]] = {
     "scenario": {"name": "str", "description": "str"},
-    "model": {"name": "str", "params": "params"},
+    "model": {"name": "str", "file": "str", "params": "params"},
     "design": {"method": "str", "target": "target", "shape": "str", "gains": "gains", "Kv": "matrix", "invariants": "str"},
     "bounds": {"lower": "vector_or_number", "upper": "vector_or_number"},
     "plant": {"params": "params"},
     "simulation": {"q0": "vector", "p0": "vector", "t_final": "positive", "method": "str", "rtol": "positive",
                    "atol": "positive", "samples": "int"},
+    "disturbance": {"matched": "formulas", "unmatched": "formulas"},
     "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive"},
 }
 
-CHOICES: dict[str, tuple[str, ...]] = {
+
+def register_keys(section: str, keys: Mapping[str, str]) -> None:
+    """Extend the schema (used by modules that add design methods or tables)."""
+    SCHEMA.setdefault(section, {}).update(keys)
+
+
+def register_choice(key: str, value: str) -> None:
+    """Allow one more value for a key with a fixed set of choices."""
+    CHOICES[key] = tuple(dict.fromkeys((*CHOICES.get(key, ()), value)))
+
+CHOICES: dict[str, tuple[str, ...]] = {  # extended by register_choice
     "design.method": ("potential",),
     "design.shape": ("lncosh", "quadratic"),
     "simulation.method": ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"),
@@ -87,6 +98,15 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
             return [[_finite(f"{key}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)]
         return _check_value(key, "vector_or_number", v)
+    if kind == "formulas":
+        if not isinstance(v, list) or not v:
+            raise ScenarioError(f"{key}: expected a list of formulas in t (strings or numbers), got {v!r}")
+        for i, x in enumerate(v):
+            if not isinstance(x, str) and not _is_number(x):
+                raise ScenarioError(f"{key}[{i}]: expected a formula (string) or a number, got {x!r}")
+            if _is_number(x):
+                _finite(f"{key}[{i}]", x)
+        return list(v)
     if kind == "params":
         if not isinstance(v, dict):
             raise ScenarioError(f"{key}: expected a table of parameter = number, got {v!r}")

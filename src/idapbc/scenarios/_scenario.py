@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -12,21 +12,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import sympy as sp
 
 from idapbc.control import IDAPBCController, InputBounds
-from idapbc.design import Certificate, Design, certify, potential_shaping
+from idapbc.design import Certificate, Design, certify
 from idapbc.errors import ModelError, ScenarioError
-from idapbc.model import MechanicalModel, get_model
+from idapbc.expr import parse_expression
+from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
+from idapbc.scenarios._designs import build_design
 from idapbc.sim import Trajectory, simulate
 
 __all__ = ["Scenario", "list_scenarios", "load_scenario"]
 
 _DATA = "idapbc.scenarios.data"
-
-# Names of the shaping gains per invariant set (thesis notation), besides ``k``.
-_GAIN_NAMES = {"chi_psi": ("k3", "k4")}
 
 
 def list_scenarios() -> dict[str, str]:
@@ -97,46 +97,25 @@ class Scenario:
     @cached_property
     def model(self) -> MechanicalModel:
         sec = self._section("model")
-        if "name" not in sec:
-            raise ScenarioError(f"{self.source}: [model] needs name = \"<catalog name>\"")
+        if ("name" in sec) == ("file" in sec):
+            raise ScenarioError(f"{self.source}: [model] needs either name = \"<catalog name>\" or file = \"<model file>\"")
         try:
+            if "file" in sec:
+                path = Path(sec["file"])
+                if not path.is_absolute() and self.base_dir is not None:
+                    path = self.base_dir / path
+                model = load_model_file(path)
+                return model.with_params(sec["params"]) if sec.get("params") else model
             return get_model(sec["name"], sec.get("params"))
         except ModelError as exc:
             raise ScenarioError([f"model: {p}" for p in exc.problems]) from exc
 
     @cached_property
     def design(self) -> Design:
-        sec = self._section("design")
-        model = self.model
-        if "target" not in sec:
-            raise ScenarioError(f"{self.source}: [design] needs target = [...] ({model.n} entries, \"null\" to solve)")
-        target = sec["target"]
-        if len(target) != model.n:
-            raise ScenarioError(f"design.target has {len(target)} entries, expected {model.n} ({list(model.coordinate_names)})")
-        invariants = sec.get("invariants", next(iter(model.invariants), None))
-        if invariants is not None and invariants not in model.invariants:
-            raise ScenarioError(f"design.invariants: {invariants!r} is not one of {sorted(model.invariants)}")
-        funcs = model.invariants.get(invariants, ()) if invariants else ()
-        gains = self._gains(sec.get("gains", {"k": 1.0}), invariants, len(funcs))
         start = time.perf_counter()
-        design = potential_shaping(model, target, shape=sec.get("shape", "lncosh"), gains=gains,
-                                   Kv=sec.get("Kv", 1.0), invariants=invariants)
+        design = build_design(self.model, self._section("design"), self.source)
         self.timings["design_s"] = time.perf_counter() - start
         return design
-
-    def _gains(self, gains: Mapping[str, Any], invariants: str | None, count: int) -> Any:
-        names = _GAIN_NAMES.get(invariants or "", tuple(f"k{i + 1}" for i in range(count)))
-        unknown = sorted(set(gains) - {"k", *names})
-        if unknown:
-            raise ScenarioError(f"design.gains: unknown gain(s) {unknown}; use k (a number or {count} numbers) or {list(names)}")
-        if "k" in gains:
-            if set(gains) & set(names):
-                raise ScenarioError(f"design.gains: give either k or {list(names)}, not both")
-            return gains["k"]
-        missing = [n for n in names if n not in gains]
-        if missing:
-            raise ScenarioError(f"design.gains: missing {missing} (or give k)")
-        return [gains[n] for n in names]
 
     @cached_property
     def certificate(self) -> Certificate:
@@ -173,6 +152,23 @@ class Scenario:
             raise ScenarioError(f"plant.params: unknown parameter(s) {unknown}; the model's parameters are {sorted(known)}")
         return self.compiled.model, dict(params)
 
+    @cached_property
+    def disturbances(self) -> tuple[Callable[[float], np.ndarray] | None, Callable[[float], np.ndarray] | None]:
+        """``[disturbance]``: matched d(t) (m formulas in t) and unmatched f(t) (n formulas in t)."""
+        sec = self._section("disturbance")
+        t = sp.Symbol("t", real=True)
+        out: list[Callable[[float], np.ndarray] | None] = []
+        for key, size in (("matched", self.model.m), ("unmatched", self.model.n)):
+            if key not in sec:
+                out.append(None)
+                continue
+            if len(sec[key]) != size:
+                raise ScenarioError(f"disturbance.{key} has {len(sec[key])} formulas, expected {size}")
+            exprs = [parse_expression(e, [t], where=f"{self.source}: disturbance.{key}[{i}]") for i, e in enumerate(sec[key])]
+            f = sp.lambdify([t], exprs, modules="numpy")
+            out.append(lambda tt, f=f: np.asarray(f(tt), dtype=float))
+        return out[0], out[1]
+
     def run(self) -> Trajectory:
         """Simulate the scenario; metrics include certificate, target and timings."""
         sim = self._section("simulation")
@@ -189,9 +185,10 @@ class Scenario:
         controller = self.controller
         plant, plant_params = self.plant
         start = time.perf_counter()
+        matched, unmatched = self.disturbances
         traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
                         method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                        samples=sim.get("samples"))
+                        samples=sim.get("samples"), matched=matched, unmatched=unmatched)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

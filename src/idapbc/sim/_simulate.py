@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 
 from idapbc.control import IDAPBCController
 from idapbc.errors import SimulationError
-from idapbc.numeric import CompiledModel, compile_model
+from idapbc.numeric import CompiledModel
 from idapbc.sim._metrics import compute_metrics
 from idapbc.sim._trajectory import Trajectory
 
@@ -32,6 +32,8 @@ def simulate(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     samples: int | None = None,
+    matched: Callable[[float], np.ndarray] | None = None,
+    unmatched: Callable[[float], np.ndarray] | None = None,
     solve_ivp_kwargs: Mapping[str, Any] | None = None,
 ) -> Trajectory:
     """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` with ``u = controller(t, q, p)``.
@@ -49,6 +51,10 @@ def simulate(
     method, rtol, atol : passed to :func:`scipy.integrate.solve_ivp`
     samples : int, optional
         Number of output samples (default: 100 per second, at least 201).
+    matched : callable ``d(t) -> (m,)``, optional
+        Matched disturbance entering with the inputs: ``p' = ... + G (u + d)``.
+    unmatched : callable ``f(t) -> (n,)``, optional
+        Unmatched generalized force: ``p' = ... + f``.
     solve_ivp_kwargs : mapping, optional
         Further options for ``solve_ivp`` (e.g. ``max_step``).
 
@@ -82,7 +88,12 @@ def simulate(
         q, p = x[:n], x[n:]
         u = controller(t, q, p)
         _, v, gH, G, R = plant.momentum_gradient(q, p, theta)
-        return np.concatenate([v, -gH - R @ v + G @ u])
+        if matched is not None:
+            u = u + matched(t)
+        pdot = -gH - R @ v + G @ u
+        if unmatched is not None:
+            pdot = pdot + unmatched(t)
+        return np.concatenate([v, pdot])
 
     count = samples or max(201, int(round(100 * t_final)) + 1)
     t_eval = np.linspace(0.0, t_final, count)
@@ -121,12 +132,9 @@ def simulate(
         "p0": p0.tolist(),
         "bounds": controller.bounds.to_dict() if controller.bounds is not None else None,
         "design_method": controller.compiled.design.method,
+        "disturbance": {"matched": matched is not None, "unmatched": unmatched is not None},
     }
     return Trajectory(t=t, q=q, p=p, u=u, u_unsat=u_unsat, Hd=Hd, lengths=lengths, target=target,
                       coordinate_names=design_model.coordinate_names, input_names=design_model.input_names,
                       metrics=metrics, meta=meta)
 
-
-def plant_model(controller: IDAPBCController) -> CompiledModel:
-    """The controller's own compiled model (a plant without mismatch)."""
-    return controller.compiled.model if controller.compiled.model is not None else compile_model(controller.compiled.design.model)
