@@ -10,7 +10,7 @@ from idapbc.errors import ModelError
 from idapbc.model._cable import CableRobot
 from idapbc.model._mechanical import MechanicalModel
 
-__all__ = ["get_model", "list_models", "register_model", "planar_ucdr_robot"]
+__all__ = ["get_model", "list_models", "planar_ucdr_robot", "register_model", "spatial_ucdr_robot"]
 
 _REGISTRY: dict[str, tuple[Callable[[], MechanicalModel], str]] = {}
 
@@ -75,3 +75,28 @@ def _planar_cached() -> MechanicalModel:
     if "planar-ucdr" not in _CACHE:
         _CACHE["planar-ucdr"] = planar_ucdr_robot().model()
     return _CACHE["planar-ucdr"]
+
+
+def spatial_ucdr_robot() -> CableRobot:
+    """The spatial UCDR of Sec. 3.2: a point mass on two cables from (0,0,0), (b,0,0).
+
+    Gravity along -y (V = m g y, (3.22)); defaults m = 3, b = 3 (Sec. 7.1.2).
+    """
+    b, m, g = sp.symbols("b m g", real=True, positive=True)
+    return CableRobot(
+        kind="spatial-point",
+        anchors=[(0, 0, 0), (b, 0, 0)],
+        attachments=None,
+        mass=m,
+        gravity=(0, -g, 0),
+        parameters={"b": 3.0, "m": 3.0, "g": 9.81},
+        name="spatial-ucdr",
+        description="spatial 3-DOF underactuated cable robot: point mass on two cables (Sec. 3.2)",
+    )
+
+
+@register_model("spatial-ucdr", "spatial 3-DOF point mass on two cables, out-of-plane motion (Sec. 3.2)")
+def _spatial_ucdr() -> MechanicalModel:
+    if "spatial-ucdr" not in _CACHE:
+        _CACHE["spatial-ucdr"] = spatial_ucdr_robot().model()
+    return _CACHE["spatial-ucdr"]
