@@ -113,3 +113,25 @@ def test_bad_targets(planar):
 def test_j2_must_be_skew(planar):
     with pytest.raises(DesignError, match="skew"):
         Design(planar, (4.0, -2.0, 0.0), planar.M, planar.V, J2=sp.eye(3), Kv=1.0)
+
+
+def test_budget_exceeded_rests_on_numeric_evaluation_and_says_so(planar):
+    good = potential_shaping(planar, [4.0, -2.0, 0.0], gains=0.1, Kv=3.0)
+    plain = Design(planar, good.target, planar.M, good.Vd, Kv=3.0)  # no structural information
+    cert = certify(plain, budget=1e-4)
+    check = cert["potential_matching (2.17)"]
+    assert check.ok
+    assert check.method.startswith("numeric only (symbolic budget exceeded)")
+    assert "120 seeded points" in check.method
+    wrong = Design(planar, good.target, planar.M, good.Vd + 0.01 * planar.coordinates[2] ** 2 * planar.coordinates[0], Kv=3.0)
+    bad = certify(wrong, budget=1e-4, raise_on_failure=False)
+    assert not bad["potential_matching (2.17)"].ok
+
+
+def test_structural_route_is_named_when_direct_proof_is_cut(planar):
+    good = potential_shaping(planar, [4.0, -2.0, 0.0], gains=0.1, Kv=3.0)
+    cert = certify(good, budget=1e-4)
+    assert cert.ok
+    method = cert["potential_matching (2.17)"].method
+    assert method.startswith("structural: Theorem 1")
+    assert "direct simplification exceeded its budget" in method

@@ -92,6 +92,7 @@ class _Evaluator:
         model = design.model
         self.model = model
         self.dps = dps
+        self.seed = seed
         self.args = list(model.coordinates) + list(model.momenta) + list(model.parameters)
         self.pvals = [mpmath.mpf(v) for v in model.parameters.values()]
         rng = np.random.default_rng(seed)
@@ -99,12 +100,17 @@ class _Evaluator:
         self.ps = rng.normal(size=(points, model.n))
         self.q_star = design.target
 
-    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, with_p: bool = True) -> np.ndarray:
+    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, extra: int = 0) -> np.ndarray:
+        """Entries of ``expr`` at the seeded (q, p) points, at ``at`` (with p = 0), or at ``extra`` new points."""
         f = sp.lambdify(self.args, expr, modules="mpmath")
         out = []
         with mpmath.workdps(self.dps):
-            if at is None:
-                pts = [(q, p if with_p else np.zeros(self.model.n)) for q, p in zip(self.qs, self.ps, strict=True)]
+            if extra:
+                rng = np.random.default_rng(self.seed + 1)
+                qs = self.model.sample_configurations(extra, seed=self.seed + 1)
+                pts = list(zip(qs, rng.normal(size=(extra, self.model.n)), strict=True))
+            elif at is None:
+                pts = list(zip(self.qs, self.ps, strict=True))
             else:
                 pts = [(q, np.zeros(self.model.n)) for q in at]
             for q, p in pts:
@@ -131,9 +137,13 @@ def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: 
         ok = numeric_ok
         detail = "" if ok else f"the residual simplifies to 0 but evaluates to {worst:.3g} at a sample point: {_short(residual)}"
     elif numeric_ok:
+        # No proof: rest on many more seeded points, and say so.
+        more = ev.values(residual, extra=4 * len(ev.qs))
+        worst = max(worst, float(np.max(np.abs(more)))) if more.size else float("inf")
         reason = "symbolic budget exceeded" if proof.budget_exceeded else "symbolic simplification did not reach 0"
-        ok, method = True, f"numeric only ({reason}): {vals.shape[0]} seeded points at {ev.dps} digits"
-        detail = "not proved symbolically"
+        ok = bool(more.size) and worst < TOL
+        method = f"numeric only ({reason}): {vals.shape[0] + more.shape[0]} seeded points at {ev.dps} digits"
+        detail = "not proved symbolically" if ok else f"residual = {_short(residual)}"
     else:
         ok = False
         detail = f"residual = {_short(residual)}"
@@ -150,7 +160,9 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     seed, points : int
         Seeded random configurations (from the model's domain) and momenta.
     budget : float
-        Seconds allowed for each symbolic simplification.
+        Seconds allowed for each direct symbolic simplification of a residual
+        (the much smaller structural lemmas, e.g. ``G_perp grad f_i = 0`` for
+        Theorem 1, get at least 5 s).
     dps : int
         Decimal digits of the numeric cross-check.
     raise_on_failure : bool
@@ -184,7 +196,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
         funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
         rebuilt = sp.expand(design.Vd - model.V - phi.subs(dict(zip(F, funcs, strict=True))))
         hom = sp.Matrix(model.G_perp) * sp.Matrix(funcs).jacobian(sp.Matrix(model.coordinates)).T
-        proof = prove_zero(hom, budget=budget) if rebuilt == 0 else ZeroProof("unknown", "Vd - V is not phi(f)")
+        proof = prove_zero(hom, budget=max(budget, 5.0)) if rebuilt == 0 else ZeroProof("unknown", "Vd - V is not phi(f)")
         structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0", proof)
     checks.append(_matching_check("potential_matching (2.17)", pot, ev, budget, structural_pot))
 

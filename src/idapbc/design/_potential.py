@@ -36,7 +36,14 @@ def _shape(name: str, z: sp.Expr) -> sp.Expr:
 
 
 def resolve_target(model: MechanicalModel, target: Sequence[float | None]) -> np.ndarray:
-    """Complete a target with ``None`` entries from G_perp grad V = 0, then check it."""
+    """Complete a target with ``None`` entries from G_perp grad V = 0, then check it.
+
+    Parameters
+    ----------
+    model : MechanicalModel
+    target : sequence of float or None
+        ``None`` marks a coordinate to solve (at most ``n - m`` of them).
+    """
     target = list(target)
     if len(target) != model.n:
         raise EquilibriumError(f"target has {len(target)} entries, expected {model.n} ({list(model.coordinate_names)})")
@@ -74,6 +81,8 @@ def potential_shaping(
     invariants : str or sequence of expressions, optional
         Name of one of ``model.invariants`` or explicit functions ``f_i(q)``;
         defaults to the model's first set.
+    method : str
+        Label recorded in the design (``"potential"``, ``"theorem1"``, ...).
 
     Examples
     --------

@@ -31,7 +31,15 @@ def list_models() -> dict[str, str]:
 
 
 def get_model(name: str, params: Mapping[str, float] | None = None) -> MechanicalModel:
-    """The catalog model ``name`` with optional parameter overrides."""
+    """The catalog model ``name``.
+
+    Parameters
+    ----------
+    name : str
+        See :func:`list_models`.
+    params : mapping, optional
+        Parameter overrides, e.g. ``{"m": 2.2}``.
+    """
     if name not in _REGISTRY:
         raise ModelError(f"no model named {name!r} in the catalog; known models: {sorted(_REGISTRY)}")
     model = _REGISTRY[name][0]()

@@ -149,5 +149,12 @@ class EquilibriumTools:
 
 
 def equilibrium_tools(model: MechanicalModel, params: Mapping[str, float] | None = None) -> EquilibriumTools:
-    """Numeric equilibrium helpers for ``model`` (parameters: defaults + overrides)."""
+    """Numeric equilibrium helpers for ``model``.
+
+    Parameters
+    ----------
+    model : MechanicalModel
+    params : mapping, optional
+        Parameter overrides (defaults are the model's).
+    """
     return EquilibriumTools(model, model.param_values(params))

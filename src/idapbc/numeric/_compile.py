@@ -127,7 +127,14 @@ class CompiledDesign:
 
 
 def compile_design(design: Design, compiled_model: CompiledModel | None = None) -> CompiledDesign:
-    """Compile a (certified) design; see :class:`CompiledDesign` for the argument order."""
+    """Compile a (certified) design; see :class:`CompiledDesign` for the argument order.
+
+    Parameters
+    ----------
+    design : Design
+    compiled_model : CompiledModel, optional
+        Reuse an already compiled model of ``design.model``.
+    """
     start = time.perf_counter()
     model = design.model
     cm = compiled_model or compile_model(model)
