@@ -137,3 +137,19 @@ def test_cable_robot_bad_geometry():
         CableRobot(kind="planar-point", anchors=[(0, 0), (0, 0)], attachments=None, mass=1)
     with pytest.raises(ModelError, match="unknown robot kind"):
         CableRobot(kind="planar", anchors=[(0, 0)], attachments=None, mass=1)
+
+
+def test_open_loop_vector_field_2_18():
+    q1, q2, c, k = sp.symbols("q1 q2 c k", real=True)
+    model = MechanicalModel("pendulum-cart", (q1, q2), sp.Matrix([[2, sp.cos(q2)], [sp.cos(q2), 1]]), k * (1 - sp.cos(q2)),
+                            sp.Matrix([[1], [0]]), R=sp.diag(c, 0), parameters={"k": 9.81, "c": 0.1}, domain=[(-1, 1), (-1, 1)])
+    u = sp.Symbol("u", real=True)
+    f = model.vector_field([u])
+    p = sp.Matrix(model.momenta)
+    Minv = sp.Matrix(model.M).inv()
+    qdot = Minv * p
+    H = (p.T * Minv * p)[0, 0] / 2 + model.V
+    pdot = -sp.Matrix([sp.diff(H, s) for s in (q1, q2)]) - sp.diag(c, 0) * qdot + sp.Matrix([u, 0])
+    assert sp.simplify(f - sp.Matrix.vstack(qdot, pdot)) == sp.zeros(4, 1)
+    assert model.underactuation == 1
+    assert model.has_damping
