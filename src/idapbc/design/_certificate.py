@@ -118,14 +118,45 @@ class _Evaluator:
         return np.array(out, dtype=complex)
 
 
-def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None) -> Check:
-    vals = ev.values(residual)
+def _projected_values(ev: _Evaluator, bracket: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None,
+                      with_p: bool = True) -> np.ndarray:
+    """``(I - G G^+) x`` at the sample points, in high precision: zero iff ``G_perp x = 0``.
+
+    Used instead of ``G_perp x`` when a symbolic ``G_perp`` is too large to
+    build (e.g. a 6-DOF rigid body on four cables).
+    """
+    model = ev.model
+    n, m = model.n, model.m
+    both = sp.Matrix.vstack(sp.Matrix(bracket).reshape(n, 1), sp.Matrix(model.G).reshape(n * m, 1))
+    vals = ev.values(both, at=at, with_p=with_p)
+    out = []
+    with mpmath.workdps(ev.dps):
+        for row in vals:
+            x = mpmath.matrix([mpmath.mpf(v.real) for v in row[:n]])
+            G = mpmath.matrix(n, m)
+            for i in range(n):
+                for j in range(m):
+                    G[i, j] = mpmath.mpf(row[n + i * m + j].real)
+            Gt = G.T
+            coef = mpmath.lu_solve(Gt * G, Gt * x)
+            r = x - G * coef
+            out.append([complex(r[i]) for i in range(n)])
+    return np.array(out, dtype=complex)
+
+
+def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None,
+                    projected: bool = False) -> Check:
+    vals = _projected_values(ev, residual) if projected else ev.values(residual)
     worst = float(np.max(np.abs(vals))) if vals.size else float("inf")
     numeric_ok = vals.shape[0] > 0 and worst < TOL
-    proof = prove_zero(residual, budget=budget)
+    if projected:  # no symbolic G_perp: only a structural proof can apply
+        proof = ZeroProof("unknown", "G_perp not formed symbolically (projected residual)")
+    else:
+        proof = prove_zero(residual, budget=budget)
     method = f"symbolic ({proof.method})"
     if not proof.proved and structural is not None and structural[1].proved:
-        why = "direct simplification exceeded its budget" if proof.budget_exceeded else "direct simplification did not reach 0"
+        why = ("G_perp too large to form; numeric check uses (I - G G^+)" if projected else
+               "direct simplification exceeded its budget" if proof.budget_exceeded else "direct simplification did not reach 0")
         proof, method = structural[1], f"structural: {structural[0]} ({structural[1].method}; {why})"
     if proof.proved:
         ok = numeric_ok
@@ -169,24 +200,40 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     ev = _Evaluator(design, seed, points, dps)
     checks: list[Check] = []
 
+    # Projected mode: residuals G_perp x are checked as (I - G G^+) x, and a
+    # structural proof that grad f_i = -(column i of G) replaces G_perp grad f_i = 0.
+    projected = design.structure.get("residuals") == "projected"
+    prop6 = design.structure.get("prop6")
+
     # (2.16) kinetic energy matching ------------------------------------------------
-    kin = design.kinetic_residual()
+    kin = design.kinetic_bracket() if projected else design.kinetic_residual()
     structural_kin = None
     if design.Md_equals_M and all(e == 0 for e in design.J2):
         structural_kin = ("Md = M and J2 = 0, so every term of (2.16) cancels", ZeroProof("zero", "by construction"))
-    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin))
+    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin, projected))
 
-    # (2.17) potential energy matching ----------------------------------------------
-    pot = design.potential_residual()
+    # (2.17) potential energy matching (Prop. 6: only its homogeneous part) ----------
+    if prop6 is not None:
+        pot = design.homogeneous_bracket() if projected else sp.Matrix(model.G_perp) * design.homogeneous_bracket()
+    else:
+        pot = design.potential_bracket() if projected else design.potential_residual()
     structural_pot = None
     th1 = design.structure.get("theorem1")
     if th1 is not None and design.Md_equals_M:
         funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
-        rebuilt = sp.expand(design.Vd - model.V - phi.subs(dict(zip(F, funcs, strict=True))))
-        hom = sp.Matrix(model.G_perp) * sp.Matrix(funcs).jacobian(sp.Matrix(model.coordinates)).T
-        proof = prove_zero(hom, budget=budget) if rebuilt == 0 else ZeroProof("unknown", "Vd - V is not phi(f)")
-        structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0", proof)
-    checks.append(_matching_check("potential_matching (2.17)", pot, ev, budget, structural_pot))
+        base = 0 if prop6 is not None else model.V
+        rebuilt = sp.expand(design.Vd - base - phi.subs(dict(zip(F, funcs, strict=True))))
+        Jt = sp.Matrix(funcs).jacobian(sp.Matrix(model.coordinates)).T
+        if rebuilt != 0:
+            proof = ZeroProof("unknown", "Vd - V is not phi(f)")
+        elif projected:
+            proof = prove_zero(Jt + sp.Matrix(model.G), budget=budget)
+        else:
+            proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=budget)
+        structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0"
+                          + (" (grad f_i = -G e_i)" if projected else ""), proof)
+    pot_name = "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" if prop6 is not None else "potential_matching (2.17)"
+    checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected))
 
     # Md > 0 -----------------------------------------------------------------------
     Md = sp.Matrix(design.Md)
@@ -210,14 +257,20 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     checks.append(Check("grad_Vd_zero_at_target", gmax < TOL, gmax, f"|grad Vd(q*)|_inf at {dps} digits",
                         "" if gmax < TOL else f"q* is not a critical point of Vd: grad Vd(q*) = {np.real(g).ravel().tolist()}"))
 
-    # Hess Vd(q*) > 0 -------------------------------------------------------------
-    Hm = np.real(ev.values(design.hess_Vd, at=[design.target])).reshape(model.n, model.n)
-    eig = np.linalg.eigvalsh(0.5 * (Hm + Hm.T))
-    checks.append(Check("hess_Vd_positive_definite", bool(eig[0] > 0), float(eig[0]), "smallest eigenvalue of Hess Vd(q*)",
-                        "" if eig[0] > 0 else f"Vd has no strict minimum at q*: eigenvalues {np.round(eig, 6).tolist()}; increase the gains k"))
+    # Hess Vd(q*) > 0, or for Prop. 6 the test (6.30) on Vn ------------------------------
+    if prop6 is not None:
+        checks.append(prop6(design))
+    else:
+        Hm = np.real(ev.values(design.hess_Vd, at=[design.target])).reshape(model.n, model.n)
+        eig = np.linalg.eigvalsh(0.5 * (Hm + Hm.T))
+        checks.append(Check("hess_Vd_positive_definite", bool(eig[0] > 0), float(eig[0]), "smallest eigenvalue of Hess Vd(q*)",
+                            "" if eig[0] > 0 else f"Vd has no strict minimum at q*: eigenvalues {np.round(eig, 6).tolist()}; increase the gains k"))
 
     # q* equilibrium (3.12) -------------------------------------------------------------
-    eq = np.abs(ev.values(model.equilibrium_condition, at=[design.target]))
+    if projected:
+        eq = np.abs(_projected_values(ev, model.grad_V, at=[design.target]))
+    else:
+        eq = np.abs(ev.values(model.equilibrium_condition, at=[design.target]))
     emax = float(np.max(eq)) if eq.size else float("inf")
     checks.append(Check("target_is_equilibrium (3.12)", emax < TOL, emax, "|G_perp grad V(q*)|",
                         "" if emax < TOL else "q* is not on the equilibrium manifold G_perp grad V = 0"))

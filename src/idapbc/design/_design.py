@@ -147,13 +147,8 @@ class Design:
     def hess_Vd(self) -> sp.ImmutableMatrix:
         return sp.ImmutableMatrix(sp.hessian(self.Vd, self.model.coordinates))
 
-    def kinetic_residual(self) -> sp.ImmutableMatrix:
-        """Left side of (2.16), plus the natural-damping term of (2.19)-(2.20).
-
-        ``G_perp { grad(p^T M^-1 p) - Md M^-1 grad(p^T Md^-1 p) + 2 J2 Md^-1 p
-        + (R M^-1 - Md M^-1 R Md^-1) p }``; the last term is zero without
-        natural damping and whenever ``Md = M``.
-        """
+    def kinetic_bracket(self) -> sp.ImmutableMatrix:
+        """The vector in braces of (2.16) (with damping): (2.16) holds iff it lies in the range of G."""
         model = self.model
         q, p = model.coordinates, sp.Matrix(model.momenta)
         Mi, Mdi = sp.Matrix(model.M_inv), sp.Matrix(self.Md_inv)
@@ -165,13 +160,29 @@ class Design:
         if model.has_damping:
             R = sp.Matrix(model.R)
             expr += (R * Mi - sp.Matrix(self.Md) * Mi * R * Mdi) * p
-        return sp.ImmutableMatrix(sp.Matrix(model.G_perp) * expr)
+        return sp.ImmutableMatrix(expr)
+
+    def kinetic_residual(self) -> sp.ImmutableMatrix:
+        """Left side of (2.16), plus the natural-damping term of (2.19)-(2.20).
+
+        ``G_perp { grad(p^T M^-1 p) - Md M^-1 grad(p^T Md^-1 p) + 2 J2 Md^-1 p
+        + (R M^-1 - Md M^-1 R Md^-1) p }``; the last term is zero without
+        natural damping and whenever ``Md = M``.
+        """
+        return sp.ImmutableMatrix(sp.Matrix(self.model.G_perp) * self.kinetic_bracket())
+
+    def potential_bracket(self) -> sp.ImmutableMatrix:
+        """``grad V - Md M^-1 grad Vd``: (2.17) holds iff it lies in the range of G."""
+        model = self.model
+        return sp.ImmutableMatrix(sp.Matrix(model.grad_V) - sp.Matrix(self.Md) * sp.Matrix(model.M_inv) * sp.Matrix(self.grad_Vd))
+
+    def homogeneous_bracket(self) -> sp.ImmutableMatrix:
+        """``Md M^-1 grad Vd``: the homogeneous PDE ``G_perp Md M^-1 grad Vd = 0`` (Prop. 6)."""
+        return sp.ImmutableMatrix(sp.Matrix(self.Md) * sp.Matrix(self.model.M_inv) * sp.Matrix(self.grad_Vd))
 
     def potential_residual(self) -> sp.ImmutableMatrix:
         """Left side of (2.17): ``G_perp { grad V - Md M^-1 grad Vd }``."""
-        model = self.model
-        expr = sp.Matrix(model.grad_V) - sp.Matrix(self.Md) * sp.Matrix(model.M_inv) * sp.Matrix(self.grad_Vd)
-        return sp.ImmutableMatrix(sp.Matrix(model.G_perp) * expr)
+        return sp.ImmutableMatrix(sp.Matrix(self.model.G_perp) * self.potential_bracket())
 
     def describe(self) -> str:
         lines = [

@@ -6,6 +6,8 @@ from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, reg
 from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
 from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
+from idapbc.model import _cable_presets  # noqa: F401  (registers spidercam, aras-ucdr, aras-cam)
+from idapbc.model._statics import Pose, Statics, WorkspaceMap, aras_theta, statics
 
 __all__ = [
     "KINDS",
@@ -13,6 +15,11 @@ __all__ = [
     "CableRobot",
     "EquilibriumTools",
     "MechanicalModel",
+    "Pose",
+    "Statics",
+    "WorkspaceMap",
+    "aras_theta",
+    "statics",
     "equilibrium_tools",
     "get_model",
     "left_annihilator",

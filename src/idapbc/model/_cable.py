@@ -210,8 +210,11 @@ class CableRobot:
         atts = self.attachments if self.attachments is not None else [[0] * dim for _ in self.anchors]
         lengths = []
         for A, B in zip(self.anchors, atts, strict=True):
-            vec = P + R * sp.Matrix([sp.sympify(b) for b in B]) - sp.Matrix([sp.sympify(a) for a in A])
-            lengths.append(sp.sqrt(sp.trigsimp(sp.expand(sum(e**2 for e in vec)))))
+            # l_i^2 = |P - A_i|^2 + |B_i|^2 + 2 (P - A_i)^T R B_i  ((3.27) corrected; R^T R = I)
+            d = P - sp.Matrix([sp.sympify(a) for a in A])
+            Bv = sp.Matrix([sp.sympify(b) for b in B])
+            sq = sp.expand((d.T * d)[0, 0] + (Bv.T * Bv)[0, 0] + 2 * (d.T * R * Bv)[0, 0])
+            lengths.append(sp.sqrt(sq))
         lvec = sp.Matrix(lengths)
         Ja = lvec.jacobian(sp.Matrix(q))
         G = -Ja.T
@@ -225,7 +228,7 @@ class CableRobot:
         elif self.kind == "spatial-rigid":
             Ib = self._inertia_matrix(lambda e: float(sp.sympify(e).subs(defaults)))
             Tb = body_rate_matrix(angles)
-            M[dim:, dim:] = (Tb.T * Ib * Tb).applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+            M[dim:, dim:] = (Tb.T * Ib * Tb).applyfunc(_trig_reduce)
         Rn = None
         if self.damping is not None:
             d = self.damping
@@ -277,8 +280,28 @@ class CableRobot:
         return box
 
 
+def _trig_reduce(e: sp.Expr) -> sp.Expr:
+    """Expand, then replace ``cos(u)**2`` by ``1 - sin(u)**2`` (cheap, exact)."""
+    e = sp.expand(e)
+    reps = {c: 1 - sp.sin(c.base.args[0]) ** 2 for c in e.atoms(sp.Pow)
+            if isinstance(c.base, sp.cos) and c.exp == 2}
+    return sp.expand(e.subs(reps)) if reps else e
+
+
 def body_rate_matrix(angles: Sequence[sp.Symbol]) -> sp.Matrix:
-    """``T_b`` with body angular velocity ``w_b = T_b(Theta) Theta'`` for Rz Ry Rx."""
+    """``T_b`` with body angular velocity ``w_b = T_b(Theta) Theta'`` for ``R = Rz(gamma) Ry(beta) Rx(alpha)``.
+
+    Closed form of ``vee(R^T R')``; :func:`derive_body_rate_matrix` derives it
+    symbolically (the tests check that both agree).
+    """
+    a, b, _ = angles
+    return sp.Matrix([[1, 0, -sp.sin(b)],
+                      [0, sp.cos(a), sp.sin(a) * sp.cos(b)],
+                      [0, -sp.sin(a), sp.cos(a) * sp.cos(b)]])
+
+
+def derive_body_rate_matrix(angles: Sequence[sp.Symbol]) -> sp.Matrix:
+    """``T_b`` derived from ``R^T R'`` (slow; used to check :func:`body_rate_matrix`)."""
     t = sp.Symbol("t")
     funcs = [sp.Function(f"_{a.name}")(t) for a in angles]
     R = rotation_matrix("spatial-rigid", funcs)
