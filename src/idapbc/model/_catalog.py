@@ -83,6 +83,7 @@ def spatial_ucdr_robot() -> CableRobot:
     Gravity along -y (V = m g y, (3.22)); defaults m = 3, b = 3 (Sec. 7.1.2).
     """
     b, m, g = sp.symbols("b m g", real=True, positive=True)
+    x, y, z = sp.symbols("x y z", real=True)
     return CableRobot(
         kind="spatial-point",
         anchors=[(0, 0, 0), (b, 0, 0)],
@@ -92,6 +93,8 @@ def spatial_ucdr_robot() -> CableRobot:
         parameters={"b": 3.0, "m": 3.0, "g": 9.81},
         name="spatial-ucdr",
         description="spatial 3-DOF underactuated cable robot: point mass on two cables (Sec. 3.2)",
+        # x and y^2 + z^2 are functions of l1, l2 ((4.11), (4.24)): the invariants of (7.7).
+        extra_invariants={"x_rho": [x, y**2 + z**2]},
     )
 
 

@@ -15,7 +15,8 @@ from typing import Any
 
 from idapbc.errors import ScenarioError
 
-__all__ = ["CHOICES", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys", "validate_config"]
+__all__ = ["CHOICES", "KIND_CHECKS", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys",
+           "register_kind", "validate_config"]
 
 # kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool"
 SCHEMA: dict[str, dict[str, str]] = {
@@ -117,7 +118,18 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         if not isinstance(v, dict):
             raise ScenarioError(f"{key}: expected a table such as {{k = 0.1}} or {{k3 = 0.1, k4 = 0.1}}, got {v!r}")
         return {name: _check_value(f"{key}.{name}", "vector_or_number", x) for name, x in v.items()}
+    if kind in KIND_CHECKS:
+        return KIND_CHECKS[kind](key, v)
     raise AssertionError(kind)
+
+
+# Checkers for value kinds added by other modules: ``check(key, value) -> normalized value``.
+KIND_CHECKS: dict[str, Any] = {}
+
+
+def register_kind(kind: str, check: Any) -> None:
+    """Add a value kind (``check(key, value)`` raises ScenarioError or returns the normalized value)."""
+    KIND_CHECKS[kind] = check
 
 
 def validate_config(config: Mapping[str, Any], source: str = "scenario") -> dict[str, Any]:

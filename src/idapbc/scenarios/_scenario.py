@@ -186,9 +186,14 @@ class Scenario:
         plant, plant_params = self.plant
         start = time.perf_counter()
         matched, unmatched = self.disturbances
-        traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
-                        method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                        samples=sim.get("samples"), matched=matched, unmatched=unmatched)
+        if "legs" in sim:  # several targets in sequence, one trajectory (scenarios/_cable_methods.py)
+            from idapbc.scenarios._cable_methods import run_legs
+
+            traj = run_legs(self)
+        else:
+            traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
+                            method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                            samples=sim.get("samples"), matched=matched, unmatched=unmatched)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)
