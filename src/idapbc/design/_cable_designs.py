@@ -110,6 +110,7 @@ def theorem1_design(model: MechanicalModel, target: Sequence[float | None] | Non
         constants = dict(d.constants, **{f"delta{i + 1}": float(v) for i, v in enumerate(delta)})
         notes = [f"Vd = V + sum k_i ln cosh(f_i - f_i* + delta_i), k_i tanh(delta_i) = c_i (form of (7.7)), k = {k.tolist()}"]
         d = replace(d, Vd=Vd, constants=constants, notes=notes)
+    structure["prefer_structural"] = True  # Theorem 1 is proved by structure; direct simplification of sqrt terms is slow
     if uses_projection(model):
         structure["residuals"] = "projected"
     return replace(d, structure=structure)
@@ -170,7 +171,7 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
     phi = sum(sp.Float(ki, 17) * sp.log(sp.cosh(Fi - sp.Float(li, 17))) for ki, Fi, li in zip(k, F, ld, strict=True))
     Vd = phi.subs(dict(zip(F, lengths, strict=True)))
     structure: dict[str, Any] = {"theorem1": {"functions": tuple(lengths), "phi": phi, "symbols": F, "shape": "lncosh"},
-                                 "prop6": _check_6_30}
+                                 "prop6": _check_6_30, "prefer_structural": True}
     if uses_projection(model):
         structure["residuals"] = "projected"
     u = statics(model).tensions(q_star)

@@ -145,17 +145,20 @@ def _projected_values(ev: _Evaluator, bracket: sp.MatrixBase, at: Sequence[Seque
 
 
 def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None,
-                    projected: bool = False) -> Check:
+                    projected: bool = False, prefer_structural: bool = False) -> Check:
     vals = _projected_values(ev, residual) if projected else ev.values(residual)
     worst = float(np.max(np.abs(vals))) if vals.size else float("inf")
     numeric_ok = vals.shape[0] > 0 and worst < TOL
     if projected:  # no symbolic G_perp: only a structural proof can apply
         proof = ZeroProof("unknown", "G_perp not formed symbolically (projected residual)")
+    elif prefer_structural and structural is not None and structural[1].proved:
+        proof = ZeroProof("unknown", "structural proof preferred (design.structure['prefer_structural'])")
     else:
         proof = prove_zero(residual, budget=budget)
     method = f"symbolic ({proof.method})"
     if not proof.proved and structural is not None and structural[1].proved:
         why = ("G_perp too large to form; numeric check uses (I - G G^+)" if projected else
+               "preferred over direct simplification" if prefer_structural else
                "direct simplification exceeded its budget" if proof.budget_exceeded else "direct simplification did not reach 0")
         proof, method = structural[1], f"structural: {structural[0]} ({structural[1].method}; {why})"
     if proof.proved:
@@ -210,7 +213,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     structural_kin = None
     if design.Md_equals_M and all(e == 0 for e in design.J2):
         structural_kin = ("Md = M and J2 = 0, so every term of (2.16) cancels", ZeroProof("zero", "by construction"))
-    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin, projected))
+    prefer = bool(design.structure.get("prefer_structural", False))
+    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin, projected, prefer))
 
     # (2.17) potential energy matching (Prop. 6: only its homogeneous part) ----------
     if prop6 is not None:
@@ -226,14 +230,16 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
         Jt = sp.Matrix(funcs).jacobian(sp.Matrix(model.coordinates)).T
         if rebuilt != 0:
             proof = ZeroProof("unknown", "Vd - V is not phi(f)")
-        elif projected:
-            proof = prove_zero(Jt + sp.Matrix(model.G), budget=budget)
         else:
-            proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=budget)
+            # Cable lengths: grad l_i is literally -(column i of G), and G_perp G = 0 by construction.
+            proof = prove_zero(Jt + sp.Matrix(model.G), budget=budget) if Jt.shape == model.G.shape else ZeroProof("unknown", "")
+            lengths = proof.proved
+            if not lengths and not projected:
+                proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=budget)
         structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0"
-                          + (" (grad f_i = -G e_i)" if projected else ""), proof)
+                          + (" (grad f_i = -G e_i)" if proof.proved and lengths else ""), proof)
     pot_name = "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" if prop6 is not None else "potential_matching (2.17)"
-    checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected))
+    checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected, prefer))
 
     # Md > 0 -----------------------------------------------------------------------
     Md = sp.Matrix(design.Md)

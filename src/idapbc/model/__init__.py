@@ -7,6 +7,7 @@ from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
 from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
 from idapbc.model import _cable_presets  # noqa: F401  (registers spidercam, aras-ucdr, aras-cam)
+from idapbc.model._robotfile import load_robot, robot_from_dict
 from idapbc.model._statics import Pose, Statics, WorkspaceMap, aras_theta, statics
 
 __all__ = [
@@ -24,6 +25,8 @@ __all__ = [
     "get_model",
     "left_annihilator",
     "list_models",
+    "load_robot",
+    "robot_from_dict",
     "load_model_file",
     "momentum_symbols",
     "planar_ucdr_robot",
