@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from idapbc.cli._workspace import add_workspace_parser
 from idapbc.errors import IdapbcError
 from idapbc.model import list_models
 from idapbc.scenarios import list_scenarios, load_scenario
@@ -118,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p_run.add_argument("--out", metavar="DIR", help="write trajectory.npz, report.json and PNG plots to DIR")
     p_run.set_defaults(func=_cmd_run)
+    add_workspace_parser(sub)
     return parser
 
 
