@@ -1,11 +1,14 @@
 """Models: mechanical port-Hamiltonian systems and the cable-robot builder."""
 
+from idapbc.model import _cable_presets  # noqa: F401  (registers spidercam, aras-ucdr, aras-cam)
 from idapbc.model._annihilator import left_annihilator
 from idapbc.model._cable import KINDS, CableRobot, rotation_matrix
 from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, register_model
 from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
 from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
+from idapbc.model._robotfile import load_robot, robot_from_dict
+from idapbc.model._statics import Pose, Statics, WorkspaceMap, aras_theta, statics
 
 __all__ = [
     "KINDS",
@@ -13,10 +16,17 @@ __all__ = [
     "CableRobot",
     "EquilibriumTools",
     "MechanicalModel",
+    "Pose",
+    "Statics",
+    "WorkspaceMap",
+    "aras_theta",
+    "statics",
     "equilibrium_tools",
     "get_model",
     "left_annihilator",
     "list_models",
+    "load_robot",
+    "robot_from_dict",
     "load_model_file",
     "momentum_symbols",
     "planar_ucdr_robot",
