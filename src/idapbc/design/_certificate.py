@@ -100,7 +100,8 @@ class _Evaluator:
         self.ps = rng.normal(size=(points, model.n))
         self.q_star = design.target
 
-    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, extra: int = 0) -> np.ndarray:
+    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, extra: int = 0,
+               with_p: bool = True) -> np.ndarray:
         """Entries of ``expr`` at the seeded (q, p) points, at ``at`` (with p = 0), or at ``extra`` new points."""
         f = sp.lambdify(self.args, expr, modules="mpmath")
         out = []
@@ -110,7 +111,7 @@ class _Evaluator:
                 qs = self.model.sample_configurations(extra, seed=self.seed + 1)
                 pts = list(zip(qs, rng.normal(size=(extra, self.model.n)), strict=True))
             elif at is None:
-                pts = list(zip(self.qs, self.ps, strict=True))
+                pts = [(q, p if with_p else np.zeros(self.model.n)) for q, p in zip(self.qs, self.ps, strict=True)]
             else:
                 pts = [(q, np.zeros(self.model.n)) for q in at]
             for q, p in pts:
