@@ -1,0 +1,34 @@
+"""First-order PDEs of IDA-PBC (Sec. 4.1, Corollary 1): first integrals, particular solutions, Pfaffian route."""
+
+from idapbc.pde._basis import default_basis, trig_variables
+from idapbc.pde._pfaffian import PfaffianResult, integrability, pfaffian_integral
+from idapbc.pde._potential import PotentialPDE, potential_pde, solve_potential_pde
+from idapbc.pde._solve import (
+    ROUTES,
+    Certified,
+    NoSolutionError,
+    PDEError,
+    PDESolution,
+    first_integrals,
+    solve_linear,
+    solve_pde,
+)
+
+__all__ = [
+    "ROUTES",
+    "Certified",
+    "NoSolutionError",
+    "PDEError",
+    "PDESolution",
+    "PfaffianResult",
+    "PotentialPDE",
+    "default_basis",
+    "first_integrals",
+    "integrability",
+    "pfaffian_integral",
+    "potential_pde",
+    "solve_linear",
+    "solve_pde",
+    "solve_potential_pde",
+    "trig_variables",
+]
