@@ -2,6 +2,7 @@
 
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
+from idapbc.scenarios import _pde_method  # noqa: F401  (registers design method "pde")
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario
 
 __all__ = [
