@@ -2,5 +2,6 @@
 
 from idapbc.control._bounds import InputBounds
 from idapbc.control._idapbc import IDAPBCController
+from idapbc.control._ph import PHController
 
-__all__ = ["IDAPBCController", "InputBounds"]
+__all__ = ["IDAPBCController", "InputBounds", "PHController"]

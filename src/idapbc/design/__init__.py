@@ -3,6 +3,7 @@
 from idapbc.design._certificate import Certificate, Check, certify
 from idapbc.design._design import Design, as_gain_matrix
 from idapbc.design._pde_design import as_inertia_matrix, pde_potential_design
+from idapbc.design._ph_design import PHDesign, certify_ph, ph_ida_design, ph_matching_pde, resolve_ph_target
 from idapbc.design._potential import SHAPES, potential_shaping, resolve_target
 
-__all__ = ["SHAPES", "Certificate", "Check", "Design", "as_gain_matrix", "as_inertia_matrix", "pde_potential_design", "certify", "potential_shaping", "resolve_target"]
+__all__ = ["PHDesign", "certify_ph", "ph_ida_design", "ph_matching_pde", "resolve_ph_target", "SHAPES", "Certificate", "Check", "Design", "as_gain_matrix", "as_inertia_matrix", "pde_potential_design", "certify", "potential_shaping", "resolve_target"]

@@ -6,6 +6,8 @@ from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, reg
 from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
 from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
+from idapbc.model._ph_catalog import get_ph_model, list_ph_models, load_ph_table, register_ph_model
+from idapbc.model._port_hamiltonian import PortHamiltonianModel
 
 __all__ = [
     "KINDS",
@@ -13,14 +15,19 @@ __all__ = [
     "CableRobot",
     "EquilibriumTools",
     "MechanicalModel",
+    "PortHamiltonianModel",
     "equilibrium_tools",
     "get_model",
+    "get_ph_model",
     "left_annihilator",
     "list_models",
+    "list_ph_models",
     "load_model_file",
+    "load_ph_table",
     "momentum_symbols",
     "planar_ucdr_robot",
     "register_model",
     "register_model_file",
+    "register_ph_model",
     "rotation_matrix",
 ]

@@ -1,12 +1,14 @@
 """Scenarios (TOML) and the built-in studies."""
 
+from idapbc.scenarios import _pde_method  # noqa: F401  (registers design method "pde")
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
-from idapbc.scenarios import _pde_method  # noqa: F401  (registers design method "pde")
-from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario
+from idapbc.scenarios._ph_scenario import PHScenario
+from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
 
 __all__ = [
     "DESIGN_METHODS",
+    "PHScenario",
     "Scenario",
     "apply_overrides",
     "build_design",
@@ -16,6 +18,7 @@ __all__ = [
     "register_choice",
     "register_design_method",
     "register_keys",
+    "register_scenario_kind",
     "resolve_gains",
     "validate_config",
 ]

@@ -17,7 +17,8 @@ from idapbc.errors import ScenarioError
 
 __all__ = ["CHOICES", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys", "validate_config"]
 
-# kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool"
+# kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool",
+# "formulas", "formula_matrix"
 SCHEMA: dict[str, dict[str, str]] = {
     "scenario": {"name": "str", "description": "str"},
     "model": {"name": "str", "file": "str", "params": "params"},
@@ -107,6 +108,14 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
             if _is_number(x):
                 _finite(f"{key}[{i}]", x)
         return list(v)
+    if kind == "formula_matrix":
+        if not isinstance(v, list) or not v or not all(isinstance(r, list) and r for r in v):
+            raise ScenarioError(f"{key}: expected a matrix of formulas (a list of rows of strings or numbers), got {v!r}")
+        for i, r in enumerate(v):
+            for j, x in enumerate(r):
+                if not isinstance(x, str) and not _is_number(x):
+                    raise ScenarioError(f"{key}[{i}][{j}]: expected a formula (string) or a number, got {x!r}")
+        return [list(r) for r in v]
     if kind == "params":
         if not isinstance(v, dict):
             raise ScenarioError(f"{key}: expected a table of parameter = number, got {v!r}")

@@ -24,7 +24,17 @@ from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
 from idapbc.sim import Trajectory, simulate
 
-__all__ = ["Scenario", "list_scenarios", "load_scenario"]
+__all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
+
+# Other scenario kinds (e.g. port-Hamiltonian models): ``select(config, base_dir) -> class or None``,
+# tried in order by :func:`load_scenario` before the mechanical :class:`Scenario`.
+SCENARIO_KINDS: list[Callable[[Mapping[str, Any], Path | None], Any]] = []
+
+
+def register_scenario_kind(select: Callable[[Mapping[str, Any], Path | None], Any]) -> Callable[[Mapping[str, Any], Path | None], Any]:
+    """Register a selector returning a scenario class for configs it handles (else ``None``)."""
+    SCENARIO_KINDS.append(select)
+    return select
 
 _DATA = "idapbc.scenarios.data"
 
@@ -74,6 +84,10 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
     merged = apply_overrides(raw, overrides)
     config = validate_config(merged, source + (" with overrides" if overrides else ""))
     name = config.get("scenario", {}).get("name", text_path.stem if base else str(name_or_path))
+    for select in SCENARIO_KINDS:
+        kind = select(config, base)
+        if kind is not None:
+            return kind(name=name, source=source, config=config, base_dir=base)
     return Scenario(name=name, source=source, config=config, base_dir=base)
 
 
