@@ -28,6 +28,11 @@ from idapbc.pde import PDESolution, solve_potential_pde
 __all__ = ["as_inertia_matrix", "pde_potential_design"]
 
 
+def _exact_number(v: float) -> sp.Rational:
+    """The shortest decimal of ``v`` as an exact rational: coefficients stay exact, so proofs are exact."""
+    return sp.Rational(repr(float(v)))
+
+
 def as_inertia_matrix(value: Any, n: int) -> sp.ImmutableMatrix:
     """A number (times I), n diagonal entries or an n x n matrix -> exact SymPy matrix."""
 
@@ -124,8 +129,8 @@ def pde_potential_design(
                           "(is q* an equilibrium for this Md?)")
     f_star = np.asarray(sp.lambdify(args, sp.Matrix(funcs), modules="numpy")(*q_star, *pvals), dtype=float).reshape(-1)
     F = sp.symbols(f"F1:{len(funcs) + 1}", real=True)
-    phi = sum(sp.Float(ci, 17) * Fi for ci, Fi in zip(c, F, strict=True)) + sum(
-        sp.Float(ki, 17) * _shape(shape, Fi - sp.Float(fi, 17)) for ki, Fi, fi in zip(k, F, f_star, strict=True))
+    phi = sum(_exact_number(ci) * Fi for ci, Fi in zip(c, F, strict=True)) + sum(
+        _exact_number(ki) * _shape(shape, Fi - _exact_number(fi)) for ki, Fi, fi in zip(k, F, f_star, strict=True))
     Vd = zp + phi.subs(dict(zip(F, funcs, strict=True)))
     notes = [f"Vd = Vd_p + phi(f): Vd_p = {sp.sstr(zp)} (route {sol.particular.route})",
              "first integrals: " + "; ".join(f"{sp.sstr(ci.expr)} (route {ci.route})" for ci in sol.first_integrals),

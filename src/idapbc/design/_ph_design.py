@@ -122,6 +122,11 @@ class PHDesign:
         return "\n".join(lines)
 
 
+def _exact_number(v: float) -> sp.Rational:
+    """The shortest decimal of ``v`` as an exact rational: coefficients stay exact, so proofs are exact."""
+    return sp.Rational(repr(float(v)))
+
+
 def ph_matching_pde(model: PortHamiltonianModel, Jd: Any, Rd: Any = None) -> tuple[sp.Matrix, list[sp.Expr]]:
     """The matching PDE (A.3) for ``Ha`` (``Hd = H + Ha``): rows ``P = g_perp (Jd - Rd)``, ``R = g_perp [(J-R) - (Jd-Rd)] grad H``."""
     Jd_m = sp.Matrix(Jd)
@@ -252,8 +257,8 @@ def ph_ida_design(
         raise DesignError(f"grad Hd(x*) = 0 (2.4) cannot be met with phi(f): the best linear terms leave {miss:.3g}")
     f_star = np.asarray(sp.lambdify(args, sp.Matrix(funcs), modules="numpy")(*x_star, *pvals), dtype=float).reshape(-1)
     F = sp.symbols(f"F1:{len(funcs) + 1}", real=True)
-    phi = sum(sp.Float(ci, 17) * Fi for ci, Fi in zip(c, F, strict=True)) + sum(
-        sp.Float(ki, 17) * _shape(shape, Fi - sp.Float(fi, 17)) for ki, Fi, fi in zip(k, F, f_star, strict=True))
+    phi = sum(_exact_number(ci) * Fi for ci, Fi in zip(c, F, strict=True)) + sum(
+        _exact_number(ki) * _shape(shape, Fi - _exact_number(fi)) for ki, Fi, fi in zip(k, F, f_star, strict=True))
     Hd = base + phi.subs(dict(zip(F, funcs, strict=True)))
     notes = [f"Ha_p = {sp.sstr(sol.particular.expr)} (route {sol.particular.route})",
              "first integrals: " + "; ".join(f"{sp.sstr(ci.expr)} (route {ci.route})" for ci in sol.first_integrals),
