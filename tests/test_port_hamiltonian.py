@@ -199,3 +199,24 @@ def test_port_hamiltonian_file_errors_name_file_key_and_text(tmp_path):
         load_model_file(path)
     text = str(err.value)
     assert "bad.toml" in text and "port-hamiltonian.H" in text and "__import__" in text and "position 0" in text
+
+
+def test_food_chain_working_design_lotka_volterra():
+    """Jd = J, Rd = diag(0, 0, rho): the PDE solves, Hd is the Lotka-Volterra function, the loop converges."""
+    m = get_ph_model("food-chain")
+    x1, x2, x3 = m.states
+    basis = [x1, x2, x3, sp.log(x1), sp.log(x2), sp.log(x3)]
+    d = ph_ida_design(m, [1.0, None, None], m.J, sp.diag(0, 0, 3), basis=basis, gains=0.1)
+    assert d.target == pytest.approx((1.0, 1.0, 2.0))  # x2* = 1, x3* = x1* + 1
+    lv = sum(x - c * sp.log(x) for x, c in zip(m.states, (1, 1, 2), strict=True))
+    extra = sp.expand(d.Hd - lv)  # only the quadratic term in the first integral log(x1 x3) remains
+    assert sp.simplify(sp.diff(extra, x2)) == 0
+    assert sp.simplify(x1 * sp.diff(extra, x1) - x3 * sp.diff(extra, x3)) == 0
+    assert certify_ph(d).ok
+
+
+@pytest.mark.parametrize("name", ["food-chain", "mems-switch"])
+def test_other_ph_scenarios_converge(name):
+    traj = load_scenario(name).run()
+    assert all(e["ok"] for e in traj.metrics["expectations"].values())
+    assert traj.metrics["Hd_max_increase"] < 1e-9
