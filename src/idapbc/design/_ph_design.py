@@ -212,7 +212,7 @@ def ph_ida_design(
     >>> m = get_ph_model("maglev")
     >>> x1, x2, x3 = m.states
     >>> Jd = [[0, 0, -2], [0, 0, 1], [2, -1, 0]]
-    >>> d = ph_ida_design(m, [None, 0.5, 0.0], Jd, degree=3, gains=1.0)
+    >>> d = ph_ida_design(m, [None, 0.5, 0.0], Jd, degree=3, gains=5.0)
     >>> certify_ph(d).ok
     True
     """
