@@ -172,3 +172,17 @@ def test_default_basis_has_trig_factors_of_trig_variables_only():
     assert sp.sin(z) in basis and sp.cos(z) * x in basis
     assert not any(b.has(sp.sin(x)) or b.has(sp.cos(y)) for b in basis)
     assert sp.Integer(1) not in basis
+
+
+def test_quasilinear_characteristics():
+    """u u_x + u_t = 0: u and x - t u are first integrals of (4.1); the solution is Phi(u, x - t u) = 0."""
+    from idapbc.pde import solve_quasilinear
+
+    t, u = sp.symbols("t u", real=True)
+    sol = solve_quasilinear([u, 1], 0, [x, t], u)
+    assert sol.complete
+    assert _rank([u, x - t * u, *sol.integrals], [x, t, u]) == 2
+    # z_x + z_y = z: x - y and z e^-x (not polynomial: found by the Pfaffian/SymPy routes)
+    sol = solve_quasilinear([1, 1], z, [x, y], z)
+    assert sol.complete
+    assert _rank([x - y, z * sp.exp(-x), *sol.integrals], V3) == 2

@@ -9,8 +9,20 @@ controller -> simulate -> trajectory -> report.
 True
 """
 
-from idapbc.control import IDAPBCController, InputBounds
-from idapbc.design import Certificate, Check, Design, certify, potential_shaping, resolve_target
+from idapbc import pde
+from idapbc.control import IDAPBCController, InputBounds, PHController
+from idapbc.design import (
+    Certificate,
+    Check,
+    Design,
+    PHDesign,
+    certify,
+    certify_ph,
+    pde_potential_design,
+    ph_ida_design,
+    potential_shaping,
+    resolve_target,
+)
 from idapbc.errors import (
     BoundsError,
     CertificateError,
@@ -25,14 +37,17 @@ from idapbc.expr import prove_zero
 from idapbc.model import (
     CableRobot,
     MechanicalModel,
+    PortHamiltonianModel,
     equilibrium_tools,
     get_model,
+    get_ph_model,
     left_annihilator,
     list_models,
+    list_ph_models,
 )
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
 from idapbc.scenarios import Scenario, list_scenarios, load_scenario
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import Trajectory, simulate, simulate_ph
 
 __version__ = "0.1.0"
 
@@ -51,22 +66,32 @@ __all__ = [
     "IdapbcError",
     "InputBounds",
     "MechanicalModel",
+    "PHController",
+    "PHDesign",
+    "PortHamiltonianModel",
     "ModelError",
     "Scenario",
     "ScenarioError",
     "SimulationError",
     "Trajectory",
     "certify",
+    "certify_ph",
     "compile_design",
     "compile_model",
     "equilibrium_tools",
     "get_model",
+    "get_ph_model",
     "left_annihilator",
     "list_models",
+    "list_ph_models",
     "list_scenarios",
     "load_scenario",
+    "pde",
+    "pde_potential_design",
+    "ph_ida_design",
     "potential_shaping",
     "prove_zero",
     "resolve_target",
     "simulate",
+    "simulate_ph",
 ]

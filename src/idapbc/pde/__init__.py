@@ -12,6 +12,7 @@ from idapbc.pde._solve import (
     first_integrals,
     solve_linear,
     solve_pde,
+    solve_quasilinear,
 )
 
 __all__ = [
@@ -30,5 +31,6 @@ __all__ = [
     "solve_linear",
     "solve_pde",
     "solve_potential_pde",
+    "solve_quasilinear",
     "trig_variables",
 ]

@@ -58,6 +58,7 @@ __all__ = [
     "first_integrals",
     "solve_linear",
     "solve_pde",
+    "solve_quasilinear",
 ]
 
 ROUTES = ("trivial", "ansatz", "sympy", "pfaffian")
@@ -517,3 +518,35 @@ def solve_linear(field: Any, rhs: Any, variables: Sequence[sp.Symbol],
     if sol.particular is None:
         raise NoSolutionError(sol.reason)
     return sol.particular.expr, sol.integrals
+
+
+def solve_quasilinear(
+    field: Sequence[Any],
+    rhs: Any,
+    variables: Sequence[sp.Symbol],
+    unknown: sp.Symbol,
+    basis: Sequence[sp.Expr] | None = None,
+    *,
+    degree: int = 2,
+    budget: float = 20.0,
+) -> PDESolution:
+    """The quasi-linear PDE ``P(x, z) . grad z = R(x, z)`` (4.2): first integrals of (4.1) in ``(x, z)``.
+
+    With ``phi_1, ..., phi_n`` independent first integrals of
+    ``dx_1/P_1 = ... = dx_n/P_n = dz/R`` (4.1), the general solution is
+    implicit: ``Phi(phi_1, ..., phi_n) = 0`` for an arbitrary ``Phi``.  The
+    returned :class:`PDESolution` lists the certified ``phi_i`` (in the
+    variables ``(*variables, unknown)``); it has no particular solution.
+
+    Examples
+    --------
+    >>> x, t, u = sp.symbols("x t u", real=True)
+    >>> sorted(map(str, solve_quasilinear([u, 1], 0, [x, t], u).integrals))
+    ['-t*u + x', 'u']
+    """
+    P = [sp.sympify(e) for e in (field if not isinstance(field, sp.MatrixBase) else list(field))]
+    if len(P) != len(variables):
+        raise PDEError(f"field has {len(P)} entries, expected {len(variables)} (one per variable)")
+    if unknown in variables:
+        raise PDEError(f"the unknown {unknown} must not be one of the independent variables")
+    return solve_pde([[*P, sp.sympify(rhs)]], None, [*variables, unknown], basis, degree=degree, budget=budget)
