@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from idapbc.errors import IdapbcError
-from idapbc.model import list_models
+from idapbc.model import list_models, list_ph_models
 from idapbc.scenarios import list_scenarios, load_scenario
 from idapbc.sim import Trajectory, atomic_write_bytes
 
@@ -74,15 +74,18 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    scen, models = list_scenarios(), list_models()
+    scen, models, ph_models = list_scenarios(), list_models(), list_ph_models()
     if args.json:
-        print(json.dumps({"scenarios": scen, "models": models}, indent=2))
+        print(json.dumps({"scenarios": scen, "models": models, "port_hamiltonian_models": ph_models}, indent=2))
         return 0
     print("scenarios (idapbc run NAME):")
     for k, v in scen.items():
         print(f"  {k:24s} {v}")
     print("models:")
     for k, v in models.items():
+        print(f"  {k:24s} {v}")
+    print("port-Hamiltonian models:")
+    for k, v in ph_models.items():
         print(f"  {k:24s} {v}")
     return 0
 
