@@ -186,3 +186,11 @@ def test_quasilinear_characteristics():
     sol = solve_quasilinear([1, 1], z, [x, y], z)
     assert sol.complete
     assert _rank([x - y, z * sp.exp(-x), *sol.integrals], V3) == 2
+
+
+def test_no_first_integral_found_is_an_error():
+    """A Riccati characteristic (dy/dx = x + y^2): nothing certified is found, and first_integrals says so."""
+    with pytest.raises(NoSolutionError, match="no certified first integral"):
+        first_integrals([1, y**2 + x], [x, y])
+    sol = solve_pde([1, y**2 + x], None, [x, y])
+    assert sol.first_integrals == () and not sol.complete

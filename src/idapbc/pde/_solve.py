@@ -327,7 +327,11 @@ def _particular(rows: list[list[sp.Expr]], rhs: list[sp.Expr], variables: Sequen
             continue
         if any(sp.cancel(r - ratios[0]) != 0 for r in ratios[1:]):
             continue
-        zp = sp.integrate(ratios[0], v)
+        try:
+            with time_limit(budget):
+                zp = sp.integrate(ratios[0], v)
+        except BudgetExceeded:
+            continue
         cert = _certify(rows, rhs, variables, zp, "corollary1", budget, seed)
         if cert is not None:
             return cert
@@ -485,7 +489,14 @@ def first_integrals(field: Any, variables: Sequence[sp.Symbol], basis: Sequence[
     -------
     list of sympy expressions
         Possibly fewer than ``n - rank P`` when not all were found (see
-        :func:`solve_pde` for the complete report); empty when none.
+        :func:`solve_pde` for the complete report); empty only when the
+        field has full rank (no first integral exists).
+
+    Raises
+    ------
+    NoSolutionError
+        When first integrals exist (``n > rank P``) but no route found a
+        certified one.
 
     Examples
     --------
@@ -493,7 +504,12 @@ def first_integrals(field: Any, variables: Sequence[sp.Symbol], basis: Sequence[
     >>> first_integrals([-y, x], [x, y])
     [x**2 + y**2]
     """
-    return solve_pde(field, None, variables, basis).integrals
+    sol = solve_pde(field, None, variables, basis)
+    if sol.expected_integrals > 0 and not sol.first_integrals:
+        raise NoSolutionError(f"no certified first integral found: routes {list(sol.routes_tried)} "
+                              f"(ansatz over {'the given' if basis is not None else 'the default'} basis) gave none; "
+                              "try a larger basis (e.g. with exp/log terms)")
+    return sol.integrals
 
 
 def solve_linear(field: Any, rhs: Any, variables: Sequence[sp.Symbol],
