@@ -220,3 +220,17 @@ def test_other_ph_scenarios_converge(name):
     traj = load_scenario(name).run()
     assert all(e["ok"] for e in traj.metrics["expectations"].values())
     assert traj.metrics["Hd_max_increase"] < 1e-9
+
+
+def test_maglev_remark_10_state_dependent_alpha():
+    """Remark 10: c1 = 0, c3 = -c2 gives alpha = 1/(c2 (1 - x2)); with exp terms in the basis the design certifies."""
+    m = get_ph_model("maglev")
+    x1, x2, _ = m.states
+    c2 = sp.Integer(1)
+    E = sp.exp(-c2 * x1)
+    basis = default_basis([x1], [x1, x2], 3) + [E, x1 * E, x2 * E]
+    d = ph_ida_design(m, [None, 0.5, 0.0], _maglev_jd(1 / (c2 * (1 - x2))), basis=basis, gains=5.0)
+    assert any(f.has(sp.exp) for f in d.structure["functions"])
+    assert certify_ph(d).ok
+    traj = simulate_ph(PHController(compile_ph_design(d)), [0.4, 0.3, 0.0], 10.0)
+    assert traj.metrics["final_error"] < 1e-3
