@@ -130,7 +130,7 @@ def test_pfaffian_route_finds_exponential_integrals():
 def test_no_solution_in_the_basis_is_reported():
     """-y z_x + x z_y = 1 has the angle as solution: not in any polynomial basis, and not returned."""
     with pytest.raises(NoSolutionError, match="no particular solution in the span"):
-        solve_linear([-y, x], 1, [x, y])
+        solve_linear([1, y**2 + x], y, [x, y])
     sol = solve_pde([-y, x], 1, [x, y])
     assert sol.particular is None and "basis" in sol.reason
     assert sol.integrals == [x**2 + y**2]  # the homogeneous part is still reported

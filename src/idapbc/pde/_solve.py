@@ -264,11 +264,31 @@ def _route_ansatz(rows: list[list[sp.Expr]], variables: Sequence[sp.Symbol], bas
     return hom
 
 
+def _pdsolve(P: Sequence[sp.Expr], R: sp.Expr, variables: Sequence[sp.Symbol], budget: float) -> sp.Expr | None:
+    """SymPy's ``pdsolve`` for two variables under the budget; the right side of ``f = ...`` or ``None``."""
+    x, y = variables
+    f = sp.Function("f")
+    try:
+        with time_limit(budget):
+            sol = sp.pdsolve(P[0] * f(x, y).diff(x) + P[1] * f(x, y).diff(y) - R, f(x, y))
+    except (BudgetExceeded, NotImplementedError, ValueError, TypeError, AttributeError, sp.PolynomialError):
+        return None
+    if not isinstance(sol, sp.Eq) or sol.rhs.has(sp.Piecewise, sp.Abs, sp.Integral):
+        return None  # piecewise/absolute-value answers are not certified here
+    return sol.rhs
+
+
 def _route_sympy(rows: list[list[sp.Expr]], variables: Sequence[sp.Symbol], budget: float, **_: Any) -> list[sp.Expr]:
     if len(rows) != 1 or len(variables) != 2:
         return []
     x, y = variables
     P1, P2 = rows[0]
+    general = _pdsolve(rows[0], sp.Integer(0), variables, budget)
+    if general is not None:
+        args = [a for fn in general.atoms(sp.core.function.AppliedUndef) for a in fn.args]
+        found = [a for a in args if a.free_symbols & {x, y}]
+        if found:
+            return found
     if sp.expand(P1) == 0 or sp.expand(P2) == 0:
         return []
     Y = sp.Function("Y")
@@ -340,9 +360,14 @@ def _particular(rows: list[list[sp.Expr]], rhs: list[sp.Expr], variables: Sequen
             _, zp = span_solutions(rows, rhs, variables, basis)
     except BudgetExceeded:
         return None
-    if zp is None:
-        return None
-    return _certify(rows, rhs, variables, zp, "ansatz", budget, seed)
+    if zp is not None:
+        return _certify(rows, rhs, variables, zp, "ansatz", budget, seed)
+    if len(rows) == 1 and len(variables) == 2:
+        general = _pdsolve(rows[0], rhs[0], variables, budget)
+        if general is not None:
+            zp = general.xreplace({fn: sp.Integer(0) for fn in general.atoms(sp.core.function.AppliedUndef)})
+            return _certify(rows, rhs, variables, zp, "sympy", budget, seed)
+    return None
 
 
 def _incompatibility(rows: list[list[sp.Expr]], rhs: list[sp.Expr], variables: Sequence[sp.Symbol], budget: float) -> str | None:
@@ -469,7 +494,7 @@ def solve_pde(
                 reason = f"no solution exists: {proof}"
             else:
                 reason = (f"no particular solution in the span of the {len(basis)} basis functions "
-                          "(Corollary 1 b) does not apply either); try a larger basis")
+                          "(Corollary 1 b) does not apply, and SymPy gave no certified one); try a larger basis")
     return PDESolution(fields=tuple(tuple(row) for row in rows), rhs=tuple(r) if r is not None else None,
                        variables=variables, particular=particular, first_integrals=tuple(found),
                        expected_integrals=expected, routes_tried=tuple(tried), reason=reason, notes=tuple(notes))
