@@ -194,3 +194,17 @@ def test_no_first_integral_found_is_an_error():
         first_integrals([1, y**2 + x], [x, y])
     sol = solve_pde([1, y**2 + x], None, [x, y])
     assert sol.first_integrals == () and not sol.complete
+
+
+@given(st.lists(st.integers(-3, 3), min_size=4, max_size=4))
+def test_particular_solutions_of_generated_right_hand_sides(c):
+    """R = P . grad z0 for a random z0: solve_linear returns a certified z_p with P . grad z_p = R."""
+    f1, f2 = x * y + z, x**2 - y
+    field = _cross_field(f1, f2)
+    z0 = c[0] * x**2 + c[1] * y * z + c[2] * z + c[3] * x * y
+    rhs = sp.expand(sum(P * sp.diff(z0, v) for P, v in zip(field, V3, strict=True)))
+    if rhs == 0:
+        return
+    zp, ints = solve_linear(field, rhs, V3)
+    assert sp.expand(sum(P * sp.diff(zp, v) for P, v in zip(field, V3, strict=True)) - rhs) == 0
+    assert len(ints) == 2

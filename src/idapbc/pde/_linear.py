@@ -30,18 +30,13 @@ from idapbc.expr._zero import _algebraize, _exact
 __all__ = ["coefficient_matrix", "nullspace", "span_solutions"]
 
 
-def coefficient_matrix(
-    field_rows: Sequence[Sequence[sp.Expr]],
-    columns: Sequence[Sequence[sp.Expr]],
-    variables: Sequence[sp.Symbol],
-) -> sp.Matrix:
+def coefficient_matrix(columns: Sequence[Sequence[sp.Expr]], variables: Sequence[sp.Symbol]) -> sp.Matrix:
     """The linear system ``A c = 0`` equivalent to ``sum_j c_j columns[j][k] == 0`` for every row k.
 
     ``columns[j][k]`` is the contribution of unknown ``j`` to equation row
     ``k`` (an expression in ``variables`` and parameters).  Parameters (free
     symbols that are not ``variables``) stay in the coefficient field.
     """
-    del field_rows  # the columns already contain the field
     nvars = len(columns)
     rows_out: list[list[sp.Expr]] = []
     nrows = len(columns[0]) if columns else 0
@@ -99,7 +94,7 @@ def span_solutions(
                for b in basis]
     if rhs is not None:
         columns.append([-sp.sympify(r) for r in rhs])
-    A = coefficient_matrix(fields, columns, variables)
+    A = coefficient_matrix(columns, variables)
     vecs = nullspace(A)
     nb = len(basis)
     homogeneous: list[sp.Expr] = []
