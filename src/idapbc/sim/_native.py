@@ -1,0 +1,522 @@
+"""Native closed loops: SymPy -> Python source -> numba, cached on disk by a hash of the source.
+
+:func:`compile_closed_loop` prints the model terms (M, dM/dq, grad V, G, R),
+the design terms (Md, dMd/dq, grad Vd, J2(q, p), Vd), the cable lengths and the
+disturbances of t as straight-line Python (``sympy.cse`` + SymPy's Python code
+printer), appends the generic IDA-PBC law (2.15)/(2.19), plant (2.18) and a
+Dormand-Prince 5(4) integrator (:mod:`idapbc.sim._native_template`), and
+writes the module to ``<cache>/idapbc_native_<hash>.py``.  Functions are
+``numba.njit(cache=True)``: numba's cache lives beside that file, so a second
+process with the same expressions imports it without recompiling.  The cache
+directory is ``$IDAPBC_CACHE_DIR`` or ``~/.cache/idapbc/native``.
+
+The integrator reproduces SciPy RK45's step-size control (same initial step,
+safety factor 0.9, factor bounds 0.2 and 10, RMS error norm), so on smooth
+runs it takes the same steps as ``solve_ivp(method="RK45")``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from scipy.integrate import RK45
+from sympy.printing.pycode import PythonCodePrinter
+
+from idapbc.control import IDAPBCController
+from idapbc.errors import SimulationError
+from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._native_template import SOURCE as _GENERIC
+from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
+
+__all__ = ["METRICS", "STATUS", "NativeLoop", "cache_dir", "compile_closed_loop"]
+
+STATUS = {0: "completed", 1: "non_finite", 2: "cable_slack", 3: "left_box", 4: "step_too_small", 5: "max_steps"}
+METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
+           "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
+_TIME = sp.Symbol("t", real=True)
+
+
+def cache_dir() -> Path:
+    """``$IDAPBC_CACHE_DIR`` or ``~/.cache/idapbc/native``."""
+    env = os.environ.get("IDAPBC_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "idapbc" / "native"
+
+
+class _Printer(PythonCodePrinter):
+    def __init__(self) -> None:
+        super().__init__({"fully_qualified_modules": True, "standard": "python3"})
+
+
+class _Program:
+    """A straight-line program: named scalar temporaries, constants folded, zeros dropped.
+
+    The generic linear algebra of the closed loop (Cholesky solves with M, Md
+    and G^T G, products, quadratic forms) is written on SymPy placeholders, so
+    every structural zero of the model (a constant diagonal M, a zero R, ...)
+    vanishes from the generated code.
+    """
+
+    def __init__(self, prefix: str) -> None:
+        self.prefix = prefix
+        self.lines: list[str] = []
+        self.count = 0
+        self.printer = _Printer()
+
+    def let(self, expr: Any, hint: str = "t") -> sp.Expr:
+        e = sp.sympify(expr)
+        if e.is_Number or e.is_Symbol:
+            return e
+        name = sp.Symbol(f"{self.prefix}{hint}{self.count}", real=True)
+        self.count += 1
+        self.lines.append(f"{name} = {self.printer.doprint(e)}")
+        return name
+
+    def exprs(self, exprs: Sequence[Any], hint: str) -> list[sp.Expr]:
+        """Assign a list of model expressions through one CSE pass."""
+        exprs = [sp.sympify(e) for e in exprs]
+        idx = [k for k, e in enumerate(exprs) if not (e.is_Number or e.is_Symbol)]
+        out = list(exprs)
+        if idx:
+            repl, red = sp.cse([exprs[k] for k in idx], symbols=sp.numbered_symbols(f"{self.prefix}c{hint}_"))
+            self.lines += [f"{a} = {self.printer.doprint(b)}" for a, b in repl]
+            for k, e in zip(idx, red, strict=True):
+                out[k] = self.let(e, hint)
+        return [sp.Float(float(e)) if e.is_Number else e for e in out]
+
+    def chol_solve(self, A: sp.Matrix, b: Sequence[sp.Expr]) -> list[sp.Expr]:
+        """x with A x = b for symmetric positive definite A (Cholesky, unrolled)."""
+        n = A.shape[0]
+        L = [[sp.Integer(0)] * n for _ in range(n)]
+        for j in range(n):
+            d = A[j, j] - sum(L[j][k] ** 2 for k in range(j))
+            L[j][j] = self.let(sp.sqrt(d) if not (d.is_Number and d == 1) else d, "l")
+            for i in range(j + 1, n):
+                L[i][j] = self.let((A[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j], "l")
+        y: list[sp.Expr] = []
+        for i in range(n):
+            y.append(self.let((b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i], "y"))
+        x: list[sp.Expr] = [sp.Integer(0)] * n
+        for i in range(n - 1, -1, -1):
+            x[i] = self.let((y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i], "x")
+        return x
+
+
+def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.Symbol], with_design: bool,
+           hint: str) -> dict[str, Any]:
+    """Model (and design) entries as program values."""
+    n, m = model.n, model.m
+    q = model.coordinates
+    M = sp.Matrix(model.M)
+    ex: list[Any] = list(M) + [sp.diff(M[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
+    ex += list(model.grad_V) + list(sp.Matrix(model.G)) + list(sp.Matrix(model.R))
+    if with_design:
+        Md = sp.Matrix(design.Md)
+        ex += list(Md) + [sp.diff(Md[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
+        ex += list(design.grad_Vd) + list(sp.Matrix(design.J2))
+    vals = prog.exprs([sp.sympify(e).xreplace(sub) for e in ex], hint)
+    it = iter(vals)
+
+    def take(rows: int, cols: int) -> sp.Matrix:
+        return sp.Matrix(rows, cols, [next(it) for _ in range(rows * cols)])
+
+    out: dict[str, Any] = {"M": take(n, n), "dM": [take(n, n) for _ in range(n)], "gV": take(n, 1), "G": take(n, m),
+                           "R": take(n, n)}
+    if with_design:
+        out.update(Md=take(n, n), dMd=[take(n, n) for _ in range(n)], gVd=take(n, 1), J2=take(n, n))
+    return out
+
+
+def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, sub: Mapping[sp.Symbol, sp.Symbol],
+                      p: Sequence[sp.Expr]) -> tuple[list[sp.Expr], list[sp.Expr]]:
+    """The law (2.15)/(2.19) on program values: returns (unsaturated u, w = Md^-1 p)."""
+    n, m = model.n, model.m
+    T = _terms(prog, model, design, sub, True, "k")
+    M, dM, gV, G, R, Md, dMd, gVd, J2 = (T[k] for k in ("M", "dM", "gV", "G", "R", "Md", "dMd", "gVd", "J2"))
+    v = prog.chol_solve(M, p)
+    gH = [prog.let(gV[k] - sp.Rational(1, 2) * sum(v[i] * dM[k][i, j] * v[j] for i in range(n) for j in range(n)), "g")
+          for k in range(n)]
+    w = v if md_eq_m else prog.chol_solve(Md, p)
+    gHd = [prog.let(gVd[k] - sp.Rational(1, 2) * sum(w[i] * dMd[k][i, j] * w[j] for i in range(n) for j in range(n)), "g")
+           for k in range(n)]
+    J2w = [sum(J2[i, j] * w[j] for j in range(n)) for i in range(n)]
+    if md_eq_m:
+        r = [prog.let(gH[i] - gHd[i] + J2w[i], "r") for i in range(n)]
+    else:
+        t1 = [prog.let(gHd[i] + sp.Rational(1, 2) * sum(R[i, j] * w[j] for j in range(n)), "r") for i in range(n)]
+        t2 = prog.chol_solve(M, t1)
+        r = [prog.let(gH[i] + sp.Rational(1, 2) * sum(R[i, j] * v[j] for j in range(n))
+                      - sum(Md[i, j] * t2[j] for j in range(n)) + J2w[i], "r") for i in range(n)]
+    GtG = sp.Matrix(m, m, lambda a, b: prog.let(sum(G[i, a] * G[i, b] for i in range(n)), "G"))
+    Gtr = [prog.let(sum(G[i, a] * r[i] for i in range(n)), "G") for a in range(m)]
+    ues = prog.chol_solve(GtG, Gtr)
+    Gtw = [prog.let(sum(G[i, a] * w[i] for i in range(n)), "G") for a in range(m)]
+    Kv = [[sp.Symbol(f"Kv_{a}_{b}") for b in range(m)] for a in range(m)]
+    uu = [prog.let(ues[a] - sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
+    return uu, w
+
+
+def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
+                    unmatched: Sequence[sp.Expr] | None = None) -> str:
+    """Python source of the native closed loop of ``controller`` (see the module docstring)."""
+    cd = controller.compiled
+    design = cd.design
+    model = design.model
+    n, m = model.n, model.m
+    md_eq_m = bool(cd.Md_equals_M)
+    qn = [f"q_{i}" for i in range(n)]
+    pn = [f"p_{i}" for i in range(n)]
+    qs = [sp.Symbol(a, real=True) for a in qn]
+    ps = [sp.Symbol(a, real=True) for a in pn]
+    thc = [sp.Symbol(f"thc_{i}", real=True) for i in range(len(model.parameter_symbols))]
+    thp = [sp.Symbol(f"thp_{i}", real=True) for i in range(len(model.parameter_symbols))]
+    base = dict(zip(model.coordinates, qs, strict=True)) | dict(zip(model.momenta, ps, strict=True))
+    sub_c = base | dict(zip(model.parameter_symbols, thc, strict=True))
+    sub_p = base | dict(zip(model.parameter_symbols, thp, strict=True))
+    state = [f"{qn[i]} = x[{i}]" for i in range(n)] + [f"{pn[i]} = x[{n + i}]" for i in range(n)]
+    load_c = [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + [f"Kv_{a}_{b} = Kv[{a}, {b}]" for a in range(m) for b in range(m)]
+    load_p = [f"thp_{i} = thp[{i}]" for i in range(len(thp))]
+    printer = _Printer()
+
+    def ind(lines: Sequence[str], k: int = 1) -> list[str]:
+        return ["    " * k + ln for ln in lines]
+
+    def saturation(uu: Sequence[sp.Expr]) -> list[str]:
+        out = []
+        for a in range(m):
+            out += [f"uu[{a}] = {printer.doprint(uu[a])}", f"ua = uu[{a}]", "if sat:",
+                    f"    ua = min(max(ua, lo[{a}]), hi[{a}])", f"u[{a}] = ua"]
+        return out
+
+    # controller alone: control(x, thc, Kv, lo, hi, sat, uu, u)
+    pc = _Program("c_")
+    uu, _ = _controller_lines(pc, model, design, md_eq_m, sub_c, ps)
+    control = ["@nb.njit(cache=True)", "def control(x, thc, Kv, lo, hi, sat, uu, u):",
+               *ind(state + load_c + pc.lines + saturation(uu)), "", ""]
+    # closed loop: rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx)
+    pk = _Program("k_")
+    uu2, _ = _controller_lines(pk, model, design, md_eq_m, sub_c, ps)
+    pp = _Program("r_")
+    P = _terms(pp, model, design, sub_p, False, "p")
+    v = pp.chol_solve(P["M"], ps)
+    gH = [pp.let(P["gV"][k] - sp.Rational(1, 2) * sum(v[i] * P["dM"][k][i, j] * v[j] for i in range(n) for j in range(n)), "g")
+          for k in range(n)]
+    ua = [sp.Symbol(f"ua_{a}") for a in range(m)]
+    ins = [ua[a] + (sp.Symbol(f"dm_{a}") if matched is not None else 0) for a in range(m)]
+    tsym = sp.Symbol("t")
+    dist = []
+    if matched is not None:
+        dist += [f"dm_{a} = {printer.doprint(sp.sympify(e).xreplace({s: tsym for s in sp.sympify(e).free_symbols}))}"
+                 for a, e in enumerate(matched)]
+    if unmatched is not None:
+        dist += [f"df_{i} = {printer.doprint(sp.sympify(e).xreplace({s: tsym for s in sp.sympify(e).free_symbols}))}"
+                 for i, e in enumerate(unmatched)]
+    pdot = [pp.let(-gH[i] - sum(P["R"][i, j] * v[j] for j in range(n)) + sum(P["G"][i, a] * ins[a] for a in range(m))
+                   + (sp.Symbol(f"df_{i}") if unmatched is not None else 0), "d") for i in range(n)]
+    rhs = ["@nb.njit(cache=True)", "def rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx):",
+           *ind(state + load_p), "    if held:", *ind([f"u[{a}] = uheld[{a}]" for a in range(m)], 2),
+           "    else:", *ind(load_c + pk.lines + saturation(uu2), 2),
+           *ind([f"ua_{a} = u[{a}]" for a in range(m)] + dist + pp.lines),
+           *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
+                + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
+    # desired Hamiltonian (2.10): hd(x, thc) = 1/2 p^T Md^-1 p + Vd(q)
+    ph = _Program("h_")
+    T = _terms(ph, model, design, sub_c, True, "h")
+    w = ph.chol_solve(T["M"] if md_eq_m else T["Md"], ps)
+    vd = ph.exprs([sp.sympify(design.Vd).xreplace(sub_c)], "v")[0]
+    hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * w[i] for i in range(n)) + vd, "H")
+    hdf = ["@nb.njit(cache=True)", "def hd(x, thc):",
+           *ind(state + [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + ph.lines + [f"return {printer.doprint(hd)}"]),
+           "", ""]
+    lens = model.outputs.get("cable_lengths")
+    nl = 0 if lens is None else len(lens)
+    pl = _Program("l_")
+    lv = pl.exprs([sp.sympify(e).xreplace(sub_p) for e in (lens or [])], "o")
+    lenf = ["@nb.njit(cache=True)", "def lengths(x, thp, out):",
+            *ind(state + load_p + pl.lines + [f"out[{i}] = {printer.doprint(lv[i])}" for i in range(nl)] + ["return"]),
+            "", ""]
+    head = [
+        "# generated by idapbc.sim._native: do not edit (the file name is the hash of this text)",
+        "import math", "", "import numba as nb", "import numpy as np", "",
+        f"N = {n}", f"NM = {m}", f"NL = {nl}",
+        f"HAS_MATCHED = {matched is not None}", f"HAS_UNMATCHED = {unmatched is not None}",
+        f"RK45_P = {np.asarray(RK45.P, dtype=float).tolist()!r}", "", "",
+    ]
+    return "\n".join(head + control + rhs + hdf + lenf) + _GENERIC
+
+
+_GENERATOR_VERSION = "1"
+
+
+def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
+    """Hash of everything the generated source depends on (cheap: no code generation)."""
+    import numba  # a declared dependency: fail loudly if missing
+
+    cd = controller.compiled
+    d = cd.design
+    mdl = d.model
+    parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _GENERIC, str(bool(cd.Md_equals_M)),
+             sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
+             sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")), sp.srepr(d.Md),
+             sp.srepr(d.Vd), sp.srepr(d.J2), sp.srepr(None if matched is None else tuple(matched)),
+             sp.srepr(None if unmatched is None else tuple(unmatched))]
+    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
+
+
+def _load(key: str, make_source: Any, directory: Path | None) -> tuple[ModuleType, Path]:
+    name = f"idapbc_native_{key}"
+    if name in sys.modules:
+        return sys.modules[name], Path(sys.modules[name].__file__ or "")
+    path = (directory or cache_dir()) / f"{name}.py"
+    if not path.is_file():  # never rewrite an existing file: numba's cache index is keyed by its time stamp
+        source = make_source()
+        atomic_write_bytes(path, lambda fh: fh.write(source.encode()))
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module, path
+
+
+def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
+    """Plant parameter values in ``model.parameter_symbols`` order (no model rebuild)."""
+    params = dict(plant_params or {})
+    unknown = sorted(set(params) - set(model.params))
+    if unknown:
+        raise SimulationError(f"plant parameter(s) {unknown} are not parameters of {model.name!r}; "
+                              f"its parameters are {sorted(model.params)}")
+    return np.array([float(params.get(s.name, v)) for s, v in model.parameters.items()])
+
+
+def _vec(value: Any, size: int, label: str, default: float) -> np.ndarray:
+    arr = np.full(size, default) if value is None else np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise SimulationError(f"{label} has {arr.size} entries, expected 1 or {size}")
+    return np.ascontiguousarray(arr, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class NativeLoop:
+    """A compiled closed loop (plant + IDA-PBC controller + saturation + disturbances).
+
+    Build with :func:`compile_closed_loop`; run with :meth:`run` (one
+    trajectory) or :meth:`run_batch` (many, in parallel).  The plant is the
+    controller's model with its own parameter values.
+    """
+
+    controller: IDAPBCController
+    module: ModuleType
+    path: Path
+    source_hash: str
+    seconds: float
+
+    @property
+    def model(self):  # noqa: ANN201
+        return self.controller.compiled.design.model
+
+    def _options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any, seed: int | None,
+                 box: Any, saturate: bool, rtol: float, atol: float) -> dict[str, Any]:
+        model = self.model
+        n = model.n
+        problems = []
+        if not (np.isfinite(t_final) and t_final > 0):
+            problems.append(f"t_final must be positive and finite, got {t_final}")
+        if not (rtol > 0 and atol > 0):
+            problems.append(f"rtol and atol must be positive, got {rtol}, {atol}")
+        if control_rate is not None and not (np.isfinite(control_rate) and control_rate > 0):
+            problems.append(f"control_rate must be a positive number of samples per second, got {control_rate}")
+        sigma = _vec(noise if noise is not None else 0.0, 2 * n, "noise (one standard deviation per q and p entry)", 0.0)
+        if np.any(sigma < 0):
+            problems.append(f"noise standard deviations must be >= 0, got {sigma.tolist()}")
+        if np.any(sigma > 0) and control_rate is None:
+            problems.append("measurement noise needs sampled-data control: set control_rate (samples per second)")
+        if box is not None:
+            b = np.asarray(box, dtype=float)
+            if b.shape != (n, 2) or np.any(b[:, 0] >= b[:, 1]):
+                problems.append(f"box must be {n} pairs [low, high] with low < high (one per coordinate "
+                                f"{list(model.coordinate_names)}), got {np.asarray(box).tolist()}")
+        if problems:
+            raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
+        bounds = self.controller.bounds
+        assert bounds is not None
+        lo, hi = np.array(bounds.lower, dtype=float), np.array(bounds.upper, dtype=float)
+        lo_slack = np.where(np.isfinite(lo), lo, 0.0)
+        check_slack = model.input_kind == "tension" and not saturate
+        count = samples or max(201, int(round(100 * t_final)) + 1)
+        period = 0.0 if control_rate is None else 1.0 / control_rate
+        k = 1 if control_rate is None else int(np.ceil(t_final * control_rate)) + 2
+        if box is None:
+            box_lo, box_hi, use_box = np.zeros(n), np.zeros(n), False
+        else:
+            b = np.asarray(box, dtype=float)
+            box_lo, box_hi, use_box = np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]), True
+        return {"lo": lo, "hi": hi, "sat": bool(saturate), "lo_slack": lo_slack, "check_slack": bool(check_slack),
+                "box_lo": box_lo, "box_hi": box_hi, "use_box": use_box, "period": float(period), "sigma": sigma,
+                "noise_rows": k, "seed": seed, "t_eval": np.linspace(0.0, float(t_final), int(count)),
+                "rtol": float(rtol), "atol": float(atol)}
+
+    def noise(self, opts: Mapping[str, Any], seed: int | None) -> np.ndarray:
+        """Measurement noise at the sample instants (rows), seeded."""
+        sigma = opts["sigma"]
+        if not np.any(sigma > 0):
+            return np.zeros((1, 2 * self.model.n))
+        rng = np.random.default_rng(seed)
+        return rng.standard_normal((opts["noise_rows"], sigma.size)) * sigma
+
+    def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
+            plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
+            atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
+            box: Any = None, saturate: bool = True, max_steps: int = 1_000_000) -> Trajectory:
+        """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
+
+        Parameters
+        ----------
+        q0, p0 : initial configuration and momentum
+        t_final : float
+        plant_params : parameter values of the plant that differ from the controller's
+        samples : number of output samples (default 100 per second, at least 201)
+        rtol, atol : tolerances of the Dormand-Prince 5(4) step control
+        control_rate : float, optional
+            Sampled-data control: the input is computed at this rate (Hz) and held (zero-order hold).
+        noise : float or 2n floats, optional
+            Standard deviation of Gaussian measurement noise on (q, p) at each sample instant.
+        seed : int, optional
+            Seed of the noise.
+        box : n pairs (low, high), optional
+            The run stops with ``left_box`` when a coordinate leaves its interval.
+        saturate : bool
+            Apply the input bounds (5.48); with ``False`` a tension below its lower bound
+            (0 when none is given) stops the run with ``cable_slack``.
+        """
+        model = self.model
+        n = model.n
+        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol)
+        x0 = np.ascontiguousarray(np.concatenate([np.asarray(q0, dtype=float).reshape(-1),
+                                                  np.zeros(n) if p0 is None else np.asarray(p0, dtype=float).reshape(-1)]))
+        if x0.shape != (2 * n,) or not np.all(np.isfinite(x0)):
+            raise SimulationError(f"q0 and p0 must be {n} finite numbers each ({list(model.coordinate_names)})")
+        thp = plant_theta(model, plant_params)
+        cd = self.controller.compiled
+        S = opts["t_eval"].size + 1
+        T, Y = np.zeros(S), np.zeros((S, 2 * n))
+        U, UU = np.zeros((S, model.m)), np.zeros((S, model.m))
+        HD = np.zeros(S)
+        nl = self.module.NL
+        L = np.zeros((S, max(nl, 1)))
+        start = time.perf_counter()
+        status, n_out, nfev, nsteps = self.module.run_one(
+            x0, thp, np.ascontiguousarray(cd.theta, dtype=float), np.ascontiguousarray(cd.Kv, dtype=float), opts["lo"],
+            opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
+            opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
+            T, Y, U, UU, HD, L)
+        elapsed = time.perf_counter() - start
+        k = int(n_out)
+        q, p = Y[:k, :n], Y[:k, n:]
+        lengths = L[:k, :nl] if nl else np.zeros((k, 0))
+        metrics = compute_metrics(T[:k], q, U[:k], HD[:k], cd.target, lengths, model.input_kind)
+        metrics.update({"rhs_evaluations": int(nfev), "steps": int(nsteps), "integration_s": elapsed,
+                        "stop_reason": STATUS[int(status)], "integrator": "numba-dopri5"})
+        meta = {"model": model.name, "controller_params": model.params,
+                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": "DOP5(4) numba",
+                "rtol": rtol, "atol": atol, "q0": x0[:n].tolist(), "p0": x0[n:].tolist(),
+                "bounds": self.controller.bounds.to_dict() if self.controller.bounds is not None else None,
+                "design_method": cd.design.method,
+                "disturbance": {"matched": bool(self.module.HAS_MATCHED), "unmatched": bool(self.module.HAS_UNMATCHED)},
+                "control_rate": control_rate, "noise": opts["sigma"].tolist(), "seed": seed, "saturate": saturate}
+        return Trajectory(t=T[:k], q=q, p=p, u=U[:k], u_unsat=UU[:k], Hd=HD[:k], lengths=lengths, target=cd.target,
+                          coordinate_names=model.coordinate_names, input_names=model.input_names, metrics=metrics, meta=meta)
+
+    def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
+                  keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
+                  noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
+                  band: float = 0.02, max_steps: int = 1_000_000) -> tuple[np.ndarray, np.ndarray | None]:
+        """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel.
+
+        Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;
+        trajectories are ``keep`` states equally spaced over the output samples.
+        """
+        model = self.model
+        opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol)
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        theta = np.ascontiguousarray(theta, dtype=float)
+        B = x0.shape[0]
+        if np.any(opts["sigma"] > 0):
+            seeds = list(seeds) if seeds is not None else list(range(B))
+            NOISE = np.ascontiguousarray(np.stack([self.noise(opts, s) for s in seeds]))
+        else:
+            NOISE = np.zeros((1, 1, 2 * model.n))
+        S = opts["t_eval"].size
+        keep_idx = np.linspace(0, S - 1, keep).round().astype(np.int64) if keep else np.zeros(0, dtype=np.int64)
+        TRAJ = np.zeros((B, keep_idx.size, 2 * model.n))
+        MET = np.zeros((B, len(METRICS)))
+        cd = self.controller.compiled
+        self.module.run_batch(x0, theta, np.ascontiguousarray(cd.theta, dtype=float), np.ascontiguousarray(cd.Kv, dtype=float),
+                              opts["lo"], opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+                              opts["box_hi"], opts["use_box"], opts["period"], NOISE, opts["t_eval"], opts["rtol"],
+                              opts["atol"], int(max_steps), np.ascontiguousarray(cd.target, dtype=float), float(band),
+                              keep_idx, TRAJ, MET)
+        return MET, (TRAJ if keep else None)
+
+
+def compile_closed_loop(controller: IDAPBCController, *, matched: Sequence[sp.Expr] | None = None,
+                        unmatched: Sequence[sp.Expr] | None = None, directory: str | os.PathLike[str] | None = None,
+                        warm: bool = True) -> NativeLoop:
+    """Generate, cache and load the native closed loop of ``controller``.
+
+    Parameters
+    ----------
+    controller : IDAPBCController
+        Design, controller parameter values, Kv and bounds (bounds and Kv are run-time inputs).
+    matched, unmatched : sequences of SymPy expressions in ``t``, optional
+        Matched disturbance d(t) (m entries, ``p' = ... + G (u + d)``) and unmatched force f(t) (n entries).
+    directory : path, optional
+        Cache directory (default :func:`cache_dir`).
+    warm : bool
+        Compile (or load from numba's cache) the single-run kernel now, so ``seconds`` includes it.
+
+    Examples
+    --------
+    >>> from idapbc.model import get_model
+    >>> from idapbc.design import potential_shaping
+    >>> from idapbc.numeric import compile_design
+    >>> d = potential_shaping(get_model("spatial-ucdr"), [1.5, -2.0, 0.0], gains=1.0, Kv=2.0)
+    >>> loop = compile_closed_loop(IDAPBCController(compile_design(d)))
+    >>> tr = loop.run([1.0, -1.5, 0.2], t_final=10.0)
+    >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-2
+    ('completed', True)
+    """
+    start = time.perf_counter()
+    model = controller.compiled.design.model
+    problems = []
+    if matched is not None and len(matched) != model.m:
+        problems.append(f"matched disturbance has {len(matched)} entries, expected {model.m} (one per input)")
+    if unmatched is not None and len(unmatched) != model.n:
+        problems.append(f"unmatched disturbance has {len(unmatched)} entries, expected {model.n} (one per coordinate)")
+    for label, exprs in (("matched", matched), ("unmatched", unmatched)):
+        for e in exprs or []:
+            extra = sorted(str(s) for s in sp.sympify(e).free_symbols if s.name != "t")
+            if extra:
+                problems.append(f"{label} disturbance {e} uses {extra}; only t is allowed")
+    if problems:
+        raise SimulationError(problems, header="cannot compile the closed loop")
+    key = _key(controller, matched, unmatched)
+    module, path = _load(key, lambda: generate_source(controller, matched, unmatched),
+                         Path(directory) if directory is not None else None)
+    loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0)
+    if warm:
+        loop.run(np.asarray(controller.compiled.target), t_final=1e-3, samples=2)
+    object.__setattr__(loop, "seconds", time.perf_counter() - start)
+    return loop
