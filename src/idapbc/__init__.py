@@ -32,11 +32,12 @@ from idapbc.model import (
 )
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
 from idapbc.scenarios import Scenario, list_scenarios, load_scenario
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import BatchResult, NativeLoop, Trajectory, compile_closed_loop, simulate, simulate_batch
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BatchResult",
     "BoundsError",
     "CableRobot",
     "Certificate",
@@ -52,11 +53,13 @@ __all__ = [
     "InputBounds",
     "MechanicalModel",
     "ModelError",
+    "NativeLoop",
     "Scenario",
     "ScenarioError",
     "SimulationError",
     "Trajectory",
     "certify",
+    "compile_closed_loop",
     "compile_design",
     "compile_model",
     "equilibrium_tools",
@@ -69,4 +72,5 @@ __all__ = [
     "prove_zero",
     "resolve_target",
     "simulate",
+    "simulate_batch",
 ]

@@ -107,6 +107,18 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
             if _is_number(x):
                 _finite(f"{key}[{i}]", x)
         return list(v)
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{key}: expected true or false, got {v!r}")
+        return v
+    if kind == "box":
+        if not (isinstance(v, list) and v and all(isinstance(r, list) and len(r) == 2 for r in v)):
+            raise ScenarioError(f"{key}: expected a list of [low, high] pairs, one per coordinate, got {v!r}")
+        return [[_finite(f"{key}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)]
+    if kind == "seed":
+        if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+            raise ScenarioError(f"{key}: expected a non-negative integer, got {v!r}")
+        return v
     if kind == "params":
         if not isinstance(v, dict):
             raise ScenarioError(f"{key}: expected a table of parameter = number, got {v!r}")

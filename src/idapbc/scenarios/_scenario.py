@@ -22,7 +22,8 @@ from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, simulate
+from idapbc.sim._options import check_scipy_options, default_integrator, realism_options
 
 __all__ = ["Scenario", "list_scenarios", "load_scenario"]
 
@@ -153,21 +154,47 @@ class Scenario:
         return self.compiled.model, dict(params)
 
     @cached_property
-    def disturbances(self) -> tuple[Callable[[float], np.ndarray] | None, Callable[[float], np.ndarray] | None]:
-        """``[disturbance]``: matched d(t) (m formulas in t) and unmatched f(t) (n formulas in t)."""
+    def disturbance_exprs(self) -> tuple[list[sp.Expr] | None, list[sp.Expr] | None]:
+        """``[disturbance]`` parsed: matched d(t) (m formulas in t) and unmatched f(t) (n formulas in t)."""
         sec = self._section("disturbance")
         t = sp.Symbol("t", real=True)
-        out: list[Callable[[float], np.ndarray] | None] = []
+        out: list[list[sp.Expr] | None] = []
         for key, size in (("matched", self.model.m), ("unmatched", self.model.n)):
             if key not in sec:
                 out.append(None)
                 continue
             if len(sec[key]) != size:
                 raise ScenarioError(f"disturbance.{key} has {len(sec[key])} formulas, expected {size}")
-            exprs = [parse_expression(e, [t], where=f"{self.source}: disturbance.{key}[{i}]") for i, e in enumerate(sec[key])]
+            out.append([parse_expression(e, [t], where=f"{self.source}: disturbance.{key}[{i}]") for i, e in enumerate(sec[key])])
+        return out[0], out[1]
+
+    @cached_property
+    def disturbances(self) -> tuple[Callable[[float], np.ndarray] | None, Callable[[float], np.ndarray] | None]:
+        """The disturbances as callables of t (for the SciPy integrator)."""
+        t = sp.Symbol("t", real=True)
+        out: list[Callable[[float], np.ndarray] | None] = []
+        for exprs in self.disturbance_exprs:
+            if exprs is None:
+                out.append(None)
+                continue
             f = sp.lambdify([t], exprs, modules="numpy")
             out.append(lambda tt, f=f: np.asarray(f(tt), dtype=float))
         return out[0], out[1]
+
+    @cached_property
+    def native(self) -> NativeLoop:
+        """The compiled closed loop (numba), generated once and cached on disk."""
+        controller = self.controller
+        matched, unmatched = self.disturbance_exprs
+        start = time.perf_counter()
+        loop = compile_closed_loop(controller, matched=matched, unmatched=unmatched)
+        self.timings["compile_s"] = self.timings.get("compile_s", 0.0) + time.perf_counter() - start
+        return loop
+
+    @property
+    def integrator(self) -> str:
+        """``simulation.integrator``: ``"numba"`` (default when numba imports) or ``"scipy"``."""
+        return self._section("simulation").get("integrator") or default_integrator()
 
     def run(self) -> Trajectory:
         """Simulate the scenario; metrics include certificate, target and timings."""
@@ -184,11 +211,18 @@ class Scenario:
             raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
         controller = self.controller
         plant, plant_params = self.plant
-        start = time.perf_counter()
-        matched, unmatched = self.disturbances
-        traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
-                        method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                        samples=sim.get("samples"), matched=matched, unmatched=unmatched)
+        if self.integrator == "numba":
+            loop = self.native
+            start = time.perf_counter()
+            traj = loop.run(q0, p0, sim.get("t_final", 20.0), plant_params=plant_params, samples=sim.get("samples"),
+                            rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), **realism_options(sim))
+        else:
+            check_scipy_options(sim, self.source)
+            start = time.perf_counter()
+            matched, unmatched = self.disturbances
+            traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
+                            method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                            samples=sim.get("samples"), matched=matched, unmatched=unmatched)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

@@ -1,7 +1,9 @@
 """Simulation of closed loops and their frozen results."""
 
+from idapbc.sim._batch import BatchResult, simulate_batch
 from idapbc.sim._metrics import compute_metrics, settling_time
+from idapbc.sim._native import METRICS, STATUS, NativeLoop, compile_closed_loop
 from idapbc.sim._simulate import simulate
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
 
-__all__ = ["Trajectory", "atomic_write_bytes", "compute_metrics", "settling_time", "simulate"]
+__all__ = ["METRICS", "BatchResult", "simulate_batch", "STATUS", "NativeLoop", "Trajectory", "compile_closed_loop", "atomic_write_bytes", "compute_metrics", "settling_time", "simulate"]

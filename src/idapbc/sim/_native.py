@@ -95,21 +95,39 @@ class _Program:
         return [sp.Float(float(e)) if e.is_Number else e for e in out]
 
     def chol_solve(self, A: sp.Matrix, b: Sequence[sp.Expr]) -> list[sp.Expr]:
-        """x with A x = b for symmetric positive definite A (Cholesky, unrolled)."""
+        """x with A x = b for symmetric positive definite A (unrolled L D L^T, no square roots)."""
         n = A.shape[0]
-        L = [[sp.Integer(0)] * n for _ in range(n)]
+        L = [[sp.Integer(1) if i == j else sp.Integer(0) for j in range(n)] for i in range(n)]
+        D: list[sp.Expr] = []
         for j in range(n):
-            d = A[j, j] - sum(L[j][k] ** 2 for k in range(j))
-            L[j][j] = self.let(sp.sqrt(d) if not (d.is_Number and d == 1) else d, "l")
+            D.append(self.let(A[j, j] - sum(L[j][k] ** 2 * D[k] for k in range(j)), "d"))
             for i in range(j + 1, n):
-                L[i][j] = self.let((A[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j], "l")
+                L[i][j] = self.let((A[i, j] - sum(L[i][k] * L[j][k] * D[k] for k in range(j))) / D[j], "l")
         y: list[sp.Expr] = []
         for i in range(n):
-            y.append(self.let((b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i], "y"))
+            y.append(self.let(b[i] - sum(L[i][k] * y[k] for k in range(i)), "y"))
         x: list[sp.Expr] = [sp.Integer(0)] * n
         for i in range(n - 1, -1, -1):
-            x[i] = self.let((y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i], "x")
+            x[i] = self.let(y[i] / D[i] - sum(L[k][i] * x[k] for k in range(i + 1, n)), "x")
         return x
+
+
+def _tanh(expr: sp.Expr) -> sp.Expr:
+    """``sinh(a) / cosh(a) -> tanh(a)`` (gradients of ln cosh): one transcendental instead of two."""
+
+    def fix(e: sp.Expr) -> sp.Expr:
+        if not e.is_Mul:
+            return e
+        factors = list(e.args)
+        sinhs = {f.args[0]: f for f in factors if isinstance(f, sp.sinh)}
+        for f in factors:
+            if f.is_Pow and f.exp == -1 and isinstance(f.base, sp.cosh) and f.base.args[0] in sinhs:
+                a = f.base.args[0]
+                rest = [g for g in factors if g is not f and g is not sinhs[a]]
+                return sp.Mul(sp.tanh(a), *rest)
+        return e
+
+    return sp.sympify(expr).replace(lambda e: e.is_Mul, fix)
 
 
 def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.Symbol], with_design: bool,
@@ -124,7 +142,7 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
         Md = sp.Matrix(design.Md)
         ex += list(Md) + [sp.diff(Md[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
         ex += list(design.grad_Vd) + list(sp.Matrix(design.J2))
-    vals = prog.exprs([sp.sympify(e).xreplace(sub) for e in ex], hint)
+    vals = prog.exprs([_tanh(sp.sympify(e).xreplace(sub)) for e in ex], hint)
     it = iter(vals)
 
     def take(rows: int, cols: int) -> sp.Matrix:
@@ -138,8 +156,8 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
 
 
 def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, sub: Mapping[sp.Symbol, sp.Symbol],
-                      p: Sequence[sp.Expr]) -> tuple[list[sp.Expr], list[sp.Expr]]:
-    """The law (2.15)/(2.19) on program values: returns (unsaturated u, w = Md^-1 p)."""
+                      p: Sequence[sp.Expr]) -> tuple[list[sp.Expr], dict[str, Any]]:
+    """The law (2.15)/(2.19) on program values: returns (unsaturated u, the model terms with v and grad_q H)."""
     n, m = model.n, model.m
     T = _terms(prog, model, design, sub, True, "k")
     M, dM, gV, G, R, Md, dMd, gVd, J2 = (T[k] for k in ("M", "dM", "gV", "G", "R", "Md", "dMd", "gVd", "J2"))
@@ -163,7 +181,7 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     Gtw = [prog.let(sum(G[i, a] * w[i] for i in range(n)), "G") for a in range(m)]
     Kv = [[sp.Symbol(f"Kv_{a}_{b}") for b in range(m)] for a in range(m)]
     uu = [prog.let(ues[a] - sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
-    return uu, w
+    return uu, dict(T, v=v, gH=gH)
 
 
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
@@ -201,16 +219,24 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     # controller alone: control(x, thc, Kv, lo, hi, sat, uu, u)
     pc = _Program("c_")
     uu, _ = _controller_lines(pc, model, design, md_eq_m, sub_c, ps)
-    control = ["@nb.njit(cache=True)", "def control(x, thc, Kv, lo, hi, sat, uu, u):",
+    control = [_JIT, "def control(x, thc, Kv, lo, hi, sat, uu, u):",
                *ind(state + load_c + pc.lines + saturation(uu)), "", ""]
     # closed loop: rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx)
     pk = _Program("k_")
-    uu2, _ = _controller_lines(pk, model, design, md_eq_m, sub_c, ps)
+    uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps)
     pp = _Program("r_")
     P = _terms(pp, model, design, sub_p, False, "p")
     v = pp.chol_solve(P["M"], ps)
     gH = [pp.let(P["gV"][k] - sp.Rational(1, 2) * sum(v[i] * P["dM"][k][i, j] * v[j] for i in range(n) for j in range(n)), "g")
           for k in range(n)]
+    plant_lines = list(pp.lines)
+    del pp.lines[:]
+    # with the controller's parameter values the plant terms are the controller's: alias them
+    alias = []
+    for pv, cv in zip([*P["G"], *P["R"], *v, *gH], [*CT["G"], *CT["R"], *CT["v"], *CT["gH"]], strict=True):
+        if isinstance(pv, sp.Symbol) and pv != cv:
+            alias.append(f"{pv} = {printer.doprint(cv)}")
+    same = ["same = not held"] + [f"if thp[{i}] != thc[{i}]:\n        same = False" for i in range(len(thp))]
     ua = [sp.Symbol(f"ua_{a}") for a in range(m)]
     ins = [ua[a] + (sp.Symbol(f"dm_{a}") if matched is not None else 0) for a in range(m)]
     tsym = sp.Symbol("t")
@@ -223,9 +249,10 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                  for i, e in enumerate(unmatched)]
     pdot = [pp.let(-gH[i] - sum(P["R"][i, j] * v[j] for j in range(n)) + sum(P["G"][i, a] * ins[a] for a in range(m))
                    + (sp.Symbol(f"df_{i}") if unmatched is not None else 0), "d") for i in range(n)]
-    rhs = ["@nb.njit(cache=True)", "def rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx):",
+    rhs = [_JIT, "def rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx):",
            *ind(state + load_p), "    if held:", *ind([f"u[{a}] = uheld[{a}]" for a in range(m)], 2),
            "    else:", *ind(load_c + pk.lines + saturation(uu2), 2),
+           *ind(same), "    if same:", *ind(alias or ["pass"], 2), "    else:", *ind(plant_lines or ["pass"], 2),
            *ind([f"ua_{a} = u[{a}]" for a in range(m)] + dist + pp.lines),
            *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
                 + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
@@ -235,14 +262,14 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     w = ph.chol_solve(T["M"] if md_eq_m else T["Md"], ps)
     vd = ph.exprs([sp.sympify(design.Vd).xreplace(sub_c)], "v")[0]
     hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * w[i] for i in range(n)) + vd, "H")
-    hdf = ["@nb.njit(cache=True)", "def hd(x, thc):",
+    hdf = [_JIT, "def hd(x, thc):",
            *ind(state + [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + ph.lines + [f"return {printer.doprint(hd)}"]),
            "", ""]
     lens = model.outputs.get("cable_lengths")
     nl = 0 if lens is None else len(lens)
     pl = _Program("l_")
     lv = pl.exprs([sp.sympify(e).xreplace(sub_p) for e in (lens or [])], "o")
-    lenf = ["@nb.njit(cache=True)", "def lengths(x, thp, out):",
+    lenf = [_JIT, "def lengths(x, thp, out):",
             *ind(state + load_p + pl.lines + [f"out[{i}] = {printer.doprint(lv[i])}" for i in range(nl)] + ["return"]),
             "", ""]
     head = [
@@ -255,7 +282,8 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     return "\n".join(head + control + rhs + hdf + lenf) + _GENERIC
 
 
-_GENERATOR_VERSION = "1"
+_GENERATOR_VERSION = "3"
+_JIT = "@nb.njit(cache=True, error_model=\"numpy\")"
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:

@@ -39,7 +39,7 @@ MAX_FACTOR = 10.0
 NX = 2 * N
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def event_value(x, u, lo_slack, check_slack, box_lo, box_hi, use_box):
     """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
     g = np.inf
@@ -59,7 +59,7 @@ def event_value(x, u, lo_slack, check_slack, box_lo, box_hi, use_box):
     return g, which
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def dense(y_old, K, h, s, out):
     """SciPy RK45's quartic interpolant at fraction s of the step."""
     for i in range(NX):
@@ -74,7 +74,7 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def record(k, tk, x, held, uheld, thp, thc, Kv, lo, hi, sat, uu, u, T, Y, U, UU, HD, L):
     """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
     T[k] = tk
@@ -88,7 +88,7 @@ def record(k, tk, x, held, uheld, thp, thc, Kv, lo, hi, sat, uu, u, T, Y, U, UU,
     lengths(x, thp, L[k])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def run_one(x0, thp, thc, Kv, lo, hi, sat, lo_slack, check_slack, box_lo, box_hi, use_box, period, noise,
             t_eval, rtol, atol, max_steps, T, Y, U, UU, HD, L):
     """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps)."""
@@ -277,7 +277,7 @@ def run_one(x0, thp, thc, Kv, lo, hi, sat, lo_slack, check_slack, box_lo, box_hi
 NMET = 13
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, met):
     """Per-run metrics (columns of METRICS in _native.py) from the samples."""
     e0 = 0.0
@@ -331,7 +331,7 @@ def run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, met)
     met[12] = n_out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, error_model="numpy")
 def run_batch(X0, THP, thc, Kv, lo, hi, sat, lo_slack, check_slack, box_lo, box_hi, use_box, period, NOISE,
               t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
     """Runs in parallel (prange over the batch); metrics into MET, kept samples into TRAJ."""
