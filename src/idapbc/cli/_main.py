@@ -105,6 +105,52 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from idapbc.scenarios import sweep
+
+    summary = sweep(args.scenario, vary=args.vary or [], sample=args.sample or [], samples=args.samples, seed=args.seed,
+                    overrides=args.set or [], out=args.out, fmt=args.format, chunk_size=args.chunk_size,
+                    scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
+    if args.json:
+        print(json.dumps(_clean(summary), indent=2))
+    else:
+        print(f"sweep {args.scenario}: {summary['runs']} runs, {summary['converged']} converged, "
+              f"{summary['wall_s']:.3f} s ({summary['throughput_per_s'] or 0:.1f} runs/s), "
+              f"{summary['resumed_chunks']} of {summary['chunks']} chunks resumed")
+        for name, st in summary["metrics"].items():
+            if st["min"] is not None:
+                print(f"  {name:18s} min {st['min']:.4g}  median {st['median']:.4g}  max {st['max']:.4g}")
+        if args.out:
+            print(f"wrote {Path(args.out)}/results.{args.format or 'parquet/csv'}, summary.json")
+    return 0
+
+
+def _cmd_roa(args: argparse.Namespace) -> int:
+    from idapbc.scenarios._roa import region_of_attraction
+    from idapbc.scenarios._sweep import _encode, default_format
+
+    scenario = load_scenario(args.scenario, args.set or None)
+    roa = region_of_attraction(scenario, args.grid or [], tol=args.tol)
+    summary = roa.summary()
+    if args.out:
+        out = Path(args.out)
+        fmt = args.format or default_format()
+        data = _encode(roa.table(), fmt)
+        atomic_write_bytes(out / f"roa.{fmt}", lambda fh: fh.write(data))
+        text = json.dumps(_clean(summary), indent=2).encode()
+        atomic_write_bytes(out / "roa.json", lambda fh: fh.write(text))
+        if len(roa.axes) == 2:
+            roa.plot(out / "roa.png")
+    if args.json:
+        print(json.dumps(_clean(summary), indent=2))
+    else:
+        print(f"region of attraction of {args.scenario}: {summary['converged']} of {summary['points']} grid points converge "
+              f"with inputs in bounds")
+        print(f"  Hd level-set estimate (2.7): c = {summary['level_c']}, {summary['estimate_points']} grid points, "
+              f"{summary['estimate_points_converged']} of them converge")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -118,6 +164,32 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p_run.add_argument("--out", metavar="DIR", help="write trajectory.npz, report.json and PNG plots to DIR")
     p_run.set_defaults(func=_cmd_run)
+    p_sw = sub.add_parser("sweep", help="run a grid / Monte Carlo sweep of a scenario (in-process or on Dask)")
+    p_sw.add_argument("scenario")
+    p_sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry first (repeatable)")
+    p_sw.add_argument("--vary", action="append", metavar="KEY=START:STOP:COUNT",
+                      help="grid over a scenario key, e.g. simulation.q0[1]=-3:-1:11 (repeatable: cartesian product)")
+    p_sw.add_argument("--sample", action="append", metavar="KEY=LAW",
+                      help="Monte Carlo: plant.params.m=normal(2.0,0.1) or uniform(lo,hi) (repeatable)")
+    p_sw.add_argument("--samples", type=int, default=0, help="Monte Carlo draws per grid point")
+    p_sw.add_argument("--seed", type=int, default=0, help="seed of the draws and of the measurement noise")
+    p_sw.add_argument("--chunk-size", type=int, default=256, help="runs per chunk (memory and checkpoint unit)")
+    p_sw.add_argument("--out", metavar="DIR", help="write chunks, results table and summary.json; resume from DIR")
+    p_sw.add_argument("--format", choices=["parquet", "csv"], help="table format (default parquet when pyarrow is installed)")
+    p_sw.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks on this Dask scheduler")
+    p_sw.add_argument("--workers", type=int, help="start a local Dask cluster with N worker processes")
+    p_sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_sw.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p_sw.set_defaults(func=_cmd_sweep)
+    p_roa = sub.add_parser("roa", help="region of attraction on a grid of initial configurations, beside the (2.7) estimate")
+    p_roa.add_argument("scenario")
+    p_roa.add_argument("--grid", action="append", metavar="COORD=START:STOP:COUNT", help="e.g. x=2:6:21 (repeatable)")
+    p_roa.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p_roa.add_argument("--tol", type=float, help="convergence tolerance on |q(T) - q*|")
+    p_roa.add_argument("--out", metavar="DIR", help="write roa.<fmt> (table), roa.json and roa.png")
+    p_roa.add_argument("--format", choices=["parquet", "csv"])
+    p_roa.add_argument("--json", action="store_true")
+    p_roa.set_defaults(func=_cmd_roa)
     return parser
 
 

@@ -3,6 +3,7 @@
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario
+from idapbc.scenarios._sweep import sweep
 
 __all__ = [
     "DESIGN_METHODS",
@@ -16,5 +17,6 @@ __all__ = [
     "register_design_method",
     "register_keys",
     "resolve_gains",
+    "sweep",
     "validate_config",
 ]

@@ -60,7 +60,7 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
                    plant_params: Mapping[str, Any] | Sequence[Mapping[str, float]] | None = None,
                    chunk_size: int = 4096, keep: int = 0, samples: int | None = None, tol: float = 1e-3,
                    rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None, noise: Any = None,
-                   seed: int = 0, box: Any = None, saturate: bool = True,
+                   seed: int = 0, run_ids: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
                    on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None) -> BatchResult:
     """Run the compiled loop from many initial states and plant parameter sets, in parallel.
 
@@ -84,7 +84,9 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     rtol, atol, control_rate, noise, box, saturate
         As in :meth:`NativeLoop.run`.
     seed : int
-        Noise of run ``i`` is seeded by ``(seed, i)``: results do not depend on the chunking.
+        Noise of run ``i`` is seeded by ``(seed, run_ids[i])``: results do not depend on the chunking.
+    run_ids : sequence of int, optional
+        Global run numbers (default ``0 .. B-1``).
     on_chunk : callable ``(first_index, metrics_of_chunk)``, optional
         Called as each chunk finishes.
 
@@ -119,11 +121,14 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     theta = _param_matrix(loop, B, plant_params)
     samples = samples or max(101, int(round(10 * t_final)) + 1)
     x0 = np.concatenate([q0, p0], axis=1)
+    ids = np.arange(B) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
+    if ids.shape != (B,):
+        raise SimulationError(f"run_ids has {ids.size} entries, expected {B}")
     start = time.perf_counter()
     mets, trajs = [], []
     for first in range(0, B, chunk_size):
         sl = slice(first, min(B, first + chunk_size))
-        seeds = [[int(seed), i] for i in range(sl.start, sl.stop)]
+        seeds = [[int(seed), int(ids[i])] for i in range(sl.start, sl.stop)]
         met, traj = loop.run_batch(x0[sl], theta[sl], t_final, samples=samples, keep=keep, rtol=rtol, atol=atol,
                                    control_rate=control_rate, noise=noise, seeds=seeds, box=box, saturate=saturate)
         mets.append(met)

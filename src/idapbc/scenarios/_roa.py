@@ -1,0 +1,192 @@
+"""Regions of attraction on a grid of initial configurations, beside the Hd level-set estimate (2.7).
+
+The simulated region is the set of grid points ``q0`` (``p0 = 0``) from which
+the compiled loop completes with ``|q(T) - q*| <= tol`` and the unsaturated
+law stays inside the input bounds (tensions in bounds, so saturation never
+acts).  The estimate of Prop. (2.7) (Sec. 2.1) is the largest bounded
+sublevel set ``{Hd <= c}`` around ``x*``; at ``p = 0``, ``Hd = Vd``.  On the
+grid it is computed exactly for the grid: ``c*`` is the lowest value at
+which the sublevel component of the target's cell reaches the grid's edge
+(a priority flood from the edge), and the estimate is that component at
+``Vd < c*``.  The grid spans the swept coordinates; the others stay at the
+scenario's ``q0``, so with fewer swept coordinates than ``n`` this is the
+estimate's section through that slice.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from idapbc.errors import ScenarioError
+from idapbc.scenarios._scenario import Scenario
+from idapbc.sim import STATUS, simulate_batch
+from idapbc.sim._options import realism_options
+
+__all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
+
+
+@dataclass(frozen=True, eq=False)
+class RegionOfAttraction:
+    """Grid axes, per-point outcome and the (2.7) estimate."""
+
+    names: tuple[str, ...]
+    axes: tuple[np.ndarray, ...]
+    points: np.ndarray          # (K, n) initial configurations
+    converged: np.ndarray       # (shape) bool: converged with inputs in bounds
+    final_error: np.ndarray
+    bounds_violation: np.ndarray
+    stop_reason: tuple[str, ...]
+    Vd: np.ndarray              # (shape) Vd at the grid points (= Hd at p = 0)
+    level: float                # c* of the estimate
+    estimate: np.ndarray        # (shape) bool: inside {Vd < c*}, target's component
+
+    def table(self) -> dict[str, list[Any]]:
+        out: dict[str, list[Any]] = {n: self.points[:, j].tolist() for j, n in enumerate(self.coords)}
+        out.update(converged=self.converged.ravel().tolist(), in_estimate=self.estimate.ravel().tolist(),
+                   Vd=self.Vd.ravel().tolist(), final_error=self.final_error.ravel().tolist(),
+                   bounds_violation=self.bounds_violation.ravel().tolist(), stop_reason=list(self.stop_reason))
+        return out
+
+    coords: tuple[str, ...] = ()
+
+    def summary(self) -> dict[str, Any]:
+        inside = self.estimate
+        return {"grid": {n: [float(a[0]), float(a[-1]), int(a.size)] for n, a in zip(self.names, self.axes, strict=True)},
+                "points": int(self.converged.size), "converged": int(self.converged.sum()),
+                "level_c": float(self.level) if np.isfinite(self.level) else None,
+                "estimate_points": int(inside.sum()),
+                "estimate_points_converged": int((inside & self.converged).sum()),
+                "estimate_contained": bool(np.all(self.converged[inside])) if inside.any() else None}
+
+    def plot(self, path: Any = None):  # noqa: ANN201
+        from idapbc.viz._roa import plot_roa
+
+        return plot_roa(self, path)
+
+
+def level_set_estimate(values: np.ndarray, target_index: tuple[int, ...]) -> tuple[float, np.ndarray]:
+    """Largest ``c`` whose sublevel component of ``target_index`` stays off the grid edge, and that component.
+
+    A priority flood from the edge: the level of a cell is the smallest
+    possible maximum of ``values`` along a path from the edge to it.
+    """
+    shape = values.shape
+    level = np.full(shape, np.inf)
+    heap: list[tuple[float, tuple[int, ...]]] = []
+    for idx in itertools.product(*[range(s) for s in shape]):
+        if any(i == 0 or i == s - 1 for i, s in zip(idx, shape, strict=True)):
+            level[idx] = values[idx]
+            heapq.heappush(heap, (float(values[idx]), idx))
+    done = np.zeros(shape, dtype=bool)
+    while heap:
+        lv, idx = heapq.heappop(heap)
+        if done[idx]:
+            continue
+        done[idx] = True
+        for d in range(len(shape)):
+            for step in (-1, 1):
+                nb = list(idx)
+                nb[d] += step
+                if 0 <= nb[d] < shape[d]:
+                    t = tuple(nb)
+                    new = max(lv, float(values[t]))
+                    if new < level[t]:
+                        level[t] = new
+                        heapq.heappush(heap, (new, t))
+    c = float(level[target_index])
+    inside = values < c
+    # the connected component of the target within {values < c}
+    comp = np.zeros(shape, dtype=bool)
+    if inside[target_index]:
+        stack = [target_index]
+        comp[target_index] = True
+        while stack:
+            idx = stack.pop()
+            for d in range(len(shape)):
+                for step in (-1, 1):
+                    nb = list(idx)
+                    nb[d] += step
+                    if 0 <= nb[d] < shape[d]:
+                        t = tuple(nb)
+                        if inside[t] and not comp[t]:
+                            comp[t] = True
+                            stack.append(t)
+    return c, comp
+
+
+def _parse_grid(model: Any, grid: list[str]) -> list[tuple[int, np.ndarray]]:
+    from idapbc.scenarios._sweep import parse_vary
+
+    out = []
+    names = list(model.coordinate_names)
+    for g in grid:
+        name, _, rng = g.partition("=")
+        idx = _coord(names, name)
+        _, values = parse_vary(f"simulation.q0[{idx}]={rng}")
+        out.append((idx, values))
+    if len({i for i, _ in out}) != len(out):
+        raise ScenarioError(f"--grid names a coordinate twice: {grid}")
+    return out
+
+
+def _coord(names: list[str], key: str) -> int:
+    key = key.strip()
+    if key in names:
+        return names.index(key)
+    if key.startswith("simulation.q0[") and key.endswith("]"):
+        return int(key[len("simulation.q0["):-1])
+    raise ScenarioError(f"--grid {key!r}: expected a coordinate name {names} or simulation.q0[i]")
+
+
+def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | None = None,
+                         chunk_size: int = 4096) -> RegionOfAttraction:
+    """Simulate every grid point and compute the (2.7) estimate on the same grid.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    grid : ``name=start:stop:count`` strings, ``name`` a coordinate (``x``) or ``simulation.q0[i]``
+    tol : float, optional
+        Convergence tolerance on ``|q(T) - q*|`` (default ``expected.final_error_max`` or 1e-3).
+
+    Examples
+    --------
+    >>> from idapbc import load_scenario
+    >>> roa = region_of_attraction(load_scenario("planar-ucdr", ["simulation.t_final=15"]), ["x=3.5:4.5:3", "y=-3:-2:3"])
+    >>> roa.summary()["converged"]
+    9
+    """
+    model = scenario.model
+    if not grid:
+        raise ScenarioError("--grid needs at least one coordinate, e.g. --grid x=2:6:21 --grid y=-5:-1:21")
+    axes = _parse_grid(model, grid)
+    sim = scenario.config.get("simulation", {})
+    base = np.asarray(sim["q0"], dtype=float)
+    shape = tuple(a.size for _, a in axes)
+    mesh = np.meshgrid(*[a for _, a in axes], indexing="ij")
+    points = np.tile(base, (int(np.prod(shape)), 1))
+    for (i, _), m in zip(axes, mesh, strict=True):
+        points[:, i] = m.ravel()
+    tol = float(tol if tol is not None else scenario.config.get("expected", {}).get("final_error_max", 1e-3))
+    opts = realism_options(sim)
+    params = dict(scenario.config.get("plant", {}).get("params", {})) or None
+    res = simulate_batch(scenario.native, points, None, float(sim.get("t_final", 20.0)), plant_params=params, tol=tol,
+                         chunk_size=chunk_size, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
+                         atol=sim.get("atol", 1e-10), control_rate=opts["control_rate"], noise=opts["noise"],
+                         box=opts["box"], saturate=opts["saturate"], seed=int(sim.get("seed", 0)))
+    ok = res.converged & (res.metrics["bounds_violation"] <= 0.0)
+    cd = scenario.compiled
+    vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)
+    target = np.asarray(cd.target)
+    t_idx = tuple(int(np.argmin(np.abs(a - target[i]))) for i, a in axes)
+    level, comp = level_set_estimate(vd, t_idx)
+    return RegionOfAttraction(names=tuple(model.coordinate_names[i] for i, _ in axes), axes=tuple(a for _, a in axes),
+                              points=points, converged=ok.reshape(shape), final_error=res.metrics["final_error"].reshape(shape),
+                              bounds_violation=res.metrics["bounds_violation"].reshape(shape),
+                              stop_reason=tuple(STATUS[int(s)] for s in res.metrics["status"]), Vd=vd, level=level,
+                              estimate=comp, coords=tuple(model.coordinate_names))

@@ -1,0 +1,430 @@
+"""Sweeps over scenario keys: grids and Monte Carlo, chunked, in-process or on a Dask cluster.
+
+A sweep is a table of runs; each run assigns values to scenario keys
+(``simulation.q0[1]``, ``plant.params.m``, ``design.gains.k3``, ...).  Keys of
+initial states and plant parameters are batched on one compiled loop
+(:func:`idapbc.sim.simulate_batch`); any other key changes the scenario
+itself (design, bounds, ...) and its runs are grouped under their own
+scenario.  Runs are cut into chunks; each chunk's table is written to
+``OUT/chunks/chunk-NNNNN.<fmt>`` as it finishes (atomically), so an
+interrupted sweep resumes from the chunks already written.  Results do not
+depend on where chunks run: the Monte Carlo draws are made once from the
+seed, and the noise of run ``i`` is seeded by ``(seed, i)``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import json
+import math
+import re
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from idapbc.errors import ScenarioError
+from idapbc.scenarios._config import register_choice, register_keys
+from idapbc.scenarios._scenario import Scenario, load_scenario
+from idapbc.sim import METRICS, STATUS, atomic_write_bytes, simulate_batch
+from idapbc.sim._options import realism_options
+
+__all__ = ["SweepSpec", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs"]
+
+register_keys("simulation", {"integrator": "str", "control_rate": "positive", "noise": "vector_or_number",
+                             "seed": "seed", "box": "box", "saturate": "bool"})
+register_choice("simulation.integrator", "numba")
+register_choice("simulation.integrator", "scipy")
+
+_KEY = re.compile(r"^([A-Za-z_]\w*)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?(?:\[(\d+)\])?$")
+_NUM = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
+
+
+def _check_key(key: str) -> tuple[str, str, str | None, int | None]:
+    m = _KEY.match(key.strip())
+    if not m:
+        raise ScenarioError(f"sweep key {key!r} is not a scenario key such as simulation.q0[1] or plant.params.m")
+    sec, name, sub, idx = m.group(1), m.group(2), m.group(3), m.group(4)
+    return sec, name, sub, None if idx is None else int(idx)
+
+
+def parse_vary(text: str) -> tuple[str, np.ndarray]:
+    """``key=start:stop:count`` -> (key, the count values from start to stop)."""
+    key, _, rng = text.partition("=")
+    m = re.fullmatch(_NUM + ":" + _NUM + r":\s*(\d+)\s*", rng)
+    if not key or not m:
+        raise ScenarioError(f"--vary {text!r}: expected key=start:stop:count, e.g. simulation.q0[0]=3.5:4.5:11")
+    count = int(m.group(3))
+    if count < 1:
+        raise ScenarioError(f"--vary {text!r}: count must be at least 1")
+    _check_key(key)
+    return key.strip(), np.linspace(float(m.group(1)), float(m.group(2)), count)
+
+
+def parse_sample(text: str) -> tuple[str, str, float, float]:
+    """``key=normal(mu,sigma)`` or ``key=uniform(lo,hi)`` -> (key, law, a, b)."""
+    key, _, law = text.partition("=")
+    m = re.fullmatch(r"\s*(normal|uniform)\(" + _NUM + "," + _NUM + r"\)\s*", law)
+    if not key or not m:
+        raise ScenarioError(f"--sample {text!r}: expected key=normal(mu,sigma) or key=uniform(lo,hi)")
+    a, b = float(m.group(2)), float(m.group(3))
+    if m.group(1) == "normal" and b < 0:
+        raise ScenarioError(f"--sample {text!r}: sigma must be >= 0")
+    if m.group(1) == "uniform" and b < a:
+        raise ScenarioError(f"--sample {text!r}: uniform(lo,hi) needs lo <= hi")
+    _check_key(key)
+    return key.strip(), m.group(1), a, b
+
+
+def sweep_runs(vary: Sequence[tuple[str, np.ndarray]], sample: Sequence[tuple[str, str, float, float]] = (),
+               samples: int = 0, seed: int = 0) -> tuple[list[str], np.ndarray]:
+    """The run table: the grid of ``vary`` (cartesian product) times ``samples`` Monte Carlo draws."""
+    keys = [k for k, _ in vary] + [s[0] for s in sample]
+    if len(set(keys)) != len(keys):
+        raise ScenarioError(f"a key is given twice in --vary/--sample: {keys}")
+    if sample and samples < 1:
+        raise ScenarioError("--sample needs --samples N (N >= 1)")
+    grid = list(itertools.product(*[v for _, v in vary])) or [()]
+    reps = samples if sample else 1
+    rng = np.random.default_rng(seed)
+    draws = np.zeros((len(grid) * reps, len(sample)))
+    for j, (_, law, a, b) in enumerate(sample):
+        draws[:, j] = rng.normal(a, b, draws.shape[0]) if law == "normal" else rng.uniform(a, b, draws.shape[0])
+    rows = [list(g) + list(draws[i * reps + r]) for i, g in enumerate(grid) for r in range(reps)]
+    return keys, np.array(rows, dtype=float).reshape(len(rows), len(keys))
+
+
+def _batched(key: str) -> bool:
+    sec, name, sub, idx = _check_key(key)
+    return (sec == "simulation" and name in ("q0", "p0") and idx is not None and sub is None) or \
+           (sec == "plant" and name == "params" and sub is not None and idx is None)
+
+
+def _structural(config: Mapping[str, Any], assignments: Mapping[str, float]) -> dict[str, Any]:
+    """Overrides (dotted keys, whole values) for the non-batched keys of one run."""
+    out: dict[str, Any] = {}
+    for key, value in assignments.items():
+        sec, name, sub, idx = _check_key(key)
+        full = f"{sec}.{name}" + (f".{sub}" if sub else "")
+        if idx is None:
+            out[full] = float(value)
+            continue
+        base = out.get(full)
+        if base is None:
+            node: Any = config.get(sec, {}).get(name)
+            if sub is not None:
+                node = (node or {}).get(sub)
+            if not isinstance(node, list):
+                raise ScenarioError(f"sweep key {key!r}: {full} is not a list in the scenario, so it has no entry [{idx}]")
+            base = list(node)
+        if idx >= len(base):
+            raise ScenarioError(f"sweep key {key!r}: {full} has {len(base)} entries")
+        base[idx] = float(value)
+        out[full] = base
+    return out
+
+
+_SCENARIOS: dict[str, Scenario] = {}
+
+
+def _scenario(name: str, overrides: Sequence[str], struct: Mapping[str, Any]) -> Scenario:
+    key = json.dumps([name, list(overrides), dict(struct)], sort_keys=True)
+    if key not in _SCENARIOS:
+        _SCENARIOS[key] = load_scenario(name, _merge_overrides(struct, overrides) if struct else (list(overrides) or None))
+    return _SCENARIOS[key]
+
+
+def _merge_overrides(struct: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    from idapbc.scenarios._config import parse_override
+
+    merged: dict[str, Any] = {}
+    for o in overrides:
+        path, value = parse_override(o)
+        merged[".".join(path)] = value
+    merged.update(struct)
+    return merged
+
+
+def run_chunk(spec: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """Run one chunk of a sweep (a plain function of plain data, so Dask can ship it).
+
+    ``spec``: ``scenario``, ``overrides`` (``--set`` strings), ``keys``,
+    ``rows`` (values per run), ``index`` (global run numbers), ``seed``,
+    ``threads`` (numba threads, optional).  Returns the chunk's table as columns.
+    """
+    if spec.get("threads"):
+        import numba
+
+        numba.set_num_threads(int(spec["threads"]))
+    keys = list(spec["keys"])
+    rows = np.asarray(spec["rows"], dtype=float).reshape(len(spec["index"]), len(keys))
+    struct_keys = [k for k in keys if not _batched(k)]
+    base = load_scenario(spec["scenario"], list(spec["overrides"]) or None)
+    table: dict[str, list[Any]] = {"run": [], **{k: [] for k in keys}, "converged": [], "stop_reason": [],
+                                   **{m: [] for m in METRICS if m != "status"}}
+    groups: dict[str, list[int]] = {}
+    for r in range(rows.shape[0]):
+        struct = _structural(base.config, {k: rows[r, keys.index(k)] for k in struct_keys})
+        groups.setdefault(json.dumps(struct, sort_keys=True), []).append(r)
+    for struct_json, members in groups.items():
+        sc = _scenario(spec["scenario"], spec["overrides"], json.loads(struct_json))
+        sim = sc.config.get("simulation", {})
+        model = sc.model
+        q0 = np.tile(np.asarray(sim["q0"], dtype=float), (len(members), 1))
+        p0 = np.tile(np.asarray(sim.get("p0", [0.0] * model.n), dtype=float), (len(members), 1))
+        params: dict[str, np.ndarray] = {}
+        base_params = dict(sc.config.get("plant", {}).get("params", {}))
+        for k in keys:
+            if not _batched(k):
+                continue
+            sec, name, sub, idx = _check_key(k)
+            col = rows[members, keys.index(k)]
+            if sec == "simulation":
+                (q0 if name == "q0" else p0)[:, idx] = col
+            else:
+                params[sub] = col  # type: ignore[index]
+        for name, value in base_params.items():
+            params.setdefault(name, np.full(len(members), value))
+        tol = float(sc.config.get("expected", {}).get("final_error_max", 1e-3))
+        opts = realism_options(sim)
+        res = simulate_batch(sc.native, q0, p0, float(sim.get("t_final", 20.0)), plant_params=params or None, tol=tol,
+                             samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                             control_rate=opts["control_rate"], noise=opts["noise"], box=opts["box"],
+                             saturate=opts["saturate"], seed=int(spec.get("seed", 0)),
+                             run_ids=[int(spec["index"][r]) for r in members])
+        for j, r in enumerate(members):
+            table["run"].append(int(spec["index"][r]))
+            for k in keys:
+                table[k].append(float(rows[r, keys.index(k)]))
+            table["converged"].append(bool(res.converged[j]))
+            table["stop_reason"].append(STATUS[int(res.metrics["status"][j])])
+            for m in METRICS:
+                if m != "status":
+                    table[m].append(float(res.metrics[m][j]))
+    order = np.argsort(table["run"], kind="stable")
+    return {k: [v[i] for i in order] for k, v in table.items()}
+
+
+def _encode(table: Mapping[str, list[Any]], fmt: str) -> bytes:
+    if fmt == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        buf = io.BytesIO()
+        pq.write_table(pa.table(dict(table)), buf)
+        return buf.getvalue()
+    out = io.StringIO()
+    cols = list(table)
+    out.write(",".join(cols) + "\n")
+    for i in range(len(table[cols[0]]) if cols else 0):
+        out.write(",".join(repr(table[c][i]) if isinstance(table[c][i], float) else str(table[c][i]) for c in cols) + "\n")
+    return out.getvalue().encode()
+
+
+def _decode(data: bytes, fmt: str) -> dict[str, list[Any]]:
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(io.BytesIO(data)).to_pydict()
+    lines = data.decode().splitlines()
+    cols = lines[0].split(",")
+    out: dict[str, list[Any]] = {c: [] for c in cols}
+    for ln in lines[1:]:
+        for c, v in zip(cols, ln.split(","), strict=True):
+            if c == "run":
+                out[c].append(int(v))
+            elif c == "converged":
+                out[c].append(v == "True")
+            elif c == "stop_reason":
+                out[c].append(v)
+            else:
+                out[c].append(float(v))
+    return out
+
+
+def default_format() -> str:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return "csv"
+    return "parquet"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs (hashed into the output directory's manifest for resuming)."""
+
+    scenario: str
+    overrides: tuple[str, ...]
+    keys: tuple[str, ...]
+    rows: tuple[tuple[float, ...], ...]
+    seed: int
+    chunk_size: int
+
+    def digest(self) -> str:
+        text = json.dumps([self.scenario, self.overrides, self.keys, self.rows, self.seed, self.chunk_size])
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _summary(table: Mapping[str, list[Any]], wall: float, computed: int) -> dict[str, Any]:
+    runs = len(table.get("run", []))
+    out: dict[str, Any] = {"runs": runs, "converged": int(sum(table.get("converged", []))), "wall_s": wall,
+                           "computed_runs": computed, "throughput_per_s": computed / wall if wall > 0 else None,
+                           "stop_reasons": {r: table["stop_reason"].count(r) for r in sorted(set(table.get("stop_reason", [])))},
+                           "metrics": {}}
+    for m in METRICS:
+        if m == "status" or m not in table:
+            continue
+        arr = np.asarray(table[m], dtype=float)
+        arr = arr[np.isfinite(arr)]
+        out["metrics"][m] = ({"min": float(arr.min()), "median": float(np.median(arr)), "max": float(arr.max())}
+                             if arr.size else {"min": None, "median": None, "max": None})
+    return out
+
+
+def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = (), samples: int = 0, seed: int = 0,
+          overrides: Sequence[str] = (), out: str | Path | None = None, fmt: str | None = None, chunk_size: int = 256,
+          scheduler: str | None = None, workers: int | None = None, progress: bool = False,
+          submit_hook: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """Run a sweep; return its summary (``runs``, ``converged``, ``wall_s``, ``throughput_per_s``, metrics).
+
+    Parameters
+    ----------
+    scenario : built-in name or TOML path
+    vary : ``key=start:stop:count`` strings (grid, cartesian product)
+    sample : ``key=normal(mu,sigma)`` / ``key=uniform(lo,hi)`` strings, with ``samples`` draws per grid point
+    seed : int
+        Seed of the draws and of the measurement noise.
+    overrides : ``--set`` strings applied to the scenario first
+    out : directory, optional
+        Chunks go to ``out/chunks``, the table to ``out/results.<fmt>``, the summary to ``out/summary.json``;
+        chunks already there (same sweep) are not recomputed.
+    fmt : ``"parquet"`` (needs pyarrow) or ``"csv"``
+    chunk_size : int
+    scheduler : address of a running Dask scheduler, optional
+    workers : int, optional
+        Start a local Dask cluster with this many worker processes.
+    progress : bool
+        Show a progress bar (tqdm) on stderr.
+
+    Examples
+    --------
+    >>> s = sweep("planar-ucdr", vary=["simulation.q0[0]=3.8:4.2:3"], overrides=["simulation.t_final=10"])
+    >>> s["runs"], s["converged"]
+    (3, 3)
+    """
+    from tqdm import tqdm
+
+    fmt = fmt or default_format()
+    if fmt not in ("parquet", "csv"):
+        raise ScenarioError(f"format {fmt!r} is not one of ['parquet', 'csv']")
+    if not (isinstance(chunk_size, int) and chunk_size > 0):
+        raise ScenarioError(f"chunk size must be a positive integer, got {chunk_size!r}")
+    if scheduler and workers:
+        raise ScenarioError("give either --scheduler ADDRESS (an existing cluster) or --workers N (a local one), not both")
+    keys, rows = sweep_runs([parse_vary(v) for v in vary], [parse_sample(s) for s in sample], samples, seed)
+    base = load_scenario(scenario, list(overrides) or None)  # validates the scenario and the keys early
+    for k in keys:
+        if not _batched(k):
+            _structural(base.config, {k: 0.0})
+    spec = SweepSpec(str(scenario), tuple(overrides), tuple(keys), tuple(map(tuple, rows.tolist())), int(seed), chunk_size)
+    chunks = [list(range(i, min(len(rows), i + chunk_size))) for i in range(0, len(rows), chunk_size)]
+    outdir = Path(out) if out is not None else None
+    done: dict[int, dict[str, list[Any]]] = {}
+    if outdir is not None:
+        manifest = outdir / "sweep.json"
+        info = {"format": "idapbc-sweep/1", "digest": spec.digest(), "scenario": spec.scenario, "keys": keys,
+                "overrides": list(overrides), "seed": seed, "chunk_size": chunk_size, "runs": len(rows), "chunks": len(chunks),
+                "table_format": fmt}
+        if manifest.is_file():
+            old = json.loads(manifest.read_text())
+            if old.get("digest") != spec.digest() or old.get("table_format") != fmt:
+                raise ScenarioError(f"{outdir} holds a different sweep (manifest {manifest}); use another --out directory")
+            for i in range(len(chunks)):
+                path = outdir / "chunks" / f"chunk-{i:05d}.{fmt}"
+                if path.is_file():
+                    done[i] = _decode(path.read_bytes(), fmt)
+        else:
+            text = json.dumps(info, indent=2).encode()
+            atomic_write_bytes(manifest, lambda fh: fh.write(text))
+    specs = {i: {"scenario": str(scenario), "overrides": list(overrides), "keys": keys, "rows": rows[idx].tolist(),
+                 "index": idx, "seed": int(seed)} for i, idx in enumerate(chunks) if i not in done}
+
+    def finish(i: int, table: dict[str, list[Any]]) -> None:
+        done[i] = table
+        if outdir is not None:
+            data = _encode(table, fmt)
+            atomic_write_bytes(outdir / "chunks" / f"chunk-{i:05d}.{fmt}", lambda fh: fh.write(data))
+
+    start = time.perf_counter()
+    bar = tqdm(total=len(chunks), initial=len(done), disable=not progress, file=sys.stderr, unit="chunk", desc="sweep")
+    try:
+        if scheduler or workers:
+            _run_dask(specs, finish, bar, scheduler, workers, submit_hook)
+        else:
+            for i, s in specs.items():
+                finish(i, run_chunk(s))
+                bar.update(1)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    table: dict[str, list[Any]] = {}
+    for i in range(len(chunks)):
+        for k, v in done[i].items():
+            table.setdefault(k, []).extend(v)
+    summary = _summary(table, wall, sum(len(chunks[i]) for i in specs))
+    summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys})
+    if outdir is not None:
+        data = _encode(table, fmt)
+        atomic_write_bytes(outdir / f"results.{fmt}", lambda fh: fh.write(data))
+        text = json.dumps(_clean(summary), indent=2).encode()
+        atomic_write_bytes(outdir / "summary.json", lambda fh: fh.write(text))
+    return summary
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def _run_dask(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, list[Any]]], None], bar: Any,
+              scheduler: str | None, workers: int | None, submit_hook: Callable[[Any], None] | None) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:
+        raise ScenarioError("--scheduler/--workers need Dask: pip install 'idapbc[dask]'") from exc
+    cluster = None
+    if workers:
+        if workers < 1:
+            raise ScenarioError(f"--workers must be at least 1, got {workers}")
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        threads = 1 if workers else None
+        futures = {}
+        for i, s in specs.items():
+            fut = client.submit(run_chunk, dict(s, threads=threads), key=f"idapbc-chunk-{i}-{hash(json.dumps(s)) & 0xffffffff:x}",
+                                retries=3, pure=False)
+            futures[fut] = i
+        if submit_hook is not None:
+            submit_hook(client)
+        for fut in as_completed(futures):
+            finish(futures[fut], fut.result())
+            bar.update(1)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
