@@ -32,7 +32,8 @@ def report(traj: Trajectory) -> dict[str, Any]:
     """The JSON report of a scenario run."""
     m = traj.metrics
     keys = ["final_error", "settling_time", "min_input", "max_input", "min_tension", "final_lengths", "certificate",
-            "target", "timings", "expectations", "Hd_initial", "Hd_final", "Hd_max_increase", "rhs_evaluations"]
+            "target", "timings", "expectations", "Hd_initial", "Hd_final", "Hd_max_increase", "rhs_evaluations",
+            "stop_reason", "integrator"]
     out = {"scenario": traj.meta.get("scenario"), "model": traj.meta.get("model")}
     out.update({k: m[k] for k in keys if k in m})
     out["constants"] = traj.meta.get("constants", {})

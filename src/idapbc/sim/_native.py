@@ -407,7 +407,7 @@ class NativeLoop:
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
             atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
-            box: Any = None, saturate: bool = True, max_steps: int = 1_000_000) -> Trajectory:
+            box: Any = None, saturate: bool = True, max_steps: int = 200_000) -> Trajectory:
         """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
 
         Parameters
@@ -470,7 +470,7 @@ class NativeLoop:
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
                   noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
-                  band: float = 0.02, max_steps: int = 1_000_000) -> tuple[np.ndarray, np.ndarray | None]:
+                  band: float = 0.02, max_steps: int = 200_000) -> tuple[np.ndarray, np.ndarray | None]:
         """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel.
 
         Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;

@@ -1,0 +1,250 @@
+"""The compiled closed loop (numba) against the SciPy/NumPy reference, events, realism, batches, cache."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numba  # a declared dependency: the suite fails (not skips) without it
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import given
+from hypothesis import strategies as st
+
+from idapbc.control import IDAPBCController, InputBounds
+from idapbc.design import Design, potential_shaping
+from idapbc.model import MechanicalModel, get_model
+from idapbc.numeric import compile_design
+from idapbc.scenarios import load_scenario
+from idapbc.sim import compile_closed_loop, simulate, simulate_batch
+from idapbc.sim._native import generate_source
+
+
+def _planar_controller(**kw):
+    d = potential_shaping(get_model("planar-ucdr"), [3.0, -3.5, None], invariants="chi_psi", gains=0.1, Kv=3.0)
+    bounds = InputBounds.create(2, kw.get("lower", [1.0, 1.0]), kw.get("upper", [60.0, 60.0]), input_kind="tension")
+    return IDAPBCController(compile_design(d), bounds)
+
+
+@pytest.fixture(scope="module")
+def planar_loop():
+    return compile_closed_loop(_planar_controller())
+
+
+@pytest.fixture(scope="module")
+def spatial_loop():
+    d = potential_shaping(get_model("spatial-ucdr"), [1.5, -2.0, 0.0], gains=1.0, Kv=2.0)
+    bounds = InputBounds.create(2, [0.5, 0.5], [80.0, 80.0], input_kind="tension")
+    return compile_closed_loop(IDAPBCController(compile_design(d), bounds))
+
+
+def _general_design():
+    """A hand-made 2-DOF model with q-dependent M, natural damping R(q), and a design with
+    non-constant Md and a nonzero skew J2(q, p).  It is NOT certified (it need not solve the
+    matching equations): it only exercises every term of the compiled law against the NumPy one."""
+    q1, q2, a, k = sp.symbols("q1 q2 a k", real=True)
+    p1, p2 = sp.symbols("p_q1 p_q2", real=True)
+    M = sp.Matrix([[3 + a * sp.cos(q2), sp.Rational(1, 2)], [sp.Rational(1, 2), 1 + sp.sin(q2) ** 2 / 4]])
+    V = k * q1**2 / 2 + (1 - sp.cos(q2))
+    G = sp.Matrix([[1], [sp.Rational(1, 3) * sp.cos(q2)]])
+    R = sp.diag(sp.Rational(1, 10), sp.Rational(1, 5) + q2**2 / 10)
+    model = MechanicalModel("general-2dof", (q1, q2), M, V, G, R, parameters={"a": 0.5, "k": 2.0},
+                            domain=((-1.0, 1.0), (-1.0, 1.0)))
+    Md = sp.Matrix([[2 + sp.cos(q2) / 2, sp.Rational(1, 4)], [sp.Rational(1, 4), 1 + q1**2 / 10]])
+    J2 = sp.Matrix([[0, q1 * p2 / 5 + sp.sin(q2) / 10], [-(q1 * p2 / 5 + sp.sin(q2) / 10), 0]])
+    Vd = q1**2 + 2 * (1 - sp.cos(q2)) + q1 * q2 / 4
+    return Design(model, (0.0, 0.0), Md, Vd, J2, Kv=1.5, method="user")
+
+
+@pytest.fixture(scope="module")
+def general():
+    d = _general_design()
+    ctrl = IDAPBCController(compile_design(d), InputBounds.create(1, [-4.0], [4.0]))
+    t = sp.Symbol("t", real=True)
+    # the unmatched force is real only for t <= 10: past it the state becomes non-finite (NaN)
+    return ctrl, compile_closed_loop(ctrl, matched=[sp.sin(3 * t) / 5], unmatched=[sp.sqrt(1 - t / 10) / 20, sp.cos(t) / 20])
+
+
+def test_numba_is_the_declared_backend():
+    assert int(numba.__version__.split(".")[1]) >= 60 or int(numba.__version__.split(".")[0]) >= 1
+
+
+def test_planar_same_final_state_as_scipy_rk45(planar_loop):
+    ctrl = planar_loop.controller
+    tr = planar_loop.run([4.0, -2.0, 0.0], t_final=20.0)
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="RK45", rtol=1e-8, atol=1e-10)
+    assert tr.metrics["stop_reason"] == "completed"
+    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]  # the same step-size control
+    assert np.max(np.abs(tr.q[-1] - ref.q[-1])) < 1e-8 and np.max(np.abs(tr.p[-1] - ref.p[-1])) < 1e-8
+    assert np.allclose(tr.u, ref.u, atol=1e-8) and np.allclose(tr.Hd, ref.Hd, atol=1e-8)
+    assert np.allclose(tr.lengths, ref.lengths, atol=1e-9)
+    # and the DOP853 reference agrees to the tolerance
+    ref8 = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="DOP853", rtol=1e-10, atol=1e-12)
+    assert np.max(np.abs(tr.q[-1] - ref8.q[-1])) < 1e-6
+
+
+def test_planar_mismatch_matches_scipy(planar_loop):
+    ctrl = planar_loop.controller
+    tr = planar_loop.run([4.2, -2.5, 0.1], t_final=8.0, plant_params={"m": 2.2, "I": 0.2})
+    plant = ctrl.compiled.model
+    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=plant, plant_params={"m": 2.2, "I": 0.2}, method="RK45")
+    assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
+
+
+def test_spatial_same_final_state_as_scipy(spatial_loop):
+    q0 = [1.2, -1.6, 0.3]
+    tr = spatial_loop.run(q0, [0.1, 0.0, -0.2], 10.0)
+    ref = simulate(spatial_loop.controller, q0, [0.1, 0.0, -0.2], 10.0, method="RK45")
+    assert tr.metrics["stop_reason"] == "completed"
+    assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
+
+
+def test_general_model_matches_scipy_with_disturbances(general):
+    ctrl, loop = general
+    t = sp.Symbol("t", real=True)
+    fm = sp.lambdify([t], [sp.sin(3 * t) / 5])
+    fu = sp.lambdify([t], [sp.sqrt(1 - t / 10) / 20, sp.cos(t) / 20])
+    tr = loop.run([0.6, -0.4], [0.2, -0.1], 6.0, plant_params={"a": 0.6})
+    ref = simulate(ctrl, [0.6, -0.4], [0.2, -0.1], 6.0, method="RK45", plant_params={"a": 0.6},
+                   matched=lambda s: np.asarray(fm(s), dtype=float), unmatched=lambda s: np.asarray(fu(s), dtype=float))
+    assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
+    assert np.allclose(tr.u_unsat, ref.u_unsat, atol=1e-8)
+
+
+def test_generated_code_has_no_dense_linear_algebra(general):
+    src = generate_source(general[0])
+    assert "linalg" not in src and "def control(" in src and "def rhs(" in src
+
+
+@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4))
+def test_compiled_law_equals_numpy_law(general, x):
+    ctrl, loop = general
+    state = np.array(x)
+    uu, u = np.zeros(1), np.zeros(1)
+    cd = ctrl.compiled
+    loop.module.control(state, cd.theta, np.ascontiguousarray(cd.Kv), ctrl.bounds.lower, ctrl.bounds.upper, True, uu, u)
+    ref = ctrl.unsaturated(state[:2], state[2:])
+    assert np.allclose(uu, ref, rtol=1e-10, atol=1e-10)
+    assert np.allclose(u, np.clip(ref, -4.0, 4.0), rtol=1e-10, atol=1e-10)
+    assert np.isclose(loop.module.hd(state, cd.theta), cd.Hd(state[:2], state[2:]), rtol=1e-12)
+
+
+def test_event_non_finite_stops_with_reason(general):
+    tr = general[1].run([0.1, 0.0], None, 12.0)
+    assert tr.metrics["stop_reason"] == "non_finite"
+    assert 9.0 < tr.t[-1] <= 10.0 and np.all(np.isfinite(tr.q))
+
+
+def test_event_cable_slack_is_located(planar_loop):
+    # without saturation the run stops where a tension crosses its lower bound (15 N here); bounds are run-time
+    # inputs of the compiled loop, so this loop comes from the same cached module
+    loop = compile_closed_loop(_planar_controller(lower=[15.0, 1.0]))
+    assert loop.module is planar_loop.module
+    tr = loop.run([5.5, -1.2, 0.4], None, 10.0, saturate=False)
+    assert tr.metrics["stop_reason"] == "cable_slack"
+    assert tr.t[-1] < 10.0
+    assert abs(tr.u[-1, 0] - 15.0) < 1e-6 and np.all(tr.u[:-1, 0] >= 15.0 - 1e-9) and tr.t[-1] > 0.1
+    assert loop.run([5.5, -1.2, 0.4], None, 10.0).metrics["stop_reason"] == "completed"  # saturated: no slack
+
+
+def test_event_left_box_is_located(planar_loop):
+    box = [[3.9, 4.5], [-2.3, -1.0], [-1.0, 1.0]]
+    tr = planar_loop.run([4.0, -2.0, 0.0], None, 20.0, box=box)
+    assert tr.metrics["stop_reason"] == "left_box"
+    b = np.array(box)
+    margin = np.min(np.minimum(tr.q[-1] - b[:, 0], b[:, 1] - tr.q[-1]))
+    assert abs(margin) < 1e-8
+
+
+def test_zero_order_hold_matches_piecewise_scipy(planar_loop):
+    from scipy.integrate import solve_ivp
+
+    ctrl = planar_loop.controller
+    rate, T = 20.0, 3.0
+    tr = planar_loop.run([4.0, -2.0, 0.0], None, T, control_rate=rate, samples=301)
+    plant = ctrl.compiled.model
+    theta = plant.model.param_values()
+    x = np.r_[4.0, -2.0, 0.0, 0.0, 0.0, 0.0]
+    k = 0
+    while k / rate < T - 1e-12:
+        u = ctrl(k / rate, x[:3], x[3:])
+
+        def f(_t, y, u=u):
+            _, v, gH, G, R = plant.momentum_gradient(y[:3], y[3:], theta)
+            return np.r_[v, -gH - R @ v + G @ u]
+
+        x = solve_ivp(f, (k / rate, min(T, (k + 1) / rate)), x, method="RK45", rtol=1e-10, atol=1e-12).y[:, -1]
+        k += 1
+    assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - x)) < 1e-6
+    # the applied input is constant between sampling instants
+    seg = (tr.t > 0.01) & (tr.t < 0.049)
+    assert np.ptp(tr.u[seg], axis=0).max() == 0.0
+
+
+def test_measurement_noise_is_seeded(planar_loop):
+    run = lambda seed: planar_loop.run([4.0, -2.0, 0.0], None, 2.0, control_rate=50.0, noise=0.01, seed=seed)  # noqa: E731
+    a, b, c = run(3), run(3), run(4)
+    assert np.array_equal(a.q, b.q) and not np.array_equal(a.q, c.q)
+    with pytest.raises(Exception, match="control_rate"):
+        planar_loop.run([4.0, -2.0, 0.0], None, 2.0, noise=0.01)
+
+
+def test_batch_equals_single_runs_and_ignores_chunking(planar_loop):
+    rng = np.random.default_rng(1)
+    q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.15, (7, 3))
+    masses = 2.0 + rng.normal(0, 0.05, 7)
+    a = simulate_batch(planar_loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=3, keep=5, samples=601)
+    b = simulate_batch(planar_loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=100, keep=5, samples=601)
+    assert all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
+    assert a.trajectories.shape == (7, 5, 6)
+    for i in (0, 6):
+        one = planar_loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601)
+        assert a.metrics["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
+        assert np.allclose(a.trajectories[i, -1], np.r_[one.q[-1], one.p[-1]], atol=1e-12)
+
+
+def test_scenario_reuses_compiled_loop_and_integrator_choice():
+    sc = load_scenario("planar-ucdr", ["simulation.t_final=3"])
+    first = sc.run()
+    loop, compile_s = sc.native, sc.timings["compile_s"]
+    second = sc.run()
+    assert sc.native is loop and sc.timings["compile_s"] == compile_s
+    assert np.array_equal(first.q, second.q) and first.metrics["integrator"] == "numba-dopri5"
+    ref = load_scenario("planar-ucdr", ["simulation.t_final=3", "simulation.integrator=scipy",
+                                        "simulation.method=RK45"]).run()
+    assert np.max(np.abs(first.q[-1] - ref.q[-1])) < 1e-8
+    with pytest.raises(Exception, match="need the compiled integrator"):
+        load_scenario("planar-ucdr", ["simulation.integrator=scipy", "simulation.control_rate=50"]).run()
+
+
+def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
+    code = (
+        "from idapbc.model import get_model\nfrom idapbc.design import potential_shaping\n"
+        "from idapbc.numeric import compile_design\nfrom idapbc.control import IDAPBCController, InputBounds\n"
+        "from idapbc.sim import compile_closed_loop\n"
+        "d = potential_shaping(get_model('planar-ucdr'), [3.0, -3.5, None], invariants='chi_psi', gains=0.1, Kv=3.0)\n"
+        "c = IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind='tension'))\n"
+        "loop = compile_closed_loop(c)\n"
+        "s = loop.module.run_one.stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
+    hits, misses, path = out.stdout.split()
+    assert int(hits) >= 1 and int(misses) == 0
+    assert path == str(planar_loop.path)
+
+
+def test_bad_options_are_reported_together(planar_loop):
+    with pytest.raises(Exception) as err:
+        planar_loop.run([4.0, -2.0, 0.0], None, -1.0, control_rate=-2.0, box=[[1, 0]])
+    text = str(err.value)
+    assert "t_final" in text and "control_rate" in text and "box" in text
+
+
+def test_report_json_has_stop_reason(capsys):
+    from idapbc.cli import main
+
+    assert main(["run", "planar-ucdr", "--json", "--set", "simulation.t_final=2", "--set",
+                 "simulation.box=[[3.9,4.5],[-2.3,-1.0],[-1.0,1.0]]"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["stop_reason"] == "left_box"
