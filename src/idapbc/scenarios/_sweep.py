@@ -130,6 +130,26 @@ def _structural(config: Mapping[str, Any], assignments: Mapping[str, float]) -> 
     return out
 
 
+def _validate_keys(base: Scenario, keys: Sequence[str], rows: np.ndarray, overrides: Sequence[str], name: str) -> None:
+    """Every key names a scenario entry (checked before any run)."""
+    problems = []
+    model = base.model
+    struct = {}
+    for j, k in enumerate(keys):
+        sec, key, sub, idx = _check_key(k)
+        if _batched(k):
+            if sec == "simulation" and idx >= model.n:
+                problems.append(f"{k}: {sec}.{key} has {model.n} entries ({list(model.coordinate_names)})")
+            if sec == "plant" and sub not in model.params:
+                problems.append(f"{k}: unknown parameter {sub!r}; the model's parameters are {sorted(model.params)}")
+        elif rows.size:
+            struct[k] = rows[0, j]
+    if problems:
+        raise ScenarioError(problems, header=f"invalid sweep keys ({len(problems)} problems)")
+    if struct:
+        load_scenario(name, _merge_overrides(_structural(base.config, struct), overrides))
+
+
 _SCENARIOS: dict[str, Scenario] = {}
 
 
@@ -330,9 +350,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         raise ScenarioError("give either --scheduler ADDRESS (an existing cluster) or --workers N (a local one), not both")
     keys, rows = sweep_runs([parse_vary(v) for v in vary], [parse_sample(s) for s in sample], samples, seed)
     base = load_scenario(scenario, list(overrides) or None)  # validates the scenario and the keys early
-    for k in keys:
-        if not _batched(k):
-            _structural(base.config, {k: 0.0})
+    _validate_keys(base, keys, rows, overrides, str(scenario))
     spec = SweepSpec(str(scenario), tuple(overrides), tuple(keys), tuple(map(tuple, rows.tolist())), int(seed), chunk_size)
     chunks = [list(range(i, min(len(rows), i + chunk_size))) for i in range(0, len(rows), chunk_size)]
     outdir = Path(out) if out is not None else None
