@@ -1,0 +1,220 @@
+"""Benchmarks of the compiled closed loop (issue 5); prints one JSON object.
+
+Parts (``--part a b c d``, default all):
+
+a. one planar 20 s run (rtol 1e-8): idapbc's compiled loop versus the same
+   closed loop (the NumPy IDA-PBC law + plant) in python-control
+   (``nlsys`` + ``input_output_response``, optional ``bench`` extra) and in
+   SciPy ``solve_ivp`` (RK45 = the same method, and DOP853), in the same run;
+b. batch throughput: planar 20 s trajectories per second on all cores;
+c. cost versus batch size, horizon and number of cables (cable robots from
+   ``CableRobot``; the model requires m <= n, so point masses carry 2-3 cables);
+d. design + certificate + compile time for every catalog model, cold (fresh
+   cache directory, new process) and cached (second process).
+
+Run: ``.venv/bin/python benchmarks/bench_scale.py [--part a b] [--repeat N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def _planar():
+    from idapbc import load_scenario
+
+    sc = load_scenario("planar-ucdr")
+    _ = sc.native
+    return sc
+
+
+def part_a(repeat: int) -> dict:
+    from scipy.integrate import solve_ivp
+
+    from idapbc import simulate
+
+    sc = _planar()
+    loop, ctrl = sc.native, sc.controller
+    q0 = np.array([4.0, -2.0, 0.0])
+    kern, total = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        tr = loop.run(q0, None, 20.0)
+        total.append(time.perf_counter() - t0)
+        kern.append(tr.metrics["integration_s"])
+    plant = ctrl.compiled.model
+    theta = plant.model.param_values()
+
+    def rhs(t, x):
+        q, p = x[:3], x[3:]
+        u = ctrl(t, q, p)
+        _, v, gH, G, R = plant.momentum_gradient(q, p, theta)
+        return np.concatenate([v, -gH - R @ v + G @ u])
+
+    t_eval = np.linspace(0, 20, 2001)
+    x0 = np.r_[q0, np.zeros(3)]
+    scipy_rk45, scipy_dop = [], []
+    for _ in range(max(1, repeat // 5)):
+        t0 = time.perf_counter()
+        sol = solve_ivp(rhs, (0, 20), x0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
+        scipy_rk45.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        simulate(ctrl, q0, None, 20.0, method="DOP853")
+        scipy_dop.append(time.perf_counter() - t0)
+    out = {
+        "idapbc_kernel_s_median": statistics.median(kern),
+        "idapbc_run_s_median": statistics.median(total),
+        "rhs_evaluations": tr.metrics["rhs_evaluations"],
+        "scipy_rk45_same_rhs_s": statistics.median(scipy_rk45),
+        "scipy_dop853_simulate_s": statistics.median(scipy_dop),
+        "final_state_difference_vs_scipy_rk45": float(np.max(np.abs(sol.y[:, -1] - np.r_[tr.q[-1], tr.p[-1]]))),
+    }
+    out["ratio_scipy_rk45_over_idapbc_run"] = out["scipy_rk45_same_rhs_s"] / out["idapbc_run_s_median"]
+    try:
+        import control as ct
+    except ImportError:
+        out["python_control"] = "not installed (pip install 'idapbc[bench]')"
+        return out
+    sys_ = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, states=6, inputs=0, outputs=6, name="planar")
+    pc = []
+    for _ in range(max(1, repeat // 10)):
+        t0 = time.perf_counter()
+        resp = ct.input_output_response(sys_, t_eval, 0, x0, solve_ivp_method="RK45",
+                                        solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
+        pc.append(time.perf_counter() - t0)
+    out["python_control_s"] = statistics.median(pc)
+    out["python_control_version"] = ct.__version__
+    out["ratio_python_control_over_idapbc_run"] = out["python_control_s"] / out["idapbc_run_s_median"]
+    out["final_state_difference_vs_python_control"] = float(np.max(np.abs(resp.states[:, -1] - np.r_[tr.q[-1], tr.p[-1]])))
+    return out
+
+
+def _batch(loop, B: int, t_final: float, seed: int = 0) -> float:
+    from idapbc import simulate_batch
+
+    rng = np.random.default_rng(seed)
+    q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.2, (B, 3))
+    res = simulate_batch(loop, q0, t_final=t_final, chunk_size=4096)
+    assert res.converged.mean() > 0.9 or t_final < 20
+    return res.wall_s
+
+
+def part_b() -> dict:
+    import numba
+
+    sc = _planar()
+    _batch(sc.native, 64, 20.0)  # compile / load the parallel kernel
+    wall = _batch(sc.native, 10_000, 20.0, seed=1)
+    return {"batch_runs": 10_000, "t_final": 20.0, "wall_s": wall, "trajectories_per_s": 10_000 / wall,
+            "threads": numba.get_num_threads(), "cores": os.cpu_count()}
+
+
+def _robot(kind: str, k: int):
+    import sympy as sp
+
+    from idapbc.model import CableRobot
+
+    m, g = sp.symbols("m g", positive=True)
+    if kind == "spatial-point":
+        anchors = [(0, 0, 0), (3, 0, 0), (1.5, 0, 2.5)][:k]
+        return CableRobot(kind=kind, anchors=anchors, attachments=None, mass=m, gravity=(0, -g, 0),
+                          parameters={"m": 3.0, "g": 9.81}, name=f"point-{k}").model(), [1.5, -2.0, 0.4 if k == 3 else 0.0]
+    anchors = [(0, 0), (4, 0)][:k]
+    return CableRobot(kind=kind, anchors=anchors, attachments=None, mass=m, gravity=(0, -g),
+                      parameters={"m": 2.0, "g": 9.81}, name=f"planar-point-{k}").model(), [2.0, -2.0]
+
+
+def part_c() -> dict:
+    from idapbc import IDAPBCController, compile_closed_loop, compile_design, potential_shaping
+
+    sc = _planar()
+    loop = sc.native
+    _batch(loop, 64, 20.0)
+    sizes = {B: _batch(loop, B, 20.0) for B in (500, 1000, 2000, 4000)}
+    horizons = {T: _batch(loop, 1000, T) for T in (5.0, 10.0, 20.0, 40.0)}
+    cables = {}
+    for kind, k in (("planar-point", 2), ("spatial-point", 2), ("spatial-point", 3)):
+        model, target = _robot(kind, k)
+        d = potential_shaping(model, target, gains=1.0, Kv=2.0)
+        lp = compile_closed_loop(IDAPBCController(compile_design(d)))
+        q0 = np.asarray(target) + 0.2
+        tr = lp.run(q0, None, 20.0)
+        ts = []
+        for _ in range(20):
+            ts.append(lp.run(q0, None, 20.0, samples=2).metrics["integration_s"])
+        steps = tr.metrics["steps"]
+        cables[f"{kind}-{k}"] = {"cables": k, "n": model.n, "kernel_s": min(ts), "steps": steps,
+                                 "us_per_step": min(ts) / steps * 1e6, "stop_reason": tr.metrics["stop_reason"]}
+    return {"batch_size_s": sizes, "per_run_ms_vs_batch": {B: w / B * 1e3 for B, w in sizes.items()},
+            "horizon_s_1000_runs": horizons, "cost_vs_cables": cables,
+            "note": "MechanicalModel requires m <= n (G full column rank), so point masses take 2-3 cables"}
+
+
+_D_CODE = r"""
+import json, time, sys
+t0 = time.perf_counter()
+from idapbc.model import get_model, list_models
+from idapbc.design import potential_shaping, certify
+from idapbc.numeric import compile_design
+from idapbc import IDAPBCController, load_scenario
+from idapbc.sim import compile_closed_loop
+imp = time.perf_counter() - t0
+out = {"import_s": imp}
+targets = {"planar-ucdr": ([3.0, -3.5, None], {"invariants": "chi_psi", "gains": 0.1, "Kv": 3.0}),
+           "spatial-ucdr": ([1.5, -2.0, 0.0], {"gains": 1.0, "Kv": 2.0})}
+for name in list_models():
+    if name not in targets:
+        out[name] = "no benchmark target"
+        continue
+    tgt, kw = targets[name]
+    t0 = time.perf_counter(); m = get_model(name); t1 = time.perf_counter()
+    d = potential_shaping(m, tgt, **kw); t2 = time.perf_counter()
+    certify(d); t3 = time.perf_counter()
+    cd = compile_design(d); t4 = time.perf_counter()
+    loop = compile_closed_loop(IDAPBCController(cd)); t5 = time.perf_counter()
+    loop.run(d.target, t_final=0.01, samples=2); t6 = time.perf_counter()
+    out[name] = {"model_s": t1 - t0, "design_s": t2 - t1, "certify_s": t3 - t2, "compile_design_s": t4 - t3,
+                 "compile_native_s": t5 - t4, "first_run_s": t6 - t5}
+print(json.dumps(out))
+"""
+
+
+def part_d() -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, IDAPBC_CACHE_DIR=cache)
+        runs = []
+        for _ in range(2):
+            res = subprocess.run([sys.executable, "-c", _D_CODE], capture_output=True, text=True, env=env, check=True)
+            runs.append(json.loads(res.stdout))
+    return {"cold": runs[0], "cached": runs[1],
+            "note": "compile_native_s includes numba's once-per-process start-up when the loop is the first one loaded"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--part", nargs="*", default=["a", "b", "c", "d"], choices=["a", "b", "c", "d"])
+    ap.add_argument("--repeat", type=int, default=20)
+    args = ap.parse_args()
+    out: dict = {"benchmark": "idapbc compiled closed loops (issue 5)", "cores": os.cpu_count()}
+    if "a" in args.part:
+        out["a_single_planar_20s"] = part_a(args.repeat)
+    if "b" in args.part:
+        out["b_batch_throughput"] = part_b()
+    if "c" in args.part:
+        out["c_scaling"] = part_c()
+    if "d" in args.part:
+        out["d_compile_times"] = part_d()
+    print(json.dumps(out, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main()
