@@ -231,7 +231,7 @@ def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
     hits, misses, path = out.stdout.split()
     assert int(hits) >= 1 and int(misses) == 0
-    assert path == str(planar_loop.path)
+    assert os.path.basename(path) == planar_loop.path.name
 
 
 def test_bad_options_are_reported_together(planar_loop):

@@ -335,7 +335,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
 
     Examples
     --------
-    >>> s = sweep("planar-ucdr", vary=["simulation.q0[0]=3.8:4.2:3"], overrides=["simulation.t_final=10"])
+    >>> s = sweep("planar-ucdr", vary=["simulation.q0[0]=3.8:4.2:3"])
     >>> s["runs"], s["converged"]
     (3, 3)
     """

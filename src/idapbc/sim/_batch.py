@@ -100,9 +100,9 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     >>> from idapbc import load_scenario
     >>> sc = load_scenario("planar-ucdr")
     >>> q0 = np.array(sc.config["simulation"]["q0"]) + np.array([[0.0, 0.0, 0.0], [0.1, 0.0, -0.1]])
-    >>> res = simulate_batch(sc.native, q0, t_final=10.0)
-    >>> res.runs, bool(res.converged.all())
-    (2, True)
+    >>> res = simulate_batch(sc.native, q0, t_final=20.0)
+    >>> res.runs, res.stop_reasons, bool(res.converged.all())
+    (2, ['completed', 'completed'], True)
     """
     model = loop.model
     n = model.n

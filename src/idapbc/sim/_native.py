@@ -522,8 +522,8 @@ def compile_closed_loop(controller: IDAPBCController, *, matched: Sequence[sp.Ex
     >>> from idapbc.numeric import compile_design
     >>> d = potential_shaping(get_model("spatial-ucdr"), [1.5, -2.0, 0.0], gains=1.0, Kv=2.0)
     >>> loop = compile_closed_loop(IDAPBCController(compile_design(d)))
-    >>> tr = loop.run([1.0, -1.5, 0.2], t_final=10.0)
-    >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-2
+    >>> tr = loop.run([1.0, -1.5, 0.0], t_final=20.0)
+    >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-3
     ('completed', True)
     """
     start = time.perf_counter()
