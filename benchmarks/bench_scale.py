@@ -70,7 +70,9 @@ def part_a(repeat: int) -> dict:
         t0 = time.perf_counter()
         simulate(ctrl, q0, None, 20.0, method="DOP853")
         scipy_dop.append(time.perf_counter() - t0)
+    lean = [loop.run(q0, None, 20.0, samples=2).metrics["integration_s"] for _ in range(repeat)]
     out = {
+        "idapbc_kernel_s_median_no_outputs": statistics.median(lean),
         "idapbc_kernel_s_median": statistics.median(kern),
         "idapbc_run_s_median": statistics.median(total),
         "rhs_evaluations": tr.metrics["rhs_evaluations"],
