@@ -108,3 +108,17 @@ def test_roa_cli_writes_table_plot_and_summary(capsys, tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     roa = region_of_attraction(load_scenario("planar-ucdr", ["simulation.t_final=15"]), ["x=3.0:5.0:5", "y=-4.0:-2.0:5"])
     assert roa.summary() == rep
+
+
+def test_sweep_on_an_existing_scheduler_address(tmp_path):
+    from dask.distributed import LocalCluster
+
+    kw = dict(vary=["simulation.q0[0]=3.9:4.1:3"], overrides=SET, chunk_size=1)
+    local = sweep("planar-ucdr", out=tmp_path / "a", **kw)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = sweep("planar-ucdr", out=tmp_path / "b", scheduler=cluster.scheduler_address, **kw)
+    assert remote["runs"] == 3 and remote["chunks"] == 3
+    assert same(pq.read_table(tmp_path / "a" / "results.parquet").to_pydict(),
+                pq.read_table(tmp_path / "b" / "results.parquet").to_pydict())
+    with pytest.raises(ScenarioError, match="not both"):
+        sweep("planar-ucdr", scheduler=cluster.scheduler_address, workers=2, **kw)
