@@ -114,7 +114,7 @@ def test_sweep_on_an_existing_scheduler_address(tmp_path):
     from dask.distributed import LocalCluster
 
     kw = dict(vary=["simulation.q0[0]=3.9:4.1:3"], overrides=SET, chunk_size=1)
-    local = sweep("planar-ucdr", out=tmp_path / "a", **kw)
+    sweep("planar-ucdr", out=tmp_path / "a", **kw)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         remote = sweep("planar-ucdr", out=tmp_path / "b", scheduler=cluster.scheduler_address, **kw)
     assert remote["runs"] == 3 and remote["chunks"] == 3

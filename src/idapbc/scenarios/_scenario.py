@@ -191,6 +191,10 @@ class Scenario:
         self.timings["compile_s"] = self.timings.get("compile_s", 0.0) + time.perf_counter() - start
         return loop
 
+    @cached_property
+    def _description(self) -> str:
+        return self.design.describe()  # SymPy printing: once, not at every run
+
     @property
     def integrator(self) -> str:
         """``simulation.integrator``: ``"numba"`` (default when numba imports) or ``"scipy"``."""
@@ -230,7 +234,7 @@ class Scenario:
         metrics["target"] = list(self.design.target)
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics)
-        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
+        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
                     constants=self.design.constants)
         return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd,
                           lengths=traj.lengths, target=traj.target, coordinate_names=traj.coordinate_names,
