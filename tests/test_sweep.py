@@ -122,3 +122,21 @@ def test_sweep_on_an_existing_scheduler_address(tmp_path):
                 pq.read_table(tmp_path / "b" / "results.parquet").to_pydict())
     with pytest.raises(ScenarioError, match="not both"):
         sweep("planar-ucdr", scheduler=cluster.scheduler_address, workers=2, **kw)
+
+
+def test_sweep_survives_a_lost_worker(tmp_path):
+    import os
+
+    def kill_one_worker(client):
+        workers = sorted(client.scheduler_info()["workers"])
+        try:
+            client.run(lambda: os._exit(1), workers=workers[:1])  # the nanny restarts it; its chunks are redone
+        except Exception:  # noqa: BLE001 - the killed worker cannot answer
+            pass
+
+    kw = dict(vary=["simulation.q0[0]=3.9:4.1:4"], overrides=SET, chunk_size=1)
+    sweep("planar-ucdr", out=tmp_path / "a", **kw)
+    lost = sweep("planar-ucdr", out=tmp_path / "b", workers=2, submit_hook=kill_one_worker, **kw)
+    assert lost["runs"] == 4
+    assert same(pq.read_table(tmp_path / "a" / "results.parquet").to_pydict(),
+                pq.read_table(tmp_path / "b" / "results.parquet").to_pydict())
