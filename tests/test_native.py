@@ -128,6 +128,9 @@ def test_compiled_law_equals_numpy_law(general, x):
     assert np.allclose(uu, ref, rtol=1e-10, atol=1e-10)
     assert np.allclose(u, np.clip(ref, -4.0, 4.0), rtol=1e-10, atol=1e-10)
     assert np.isclose(loop.module.hd(state, cd.theta), cd.Hd(state[:2], state[2:]), rtol=1e-12)
+    uu2, u2 = np.zeros(1), np.zeros(1)
+    hd = loop.module.observe(state, cd.theta, np.ascontiguousarray(cd.Kv), ctrl.bounds.lower, ctrl.bounds.upper, True, uu2, u2)
+    assert np.isclose(hd, cd.Hd(state[:2], state[2:]), rtol=1e-12) and np.array_equal(uu, uu2) and np.array_equal(u, u2)
 
 
 def test_event_non_finite_stops_with_reason(general):

@@ -131,7 +131,7 @@ def _tanh(expr: sp.Expr) -> sp.Expr:
 
 
 def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.Symbol], with_design: bool,
-           hint: str) -> dict[str, Any]:
+           hint: str, extra: Sequence[Any] = ()) -> dict[str, Any]:
     """Model (and design) entries as program values."""
     n, m = model.n, model.m
     q = model.coordinates
@@ -142,6 +142,7 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
         Md = sp.Matrix(design.Md)
         ex += list(Md) + [sp.diff(Md[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
         ex += list(design.grad_Vd) + list(sp.Matrix(design.J2))
+    ex += list(extra)
     vals = prog.exprs([_tanh(sp.sympify(e).xreplace(sub)) for e in ex], hint)
     it = iter(vals)
 
@@ -152,14 +153,16 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
                            "R": take(n, n)}
     if with_design:
         out.update(Md=take(n, n), dMd=[take(n, n) for _ in range(n)], gVd=take(n, 1), J2=take(n, n))
+    out["extra"] = [next(it) for _ in extra]
     return out
 
 
 def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, sub: Mapping[sp.Symbol, sp.Symbol],
-                      p: Sequence[sp.Expr]) -> tuple[list[sp.Expr], dict[str, Any]]:
-    """The law (2.15)/(2.19) on program values: returns (unsaturated u, the model terms with v and grad_q H)."""
+                      p: Sequence[sp.Expr], with_hd: bool = False) -> tuple[list[sp.Expr], dict[str, Any]]:
+    """The law (2.15)/(2.19) on program values: returns (unsaturated u, the model terms with v, grad_q H
+    and, with ``with_hd``, the desired Hamiltonian (2.10) ``Hd``)."""
     n, m = model.n, model.m
-    T = _terms(prog, model, design, sub, True, "k")
+    T = _terms(prog, model, design, sub, True, "k", [sp.sympify(design.Vd).xreplace(sub)] if with_hd else ())
     M, dM, gV, G, R, Md, dMd, gVd, J2 = (T[k] for k in ("M", "dM", "gV", "G", "R", "Md", "dMd", "gVd", "J2"))
     v = prog.chol_solve(M, p)
     gH = [prog.let(gV[k] - sp.Rational(1, 2) * sum(v[i] * dM[k][i, j] * v[j] for i in range(n) for j in range(n)), "g")
@@ -181,7 +184,8 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     Gtw = [prog.let(sum(G[i, a] * w[i] for i in range(n)), "G") for a in range(m)]
     Kv = [[sp.Symbol(f"Kv_{a}_{b}") for b in range(m)] for a in range(m)]
     uu = [prog.let(ues[a] - sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
-    return uu, dict(T, v=v, gH=gH)
+    hd = prog.let(sp.Rational(1, 2) * sum(p[i] * w[i] for i in range(n)) + T["extra"][0], "H") if with_hd else None
+    return uu, dict(T, v=v, gH=gH, Hd=hd)
 
 
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
@@ -221,6 +225,11 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     uu, _ = _controller_lines(pc, model, design, md_eq_m, sub_c, ps)
     control = [_JIT, "def control(x, thc, Kv, lo, hi, sat, uu, u):",
                *ind(state + load_c + pc.lines + saturation(uu)), "", ""]
+    # law and Hd together (output samples): observe(x, thc, Kv, lo, hi, sat, uu, u) -> Hd
+    po = _Program("o_")
+    uuo, OT = _controller_lines(po, model, design, md_eq_m, sub_c, ps, with_hd=True)
+    control += [_JIT, "def observe(x, thc, Kv, lo, hi, sat, uu, u):",
+                *ind(state + load_c + po.lines + saturation(uuo) + [f"return {printer.doprint(OT['Hd'])}"]), "", ""]
     # closed loop: rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx)
     pk = _Program("k_")
     uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps)
@@ -282,7 +291,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     return "\n".join(head + control + rhs + hdf + lenf) + _GENERIC
 
 
-_GENERATOR_VERSION = "3"
+_GENERATOR_VERSION = "4"
 _JIT = "@nb.njit(cache=True, error_model=\"numpy\")"
 
 

@@ -12,6 +12,7 @@ functions, all straight-line code:
   closed loop (2.18) with plant parameters ``thp``; with ``held`` the input is
   ``uheld`` (zero-order hold), else ``control``; disturbances d(t), f(t);
 * ``hd(x, thc)``: the desired Hamiltonian (2.10);
+* ``observe(x, thc, Kv, lo, hi, sat, uu, u)``: ``control`` and returns ``Hd`` (shared terms);
 * ``lengths(x, thp, out)``: cable lengths.
 
 This text adds a Dormand-Prince 5(4) integrator with SciPy RK45's step
@@ -80,11 +81,10 @@ def record(k, tk, x, held, uheld, thp, thc, Kv, lo, hi, sat, uu, u, T, Y, U, UU,
     T[k] = tk
     for i in range(NX):
         Y[k, i] = x[i]
-    control(x, thc, Kv, lo, hi, sat, uu, u)
+    HD[k] = observe(x, thc, Kv, lo, hi, sat, uu, u)
     for a in range(NM):
         UU[k, a] = uu[a]
         U[k, a] = uheld[a] if held else u[a]
-    HD[k] = hd(x, thc)
     lengths(x, thp, L[k])
 
 
