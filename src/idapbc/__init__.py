@@ -47,11 +47,12 @@ from idapbc.model import (
 )
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
 from idapbc.scenarios import Scenario, list_scenarios, load_scenario
-from idapbc.sim import Trajectory, simulate, simulate_ph
+from idapbc.sim import BatchResult, NativeLoop, Trajectory, compile_closed_loop, simulate, simulate_batch, simulate_ph
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BatchResult",
     "BoundsError",
     "CableRobot",
     "Certificate",
@@ -70,12 +71,14 @@ __all__ = [
     "PHDesign",
     "PortHamiltonianModel",
     "ModelError",
+    "NativeLoop",
     "Scenario",
     "ScenarioError",
     "SimulationError",
     "Trajectory",
     "certify",
     "certify_ph",
+    "compile_closed_loop",
     "compile_design",
     "compile_model",
     "equilibrium_tools",
@@ -94,4 +97,5 @@ __all__ = [
     "resolve_target",
     "simulate",
     "simulate_ph",
+    "simulate_batch",
 ]

@@ -8,6 +8,7 @@ from idapbc.scenarios._config import apply_overrides, parse_override, register_c
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
+from idapbc.scenarios._sweep import sweep
 
 __all__ = [
     "DESIGN_METHODS",
@@ -23,5 +24,6 @@ __all__ = [
     "register_keys",
     "register_scenario_kind",
     "resolve_gains",
+    "sweep",
     "validate_config",
 ]

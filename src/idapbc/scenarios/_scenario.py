@@ -22,7 +22,8 @@ from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, simulate
+from idapbc.sim._options import check_scipy_options, default_integrator, realism_options
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
 
@@ -167,21 +168,51 @@ class Scenario:
         return self.compiled.model, dict(params)
 
     @cached_property
-    def disturbances(self) -> tuple[Callable[[float], np.ndarray] | None, Callable[[float], np.ndarray] | None]:
-        """``[disturbance]``: matched d(t) (m formulas in t) and unmatched f(t) (n formulas in t)."""
+    def disturbance_exprs(self) -> tuple[list[sp.Expr] | None, list[sp.Expr] | None]:
+        """``[disturbance]`` parsed: matched d(t) (m formulas in t) and unmatched f(t) (n formulas in t)."""
         sec = self._section("disturbance")
         t = sp.Symbol("t", real=True)
-        out: list[Callable[[float], np.ndarray] | None] = []
+        out: list[list[sp.Expr] | None] = []
         for key, size in (("matched", self.model.m), ("unmatched", self.model.n)):
             if key not in sec:
                 out.append(None)
                 continue
             if len(sec[key]) != size:
                 raise ScenarioError(f"disturbance.{key} has {len(sec[key])} formulas, expected {size}")
-            exprs = [parse_expression(e, [t], where=f"{self.source}: disturbance.{key}[{i}]") for i, e in enumerate(sec[key])]
+            out.append([parse_expression(e, [t], where=f"{self.source}: disturbance.{key}[{i}]") for i, e in enumerate(sec[key])])
+        return out[0], out[1]
+
+    @cached_property
+    def disturbances(self) -> tuple[Callable[[float], np.ndarray] | None, Callable[[float], np.ndarray] | None]:
+        """The disturbances as callables of t (for the SciPy integrator)."""
+        t = sp.Symbol("t", real=True)
+        out: list[Callable[[float], np.ndarray] | None] = []
+        for exprs in self.disturbance_exprs:
+            if exprs is None:
+                out.append(None)
+                continue
             f = sp.lambdify([t], exprs, modules="numpy")
             out.append(lambda tt, f=f: np.asarray(f(tt), dtype=float))
         return out[0], out[1]
+
+    @cached_property
+    def native(self) -> NativeLoop:
+        """The compiled closed loop (numba), generated once and cached on disk."""
+        controller = self.controller
+        matched, unmatched = self.disturbance_exprs
+        start = time.perf_counter()
+        loop = compile_closed_loop(controller, matched=matched, unmatched=unmatched)
+        self.timings["compile_s"] = self.timings.get("compile_s", 0.0) + time.perf_counter() - start
+        return loop
+
+    @cached_property
+    def _description(self) -> str:
+        return self.design.describe()  # SymPy printing: once, not at every run
+
+    @property
+    def integrator(self) -> str:
+        """``simulation.integrator``: ``"numba"`` (default when numba imports) or ``"scipy"``."""
+        return self._section("simulation").get("integrator") or default_integrator()
 
     def run(self) -> Trajectory:
         """Simulate the scenario; metrics include certificate, target and timings."""
@@ -198,13 +229,20 @@ class Scenario:
             raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
         controller = self.controller
         plant, plant_params = self.plant
-        start = time.perf_counter()
-        matched, unmatched = self.disturbances
         if "legs" in sim:  # several targets in sequence, one trajectory (scenarios/_cable_methods.py)
             from idapbc.scenarios._cable_methods import run_legs
 
+            start = time.perf_counter()
             traj = run_legs(self)
+        elif self.integrator == "numba":
+            loop = self.native
+            start = time.perf_counter()
+            traj = loop.run(q0, p0, sim.get("t_final", 20.0), plant_params=plant_params, samples=sim.get("samples"),
+                            rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), **realism_options(sim))
         else:
+            check_scipy_options(sim, self.source)
+            start = time.perf_counter()
+            matched, unmatched = self.disturbances
             traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
                             method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
                             samples=sim.get("samples"), matched=matched, unmatched=unmatched)
@@ -215,7 +253,7 @@ class Scenario:
         metrics["target"] = list(self.design.target)
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics)
-        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
+        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
                     constants=self.design.constants)
         return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd,
                           lengths=traj.lengths, target=traj.target, coordinate_names=traj.coordinate_names,
