@@ -100,7 +100,7 @@ class _Evaluator:
         self.q_star = design.target
 
     def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, with_p: bool = True) -> np.ndarray:
-        f = sp.lambdify(self.args, expr, modules="mpmath")
+        f = sp.lambdify(self.args, expr, modules="mpmath", cse=True)
         out = []
         with mpmath.workdps(self.dps):
             if at is None:
