@@ -2,5 +2,6 @@
 
 from idapbc.control._bounds import InputBounds
 from idapbc.control._idapbc import IDAPBCController
+from idapbc.control._redundant import distribute_tensions
 
-__all__ = ["IDAPBCController", "InputBounds"]
+__all__ = ["IDAPBCController", "InputBounds", "distribute_tensions"]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from idapbc.control._bounds import InputBounds
+from idapbc.control._redundant import distribute_tensions
 from idapbc.numeric import CompiledDesign
 
 __all__ = ["IDAPBCController"]
@@ -60,6 +61,9 @@ class IDAPBCController:
         else:
             MdMi = Md @ np.linalg.inv(M)
             rhs = gH + R @ v - MdMi @ gHd + J2 @ w - 0.5 * (R @ v + MdMi @ (R @ w))
+        if G.shape[1] > G.shape[0]:  # more inputs than coordinates: distribute the force G u (control/_redundant.py)
+            assert self.bounds is not None
+            return distribute_tensions(G, rhs - G @ (cd.Kv @ (G.T @ w)), self.bounds.lower, self.bounds.upper)
         GtG = G.T @ G
         u_es = np.linalg.solve(GtG, G.T @ rhs)
         return u_es - cd.Kv @ (G.T @ w)

@@ -127,6 +127,9 @@ def _projected_values(ev: _Evaluator, bracket: sp.MatrixBase, at: Sequence[Seque
     """
     model = ev.model
     n, m = model.n, model.m
+    if m >= n:  # G has full row rank (checked at model construction): G G^+ = I
+        pts = len(at) if at is not None else len(ev.qs)
+        return np.zeros((pts, n), dtype=complex)
     both = sp.Matrix.vstack(sp.Matrix(bracket).reshape(n, 1), sp.Matrix(model.G).reshape(n * m, 1))
     vals = ev.values(both, at=at, with_p=with_p)
     out = []
@@ -157,7 +160,8 @@ def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: 
         proof = prove_zero(residual, budget=budget)
     method = f"symbolic ({proof.method})"
     if not proof.proved and structural is not None and structural[1].proved:
-        why = ("G_perp too large to form; numeric check uses (I - G G^+)" if projected else
+        why = ("G has full row rank" if ev.model.m >= ev.model.n else
+               "G_perp too large to form; numeric check uses (I - G G^+)" if projected else
                "preferred over direct simplification" if prefer_structural else
                "direct simplification exceeded its budget" if proof.budget_exceeded else "direct simplification did not reach 0")
         proof, method = structural[1], f"structural: {structural[0]} ({structural[1].method}; {why})"
@@ -205,7 +209,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
 
     # Projected mode: residuals G_perp x are checked as (I - G G^+) x, and a
     # structural proof that grad f_i = -(column i of G) replaces G_perp grad f_i = 0.
-    projected = design.structure.get("residuals") == "projected"
+    projected = design.structure.get("residuals") == "projected" or model.m >= model.n
     prop6 = design.structure.get("prop6")
 
     # (2.16) kinetic energy matching ------------------------------------------------
@@ -238,6 +242,11 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
                 proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=budget)
         structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0"
                           + (" (grad f_i = -G e_i)" if proof.proved and lengths else ""), proof)
+    if model.m >= model.n:
+        trivial = ("fully actuated: G has full row rank, so G_perp is empty", ZeroProof("zero", "trivial"))
+        structural_pot = trivial
+        if not checks[-1].method.startswith("structural"):
+            checks[-1] = _matching_check("kinetic_matching (2.16)", kin, ev, budget, trivial, projected, prefer)
     pot_name = "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" if prop6 is not None else "potential_matching (2.17)"
     checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected, prefer))
 

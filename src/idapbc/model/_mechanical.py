@@ -148,8 +148,6 @@ class MechanicalModel:
         if G is not None:
             if G.rows != n:
                 problems.append(f"G has {G.rows} rows, expected {n} (one per coordinate)")
-            if G.cols > n:
-                problems.append(f"G has {G.cols} columns but the model has only {n} coordinates")
             if G.cols == 0:
                 problems.append("G has no columns: the model has no input")
         if R is not None:
@@ -235,7 +233,8 @@ class MechanicalModel:
                     problems.append(f"M is not positive definite at {where}: smallest eigenvalue {eig[0]:.4g}")
                 sv = np.linalg.svd(Gq, compute_uv=False)
                 if sv[-1] <= 1e-10 * max(1.0, sv[0]):
-                    problems.append(f"G does not have full column rank {self.m} at {where}: singular values {np.array2string(sv, precision=3)}")
+                    kind = f"full column rank {self.m}" if self.m <= self.n else f"full row rank {self.n} (redundant inputs)"
+                    problems.append(f"G does not have {kind} at {where}: singular values {np.array2string(sv, precision=3)}")
                 if np.all(np.isfinite(Rq)) and np.linalg.eigvalsh(0.5 * (Rq + Rq.T))[0] < -1e-12:
                     problems.append(f"R is not positive semi-definite at {where}")
                 if len(problems) >= 3:
@@ -256,8 +255,13 @@ class MechanicalModel:
 
     @property
     def underactuation(self) -> int:
-        """Underactuation degree ``n - m``."""
-        return self.n - self.m
+        """Underactuation degree ``n - m`` (0 when there are at least as many inputs as coordinates)."""
+        return max(self.n - self.m, 0)
+
+    @property
+    def redundancy(self) -> int:
+        """Actuation redundancy ``m - n`` (e.g. more cables than degrees of freedom), else 0."""
+        return max(self.m - self.n, 0)
 
     @property
     def coordinate_names(self) -> tuple[str, ...]:
@@ -301,7 +305,13 @@ class MechanicalModel:
 
     @cached_property
     def G_perp(self) -> sp.ImmutableMatrix:
-        """Full-row-rank left annihilator of ``G`` (``G_perp G = 0``), see (3.13)."""
+        """Full-row-rank left annihilator of ``G`` (``G_perp G = 0``), see (3.13).
+
+        Empty (0 x n) when ``m >= n``: G then has full row rank (checked at
+        construction) and every force is matched.
+        """
+        if self.m >= self.n:
+            return sp.ImmutableMatrix(sp.zeros(0, self.n))
         pvals = list(self.parameters.values())
         qs = self.sample_configurations(4, seed=7)
 
