@@ -23,7 +23,7 @@ def spidercam():
 
 
 def _R(a, b, g):
-    return np.array(rotation_matrix("spatial-rigid", sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), (a, b, g)))),
+    return np.array(rotation_matrix("spatial-rigid", sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), (a, b, g), strict=False))),
                     dtype=float)
 
 
@@ -35,7 +35,7 @@ def test_body_rate_matrix_is_vee_RtRdot(a, b, g, da, db, dg):
     Rdot = (_R(a + h * da, b + h * db, g + h * dg) - _R(a - h * da, b - h * db, g - h * dg)) / (2 * h)
     W = R.T @ Rdot
     w = np.array([W[2, 1], W[0, 2], W[1, 0]])
-    T = np.array(body_rate_matrix(sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), (a, b, g)))), dtype=float)
+    T = np.array(body_rate_matrix(sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), (a, b, g), strict=False))), dtype=float)
     assert np.allclose(T @ [da, db, dg], w, atol=1e-7)
 
 
@@ -85,7 +85,7 @@ def test_spidercam_jacobian_is_3_30_times_T(spidercam):
     fG = _num(spidercam, spidercam.G)
     q = np.array([-0.5, 0.3, 0.5, 0.17, 0.6, 0.07])
     R = _R(*q[3:])
-    Tb = np.array(body_rate_matrix(sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), q[3:]))), dtype=float)
+    Tb = np.array(body_rate_matrix(sp.symbols("a b c")).subs(dict(zip(sp.symbols("a b c"), q[3:], strict=False))), dtype=float)
     T = R @ Tb
     rows = []
     for A, B in zip(SPIDERCAM_ANCHORS, SPIDERCAM_ATTACHMENTS, strict=True):

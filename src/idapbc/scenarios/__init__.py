@@ -1,9 +1,9 @@
 """Scenarios (TOML) and the built-in studies."""
 
+from idapbc.scenarios import _cable_methods  # noqa: F401,E402  (theorem1, prop6, simulation.legs)
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario
-from idapbc.scenarios import _cable_methods  # noqa: F401,E402  (theorem1, prop6, simulation.legs)
 
 __all__ = [
     "DESIGN_METHODS",
