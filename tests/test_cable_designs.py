@@ -79,11 +79,17 @@ def test_distribute_tensions_keeps_force_and_margin():
     assert np.all(u >= 0.5 - 1e-9)
 
 
-def test_prop6_spidercam_6_30():
-    model = get_model("spidercam")
-    d = prop6_design(model, target_lengths=[5.0, 4.5, 5.5, 5.0], gains=5.0, Kv=5.0)
+@pytest.fixture(scope="module")
+def spidercam_scenario():
+    """Shared by the Prop. 6 test and the scenario run (the design and certificate are built once)."""
+    return load_scenario("spidercam", ["simulation.t_final=40.0"])
+
+
+def test_prop6_spidercam_6_30(spidercam_scenario):
+    d = spidercam_scenario.design
+    assert d.method == "prop6" and d.model.name == "spidercam"
     assert np.allclose(d.target, [-0.5147, 0.3349, 0.5501, 0.1738, 0.6288, 0.0740], atol=6e-5)
-    cert = certify(d, points=6)
+    cert = spidercam_scenario.certificate
     assert cert.ok
     assert "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" in cert.to_dict()
     K, A = stiffness_6_30(d)
@@ -122,9 +128,9 @@ def test_offset_form_is_7_7():
 
 
 @pytest.mark.parametrize("name, t_final", [("spidercam", 40.0), ("aras-ucdr", None), ("spatial-ucdr-potential", 60.0)])
-def test_cable_scenarios_converge_inside_bounds(name, t_final):
+def test_cable_scenarios_converge_inside_bounds(name, t_final, spidercam_scenario):
     sets = [f"simulation.t_final={t_final}"] if t_final else []
-    sc = load_scenario(name, sets)
+    sc = spidercam_scenario if name == "spidercam" else load_scenario(name, sets)
     traj = sc.run()
     m = traj.metrics
     lo, hi = sc.bounds.lower, sc.bounds.upper

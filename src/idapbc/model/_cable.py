@@ -74,6 +74,9 @@ class CableRobot:
     damping : optional diagonal (sequence of n numbers) or n x n natural damping R
     parameters : mapping name -> default value for symbols used in the entries
     name, description : labels
+    extra_invariants : mapping name -> functions f(q) with G_perp grad f = 0 (besides ``"lengths"``)
+    default_invariants : name of the set listed first (the default of potential shaping);
+        by default the first extra set, else ``"lengths"``
 
     Entries may be numbers or sympy expressions in the declared parameters.
     """
@@ -89,6 +92,7 @@ class CableRobot:
     name: str = "cable-robot"
     description: str = ""
     extra_invariants: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+    default_invariants: str | None = None
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -241,6 +245,10 @@ class CableRobot:
         # Extra (preset-specific) sets come first: the first set is the default.
         invariants: dict[str, list[sp.Expr]] = {k: list(v) for k, v in self.extra_invariants.items()}
         invariants["lengths"] = lengths
+        if self.default_invariants is not None:
+            if self.default_invariants not in invariants:
+                raise ModelError(f"default_invariants {self.default_invariants!r} is not one of {sorted(invariants)}")
+            invariants = {self.default_invariants: invariants[self.default_invariants], **invariants}
         return MechanicalModel(
             name=self.name,
             coordinates=q,

@@ -95,6 +95,7 @@ def spatial_ucdr_robot() -> CableRobot:
         description="spatial 3-DOF underactuated cable robot: point mass on two cables (Sec. 3.2)",
         # x and y^2 + z^2 are functions of l1, l2 ((4.11), (4.24)): the invariants of (7.7).
         extra_invariants={"x_rho": [x, y**2 + z**2]},
+        default_invariants="lengths",
     )
 
 
