@@ -92,6 +92,18 @@ def test_prop6_spidercam_6_30(spidercam_scenario):
     cert = spidercam_scenario.certificate
     assert cert.ok
     assert "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" in cert.to_dict()
+    # the chain-rule Hessian used for 6-DOF bodies agrees with finite differences of grad Vd
+    import sympy as sp
+
+    args = list(d.model.coordinates) + list(d.model.parameters)
+    fg = sp.lambdify(args, d.grad_Vd)
+    fh = sp.lambdify(args, d.hess_Vd)
+    pv = d.model.param_values()
+    for q in [np.asarray(d.target), np.asarray(d.target) + [0.1, -0.2, 0.1, 0.2, -0.1, 0.3]]:
+        h = 1e-6
+        fd = np.column_stack([(np.asarray(fg(*(q + h * e), *pv), dtype=float) - np.asarray(fg(*(q - h * e), *pv), dtype=float)).ravel()
+                              / (2 * h) for e in np.eye(6)])
+        assert np.allclose(np.asarray(fh(*q, *pv), dtype=float), fd, atol=1e-6)
     K, A = stiffness_6_30(d)
     assert np.min(np.linalg.eigvals(K).real) > 0 and np.max(np.linalg.eigvals(A).real) < 0
     # P grad V is not a gradient here (K asymmetric): (6.30) cannot be read as a symmetric Hessian test

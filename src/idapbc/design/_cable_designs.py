@@ -58,6 +58,28 @@ from idapbc.model import MechanicalModel, statics
 __all__ = ["prop6_design", "stiffness_6_30", "target_from_lengths", "theorem1_design", "uses_projection"]
 
 
+def _chain_rule_hessian(design: Design, base: sp.Expr) -> None:
+    """Fill ``design.hess_Vd`` by the chain rule (exact, much faster than ``sp.hessian`` for 6-DOF bodies).
+
+    ``Vd = base + phi(f)`` with a separable ``phi = sum_i phi_i(F_i)``:
+    ``Hess Vd = Hess base + sum_i phi_i'(f_i) Hess f_i + phi_i''(f_i) grad f_i grad f_i^T``.
+    Stored in the instance's cache of the ``hess_Vd`` cached property.
+    """
+    th1 = design.structure["theorem1"]
+    funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
+    q = list(design.model.coordinates)
+    if any(sp.diff(phi, a, b) != 0 for a in F for b in F if a != b):
+        return  # not separable: keep the plain sp.hessian
+    H = sp.hessian(base, q) if base != 0 else sp.zeros(len(q), len(q))
+    back = dict(zip(F, funcs, strict=True))
+    for f, Fi in zip(funcs, F, strict=True):
+        g = sp.Matrix([sp.diff(f, c) for c in q])
+        d1 = sp.diff(phi, Fi).subs(back)
+        d2 = sp.diff(phi, Fi, 2).subs(back)
+        H += d1 * g.jacobian(q) + d2 * (g * g.T)
+    design.__dict__["hess_Vd"] = sp.ImmutableMatrix(H)
+
+
 def uses_projection(model: MechanicalModel) -> bool:
     """True when a symbolic ``G_perp`` would be too large (n >= 5 or n - m >= 2 with n >= 4)."""
     return model.n >= 5 or (model.underactuation >= 2 and model.n >= 4)
@@ -113,7 +135,10 @@ def theorem1_design(model: MechanicalModel, target: Sequence[float | None] | Non
     structure["prefer_structural"] = True  # Theorem 1 is proved by structure; direct simplification of sqrt terms is slow
     if uses_projection(model):
         structure["residuals"] = "projected"
-    return replace(d, structure=structure)
+    d = replace(d, structure=structure)
+    if uses_projection(model):
+        _chain_rule_hessian(d, model.V)
+    return d
 
 
 def stiffness_6_30(design: Design) -> tuple[np.ndarray, np.ndarray]:
@@ -181,5 +206,6 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
                structure=structure, constants=constants,
                notes=[f"Vd = sum k_i ln cosh(l_i - l_id) (Prop. 6), k = {k.tolist()}",
                       "gravity of the unactuated directions not compensated: closed loop (6.31), stability by (6.30)"])
-    _ = d.Md_equals_M
+    if uses_projection(model):
+        _chain_rule_hessian(d, sp.Integer(0))
     return d

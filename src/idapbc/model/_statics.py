@@ -336,9 +336,19 @@ class Statics:
         return np.asarray(res.x) if res.status == 0 else None
 
 
+_STATICS: dict[int, tuple[MechanicalModel, Statics]] = {}
+
+
 def statics(model: MechanicalModel) -> Statics:
-    """Numeric statics of ``model`` (see :class:`Statics`)."""
-    return Statics(model)
+    """Numeric statics of ``model`` (see :class:`Statics`); cached per model object (models are frozen)."""
+    hit = _STATICS.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    if len(_STATICS) > 32:
+        _STATICS.clear()
+    st = Statics(model)
+    _STATICS[id(model)] = (model, st)
+    return st
 
 
 def aras_theta(x: float, y: float, l1: float, l2: float, a: float, b: float) -> float:

@@ -153,6 +153,8 @@ def run_legs(scenario: Any) -> Trajectory:
     metrics = compute_metrics(t, qs, us, Hd, last.target, lengths, model.input_kind)
     metrics["Hd_max_increase"] = max(tr.metrics["Hd_max_increase"] for tr in parts)  # Hd changes between legs
     metrics["legs"] = legs_info
+    st = legs_info[-1]["settling_time"]  # settling of the last leg, on the common time axis
+    metrics["settling_time"] = None if st is None else st + legs_info[-1]["t_start"]
     meta = dict(parts[0].meta, legs=len(parts))
     return Trajectory(t=t, q=qs, p=cat("p"), u=us, u_unsat=cat("u_unsat"), Hd=Hd, lengths=lengths, target=last.target,
                       coordinate_names=last.coordinate_names, input_names=last.input_names, metrics=metrics, meta=meta)

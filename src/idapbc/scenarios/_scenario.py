@@ -198,7 +198,7 @@ class Scenario:
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)
         metrics["certificate"] = self.certificate.to_dict()
-        metrics["target"] = list(self.design.target)
+        metrics["target"] = [float(v) for v in traj.target]  # the last leg's target when there are legs
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics)
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
