@@ -174,8 +174,11 @@ def _prove_scalar(e: sp.Expr, budget: float | None) -> ZeroProof:
             if num == 0:
                 return ZeroProof("zero", "algebraic reduction")
             if relations:
-                _, rem = sp.reduced(num, relations, *gens, order="lex")
-                if sp.expand(rem) == 0:
+                try:
+                    _, rem = sp.reduced(num, relations, *gens, order="lex")
+                except sp.PolynomialError:  # a generator also appears with a negative power: skip to simplify
+                    rem = None
+                if rem is not None and sp.expand(rem) == 0:
                     return ZeroProof("zero", "algebraic reduction")
             if sp.simplify(e) == 0:
                 return ZeroProof("zero", "simplify")

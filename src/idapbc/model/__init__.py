@@ -24,3 +24,5 @@ __all__ = [
     "register_model_file",
     "rotation_matrix",
 ]
+
+from idapbc.model import _benchmarks as _benchmarks  # noqa: E402,F401  (registers the benchmark systems)

@@ -1,0 +1,331 @@
+"""Kinetic-energy shaping for underactuation degree one: Proposition 1 and the procedure of Sec. 4.3.
+
+Proposition 1, (4.26): for ``Hess Vd(q*) > 0`` it is necessary that
+
+    (G_perp Md M^-1 d(G_perp grad V)/dq)|_{q*} > 0.
+
+The procedure of Sec. 4.3 (Fig. 4.1), for ``G_perp = e_k^T`` (G of the form (4.28)):
+
+1. ``Md^-1`` has the structure (4.30): constants ``a_i`` on the diagonal and
+   ``b_i`` in row/column k, and one function ``a(q)`` at (k, k);
+2. ``gamma = e_k^T adj(Md^-1) adj(M)`` (4.31) is independent of ``a(q)``,
+   ``det Md^-1 = phi1 a + phi2``; so (4.26) is checked *before* any PDE;
+3. J2 is linear in p and only its k-th row matters: ``e_k^T J2 = sum_l (p^T beta_l) e_l^T``,
+   ``B = [beta_l]`` with a zero k-th column (4.34);
+4. every entry of the symmetric identity (4.36) except (k, k),
+   ``dM^-1/dq_k + B Md^-1 + Md^-1 B^T = 0``, is linear in B with *constant*
+   coefficients ``Psi`` (4.37); B is its right-pseudo-inverse solution;
+5. the (k, k) entry is the remaining PDE (4.38)
+   ``gamma . grad a / (phi1 a + phi2) = det M f(q)``,
+   ``f = (dM^-1/dq_k)_kk + 2 (B Md^-1)_kk``; case 1 (M depends on q_k only):
+   the ODE (4.39) with solution (4.40) ``a = (lambda e^{phi1 F} - phi2)/phi1``,
+   ``F = int det M f / gamma_k dq_k``; case 2 (f = 0): constant a; case 3: a
+   linear first-order PDE for ``ln(phi1 a + phi2)/phi1``.
+
+A constant Md solves (2.16) with J2 = 0 whenever ``G_perp grad(p^T M^-1 p) = 0``
+(:func:`constant_Md_possible`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import sympy as sp
+
+from idapbc.errors import DesignError
+from idapbc.expr import BudgetExceeded, prove_zero, time_limit
+from idapbc.model import MechanicalModel
+
+__all__ = ["KineticResult", "Proposition1", "check_proposition1", "constant_Md_possible", "kinetic_procedure",
+           "proposition1", "unactuated_index"]
+
+
+@dataclass(frozen=True)
+class Proposition1:
+    """The value of (4.26) at q*, whether it holds, and whether it vanishes for every q."""
+
+    value: float
+    ok: bool
+    identically_zero: bool
+    expression: sp.Expr
+
+    def reason(self) -> str:
+        if self.ok:
+            return f"Proposition 1 (4.26) holds: {self.value:.6g} > 0"
+        extra = " (it is identically zero in q, so no gain or phi can fix it)" if self.identically_zero else ""
+        return (f"Proposition 1 (4.26) fails: (G_perp Md M^-1 d(G_perp grad V)/dq)(q*) = {self.value:.6g} is not > 0{extra}; "
+                "Hess Vd(q*) cannot be positive definite with this Md: change Md (its signs/couplings)")
+
+
+def _numeric(expr: sp.Expr, model: MechanicalModel, q: Sequence[float]) -> float:
+    sub = dict(zip(model.coordinates, (sp.Float(v, 30) for v in q), strict=True))
+    sub.update({s: sp.Float(v, 30) for s, v in model.parameters.items()})
+    return float(sp.N(expr.subs(sub), 20))
+
+
+def proposition1(model: MechanicalModel, Md: sp.MatrixBase, target: Sequence[float], *, budget: float = 5.0) -> Proposition1:
+    """Evaluate the necessary condition (4.26) for ``Md`` at ``q* = target``.
+
+    Examples
+    --------
+    >>> from idapbc.model import get_model
+    >>> m = get_model("vtol")
+    >>> proposition1(m, m.M, [0.0, 0.0, 0.0]).ok   # Md = M: potential shaping cannot work (B.2)
+    False
+    """
+    if model.underactuation != 1:
+        raise DesignError(f"Proposition 1 is stated for underactuation degree one; {model.name!r} has {model.underactuation}")
+    q = sp.Matrix(model.coordinates)
+    Gp = sp.Matrix(model.G_perp)
+    h = (Gp * sp.Matrix(model.grad_V))[0, 0]
+    dh = sp.Matrix([h]).jacobian(q)
+    expr = sp.cancel((Gp * sp.Matrix(Md) * sp.Matrix(model.M_inv) * dh.T)[0, 0])
+    value = _numeric(expr, model, target)
+    zero = expr == 0 or prove_zero(sp.Matrix([expr]), budget=budget).proved
+    return Proposition1(value, bool(value > 1e-12), bool(zero), expr)
+
+
+def check_proposition1(model: MechanicalModel, Md: sp.MatrixBase, target: Sequence[float]) -> Proposition1:
+    """:func:`proposition1`, raising :class:`DesignError` with the reason when (4.26) fails."""
+    res = proposition1(model, Md, target)
+    if not res.ok:
+        raise DesignError(res.reason())
+    return res
+
+
+def constant_Md_possible(model: MechanicalModel, budget: float = 5.0) -> bool:
+    """True when ``G_perp grad(p^T M^-1 p) = 0``: every constant Md solves (2.16) with J2 = 0."""
+    p = sp.Matrix(model.momenta)
+    kin = (p.T * sp.Matrix(model.M_inv) * p)[0, 0]
+    g = sp.Matrix([sp.diff(kin, c) for c in model.coordinates])
+    expr = (sp.Matrix(model.G_perp) * g).applyfunc(sp.cancel)
+    return all(e == 0 for e in expr) or prove_zero(expr, budget=budget).proved
+
+
+def unactuated_index(model: MechanicalModel) -> int:
+    """k with ``G_perp`` proportional to ``e_k^T`` (4.28); DesignError otherwise."""
+    if model.underactuation != 1:
+        raise DesignError(f"the procedure of Sec. 4.3 needs underactuation degree one; {model.name!r} has {model.underactuation}")
+    nz = [j for j, e in enumerate(model.G_perp) if e != 0]
+    if len(nz) != 1:
+        raise DesignError(f"the procedure of Sec. 4.3 needs G = P [I, 0]^T (4.28), i.e. G_perp = e_k^T; {model.name!r} has "
+                          f"G_perp = {sp.sstr(model.G_perp)}. Use a constant Md when G_perp grad(p^T M^-1 p) = 0, "
+                          "or solve_J2 for a proposed Md")
+    return nz[0]
+
+
+@dataclass(frozen=True)
+class KineticResult:
+    """Everything the procedure of Sec. 4.3 computed (for reports and tests)."""
+
+    model: MechanicalModel
+    k: int
+    Md_inv_structure: sp.ImmutableMatrix
+    a_symbol: sp.Symbol
+    gamma: sp.ImmutableMatrix
+    phi: tuple[sp.Expr, sp.Expr]
+    Psi: sp.ImmutableMatrix
+    B: sp.ImmutableMatrix
+    f: sp.Expr
+    pde: sp.Expr
+    case: int
+    a: sp.Expr
+    Md: sp.ImmutableMatrix
+    J2: sp.ImmutableMatrix
+    prop1: Proposition1
+    route: str
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _const(value: Any, name: str) -> sp.Expr:
+    if isinstance(value, sp.Basic):
+        return value
+    try:
+        return sp.nsimplify(float(value), rational=True)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be a number, got {value!r}") from None
+
+
+def kinetic_procedure(model: MechanicalModel, target: Sequence[float], *, a: Sequence[Any] | None = None,
+                      b: Sequence[Any] | None = None, lam: Any = 1, a_const: Any | None = None,
+                      budget: float = 20.0) -> KineticResult:
+    """Solve (2.16) with ``Md^-1`` of the form (4.30) by the procedure of Sec. 4.3.
+
+    Parameters
+    ----------
+    model : MechanicalModel, underactuation one, ``G_perp = e_k^T`` (4.28)
+    target : q*, used for Proposition 1 (checked before any PDE is solved)
+    a, b : n - 1 constants each (defaults 1 and 0), in coordinate order skipping k
+    lam : the constant lambda of (4.40) (case 1)
+    a_const : the constant a of case 2 (default: 1 + max(0, -phi2/phi1))
+    budget : seconds for symbolic integration and zero tests
+
+    Returns
+    -------
+    KineticResult
+        With ``Md``, ``J2`` (in q, p), the case and the route.
+
+    Raises
+    ------
+    DesignError
+        Proposition 1 fails; Psi is rank deficient; the ODE/PDE (4.38) is not solved.
+
+    Examples
+    --------
+    >>> from idapbc.model import get_model
+    >>> res = kinetic_procedure(get_model("spidercrane-2d"), [0.5, 1.0, 0.0], a=[1, 1], b=[0, 0])
+    >>> res.case
+    2
+    """
+    n = model.n
+    k = unactuated_index(model)
+    others = [i for i in range(n) if i != k]
+    a_vals = [_const(v, f"a[{i}]") for i, v in enumerate(a if a is not None else [1] * (n - 1))]
+    b_vals = [_const(v, f"b[{i}]") for i, v in enumerate(b if b is not None else [0] * (n - 1))]
+    if len(a_vals) != n - 1 or len(b_vals) != n - 1:
+        raise DesignError(f"(4.30) needs n - 1 = {n - 1} constants a_i and b_i, got {len(a_vals)} and {len(b_vals)}")
+    if any(float(v) <= 0 for v in a_vals):
+        raise DesignError(f"the diagonal constants a_i of (4.30) must be positive (Md^-1 > 0), got {[float(v) for v in a_vals]}")
+    A = sp.Symbol("a_kk", real=True)
+    Q = sp.zeros(n, n)
+    for idx, i in enumerate(others):
+        Q[i, i] = a_vals[idx]
+        Q[i, k] = Q[k, i] = b_vals[idx]
+    Q[k, k] = A
+    q = model.coordinates
+    M = sp.Matrix(model.M)
+    detM = sp.factor(sp.cancel(M.det()))
+    adjM = M.adjugate().applyfunc(sp.cancel)
+    gamma = (Q.adjugate()[k, :] * adjM).applyfunc(sp.expand)  # (4.31)
+    if A in gamma.free_symbols:
+        raise DesignError("internal: gamma (4.31) depends on a(q); the structure (4.30) was not respected")
+    detQ = sp.expand(Q.det())
+    phi1, phi2 = sp.Poly(detQ, A).all_coeffs() if sp.degree(detQ, A) == 1 else (sp.Integer(0), detQ)
+    if phi1 == 0:
+        raise DesignError("det Md^-1 does not depend on a(q) (phi1 = 0): choose nonzero a_i")
+
+    # Proposition 1 (4.26) before any PDE: sign of gamma . grad(G_perp grad V) / det M (det Md^-1 > 0)
+    h = sp.diff(model.V, q[k])
+    dh = sp.Matrix([sp.diff(h, c) for c in q])
+    p1_expr = sp.cancel((gamma * dh)[0, 0] / detM)
+    p1_val = _numeric(p1_expr, model, target)
+    p1_zero = p1_expr == 0 or prove_zero(sp.Matrix([p1_expr]), budget=5.0).proved
+    prop1 = Proposition1(p1_val, bool(p1_val > 1e-12), bool(p1_zero), p1_expr)
+    if not prop1.ok:
+        raise DesignError(prop1.reason() + f" [with (4.30): a = {[sp.sstr(v) for v in a_vals]}, b = {[sp.sstr(v) for v in b_vals]}]",)
+
+    # (4.37): all entries but (k, k) of dM^-1/dq_k + B Q + Q B^T = 0
+    D = sp.Matrix(model.M_inv).diff(q[k]).applyfunc(sp.cancel)
+    Bsym = sp.zeros(n, n)
+    unknowns = []
+    for i in range(n):
+        for l in others:
+            s = sp.Symbol(f"_B_{i}_{l}")
+            Bsym[i, l] = s
+            unknowns.append(s)
+    BQ = Bsym * Q
+    eqs = [D[i, j] + BQ[i, j] + BQ[j, i] for i in range(n) for j in range(i, n) if (i, j) != (k, k)]
+    Psi, rhs = sp.linear_eq_to_matrix(eqs, unknowns)
+    if Psi.free_symbols - set(model.parameters):
+        raise DesignError("internal: Psi (4.37) is not constant")
+    PPt = Psi * Psi.T
+    if PPt.det() == 0:
+        raise DesignError(f"Psi of (4.37) is not of full row rank for a = {a_vals}, b = {b_vals}: choose other constants")
+    x = (Psi.T * PPt.inv() * rhs).applyfunc(sp.cancel)
+    B = Bsym.subs(dict(zip(unknowns, x, strict=True))).applyfunc(sp.cancel)
+    f = sp.cancel(D[k, k] + 2 * (B * Q)[k, k])
+    a_fun = sp.Function("a")(*q)
+    pde = sp.Eq(sum(gamma[i] * sp.diff(a_fun, c) for i, c in enumerate(q)) / (phi1 * a_fun + phi2), sp.factor(detM * f))
+    notes: list[str] = []
+    f_zero = f == 0 or prove_zero(sp.Matrix([f]), budget=budget).proved
+    depends = set(M.free_symbols) & set(q)
+    if f_zero:
+        case = 2
+        a_sol = _const(a_const, "a_const") if a_const is not None else 1 + sp.Max(0, -phi2 / phi1)
+        route = "Sec. 4.3 case 2: f = 0 in (4.38), a = constant"
+    elif depends <= {q[k]}:
+        case = 1
+        integrand = sp.cancel(detM * f / gamma[k])
+        F = quadrature(integrand, q[k], budget, positive=[s for s, v in model.parameters.items() if v > 0])
+        if F is None or F.has(sp.Integral):
+            raise DesignError(f"Sec. 4.3 case 1: the quadrature F = int {sp.sstr(integrand)} d{q[k]} of (4.40) was not found "
+                              f"in closed form within {budget:g} s")
+        a_sol = sp.simplify((_const(lam, "lam") * sp.exp(phi1 * F) - phi2) / phi1)
+        route = f"Sec. 4.3 case 1: M depends on {q[k]} only; ODE (4.39) solved by (4.40) with F = {sp.sstr(sp.simplify(F))}"
+    else:
+        case = 3
+        a_sol = _case3(model, gamma, phi1, phi2, detM * f, budget)
+        route = "Sec. 4.3 case 3: linear PDE for z = ln(phi1 a + phi2)/phi1 solved by idapbc.pde.solve_linear"
+    Qs = Q.subs(A, a_sol)
+    Md = Qs.inv().applyfunc(sp.cancel) if n > 2 or case != 2 else Qs.inv()
+    p = sp.Matrix(model.momenta)
+    J2 = sp.zeros(n, n)
+    for l in others:
+        j = sp.expand((p.T * B[:, l])[0, 0])
+        J2[k, l] += j
+        J2[l, k] -= j
+    return KineticResult(model, k, sp.ImmutableMatrix(Q), A, sp.ImmutableMatrix(gamma), (phi1, phi2), sp.ImmutableMatrix(Psi),
+                         sp.ImmutableMatrix(B), f, pde, case, a_sol, sp.ImmutableMatrix(Md.applyfunc(sp.simplify)),
+                         sp.ImmutableMatrix(J2), prop1, route, tuple(notes))
+
+
+def quadrature(expr: sp.Expr, x: sp.Symbol, budget: float = 20.0, positive: Sequence[sp.Symbol] = ()) -> sp.Expr | None:
+    """A closed-form antiderivative of ``expr`` in ``x`` (checked by differentiation at sample points), or None.
+
+    First tries ``sin x R(cos x)`` with the substitution ``u = cos x`` (a
+    rational integral, as in (4.39) for pendulum-like systems), then SymPy.
+    ``positive`` symbols are integrated as positive (SymPy is more reliable so).
+    """
+    u = sp.Symbol("_u_cos", real=True)
+    pos = {s: sp.Symbol(s.name, positive=True) for s in positive}
+    back = {v: k for k, v in pos.items()}
+    e = expr.subs(pos)
+    F = None
+    try:
+        with time_limit(budget):
+            r = sp.cancel(e / sp.sin(x)).subs(sp.cos(x), u)
+            if x not in r.free_symbols:
+                G = sp.integrate(sp.cancel(r), u)
+                if not G.has(sp.Integral):
+                    F = -G.subs(u, sp.cos(x))
+            if F is None:
+                G = sp.integrate(sp.simplify(e), x)
+                F = None if G.has(sp.Integral) else G
+    except BudgetExceeded:
+        return None
+    if F is None:
+        return None
+    F = F.subs(back)
+    check = sp.diff(F, x) - expr
+    free = sorted(check.free_symbols - {x}, key=lambda s: s.name)
+    rng = [0.37, 0.81, -0.53]
+    for t in rng:
+        sub = {x: t, **{s: 0.7 + 0.1 * i for i, s in enumerate(free)}}
+        val = complex(sp.N(check.subs(sub), 15))
+        if abs(val) > 1e-8:
+            return None
+    return F
+
+
+def _case3(model: MechanicalModel, gamma: sp.Matrix, phi1: sp.Expr, phi2: sp.Expr, rhs: sp.Expr, budget: float) -> sp.Expr:
+    """Case 3: ``gamma . grad z = rhs`` with ``a = (e^{phi1 z} - phi2)/phi1``, via idapbc.pde when available."""
+    text = f"{sp.sstr(gamma)} . grad z = {sp.sstr(sp.factor(rhs))},  a = (exp(phi1 z) - phi2)/phi1"
+    try:
+        from idapbc.pde import solve_linear  # type: ignore[import-not-found]  # built in parallel (issue 4)
+    except ImportError:
+        raise DesignError(f"Sec. 4.3 case 3: the PDE (4.38) {text} needs the first-order PDE solver idapbc.pde, "
+                          "which is not available in this installation") from None
+    solution = solve_linear(list(gamma), rhs, list(model.coordinates))
+    zp = solution[0] if isinstance(solution, tuple) else getattr(solution, "particular", None)
+    if zp is None:
+        raise DesignError(f"Sec. 4.3 case 3: no particular solution of {text} found")
+    return (sp.exp(phi1 * zp) - phi2) / phi1
+
+
+def summarize(res: KineticResult) -> Mapping[str, str]:
+    """Human-readable pieces of a :class:`KineticResult` (for the CLI)."""
+    return {"route": res.route, "gamma (4.31)": sp.sstr(res.gamma), "PDE (4.38)": sp.sstr(res.pde), "a(q)": sp.sstr(res.a),
+            "Md": sp.sstr(res.Md), "J2": sp.sstr(res.J2), "Proposition 1 (4.26)": res.prop1.reason(),
+            "B (4.34)": sp.sstr(res.B), "case": str(res.case)}
