@@ -105,6 +105,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_design(args: argparse.Namespace) -> int:
+    """``idapbc design MODEL-or-FILE``: G_perp, matching equations, solution, route, certificate."""
+    from idapbc.design import benchmark_variants, certify, design_report, format_design_report
+    from idapbc.model import get_model, load_model_file
+    from idapbc.scenarios import apply_overrides, build_design, validate_config
+
+    target = args.model
+    model = get_model(target) if target in list_models() else load_model_file(target)
+    method = "catalog" if benchmark_variants(model.name) else "kinetic"
+    config = validate_config(apply_overrides({"design": {"method": method}}, args.set or None), f"idapbc design {target}")
+    design = build_design(model, config["design"], f"idapbc design {target}")
+    cert = certify(design, raise_on_failure=False)
+    rep = design_report(design, cert)
+    print(json.dumps(_clean(rep), indent=2) if args.json else format_design_report(rep))
+    return 0 if cert.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -118,6 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p_run.add_argument("--out", metavar="DIR", help="write trajectory.npz, report.json and PNG plots to DIR")
     p_run.set_defaults(func=_cmd_run)
+    p_des = sub.add_parser("design", help="design and certify IDA-PBC for a catalog model or a model file")
+    p_des.add_argument("model", help="catalog model name (see 'idapbc list') or path to a model TOML file")
+    p_des.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
+    p_des.add_argument("--json", action="store_true", help="print one JSON object")
+    p_des.set_defaults(func=_cmd_design)
     return parser
 
 

@@ -1,7 +1,19 @@
 """Designs (Md, Vd, J2, Kv), their matching equations and certificates."""
 
+from idapbc.design._benchmarks import benchmark_design, benchmark_variants, pendubot_A4, pendubot_A4_defects
 from idapbc.design._certificate import Certificate, Check, certify
 from idapbc.design._design import Design, as_gain_matrix
+from idapbc.design._j2 import J2_from_alphas, J2Solution, damping_J2, skew_basis, solve_J2
+from idapbc.design._kinetic import KineticResult, Proposition1, check_proposition1, constant_Md_possible, kinetic_procedure, proposition1
 from idapbc.design._potential import SHAPES, potential_shaping, resolve_target
+from idapbc.design._report import design_report, format_design_report, matching_equations
+from idapbc.design._sida import SidaEquivalent, sida_to_J2
 
-__all__ = ["SHAPES", "Certificate", "Check", "Design", "as_gain_matrix", "certify", "potential_shaping", "resolve_target"]
+__all__ = [
+    "SHAPES", "Certificate", "Check", "Design", "as_gain_matrix", "certify", "potential_shaping", "resolve_target",
+    # issue 4: kinetic-energy shaping, benchmarks, SIDA-PBC
+    "J2Solution", "J2_from_alphas", "KineticResult", "Proposition1", "SidaEquivalent", "benchmark_design",
+    "benchmark_variants", "check_proposition1", "constant_Md_possible", "damping_J2", "design_report",
+    "format_design_report", "kinetic_procedure", "matching_equations", "pendubot_A4", "pendubot_A4_defects",
+    "proposition1", "sida_to_J2", "skew_basis", "solve_J2",
+]

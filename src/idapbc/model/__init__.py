@@ -26,3 +26,4 @@ __all__ = [
 ]
 
 from idapbc.model import _benchmarks as _benchmarks  # noqa: E402,F401  (registers the benchmark systems)
+from idapbc.model import _system_file as _system_file  # noqa: E402,F401  (registers the [system] file loader)

@@ -1,0 +1,77 @@
+"""A design's matching equations, solution, route and certificate as data (for ``idapbc design``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import sympy as sp
+
+from idapbc.design._certificate import Certificate
+from idapbc.design._design import Design
+from idapbc.design._kinetic import constant_Md_possible, proposition1
+from idapbc.model import MechanicalModel
+
+__all__ = ["design_report", "format_design_report", "matching_equations"]
+
+
+def matching_equations(model: MechanicalModel, Md: sp.MatrixBase | None = None) -> dict[str, str]:
+    """(2.16) and (2.17) written out for ``model`` (and ``Md``, default M)."""
+    q = model.coordinates
+    Md = sp.Matrix(model.M if Md is None else Md)
+    Gp = sp.Matrix(model.G_perp)
+    p = sp.Matrix(model.momenta)
+    kin = (p.T * sp.Matrix(model.M_inv) * p)[0, 0]
+    drive = (Gp * sp.Matrix([sp.diff(kin, c) for c in q])).applyfunc(sp.simplify)
+    gamma = (Gp * Md * sp.Matrix(model.M_inv)).applyfunc(sp.simplify)
+    Vd = sp.Function("Vd")(*q)
+    out = {}
+    for r in range(Gp.rows):
+        lhs = sum(gamma[r, i] * sp.Derivative(Vd, c) for i, c in enumerate(q))
+        out[f"(2.17) row {r + 1}"] = f"{sp.sstr(lhs)} = {sp.sstr(sp.simplify((Gp * sp.Matrix(model.grad_V))[r, 0]))}"
+    out["(2.16)"] = ("G_perp {grad(p^T M^-1 p) - Md M^-1 grad(p^T Md^-1 p) + 2 J2 Md^-1 p} = 0 with "
+                     f"G_perp grad(p^T M^-1 p) = {sp.sstr(drive)}")
+    return out
+
+
+def design_report(design: Design, certificate: Certificate | None = None) -> dict[str, Any]:
+    """JSON-ready: model, G_perp, matching equations, solution (Md, Vd, J2, Kv), route, Prop. 1, certificate."""
+    model = design.model
+    rep: dict[str, Any] = {
+        "model": model.name,
+        "coordinates": list(model.coordinate_names),
+        "G_perp": sp.sstr(model.G_perp),
+        "matching_equations": matching_equations(model, design.Md),
+        "constant_Md_possible": bool(constant_Md_possible(model)) if model.underactuation == 1 else None,
+        "solution": {"Md": sp.sstr(design.Md), "Vd": sp.sstr(design.Vd), "J2": sp.sstr(design.J2),
+                     "Kv": design.Kv.tolist(), "target": list(design.target), "constants": dict(design.constants)},
+        "route": [design.method, *design.notes],
+    }
+    if model.underactuation == 1:
+        rep["proposition1"] = proposition1(model, design.Md, design.target).reason()
+    if certificate is not None:
+        rep["certificate"] = {"ok": certificate.ok, "checks": certificate.to_dict()}
+    return rep
+
+
+def format_design_report(rep: dict[str, Any]) -> str:
+    """Plain-text form of :func:`design_report`."""
+    lines = [f"model {rep['model']} (coordinates {rep['coordinates']})", f"G_perp = {rep['G_perp']}", "matching equations:"]
+    lines += [f"  {k}: {v}" for k, v in rep["matching_equations"].items()]
+    if rep.get("constant_Md_possible") is not None:
+        lines.append(f"  constant Md solves (2.16) with J2 = 0: {'yes' if rep['constant_Md_possible'] else 'no'}")
+    sol = rep["solution"]
+    lines += ["solution:", f"  target q* = {sol['target']}", f"  Md = {sol['Md']}", f"  Vd = {sol['Vd']}", f"  J2 = {sol['J2']}",
+              f"  Kv = {sol['Kv']}"]
+    if sol["constants"]:
+        lines.append("  constants: " + ", ".join(f"{k} = {v:.6g}" for k, v in sol["constants"].items()))
+    lines.append("route:")
+    lines += [f"  {r}" for r in rep["route"]]
+    if "proposition1" in rep:
+        lines.append(rep["proposition1"])
+    cert = rep.get("certificate")
+    if cert is not None:
+        lines.append(f"certificate: {'all ok' if cert['ok'] else 'FAILED'}")
+        for name, c in cert["checks"].items():
+            res = c["residual"]
+            lines.append(f"  [{'ok' if c['ok'] else 'FAIL'}] {name}: residual {res if res is None else f'{res:.2e}'} ({c['method']})")
+    return "\n".join(lines)
