@@ -216,17 +216,23 @@ def _pendubot_b1(model: MechanicalModel, target: Sequence[float] = (float(sp.pi)
 
 
 # ----------------------------------------------------------------------------- acrobot
-@register_designer("acrobot", description="constant lambda: e1^T Md M^-1 = lambda3 (1, -2), lambda3 < 0")
+@register_designer("acrobot", description="constant lambda: e1^T Md M^-1 = lambda3 (1, -2); needs c5 > c4")
 def acrobot_constant_lambda(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0), gains: Mapping[str, Any] | None = None,
                             Kv: Any = 1.0) -> Design:
     """Acrobot: ``Md = [[lambda3 (c1 - c2), lambda3 (c3 cos q2 - c2)], [., d]]``; compatibility ``c3 lambda4 (2 lambda3 + lambda4) = 0``.
 
-    ``Vd = (c4 g/lambda3) cos q1 - (c5 g/lambda3) cos(q1 + q2) + kp/2 (2 q1 + q2)^2`` (needs kp > c4 c5 g/(|lambda3| (c4 - c5))).
+    ``Vd = (c4 g/lambda3) cos q1 - (c5 g/lambda3) cos(q1 + q2) + kp/2 (2 q1 + q2)^2`` (Hess Vd(0) > 0 needs kp large enough).
     """
-    g_ = _gains(gains or {}, {"lambda3": -1.0, "d": 30.0, "kp": 30.0}, "acrobot design")
+    g_ = _gains(gains or {}, {"lambda3": 1.0, "d": 30.0, "kp": 30.0}, "acrobot design")
     q1, q2 = model.coordinates
     c1, c2, c3, c4, c5, g = _pendubot_syms(model)
     lam = g_["lambda3"]
+    vals = {s.name: v for s, v in model.parameters.items()}
+    if float(lam) * (vals["c1"] - vals["c2"]) <= 0 or float(lam) * (vals["c5"] - vals["c4"]) <= 0:
+        raise DesignError(f"acrobot, constant lambda: Md11 = lambda3 (c1 - c2) > 0 needs lambda3 > 0, and (4.26) "
+                          f"= lambda3 g (c5 - c4) > 0 needs lambda3 (c5 - c4) > 0; with c1 = {vals['c1']}, c2 = {vals['c2']}, "
+                          f"c4 = {vals['c4']}, c5 = {vals['c5']}, lambda3 = {float(lam)} they cannot both hold (requires c5 > c4 "
+                          "and lambda3 > 0): this design family cannot stabilize this acrobot")
     Md = sp.Matrix([[lam * (c1 - c2), lam * (c3 * sp.cos(q2) - c2)], [lam * (c3 * sp.cos(q2) - c2), g_["d"]]])
     sol = solve_J2(model, Md)
     if not sol.ok:

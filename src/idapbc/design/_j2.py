@@ -68,7 +68,7 @@ def _md_inv(Md: sp.MatrixBase) -> sp.Matrix:
 def _tidy(expr: sp.Expr) -> sp.Expr:
     expr = sp.cancel(sp.expand(expr))
     try:
-        with time_limit(2.0):
+        with time_limit(0.3):
             return sp.simplify(expr)
     except BudgetExceeded:  # simplification is cosmetic; keep the cancelled form
         return expr
@@ -225,7 +225,7 @@ def solve_J2(model: MechanicalModel, Md: sp.MatrixBase, *, budget: float = 10.0)
             continue
         if not prove_zero(sp.Matrix([r]), budget=budget).proved:
             remaining.append(sp.simplify(r))
-    alphas = tuple(tuple(sp.simplify(x[i * n + j]) for j in range(n)) for i in range(n0))
+    alphas = tuple(tuple(sp.factor(x[i * n + j]) for j in range(n)) for i in range(n0))
     ok = not remaining
     J2 = J2_from_alphas(model, Md, alphas) if ok else sp.ImmutableMatrix(sp.zeros(n, n))
     route = (f"(4.14)-(4.15) on p~ = Md^-1 p: {len(eqs)} coefficient equations of (2.16), {len(flat)} alphas, "

@@ -128,7 +128,7 @@ def sida_to_J2(model: MechanicalModel, Md: sp.MatrixBase, Lambda: sp.MatrixBase,
                 S[i, j] += s * p[l]
                 S[j, i] -= s * p[l]
     eqs = []
-    for i, e in enumerate(sp.expand(S * sp.Matrix(p) - k)):
+    for e in sp.expand(S * sp.Matrix(p) - k):
         poly = sp.Poly(e, *p)
         eqs.extend(poly.coeffs())
     sol = sp.solve(eqs, list(unknowns), dict=True) if unknowns else [{}]
