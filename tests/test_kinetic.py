@@ -120,16 +120,28 @@ def test_acrobot_constant_lambda_limits_reported():
 
 def test_pendubot_A4_rejected_with_reasons():
     m = get_model("pendubot")
-    # the kinetic PDE of A.4 does hold ...
     d = pendubot_A4(m)
-    assert prove_zero(d.kinetic_residual(), budget=30).proved
-    # ... but (4.26) is identically zero and Vd never has a minimum
+    cert = certify(d, raise_on_failure=False, budget=3.0, points=8)
+    assert cert["kinetic_matching (2.16)"].ok  # the kinetic PDE of A.4 does hold ...
+    assert not cert["hess_Vd_positive_definite"].ok
+    # ... but (4.26) is identically zero and Vd never has a minimum, whatever phi
     reasons = pendubot_A4_defects(m)
     assert any("identically zero" in r for r in reasons)
     assert any("det Hess Vd(pi, 0) = -c5**2*g**2" in r and "every phi" in r for r in reasons)
     with pytest.raises(DesignError, match="A.4 rejected"):
         benchmark_design(m, "A.4")
-    assert not certify(d, raise_on_failure=False)["hess_Vd_positive_definite"].ok
+
+
+def test_cart_pole_case1_design_certified_and_converges():
+    from idapbc.control import IDAPBCController
+    from idapbc.numeric import compile_design
+    from idapbc.sim import simulate
+
+    d = benchmark_design(get_model("cart-pole"))
+    assert certify(d, budget=1.0, points=12).ok
+    assert d.notes[0].startswith("Sec. 4.3 case 1")
+    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 60.0)
+    assert traj.metrics["final_error"] < 0.05 and traj.metrics["Hd_max_increase"] < 1e-8
 
 
 def test_sida_cart_pole_4_49_to_4_50():

@@ -382,3 +382,70 @@ def spatial_md(model: MechanicalModel, target: Sequence[float] = (1.5, -2.5, 0.0
                     "det Md = m (2 k1 k2 + k1 z^2 + k2 y^2)/2"],
                    {"k1": float(k1), "k2": float(k2), "k3": float(k3), "k4": float(k4), "a": a_val,
                     "alpha": float(alpha.subs(model.parameters))})
+
+
+# ----------------------------------------------------------------------------- cart-pole (Sec. 4.3 case 1)
+def _real_logs(expr: sp.Expr, x: sp.Symbol, at: float = 0.0) -> sp.Expr:
+    """Replace ``log(arg)`` by ``log(-arg)`` where ``arg < 0`` at ``x = at`` (same derivative, real values)."""
+    rep = {}
+    for lg in expr.atoms(sp.log):
+        if float(lg.args[0].subs(x, at)) < 0:
+            rep[lg] = sp.log(sp.expand(-lg.args[0]))
+    return expr.xreplace(rep)
+
+
+def _int_ratio_cos(A: sp.Expr, B: sp.Expr, C: sp.Expr, D: sp.Expr, th: sp.Symbol) -> sp.Expr:
+    """``int (A + B cos th)/(C + D cos th) dth`` for ``D^2 > C^2`` (a log form, valid where C + D cos th != 0)."""
+    w = sp.sqrt(D**2 - C**2)
+    inner = sp.log((D + C * sp.cos(th) + w * sp.sin(th)) / (C + D * sp.cos(th))) / w
+    return B / D * th + (A - B * C / D) * inner
+
+
+@register_designer("cart-pole", description="Sec. 4.3 case 1: Md^-1 = [[a1, b1], [b1, a(q2)]] by (4.40), integer exponents, Vd by quadrature")
+def cart_pole_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0), gains: Mapping[str, Any] | None = None,
+                     Kv: Any = 10.0) -> Design:
+    """Cart-pole by the procedure of Sec. 4.3, case 1 (M depends on the unactuated angle only).
+
+    With ``a1 = 1`` and ``b1 = -n sqrt((mc + mp)/mp)/l`` (integer n > sqrt((mc + mp)/mp), so that
+    (4.26) holds) the quadrature F of (4.40) is ``(n - 1) ln|cos q2 - r| - (n + 1) ln(cos q2 + r)``,
+    ``r = sqrt((mc + mp)/mp)``: a rational ``det Md^-1 = -lambda (cos q2 - r)^(n-1)/(cos q2 + r)^(n+1)``
+    (lambda < 0).  The potential PDE (2.17) ``gamma1 dVd/dq1 + gamma2 dVd/dq2 = det M det Md^-1 dV/dq2``
+    is solved by quadrature (particular solution in q2) plus ``kp/2 (z - z*)^2`` with the first
+    integral ``z = q1 - int gamma1/gamma2 dq2``.  The design is valid where ``gamma2 != 0``:
+    ``|q2| < acos(r/n)``.  Parameters are fixed at the model's defaults (exact rationals).
+    """
+    g_ = _gains(gains or {}, {"n": 4.0, "lam": -1000.0, "kp": 1.0}, "cart-pole design")
+    x, th = model.coordinates
+    if any(abs(t) > 1e-15 for t in target):
+        raise DesignError(f"this cart-pole design stabilizes the upright position at the origin, got {list(target)}")
+    vals = {s: sp.nsimplify(v) for s, v in model.parameters.items()}
+    names = {s.name: vals[s] for s in vals}
+    mc, mp, l = names["mc"], names["mp"], names["l"]
+    r = sp.sqrt((mc + mp) / mp)
+    n = int(g_["n"])
+    if n != g_["n"] or n <= float(r):
+        raise DesignError(f"cart-pole design: n must be an integer > sqrt((mc + mp)/mp) = {float(r):.4g} ((4.26)), got {g_['n']}")
+    num = MechanicalModel("cart-pole (numeric)", model.coordinates, model.M.subs(vals), model.V.subs(vals), model.G,
+                          domain=model.domain)
+    res = kinetic_procedure(num, target, a=[1], b=[-n * r / l], lam=g_["lam"])
+    phi1, phi2 = res.phi
+    detQ = sp.factor(phi1 * res.a + phi2)
+    detM = sp.factor(sp.Matrix(num.M).det())
+    g1, g2 = (sp.expand(e) for e in res.gamma)
+    h = sp.diff(num.V, th)
+    from idapbc.design._kinetic import quadrature
+
+    Vp = quadrature(sp.cancel(h * detQ * detM / g2), th, 60.0)
+    if Vp is None:
+        raise DesignError("cart-pole design: the particular solution of (2.17) was not found by quadrature")
+    Vp = _real_logs(Vp, th)
+    A, B = g1.subs(sp.cos(th), 0), g1.coeff(sp.cos(th))
+    C, D = g2.subs(sp.cos(th), 0), g2.coeff(sp.cos(th))
+    if sp.expand(A + B * sp.cos(th) - g1) != 0 or sp.expand(C + D * sp.cos(th) - g2) != 0 or not (D**2 > C**2):
+        raise DesignError(f"cart-pole design: gamma = {res.gamma} is not of the expected form a + b cos q2 with |d| > |c|")
+    z = x - _int_ratio_cos(A, B, C, D, th)
+    Vd = Vp - Vp.subs(th, 0) + g_["kp"] / 2 * (z - z.subs({x: 0, th: 0})) ** 2
+    limit = float(sp.acos(-C / D))
+    return _finish(model, target, res.Md, Vd, res.J2, Kv, "cart-pole (Sec. 4.3 case 1)",
+                   [res.route, f"valid for |q2| < {limit:.4g} (gamma2 = 0 there)", "parameters fixed at the model defaults"],
+                   {"n": n, "lam": float(g_["lam"]), "kp": float(g_["kp"]), "b1": float(-n * r / l)})

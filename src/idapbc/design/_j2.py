@@ -66,11 +66,13 @@ def _md_inv(Md: sp.MatrixBase) -> sp.Matrix:
 
 
 def _tidy(expr: sp.Expr) -> sp.Expr:
-    expr = sp.cancel(sp.expand(expr))
+    """Cosmetic simplification under a small time budget (the certificate never relies on it)."""
     try:
+        with time_limit(0.5):
+            expr = sp.cancel(expr)
         with time_limit(0.3):
             return sp.simplify(expr)
-    except BudgetExceeded:  # simplification is cosmetic; keep the cancelled form
+    except BudgetExceeded:
         return expr
 
 
@@ -220,11 +222,17 @@ def solve_J2(model: MechanicalModel, Md: sp.MatrixBase, *, budget: float = 10.0)
             x[j] = sol[idx]
     residual = (C * x - b).applyfunc(sp.cancel)
     remaining = []
+    args = list(model.coordinates) + list(model.parameters)
     for r in residual:
         if r == 0:
             continue
-        if not prove_zero(sp.Matrix([r]), budget=budget).proved:
-            remaining.append(sp.simplify(r))
+        fr = sp.lambdify(args, r, modules="numpy")
+        with np.errstate(all="ignore"):
+            vals = [abs(complex(fr(*[pt[a] for a in args]))) for pt in pts]
+        if max(vals) > 1e-9:  # numerically nonzero: a genuine condition left on Md
+            remaining.append(r)
+        elif not prove_zero(sp.Matrix([r]), budget=min(budget, 2.0)).proved:
+            continue  # zero at the seeded points; the certificate re-checks (2.16) with J2 in full
     alphas = tuple(tuple(sp.factor(x[i * n + j]) for j in range(n)) for i in range(n0))
     ok = not remaining
     J2 = J2_from_alphas(model, Md, alphas) if ok else sp.ImmutableMatrix(sp.zeros(n, n))

@@ -67,10 +67,9 @@ def sida_to_J2(model: MechanicalModel, Md: sp.MatrixBase, Lambda: sp.MatrixBase,
     --------
     >>> import sympy as sp
     >>> from idapbc.model import get_model
-    >>> m = get_model("ball-beam").with_params(r1=0.0, r2=0.0)
-    >>> Md = sp.eye(2)
+    >>> m = get_model("pendubot")               # G = [1, 0]^T
     >>> p1, p2 = m.momenta
-    >>> sida_to_J2(m, Md, sp.Matrix([[0, p1], [-p1, -2]])).Kv.tolist()
+    >>> sida_to_J2(m, sp.eye(2), sp.Matrix([[-2, p2], [-p2, 0]])).Kv.tolist()
     [[2.0]]
     """
     n = model.n

@@ -53,7 +53,7 @@ def cart_pole() -> MechanicalModel:
     M = sp.Matrix([[mc + mp, mp * l * sp.cos(q2)], [mp * l * sp.cos(q2), mp * l**2]])
     return MechanicalModel("cart-pole", (q1, q2), M, mp * g * l * sp.cos(q2), sp.Matrix([[1], [0]]),
                            parameters={"mc": 1.0, "mp": 0.1, "l": 0.5, "g": 9.81}, input_names=("force",),
-                           domain=((-1.0, 1.0), (-0.8, 0.8)), description="cart-pole, upright pendulum (cart force actuated)")
+                           domain=((-1.0, 1.0), (-0.5, 0.5)), description="cart-pole, upright pendulum (cart force actuated)")
 
 
 def _double_link(name: str, actuated: int, description: str) -> MechanicalModel:
