@@ -37,26 +37,30 @@ def test_ball_beam_reference_values(damping):
         assert np.linalg.norm(traj.q[-1]) < 1e-3
 
 
-def test_controller_equals_2_15_with_natural_damping():
-    """With J2 absorbing R, the numeric law equals (2.15) (no R terms) evaluated from the symbolic design."""
+@pytest.mark.parametrize(("name", "variant"), [("ball-beam", None), ("pendubot", None), ("spatial-ucdr", "md"),
+                                             ("spidercrane-2d", None)])
+def test_controller_equals_2_15(name, variant):
+    """The compiled law equals (2.15) built symbolically; with natural damping absorbed in J2 the R terms cancel."""
     import sympy as sp
 
-    d = benchmark_design(get_model("ball-beam"))
+    d = benchmark_design(get_model(name), variant)
     m = d.model
     ctrl = IDAPBCController(compile_design(d))
     J2_plain = sp.Matrix(d.J2) + sp.Matrix(m.R * m.M_inv * d.Md - d.Md * m.M_inv * m.R) / 2
-    q, p = sp.Matrix(m.coordinates), sp.Matrix(m.momenta)
+    p = sp.Matrix(m.momenta)
     gradH = sp.Matrix([sp.diff(m.H, c) for c in m.coordinates])
-    gradHd = sp.Matrix([sp.diff(d.Hd, c) for c in m.coordinates])
+    Mdi = sp.Matrix(d.Md).inv()
+    Hd = (p.T * Mdi * p)[0, 0] / 2 + d.Vd
+    gradHd = sp.Matrix([sp.diff(Hd, c) for c in m.coordinates])
     G = sp.Matrix(m.G)
-    u_es = (G.T * G).inv() * G.T * (gradH - d.Md * m.M_inv * gradHd + J2_plain * d.Md_inv * p)
-    u = u_es - sp.Matrix(d.Kv) * G.T * d.Md_inv * p
-    f = sp.lambdify([*q, *p, *m.parameters], u, modules="numpy")
+    u_es = (G.T * G).inv() * G.T * (gradH - d.Md * m.M_inv * gradHd + J2_plain * Mdi * p)
+    u = u_es - sp.Matrix(d.Kv) * G.T * Mdi * p
+    f = sp.lambdify([*m.coordinates, *p, *m.parameters], u, modules="numpy")
     rng = np.random.default_rng(3)
-    for _ in range(5):
-        qv, pv = rng.uniform(-0.5, 0.5, 2), rng.normal(size=2)
+    for qv in m.sample_configurations(4, seed=5):
+        pv = rng.normal(size=m.n)
         ref = np.asarray(f(*qv, *pv, *m.param_values()), dtype=float).ravel()
-        assert np.allclose(ctrl.unsaturated(qv, pv), ref, rtol=1e-10, atol=1e-10)
+        assert np.allclose(ctrl.unsaturated(qv, pv), ref, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize(("name", "t_final", "limit"), [

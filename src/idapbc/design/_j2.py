@@ -93,7 +93,12 @@ def J2_from_alphas(model: MechanicalModel, Md: sp.MatrixBase, alphas: Sequence[S
         if len(alpha) != n:
             raise DesignError(f"each alpha of (4.14) has n = {n} entries, got {list(alpha)}")
         J2 += (pt.T * sp.Matrix(list(alpha)))[0, 0] * sp.Matrix(W)
-    return sp.ImmutableMatrix(J2.applyfunc(_tidy))
+    out = sp.zeros(n, n)
+    for i in range(n):
+        for j in range(i + 1, n):
+            out[i, j] = _tidy(J2[i, j])
+            out[j, i] = -out[i, j]  # exactly skew, whatever the simplification did
+    return sp.ImmutableMatrix(out)
 
 
 def damping_J2(model: MechanicalModel, Md: sp.MatrixBase) -> sp.ImmutableMatrix:
