@@ -124,6 +124,7 @@ def test_pendubot_A4_rejected_with_reasons():
     cert = certify(d, raise_on_failure=False, budget=3.0, points=8)
     assert cert["kinetic_matching (2.16)"].ok  # the kinetic PDE of A.4 does hold ...
     assert not cert["hess_Vd_positive_definite"].ok
+    assert not cert["proposition1 (4.26)"].ok and "identically zero" in cert["proposition1 (4.26)"].detail
     # ... but (4.26) is identically zero and Vd never has a minimum, whatever phi
     reasons = pendubot_A4_defects(m)
     assert any("identically zero" in r for r in reasons)

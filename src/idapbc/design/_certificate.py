@@ -216,6 +216,14 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     checks.append(Check("hess_Vd_positive_definite", bool(eig[0] > 0), float(eig[0]), "smallest eigenvalue of Hess Vd(q*)",
                         "" if eig[0] > 0 else f"Vd has no strict minimum at q*: eigenvalues {np.round(eig, 6).tolist()}; increase the gains k"))
 
+    # Proposition 1 (4.26), underactuation degree one ------------------------------------
+    if model.underactuation == 1:
+        from idapbc.design._kinetic import proposition1
+
+        p1 = proposition1(model, design.Md, design.target)
+        checks.append(Check("proposition1 (4.26)", p1.ok, p1.value, "G_perp Md M^-1 d(G_perp grad V)/dq at q*",
+                            "" if p1.ok else p1.reason()))
+
     # q* equilibrium (3.12) -------------------------------------------------------------
     eq = np.abs(ev.values(model.equilibrium_condition, at=[design.target]))
     emax = float(np.max(eq)) if eq.size else float("inf")

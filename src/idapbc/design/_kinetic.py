@@ -83,8 +83,9 @@ def proposition1(model: MechanicalModel, Md: sp.MatrixBase, target: Sequence[flo
     dh = sp.Matrix([h]).jacobian(q)
     expr = sp.cancel((Gp * sp.Matrix(Md) * sp.Matrix(model.M_inv) * dh.T)[0, 0])
     value = _numeric(expr, model, target)
-    zero = expr == 0 or prove_zero(sp.Matrix([expr]), budget=budget).proved
-    return Proposition1(value, bool(value > 1e-12), bool(zero), expr)
+    ok = value > 1e-12
+    zero = expr == 0 or (not ok and prove_zero(sp.Matrix([expr]), budget=budget).proved)
+    return Proposition1(value, bool(ok), bool(zero), expr)
 
 
 def check_proposition1(model: MechanicalModel, Md: sp.MatrixBase, target: Sequence[float]) -> Proposition1:
