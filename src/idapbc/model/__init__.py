@@ -41,3 +41,6 @@ __all__ = [
     "register_ph_model",
     "rotation_matrix",
 ]
+
+from idapbc.model import _benchmarks as _benchmarks  # noqa: E402,F401  (registers the benchmark systems)
+from idapbc.model import _system_file as _system_file  # noqa: E402,F401  (registers the [system] file loader)
