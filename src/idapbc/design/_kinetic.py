@@ -313,15 +313,12 @@ def quadrature(expr: sp.Expr, x: sp.Symbol, budget: float = 20.0, positive: Sequ
 def _case3(model: MechanicalModel, gamma: sp.Matrix, phi1: sp.Expr, phi2: sp.Expr, rhs: sp.Expr, budget: float) -> sp.Expr:
     """Case 3: ``gamma . grad z = rhs`` with ``a = (e^{phi1 z} - phi2)/phi1``, via idapbc.pde when available."""
     text = f"{sp.sstr(gamma)} . grad z = {sp.sstr(sp.factor(rhs))},  a = (exp(phi1 z) - phi2)/phi1"
+    from idapbc.pde import NoSolutionError, solve_linear
+
     try:
-        from idapbc.pde import solve_linear  # type: ignore[import-not-found]  # built in parallel (issue 4)
-    except ImportError:
-        raise DesignError(f"Sec. 4.3 case 3: the PDE (4.38) {text} needs the first-order PDE solver idapbc.pde, "
-                          "which is not available in this installation") from None
-    solution = solve_linear(list(gamma), rhs, list(model.coordinates))
-    zp = solution[0] if isinstance(solution, tuple) else getattr(solution, "particular", None)
-    if zp is None:
-        raise DesignError(f"Sec. 4.3 case 3: no particular solution of {text} found")
+        zp, _ = solve_linear(list(gamma), rhs, list(model.coordinates))
+    except NoSolutionError as exc:
+        raise DesignError(f"Sec. 4.3 case 3: no particular solution of {text} found: {exc}") from exc
     return (sp.exp(phi1 * zp) - phi2) / phi1
 
 
