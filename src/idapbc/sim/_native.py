@@ -188,11 +188,48 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     return uu, dict(T, v=v, gH=gH, Hd=hd)
 
 
+class _Lifted:
+    """A design's Md, Vd, J2 with every Float constant replaced by a symbol ``kc_i``.
+
+    The constants (target-dependent terms, gains, ...) become run-time inputs
+    appended to the controller's parameter vector, so designs that differ only
+    in their numbers share one generated module (and numba's cache).
+    """
+
+    def __init__(self, design: Any) -> None:
+        exprs = (sp.Matrix(design.Md), sp.sympify(design.Vd), sp.Matrix(design.J2))
+        # Name constants by their structural role (the sub-terms they sit in, all constants masked), not by
+        # traversal order, which SymPy's canonical argument order makes depend on the values themselves.
+        K = sp.Symbol("K")
+        roles: dict[sp.Float, set[str]] = {}
+        for expr in exprs:
+            for node in sp.preorder_traversal(expr):
+                for arg in getattr(node, "args", ()):
+                    if isinstance(arg, sp.Float):
+                        masked = node.xreplace({f: K for f in node.atoms(sp.Float)})
+                        roles.setdefault(arg, set()).add(sp.srepr(masked))
+        order = sorted(roles, key=lambda f: ("|".join(sorted(roles[f])), float(f)))
+        floats = {f: sp.Symbol(f"kc_{i}", real=True) for i, f in enumerate(order)}
+        self.symbols = tuple(floats.values())
+        self.values = np.array([float(f) for f in floats], dtype=float)
+        self.Md = sp.ImmutableMatrix(design.Md).xreplace(floats)
+        self.Vd = sp.sympify(design.Vd).xreplace(floats)
+        self.J2 = sp.ImmutableMatrix(design.J2).xreplace(floats)
+        self.grad_Vd = sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in design.model.coordinates])
+        self.model = design.model
+
+
+def controller_theta(controller: IDAPBCController) -> np.ndarray:
+    """Run-time controller vector: model parameters, then the design's lifted constants."""
+    lifted = _Lifted(controller.compiled.design)
+    return np.ascontiguousarray(np.concatenate([controller.compiled.theta, lifted.values]), dtype=float)
+
+
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the native closed loop of ``controller`` (see the module docstring)."""
     cd = controller.compiled
-    design = cd.design
+    design = _Lifted(cd.design)
     model = design.model
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
@@ -200,10 +237,10 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     pn = [f"p_{i}" for i in range(n)]
     qs = [sp.Symbol(a, real=True) for a in qn]
     ps = [sp.Symbol(a, real=True) for a in pn]
-    thc = [sp.Symbol(f"thc_{i}", real=True) for i in range(len(model.parameter_symbols))]
+    thc = [sp.Symbol(f"thc_{i}", real=True) for i in range(len(model.parameter_symbols) + len(design.symbols))]
     thp = [sp.Symbol(f"thp_{i}", real=True) for i in range(len(model.parameter_symbols))]
     base = dict(zip(model.coordinates, qs, strict=True)) | dict(zip(model.momenta, ps, strict=True))
-    sub_c = base | dict(zip(model.parameter_symbols, thc, strict=True))
+    sub_c = base | dict(zip((*model.parameter_symbols, *design.symbols), thc, strict=True))
     sub_p = base | dict(zip(model.parameter_symbols, thp, strict=True))
     state = [f"{qn[i]} = x[{i}]" for i in range(n)] + [f"{pn[i]} = x[{n + i}]" for i in range(n)]
     load_c = [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + [f"Kv_{a}_{b} = Kv[{a}, {b}]" for a in range(m) for b in range(m)]
@@ -291,7 +328,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     return "\n".join(head + control + rhs + hdf + lenf) + _GENERIC
 
 
-_GENERATOR_VERSION = "4"
+_GENERATOR_VERSION = "5"  # 5: design constants lifted to run-time inputs
 _JIT = "@nb.njit(cache=True, error_model=\"numpy\")"
 
 
@@ -300,7 +337,7 @@ def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatc
     import numba  # a declared dependency: fail loudly if missing
 
     cd = controller.compiled
-    d = cd.design
+    d = _Lifted(cd.design)
     mdl = d.model
     parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _GENERIC, str(bool(cd.Md_equals_M)),
              sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
@@ -359,6 +396,7 @@ class NativeLoop:
     path: Path
     source_hash: str
     seconds: float
+    thc: np.ndarray | None = None  # controller parameters + lifted design constants (set by compile_closed_loop)
 
     @property
     def model(self):  # noqa: ANN201
@@ -455,7 +493,7 @@ class NativeLoop:
         L = np.zeros((S, max(nl, 1)))
         start = time.perf_counter()
         status, n_out, nfev, nsteps = self.module.run_one(
-            x0, thp, np.ascontiguousarray(cd.theta, dtype=float), np.ascontiguousarray(cd.Kv, dtype=float), opts["lo"],
+            x0, thp, self.thc, np.ascontiguousarray(cd.Kv, dtype=float), opts["lo"],
             opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
             opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
             T, Y, U, UU, HD, L)
@@ -500,7 +538,7 @@ class NativeLoop:
         TRAJ = np.zeros((B, keep_idx.size, 2 * model.n))
         MET = np.zeros((B, len(METRICS)))
         cd = self.controller.compiled
-        self.module.run_batch(x0, theta, np.ascontiguousarray(cd.theta, dtype=float), np.ascontiguousarray(cd.Kv, dtype=float),
+        self.module.run_batch(x0, theta, self.thc, np.ascontiguousarray(cd.Kv, dtype=float),
                               opts["lo"], opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"],
                               opts["box_hi"], opts["use_box"], opts["period"], NOISE, opts["t_eval"], opts["rtol"],
                               opts["atol"], int(max_steps), np.ascontiguousarray(cd.target, dtype=float), float(band),
@@ -552,7 +590,7 @@ def compile_closed_loop(controller: IDAPBCController, *, matched: Sequence[sp.Ex
     key = _key(controller, matched, unmatched)
     module, path = _load(key, lambda: generate_source(controller, matched, unmatched),
                          Path(directory) if directory is not None else None)
-    loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0)
+    loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0, controller_theta(controller))
     if warm:
         loop.run(np.asarray(controller.compiled.target), t_final=1e-3, samples=2)
     object.__setattr__(loop, "seconds", time.perf_counter() - start)
