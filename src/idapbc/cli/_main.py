@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,19 +13,11 @@ from idapbc.cli._workspace import add_workspace_parser
 from idapbc.errors import IdapbcError
 from idapbc.model import list_models, list_ph_models
 from idapbc.scenarios import list_scenarios, load_scenario
-from idapbc.sim import Trajectory, atomic_write_bytes
+from idapbc.sim import Trajectory, atomic_write_bytes, json_safe
 
 __all__ = ["main"]
 
 
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
 
 
 def report(traj: Trajectory) -> dict[str, Any]:
@@ -40,7 +31,7 @@ def report(traj: Trajectory) -> dict[str, Any]:
     out["constants"] = traj.meta.get("constants", {})
     out["coordinates"] = list(traj.coordinate_names)
     out["inputs"] = list(traj.input_names)
-    return _clean(out)
+    return json_safe(out)
 
 
 def _fmt_vec(names: Sequence[str], values: Sequence[float]) -> str:
@@ -117,7 +108,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                     overrides=args.set or [], out=args.out, fmt=args.format, chunk_size=args.chunk_size,
                     scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
     if args.json:
-        print(json.dumps(_clean(summary), indent=2))
+        print(json.dumps(json_safe(summary), indent=2))
     else:
         print(f"sweep {args.scenario}: {summary['runs']} runs, {summary['converged']} converged, "
               f"{summary['wall_s']:.3f} s ({summary['throughput_per_s'] or 0:.1f} runs/s), "
@@ -142,12 +133,12 @@ def _cmd_roa(args: argparse.Namespace) -> int:
         fmt = args.format or default_format()
         data = _encode(roa.table(), fmt)
         atomic_write_bytes(out / f"roa.{fmt}", lambda fh: fh.write(data))
-        text = json.dumps(_clean(summary), indent=2).encode()
+        text = json.dumps(json_safe(summary), indent=2).encode()
         atomic_write_bytes(out / "roa.json", lambda fh: fh.write(text))
         if len(roa.axes) == 2:
             roa.plot(out / "roa.png")
     if args.json:
-        print(json.dumps(_clean(summary), indent=2))
+        print(json.dumps(json_safe(summary), indent=2))
     else:
         print(f"region of attraction of {args.scenario}: {summary['converged']} of {summary['points']} grid points converge "
               f"with inputs in bounds")
@@ -167,7 +158,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     design = build_design(model, config["design"], f"idapbc design {target}")
     cert = certify(design, raise_on_failure=False)
     rep = design_report(design, cert)
-    print(json.dumps(_clean(rep), indent=2) if args.json else format_design_report(rep))
+    print(json.dumps(json_safe(rep), indent=2) if args.json else format_design_report(rep))
     return 0 if cert.ok else 1
 
 

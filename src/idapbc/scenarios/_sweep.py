@@ -18,7 +18,6 @@ import hashlib
 import io
 import itertools
 import json
-import math
 import re
 import sys
 import time
@@ -32,7 +31,7 @@ import numpy as np
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
-from idapbc.sim import METRICS, STATUS, atomic_write_bytes, simulate_batch
+from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, simulate_batch
 from idapbc.sim._options import realism_options
 
 __all__ = ["SweepSpec", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs"]
@@ -401,19 +400,11 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     if outdir is not None:
         data = _encode(table, fmt)
         atomic_write_bytes(outdir / f"results.{fmt}", lambda fh: fh.write(data))
-        text = json.dumps(_clean(summary), indent=2).encode()
+        text = json.dumps(json_safe(summary), indent=2).encode()
         atomic_write_bytes(outdir / "summary.json", lambda fh: fh.write(text))
     return summary
 
 
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
 
 
 def _run_dask(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, list[Any]]], None], bar: Any,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Mapping
@@ -12,9 +13,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Trajectory", "atomic_write_bytes"]
+__all__ = ["Trajectory", "atomic_write_bytes", "json_safe"]
 
 _ARRAYS = ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target")
+
+
+def json_safe(obj: Any) -> Any:
+    """A copy of nested dicts/lists with non-finite floats replaced by ``None`` (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any) -> Path:
