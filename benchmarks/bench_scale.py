@@ -7,8 +7,9 @@ a. one planar 20 s run (rtol 1e-8): idapbc's compiled loop versus the same
    (``nlsys`` + ``input_output_response``, optional ``bench`` extra) and in
    SciPy ``solve_ivp`` (RK45 = the same method, and DOP853), in the same run;
 b. batch throughput: planar 20 s trajectories per second on all cores;
-c. cost versus batch size, horizon and number of cables (cable robots from
-   ``CableRobot``; the model requires m <= n, so point masses carry 2-3 cables);
+c. cost versus batch size, horizon and number of cables (point masses on 2 to
+   8 cables from ``CableRobot``; more cables than coordinates use the
+   closed-form tension distribution);
 d. design + certificate + compile time for every catalog model, cold (fresh
    cache directory, new process) and cached (second process).
 
@@ -121,22 +122,32 @@ def part_b() -> dict:
 
 
 def _robot(kind: str, k: int):
+    """A point mass on k cables: anchors around the target (k = 2 spatial: the underactuated spatial UCDR)."""
     import sympy as sp
 
     from idapbc.model import CableRobot
 
     m, g = sp.symbols("m g", positive=True)
     if kind == "spatial-point":
-        anchors = [(0, 0, 0), (3, 0, 0), (1.5, 0, 2.5)][:k]
+        if k == 2:
+            anchors, target = [(0, 0, 0), (3, 0, 0)], [1.5, -2.0, 0.0]
+        else:
+            target = [0.0, 0.0, 0.0]
+            anchors = [(3 * np.cos(2 * np.pi * i / k), 2.5 if (i % 2 == 0 or k == 3) else -1.5, 3 * np.sin(2 * np.pi * i / k))
+                       for i in range(k)]
         return CableRobot(kind=kind, anchors=anchors, attachments=None, mass=m, gravity=(0, -g, 0),
-                          parameters={"m": 3.0, "g": 9.81}, name=f"point-{k}").model(), [1.5, -2.0, 0.4 if k == 3 else 0.0]
-    anchors = [(0, 0), (4, 0)][:k]
+                          parameters={"m": 3.0, "g": 9.81}, name=f"point-{k}").model(), target
+    if k == 2:
+        anchors = [(-2.0, 2.0), (2.0, 2.0)]
+    else:
+        anchors = [(3 * np.cos(np.pi / 2 + 2 * np.pi * (i + 0.5) / k), 3 * np.sin(np.pi / 2 + 2 * np.pi * (i + 0.5) / k))
+                   for i in range(k)]
     return CableRobot(kind=kind, anchors=anchors, attachments=None, mass=m, gravity=(0, -g),
-                      parameters={"m": 2.0, "g": 9.81}, name=f"planar-point-{k}").model(), [2.0, -2.0]
+                      parameters={"m": 2.0, "g": 9.81}, name=f"planar-point-{k}").model(), [0.0, 0.0]
 
 
 def part_c() -> dict:
-    from idapbc import IDAPBCController, compile_closed_loop, compile_design, potential_shaping
+    from idapbc import IDAPBCController, InputBounds, compile_closed_loop, compile_design, potential_shaping
 
     sc = _planar()
     loop = sc.native
@@ -144,21 +155,32 @@ def part_c() -> dict:
     sizes = {B: _batch(loop, B, 20.0) for B in (500, 1000, 2000, 4000)}
     horizons = {T: _batch(loop, 1000, T) for T in (5.0, 10.0, 20.0, 40.0)}
     cables = {}
-    for kind, k in (("planar-point", 2), ("spatial-point", 2), ("spatial-point", 3)):
-        model, target = _robot(kind, k)
-        d = potential_shaping(model, target, gains=1.0, Kv=2.0)
-        lp = compile_closed_loop(IDAPBCController(compile_design(d)))
-        q0 = np.asarray(target) + 0.2
-        tr = lp.run(q0, None, 20.0)
-        ts = []
-        for _ in range(20):
-            ts.append(lp.run(q0, None, 20.0, samples=2).metrics["integration_s"])
-        steps = tr.metrics["steps"]
-        cables[f"{kind}-{k}"] = {"cables": k, "n": model.n, "kernel_s": min(ts), "steps": steps,
-                                 "us_per_step": min(ts) / steps * 1e6, "stop_reason": tr.metrics["stop_reason"]}
+    for kind in ("planar-point", "spatial-point"):
+        for k in range(2, 9):
+            model, target = _robot(kind, k)
+            d = potential_shaping(model, target, gains=2.0, Kv=3.0)
+            bounds = InputBounds.create(k, [1.0] * k, [200.0] * k, input_kind="tension")
+            t0 = time.perf_counter()
+            lp = compile_closed_loop(IDAPBCController(compile_design(d), bounds))
+            compile_s = time.perf_counter() - t0
+            q0 = np.asarray(target) + 0.2
+            tr = lp.run(q0, None, 20.0)
+            ts = [lp.run(q0, None, 20.0, samples=2).metrics["integration_s"] for _ in range(20)]
+            evals = tr.metrics["rhs_evaluations"]
+            cables[f"{kind}-{k}"] = {"cables": k, "n": model.n, "kernel_s": min(ts), "rhs_evaluations": evals,
+                                     "ns_per_rhs": min(ts) / evals * 1e9, "compile_s": compile_s,
+                                     "stop_reason": tr.metrics["stop_reason"], "final_error": tr.metrics["final_error"],
+                                     "min_tension": float(tr.u.min())}
+    growth = {}
+    for kind in ("planar-point", "spatial-point"):
+        ks = np.array([cables[f"{kind}-{k}"]["cables"] for k in range(3, 9)], dtype=float)
+        cost = np.array([cables[f"{kind}-{k}"]["ns_per_rhs"] for k in range(3, 9)])
+        slope, icpt = np.polyfit(ks, cost, 1)
+        growth[kind] = {"ns_per_rhs_per_cable": slope, "ns_per_rhs_intercept": icpt,
+                        "log_log_exponent_3_to_8": float(np.polyfit(np.log(ks), np.log(cost), 1)[0])}
     return {"batch_size_s": sizes, "per_run_ms_vs_batch": {B: w / B * 1e3 for B, w in sizes.items()},
-            "horizon_s_1000_runs": horizons, "cost_vs_cables": cables,
-            "note": "MechanicalModel requires m <= n (G full column rank), so point masses take 2-3 cables"}
+            "horizon_s_1000_runs": horizons, "cost_vs_cables": cables, "cable_growth": growth,
+            "note": "k > n cables use the closed-form tension distribution (control/_redundant.py) in the kernel"}
 
 
 _D_CODE = r"""

@@ -114,23 +114,22 @@ def test_general_model_matches_scipy_with_disturbances(general):
 
 def test_generated_code_has_no_dense_linear_algebra(general):
     src = generate_source(general[0])
-    assert "linalg" not in src and "def control(" in src and "def rhs(" in src
+    assert "linalg" not in src and "def observe(" in src and "def rhs(" in src and "def lengths(" in src
+    assert "run_one" not in src  # the integrator is the shared kernel (idapbc.sim._kernel), compiled once
 
 
 @given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4))
 def test_compiled_law_equals_numpy_law(general, x):
     ctrl, loop = general
     state = np.array(x)
-    uu, u = np.zeros(1), np.zeros(1)
     cd = ctrl.compiled
-    loop.module.control(state, cd.theta, np.ascontiguousarray(cd.Kv), ctrl.bounds.lower, ctrl.bounds.upper, True, uu, u)
+    uu, u, hd = loop.law(state[:2], state[2:])
     ref = ctrl.unsaturated(state[:2], state[2:])
     assert np.allclose(uu, ref, rtol=1e-10, atol=1e-10)
     assert np.allclose(u, np.clip(ref, -4.0, 4.0), rtol=1e-10, atol=1e-10)
-    assert np.isclose(loop.module.hd(state, cd.theta), cd.Hd(state[:2], state[2:]), rtol=1e-12)
-    uu2, u2 = np.zeros(1), np.zeros(1)
-    hd = loop.module.observe(state, cd.theta, np.ascontiguousarray(cd.Kv), ctrl.bounds.lower, ctrl.bounds.upper, True, uu2, u2)
-    assert np.isclose(hd, cd.Hd(state[:2], state[2:]), rtol=1e-12) and np.array_equal(uu, uu2) and np.array_equal(u, u2)
+    assert np.isclose(hd, cd.Hd(state[:2], state[2:]), rtol=1e-12)
+    uu2, u2, _ = loop.law(state[:2], state[2:], saturate=False)
+    assert np.array_equal(uu, uu2) and np.array_equal(uu2, u2)
 
 
 def test_event_non_finite_stops_with_reason(general):
@@ -229,7 +228,7 @@ def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
         "d = potential_shaping(get_model('planar-ucdr'), [3.0, -3.5, None], invariants='chi_psi', gains=0.1, Kv=3.0)\n"
         "c = IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind='tension'))\n"
         "loop = compile_closed_loop(c)\n"
-        "s = loop.module.run_one.stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
+        "s = loop.module.rhs.stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
     hits, misses, path = out.stdout.split()

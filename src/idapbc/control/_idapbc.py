@@ -42,6 +42,7 @@ class IDAPBCController:
 
     compiled: CompiledDesign
     bounds: InputBounds | None = None
+    margin: float = 1.0  # redundant robots (m > n): reference tension above a one-sided bound (control/_redundant.py)
 
     def __post_init__(self) -> None:
         m = self.compiled.design.model
@@ -63,7 +64,8 @@ class IDAPBCController:
             rhs = gH + R @ v - MdMi @ gHd + J2 @ w - 0.5 * (R @ v + MdMi @ (R @ w))
         if G.shape[1] > G.shape[0]:  # more inputs than coordinates: distribute the force G u (control/_redundant.py)
             assert self.bounds is not None
-            return distribute_tensions(G, rhs - G @ (cd.Kv @ (G.T @ w)), self.bounds.lower, self.bounds.upper)
+            return distribute_tensions(G, rhs - G @ (cd.Kv @ (G.T @ w)), self.bounds.lower, self.bounds.upper,
+                                       self.margin)
         GtG = G.T @ G
         u_es = np.linalg.solve(GtG, G.T @ rhs)
         return u_es - cd.Kv @ (G.T @ w)

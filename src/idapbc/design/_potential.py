@@ -20,7 +20,7 @@ import sympy as sp
 
 from idapbc.design._design import Design
 from idapbc.errors import DesignError, EquilibriumError
-from idapbc.model import MechanicalModel, equilibrium_tools
+from idapbc.model import MechanicalModel, distribute_tensions, equilibrium_tools
 
 __all__ = ["SHAPES", "potential_shaping", "resolve_target"]
 
@@ -125,6 +125,14 @@ def potential_shaping(
     J = np.asarray(fJ(*q_star, *pvals), dtype=float)
     gV = np.asarray(fgv(*q_star, *pvals), dtype=float).reshape(-1)
     c, *_ = np.linalg.lstsq(J.T, -gV, rcond=None)
+    if len(funcs) > np.linalg.matrix_rank(J.T):
+        # more functions than independent directions (e.g. more cables than coordinates): c is not unique.
+        # Take the solution nearest to a uniform value tau = max |c_min-norm| with every c_i >= tau / 10; for cable
+        # lengths the c_i are static tensions, and positive ones make Hess Vd(q*) positive definite.
+        tau = max(float(np.max(np.abs(c))), 1e-9)
+        alt = distribute_tensions(J.T, -gV, np.full(len(funcs), 0.1 * tau), np.full(len(funcs), np.inf), 0.9 * tau)
+        if np.all(np.isfinite(alt)):
+            c = alt
     miss = float(np.linalg.norm(J.T @ c + gV))
     if miss > 1e-8 * max(1.0, float(np.linalg.norm(gV))):
         raise DesignError(
@@ -142,7 +150,9 @@ def potential_shaping(
     constants.update({nm: float(ci) for nm, ci in zip(names, c, strict=True)})
     notes = [
         f"Vd = V + sum c_i f_i + sum k_i S(f_i - f_i*), f = {inv_name}, S = {shape}, k = {k.tolist()}",
-        "c solves grad Vd(q*) = 0" + (" ((7.4))" if inv_name == "chi_psi" else ""),
+        "c solves grad Vd(q*) = 0" + (" ((7.4))" if inv_name == "chi_psi" else "")
+        + (" (not unique: nearest to a uniform value, all >= a tenth of it)" if len(funcs) > np.linalg.matrix_rank(J.T)
+           else ""),
     ]
     return Design(
         model=model,

@@ -10,8 +10,12 @@ from contextlib import contextmanager
 __all__ = ["BudgetExceeded", "time_limit"]
 
 
-class BudgetExceeded(Exception):
-    """Raised inside a :func:`time_limit` block when its budget runs out."""
+class BudgetExceeded(BaseException):
+    """Raised inside a :func:`time_limit` block when its budget runs out.
+
+    A ``BaseException`` (like ``KeyboardInterrupt``), so library code that catches ``Exception`` (SymPy does, in
+    places) cannot swallow it; and the alarm repeats every 50 ms until the block has exited, in case it is.
+    """
 
 
 @contextmanager
@@ -36,7 +40,7 @@ def time_limit(seconds: float | None) -> Iterator[bool]:
         raise BudgetExceeded(f"symbolic work exceeded its budget of {seconds:g} s")
 
     previous = signal.signal(signal.SIGALRM, _raise)
-    signal.setitimer(signal.ITIMER_REAL, float(seconds))  # type: ignore[arg-type]
+    signal.setitimer(signal.ITIMER_REAL, float(seconds), 0.05)  # type: ignore[arg-type]
     try:
         yield True
     finally:

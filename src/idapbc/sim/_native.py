@@ -3,12 +3,17 @@
 :func:`compile_closed_loop` prints the model terms (M, dM/dq, grad V, G, R),
 the design terms (Md, dMd/dq, grad Vd, J2(q, p), Vd), the cable lengths and the
 disturbances of t as straight-line Python (``sympy.cse`` + SymPy's Python code
-printer), appends the generic IDA-PBC law (2.15)/(2.19), plant (2.18) and a
-Dormand-Prince 5(4) integrator (:mod:`idapbc.sim._native_template`), and
-writes the module to ``<cache>/idapbc_native_<hash>.py``.  Functions are
-``numba.njit(cache=True)``: numba's cache lives beside that file, so a second
-process with the same expressions imports it without recompiling.  The cache
-directory is ``$IDAPBC_CACHE_DIR`` or ``~/.cache/idapbc/native``.
+printer) in three functions with fixed signatures, ``rhs``, ``observe`` and
+``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
+saturation (5.48) and, for m > n, the tension distribution of
+control/_redundant.py), and writes the module to
+``<cache>/idapbc_native_<hash>.py``.  The functions are
+``numba.njit(signature, cache=True)``: numba's cache lives beside that file, so a
+second process with the same expressions imports it without recompiling.  The
+integrators (:mod:`idapbc.sim._kernel`) take the three functions as
+first-class function values and are compiled once per installation, not per
+model.  The cache directory is ``$IDAPBC_CACHE_DIR`` or
+``~/.cache/idapbc/native``.
 
 The integrator reproduces SciPy RK45's step-size control (same initial step,
 safety factor 0.9, factor bounds 0.2 and 10, RMS error norm), so on smooth
@@ -30,13 +35,13 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import RK45
 from sympy.printing.pycode import PythonCodePrinter
 
 from idapbc.control import IDAPBCController
 from idapbc.errors import SimulationError
+from idapbc.sim import _kernel
+from idapbc.sim._kernel import layout
 from idapbc.sim._metrics import compute_metrics
-from idapbc.sim._native_template import SOURCE as _GENERIC
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
 
 __all__ = ["METRICS", "STATUS", "NativeLoop", "cache_dir", "compile_closed_loop"]
@@ -54,8 +59,19 @@ def cache_dir() -> Path:
 
 
 class _Printer(PythonCodePrinter):
+    """SymPy's Python printer; ``tanh(a)`` is printed as ``1 - 2/(exp(2a) + 1)`` (one ``exp``, about three times
+    cheaper than libm's ``tanh``; absolute error below 3e-16, exact limits +-1 for large |a|)."""
+
+    fast_tanh = True
+
     def __init__(self) -> None:
         super().__init__({"fully_qualified_modules": True, "standard": "python3"})
+
+    def _print_tanh(self, expr: sp.Expr) -> str:
+        arg = self._print(expr.args[0])
+        if not self.fast_tanh:
+            return f"math.tanh({arg})"
+        return f"(1.0 - 2.0/(math.exp(2.0*({arg})) + 1.0))"
 
 
 class _Program:
@@ -158,9 +174,10 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
 
 
 def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, sub: Mapping[sp.Symbol, sp.Symbol],
-                      p: Sequence[sp.Expr], with_hd: bool = False) -> tuple[list[sp.Expr], dict[str, Any]]:
+                      p: Sequence[sp.Expr], off: Mapping[str, int], with_hd: bool = False) -> tuple[list[sp.Expr], dict[str, Any]]:
     """The law (2.15)/(2.19) on program values: returns (unsaturated u, the model terms with v, grad_q H
-    and, with ``with_hd``, the desired Hamiltonian (2.10) ``Hd``)."""
+    and, with ``with_hd``, the desired Hamiltonian (2.10) ``Hd``).  With more inputs than coordinates the
+    force is handed to the kernel's tension distribution (``distribute``, as control/_redundant.py)."""
     n, m = model.n, model.m
     T = _terms(prog, model, design, sub, True, "k", [sp.sympify(design.Vd).xreplace(sub)] if with_hd else ())
     M, dM, gV, G, R, Md, dMd, gVd, J2 = (T[k] for k in ("M", "dM", "gV", "G", "R", "Md", "dMd", "gVd", "J2"))
@@ -178,12 +195,27 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
         t2 = prog.chol_solve(M, t1)
         r = [prog.let(gH[i] + sp.Rational(1, 2) * sum(R[i, j] * v[j] for j in range(n))
                       - sum(Md[i, j] * t2[j] for j in range(n)) + J2w[i], "r") for i in range(n)]
-    GtG = sp.Matrix(m, m, lambda a, b: prog.let(sum(G[i, a] * G[i, b] for i in range(n)), "G"))
-    Gtr = [prog.let(sum(G[i, a] * r[i] for i in range(n)), "G") for a in range(m)]
-    ues = prog.chol_solve(GtG, Gtr)
     Gtw = [prog.let(sum(G[i, a] * w[i] for i in range(n)), "G") for a in range(m)]
     Kv = [[sp.Symbol(f"Kv_{a}_{b}") for b in range(m)] for a in range(m)]
-    uu = [prog.let(ues[a] - sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
+    KvGtw = [prog.let(sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
+    if m <= n:
+        GtG = sp.Matrix(m, m, lambda a, b: sum(G[i, a] * G[i, b] for i in range(n)))
+        GtG = sp.Matrix(m, m, lambda a, b: prog.let(GtG[a, b], "G") if a <= b else 0)
+        GtG = sp.Matrix(m, m, lambda a, b: GtG[min(a, b), max(a, b)])
+        Gtr = [prog.let(sum(G[i, a] * r[i] for i in range(n)), "G") for a in range(m)]
+        ues = prog.chol_solve(GtG, Gtr)
+        uu = [prog.let(ues[a] - KvGtw[a], "u") for a in range(m)]
+    else:  # f = r - G Kv G^T w, distributed over the m > n inputs (written to w[uu])
+        printer = prog.printer
+        for i in range(n):
+            for a in range(m):
+                prog.lines.append(f"w[{off['G'] + i * m + a}] = {printer.doprint(G[i, a])}")
+            f_i = r[i] - sum(G[i, a] * KvGtw[a] for a in range(m))
+            prog.lines.append(f"w[{off['f'] + i}] = {printer.doprint(f_i)}")
+        prog.lines.append(f"dist(w, {n}, {m}, {off['G']}, {off['f']}, {off['lo']}, {off['hi']}, {off['uu']}, "
+                          f"{off['scratch']})")
+        uu = [sp.Symbol(f"{prog.prefix}dist{a}", real=True) for a in range(m)]
+        prog.lines += [f"{uu[a]} = w[{off['uu'] + a}]" for a in range(m)]
     hd = prog.let(sp.Rational(1, 2) * sum(p[i] * w[i] for i in range(n)) + T["extra"][0], "H") if with_hd else None
     return uu, dict(T, v=v, gH=gH, Hd=hd)
 
@@ -225,6 +257,12 @@ def controller_theta(controller: IDAPBCController) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([controller.compiled.theta, lifted.values]), dtype=float)
 
 
+def _layout(controller: IDAPBCController) -> dict[str, int]:
+    model = controller.compiled.design.model
+    n_ctrl = len(model.parameter_symbols) + len(_Lifted(controller.compiled.design).symbols)
+    return layout(model.n, model.m, len(model.parameter_symbols), n_ctrl)
+
+
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the native closed loop of ``controller`` (see the module docstring)."""
@@ -233,43 +271,42 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     model = design.model
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
+    n_plant = len(model.parameter_symbols)
+    off = layout(n, m, n_plant, n_plant + len(design.symbols))
     qn = [f"q_{i}" for i in range(n)]
     pn = [f"p_{i}" for i in range(n)]
     qs = [sp.Symbol(a, real=True) for a in qn]
     ps = [sp.Symbol(a, real=True) for a in pn]
-    thc = [sp.Symbol(f"thc_{i}", real=True) for i in range(len(model.parameter_symbols) + len(design.symbols))]
-    thp = [sp.Symbol(f"thp_{i}", real=True) for i in range(len(model.parameter_symbols))]
+    thc = [sp.Symbol(f"thc_{i}", real=True) for i in range(n_plant + len(design.symbols))]
+    thp = [sp.Symbol(f"thp_{i}", real=True) for i in range(n_plant)]
     base = dict(zip(model.coordinates, qs, strict=True)) | dict(zip(model.momenta, ps, strict=True))
     sub_c = base | dict(zip((*model.parameter_symbols, *design.symbols), thc, strict=True))
     sub_p = base | dict(zip(model.parameter_symbols, thp, strict=True))
     state = [f"{qn[i]} = x[{i}]" for i in range(n)] + [f"{pn[i]} = x[{n + i}]" for i in range(n)]
-    load_c = [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + [f"Kv_{a}_{b} = Kv[{a}, {b}]" for a in range(m) for b in range(m)]
-    load_p = [f"thp_{i} = thp[{i}]" for i in range(len(thp))]
+    load_c = ([f"thc_{i} = w[{off['thc'] + i}]" for i in range(len(thc))]
+              + [f"Kv_{a}_{b} = w[{off['Kv'] + a * m + b}]" for a in range(m) for b in range(m)])
+    load_p = [f"thp_{i} = w[{off['thp'] + i}]" for i in range(len(thp))]
     printer = _Printer()
 
     def ind(lines: Sequence[str], k: int = 1) -> list[str]:
         return ["    " * k + ln for ln in lines]
 
     def saturation(uu: Sequence[sp.Expr]) -> list[str]:
-        out = []
+        out = ["sat = w[1] != 0.0"]
         for a in range(m):
-            out += [f"uu[{a}] = {printer.doprint(uu[a])}", f"ua = uu[{a}]", "if sat:",
-                    f"    ua = min(max(ua, lo[{a}]), hi[{a}])", f"u[{a}] = ua"]
+            out += [f"ua = {printer.doprint(uu[a])}", f"w[{off['uu'] + a}] = ua", "if sat:",
+                    f"    ua = min(max(ua, w[{off['lo'] + a}]), w[{off['hi'] + a}])", f"w[{off['u'] + a}] = ua",
+                    f"ua_{a} = ua"]
         return out
 
-    # controller alone: control(x, thc, Kv, lo, hi, sat, uu, u)
-    pc = _Program("c_")
-    uu, _ = _controller_lines(pc, model, design, md_eq_m, sub_c, ps)
-    control = [_JIT, "def control(x, thc, Kv, lo, hi, sat, uu, u):",
-               *ind(state + load_c + pc.lines + saturation(uu)), "", ""]
-    # law and Hd together (output samples): observe(x, thc, Kv, lo, hi, sat, uu, u) -> Hd
+    # the law and Hd at x (output samples, zero-order hold, events): observe(x, w, dist) -> Hd
     po = _Program("o_")
-    uuo, OT = _controller_lines(po, model, design, md_eq_m, sub_c, ps, with_hd=True)
-    control += [_JIT, "def observe(x, thc, Kv, lo, hi, sat, uu, u):",
-                *ind(state + load_c + po.lines + saturation(uuo) + [f"return {printer.doprint(OT['Hd'])}"]), "", ""]
-    # closed loop: rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx)
+    uuo, OT = _controller_lines(po, model, design, md_eq_m, sub_c, ps, off, with_hd=True)
+    observe = [_jit("OBS_SIG"), "def observe(x, w, dist):",
+               *ind(state + load_c + po.lines + saturation(uuo) + [f"return {printer.doprint(OT['Hd'])}"]), "", ""]
+    # closed loop: rhs(t, x, w, dx, dist)
     pk = _Program("k_")
-    uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps)
+    uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps, off)
     pp = _Program("r_")
     P = _terms(pp, model, design, sub_p, False, "p")
     v = pp.chol_solve(P["M"], ps)
@@ -282,7 +319,8 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     for pv, cv in zip([*P["G"], *P["R"], *v, *gH], [*CT["G"], *CT["R"], *CT["v"], *CT["gH"]], strict=True):
         if isinstance(pv, sp.Symbol) and pv != cv:
             alias.append(f"{pv} = {printer.doprint(cv)}")
-    same = ["same = not held"] + [f"if thp[{i}] != thc[{i}]:\n        same = False" for i in range(len(thp))]
+    same = ["same = not held"] + [f"if w[{off['thp'] + i}] != w[{off['thc'] + i}]:\n        same = False"
+                                  for i in range(n_plant)]
     ua = [sp.Symbol(f"ua_{a}") for a in range(m)]
     ins = [ua[a] + (sp.Symbol(f"dm_{a}") if matched is not None else 0) for a in range(m)]
     tsym = sp.Symbol("t")
@@ -295,41 +333,39 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                  for i, e in enumerate(unmatched)]
     pdot = [pp.let(-gH[i] - sum(P["R"][i, j] * v[j] for j in range(n)) + sum(P["G"][i, a] * ins[a] for a in range(m))
                    + (sp.Symbol(f"df_{i}") if unmatched is not None else 0), "d") for i in range(n)]
-    rhs = [_JIT, "def rhs(t, x, thp, thc, Kv, lo, hi, sat, held, uheld, uu, u, dx):",
-           *ind(state + load_p), "    if held:", *ind([f"u[{a}] = uheld[{a}]" for a in range(m)], 2),
+    rhs = [_jit("RHS_SIG"), "def rhs(t, x, w, dx, dist):",
+           *ind(state + load_p), "    held = w[0] != 0.0", "    if held:",
+           *ind([f"ua_{a} = w[{off['uheld'] + a}]" for a in range(m)]
+                + [f"w[{off['u'] + a}] = ua_{a}" for a in range(m)], 2),
            "    else:", *ind(load_c + pk.lines + saturation(uu2), 2),
            *ind(same), "    if same:", *ind(alias or ["pass"], 2), "    else:", *ind(plant_lines or ["pass"], 2),
-           *ind([f"ua_{a} = u[{a}]" for a in range(m)] + dist + pp.lines),
+           *ind(dist + pp.lines),
            *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
                 + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
-    # desired Hamiltonian (2.10): hd(x, thc) = 1/2 p^T Md^-1 p + Vd(q)
-    ph = _Program("h_")
-    T = _terms(ph, model, design, sub_c, True, "h")
-    w = ph.chol_solve(T["M"] if md_eq_m else T["Md"], ps)
-    vd = ph.exprs([sp.sympify(design.Vd).xreplace(sub_c)], "v")[0]
-    hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * w[i] for i in range(n)) + vd, "H")
-    hdf = [_JIT, "def hd(x, thc):",
-           *ind(state + [f"thc_{i} = thc[{i}]" for i in range(len(thc))] + ph.lines + [f"return {printer.doprint(hd)}"]),
-           "", ""]
     lens = model.outputs.get("cable_lengths")
     nl = 0 if lens is None else len(lens)
     pl = _Program("l_")
     lv = pl.exprs([sp.sympify(e).xreplace(sub_p) for e in (lens or [])], "o")
-    lenf = [_JIT, "def lengths(x, thp, out):",
+    lenf = [_jit("LEN_SIG"), "def lengths(x, w, out):",
             *ind(state + load_p + pl.lines + [f"out[{i}] = {printer.doprint(lv[i])}" for i in range(nl)] + ["return"]),
             "", ""]
     head = [
         "# generated by idapbc.sim._native: do not edit (the file name is the hash of this text)",
-        "import math", "", "import numba as nb", "import numpy as np", "",
+        "import math", "", "import numba as nb", "",
+        "from idapbc.sim._kernel import LEN_SIG, OBS_SIG, RHS_SIG", "",
         f"N = {n}", f"NM = {m}", f"NL = {nl}",
         f"HAS_MATCHED = {matched is not None}", f"HAS_UNMATCHED = {unmatched is not None}",
-        f"RK45_P = {np.asarray(RK45.P, dtype=float).tolist()!r}", "", "",
+        f"LAYOUT = {off!r}", "", "",
     ]
-    return "\n".join(head + control + rhs + hdf + lenf) + _GENERIC
+    return "\n".join(head + observe + rhs + lenf)
 
 
-_GENERATOR_VERSION = "5"  # 5: design constants lifted to run-time inputs
-_JIT = "@nb.njit(cache=True, error_model=\"numpy\")"
+def _jit(sig: str) -> str:
+    return f'@nb.njit({sig}, cache=True, error_model="numpy")'
+
+
+_KERNEL_SOURCE = Path(_kernel.__file__).read_text()
+_GENERATOR_VERSION = "7"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
@@ -339,7 +375,7 @@ def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatc
     cd = controller.compiled
     d = _Lifted(cd.design)
     mdl = d.model
-    parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _GENERIC, str(bool(cd.Md_equals_M)),
+    parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, str(bool(cd.Md_equals_M)),
              sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
              sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")), sp.srepr(d.Md),
              sp.srepr(d.Vd), sp.srepr(d.J2), sp.srepr(None if matched is None else tuple(matched)),
@@ -443,6 +479,30 @@ class NativeLoop:
                 "noise_rows": k, "seed": seed, "t_eval": np.linspace(0.0, float(t_final), int(count)),
                 "rtol": float(rtol), "atol": float(atol)}
 
+    def work(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
+        """The run's work vector (see :func:`idapbc.sim._kernel.layout`)."""
+        off = self.module.LAYOUT
+        m = self.model.m
+        w = np.zeros(off["size"])
+        w[off["sat"]] = 1.0 if opts["sat"] else 0.0
+        w[off["margin"]] = float(self.controller.margin)
+        w[off["lo"]:off["lo"] + m] = opts["lo"]
+        w[off["hi"]:off["hi"] + m] = opts["hi"]
+        w[off["thp"]:off["thp"] + thp.size] = thp
+        assert self.thc is not None
+        w[off["thc"]:off["thc"] + self.thc.size] = self.thc
+        w[off["Kv"]:off["Kv"] + m * m] = np.asarray(self.controller.compiled.Kv, dtype=float).reshape(-1)
+        return w
+
+    def law(self, q: Sequence[float], p: Sequence[float], saturate: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
+        """The compiled law at (q, p): ``(unsaturated u, applied u, Hd)`` (for checks against the NumPy law)."""
+        opts = self._options(1.0, 2, None, None, None, None, saturate, 1e-8, 1e-10)
+        w = self.work(opts, self.controller.compiled.theta)
+        x = np.ascontiguousarray(np.r_[np.asarray(q, dtype=float), np.asarray(p, dtype=float)])
+        hd = self.module.observe(x, w, _kernel.distribute)
+        off, m = self.module.LAYOUT, self.model.m
+        return w[off["uu"]:off["uu"] + m].copy(), w[off["u"]:off["u"] + m].copy(), float(hd)
+
     def noise(self, opts: Mapping[str, Any], seed: int | None) -> np.ndarray:
         """Measurement noise at the sample instants (rows), seeded."""
         sigma = opts["sigma"]
@@ -491,12 +551,13 @@ class NativeLoop:
         HD = np.zeros(S)
         nl = self.module.NL
         L = np.zeros((S, max(nl, 1)))
+        w = self.work(opts, thp)
+        mod = self.module
         start = time.perf_counter()
-        status, n_out, nfev, nsteps = self.module.run_one(
-            x0, thp, self.thc, np.ascontiguousarray(cd.Kv, dtype=float), opts["lo"],
-            opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
-            opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
-            T, Y, U, UU, HD, L)
+        status, n_out, nfev, nsteps = _kernel.run_one(
+            mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+            opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
+            opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
         q, p = Y[:k, :n], Y[:k, n:]
@@ -537,12 +598,13 @@ class NativeLoop:
         keep_idx = np.linspace(0, S - 1, keep).round().astype(np.int64) if keep else np.zeros(0, dtype=np.int64)
         TRAJ = np.zeros((B, keep_idx.size, 2 * model.n))
         MET = np.zeros((B, len(METRICS)))
-        cd = self.controller.compiled
-        self.module.run_batch(x0, theta, self.thc, np.ascontiguousarray(cd.Kv, dtype=float),
-                              opts["lo"], opts["hi"], opts["sat"], opts["lo_slack"], opts["check_slack"], opts["box_lo"],
-                              opts["box_hi"], opts["use_box"], opts["period"], NOISE, opts["t_eval"], opts["rtol"],
-                              opts["atol"], int(max_steps), np.ascontiguousarray(cd.target, dtype=float), float(band),
-                              keep_idx, TRAJ, MET)
+        mod = self.module
+        w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
+        _kernel.run_batch(mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+                          opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
+                          opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
+                          np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
+                          TRAJ, MET)
         return MET, (TRAJ if keep else None)
 
 

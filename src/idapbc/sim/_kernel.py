@@ -1,0 +1,539 @@
+"""The generic, model-independent part of every native closed loop, compiled once per installation.
+
+A generated closed-loop module (:mod:`idapbc.sim._native`) defines three
+numba functions with fixed signatures, straight-line code for one model and
+design:
+
+* ``rhs(t, x, w, dx, dist)``: the closed loop (2.18) with the law (2.15)/(2.19);
+* ``observe(x, w, dist) -> Hd``: the law at ``x`` (written into ``w``) and Hd (2.10);
+* ``lengths(x, w, out)``: the cable lengths.
+
+They are passed to the integrators below as first-class function values
+(``numba.types.FunctionType``), so this module is compiled (and cached by
+numba, ``cache=True``) once, whatever the model: a new model only compiles its
+three functions.  ``dist`` is :func:`distribute` (the tension distribution for
+m > n), passed the same way so that a model's functions never link its code.
+Everything a run needs lives in one work vector ``w``
+(:func:`layout`): flags, bounds, the held input, the law's outputs, plant and
+controller parameters, Kv and scratch space for the tension distribution.
+
+The integrator is Dormand-Prince 5(4) with SciPy RK45's step control (same
+initial step, safety 0.9, factor bounds 0.2 and 10, RMS error norm), its
+quartic dense output, event location by bisection on the interpolant, zero-order
+hold and seeded measurement noise.  Status codes: 0 reached t_final, 1
+non-finite state, 2 cable slack, 3 left the box, 4 step size too small, 5 too
+many steps.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import types as nt
+from scipy.integrate import RK45
+
+__all__ = ["DIST_T", "LEN_T", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
+
+_F = nt.float64
+_I = nt.int64
+_B = nt.boolean
+_A = nt.float64[::1]
+_A2 = nt.float64[:, ::1]
+_A3 = nt.float64[:, :, ::1]
+_IA = nt.int64[::1]
+DIST_SIG = nt.void(_A, _I, _I, _I, _I, _I, _I, _I, _I)
+DIST_T = nt.FunctionType(DIST_SIG)
+RHS_SIG = nt.void(_F, _A, _A, _A, DIST_T)
+OBS_SIG = _F(_A, _A, DIST_T)
+LEN_SIG = nt.void(_A, _A, _A)
+RHS_T = nt.FunctionType(RHS_SIG)
+OBS_T = nt.FunctionType(OBS_SIG)
+LEN_T = nt.FunctionType(LEN_SIG)
+
+# header of the work vector; the rest is laid out by `layout`
+W_HELD = 0  # 1.0: the input is the held one (zero-order hold), else the law
+W_SAT = 1  # 1.0: saturate the law into [lo, hi] (5.48)
+W_MARGIN = 2  # reference tension above a one-sided bound (tension distribution)
+W_LO = 3
+
+
+def layout(n: int, m: int, n_plant: int, n_ctrl: int) -> dict[str, int]:
+    """Offsets of the blocks of the work vector ``w`` (and its size, ``"size"``)."""
+    off = {"held": W_HELD, "sat": W_SAT, "margin": W_MARGIN, "lo": W_LO}
+    k = W_LO
+    for name, size in (("lo", m), ("hi", m), ("uheld", m), ("u", m), ("uu", m), ("thp", n_plant), ("thc", n_ctrl),
+                       ("Kv", m * m), ("G", n * m), ("f", n), ("scratch", n * n + 2 * n + 2 * m)):
+        off[name] = k
+        k += size
+    off["size"] = k
+    return off
+
+
+# ------------------------------------------------------------------ tension distribution (control/_redundant.py)
+_PIVOT = 1e-12
+
+
+@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy")
+def _solve_free(w, n, m, oG, of, ob, os_):
+    """u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries (flags at os_ + n*n + 2n + m); False if rank lost."""
+    oA = os_
+    oy = os_ + n * n
+    ox = oy + n
+    ofree = ox + n
+    ou = ofree + m
+    for i in range(n):
+        acc = w[of + i]
+        for a in range(m):
+            acc -= w[oG + i * m + a] * w[ob + a]
+        w[oy + i] = acc
+    scale = 0.0
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0.0
+            for a in range(m):
+                if w[ofree + a] != 0.0:
+                    acc += w[oG + i * m + a] * w[oG + j * m + a]
+            w[oA + i * n + j] = acc
+        scale = max(scale, w[oA + i * n + i])
+    scale = max(scale, 1e-300)
+    # L D L^T in place (L strictly below the diagonal, D on it)
+    for j in range(n):
+        d = w[oA + j * n + j]
+        for k in range(j):
+            d -= w[oA + j * n + k] ** 2 * w[oA + k * n + k]
+        if not d > _PIVOT * scale:
+            return False
+        w[oA + j * n + j] = d
+        for i in range(j + 1, n):
+            acc = w[oA + i * n + j]
+            for k in range(j):
+                acc -= w[oA + i * n + k] * w[oA + j * n + k] * w[oA + k * n + k]
+            w[oA + i * n + j] = acc / d
+    for i in range(n):
+        acc = w[oy + i]
+        for k in range(i):
+            acc -= w[oA + i * n + k] * w[oy + k]
+        w[oy + i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = w[oy + i] / w[oA + i * n + i]
+        for k in range(i + 1, n):
+            acc -= w[oA + k * n + i] * w[ox + k]
+        w[ox + i] = acc
+    for a in range(m):
+        v = w[ob + a]
+        if w[ofree + a] != 0.0:
+            for i in range(n):
+                v += w[oG + i * m + a] * w[ox + i]
+        w[ou + a] = v
+    return True
+
+
+@nb.njit(DIST_SIG, cache=True, error_model="numpy")
+def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
+    """Tensions with ``G u = f`` nearest the reference, clamped (the algorithm of control/_redundant.py) into w[ouu:].
+
+    ``G`` is row-major at ``w[oG:]``, ``f`` at ``w[of:]``, scratch at ``w[os_:]`` (n*n + 2n + 2m entries);
+    ``w[ouu:]`` holds the base vector (reference, or the bound of a fixed entry) during the iteration.
+    A failed solve leaves the last solution in place (``_solve_free`` writes only on success).
+    """
+    ofree = os_ + n * n + 2 * n
+    ou = ofree + m
+    margin = w[W_MARGIN]
+    for a in range(m):
+        lo = w[olo + a]
+        hi = w[ohi + a]
+        flo = np.isfinite(lo)
+        fhi = np.isfinite(hi)
+        if flo and fhi:
+            ref = 0.5 * (lo + hi)
+        elif flo:
+            ref = lo + margin
+        elif fhi:
+            ref = hi - margin
+        else:
+            ref = 0.0
+        w[ouu + a] = ref
+        w[ofree + a] = 1.0
+    if not _solve_free(w, n, m, oG, of, ouu, os_):
+        for a in range(m):  # G lost rank at this configuration: no tensions produce f (the run stops non-finite)
+            w[ouu + a] = np.nan
+        return
+    for _ in range(m - n):
+        worst = 0.0
+        which = -1
+        for a in range(m):
+            if w[ofree + a] != 0.0:
+                v = max(w[olo + a] - w[ou + a], w[ou + a] - w[ohi + a])
+                if v > worst:
+                    worst = v
+                    which = a
+        if which < 0:
+            break
+        if w[olo + which] - w[ou + which] > w[ou + which] - w[ohi + which]:
+            w[ouu + which] = w[olo + which]
+        else:
+            w[ouu + which] = w[ohi + which]
+        w[ofree + which] = 0.0
+        if not _solve_free(w, n, m, oG, of, ouu, os_):
+            break
+    for a in range(m):
+        w[ouu + a] = w[ou + a]
+
+
+# ------------------------------------------------------------------ Dormand-Prince 5(4), SciPy RK45's step control
+RK_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
+                 [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0],
+                 [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0],
+                 [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0],
+                 [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0],
+                 [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0]])
+RK_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0])
+RK_C = np.array([0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0])
+RK_E = np.array([-71.0 / 57600.0, 0.0, 71.0 / 16695.0, -71.0 / 1920.0, 17253.0 / 339200.0, -22.0 / 525.0, 1.0 / 40.0])
+DP = np.ascontiguousarray(RK45.P, dtype=float)
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+NMET = 13  # columns of METRICS in _native.py
+
+
+@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy")
+def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
+    """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
+    g = np.inf
+    which = 0
+    ou = W_LO + 3 * nm
+    if check_slack:
+        for a in range(nm):
+            m = w[ou + a] - lo_slack[a]
+            if m < g:
+                g = m
+                which = 2
+    if use_box:
+        for i in range(box_lo.shape[0]):
+            m = min(x[i] - box_lo[i], box_hi[i] - x[i])
+            if m < g:
+                g = m
+                which = 3
+    return g, which
+
+
+@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy")
+def dense(y_old, K, h, s, out):
+    """SciPy RK45's quartic interpolant at fraction s of the step."""
+    for i in range(y_old.shape[0]):
+        acc = 0.0
+        xp = 1.0
+        for j in range(4):
+            xp *= s
+            c = 0.0
+            for k in range(7):
+                c += K[k, i] * DP[k, j]
+            acc += c * xp
+        out[i] = y_old[i] + h * acc
+
+
+@nb.njit(nt.void(OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
+         error_model="numpy")
+def record(observe, lengths, dist, nm, k, tk, x, w, T, Y, U, UU, HD, L):
+    """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
+    T[k] = tk
+    for i in range(x.shape[0]):
+        Y[k, i] = x[i]
+    HD[k] = observe(x, w, dist)
+    held = w[W_HELD] != 0.0
+    ouh = W_LO + 2 * nm
+    ou = ouh + nm
+    for a in range(nm):
+        UU[k, a] = w[ou + nm + a]
+        U[k, a] = w[ouh + a] if held else w[ou + a]
+    lengths(x, w, L[k])
+
+
+@nb.njit(nt.void(OBS_T, DIST_T, _I, _A, _A), cache=True, error_model="numpy")
+def sample_input(observe, dist, nm, xm, w):
+    """Zero-order hold: the law at the measured state, stored as the held input."""
+    observe(xm, w, dist)
+    ouh = W_LO + 2 * nm
+    for a in range(nm):
+        w[ouh + a] = w[ouh + nm + a]
+
+
+_RUN_SIG = nt.UniTuple(_I, 4)(RHS_T, OBS_T, LEN_T, DIST_T, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
+                              _A, _A2, _A2, _A2, _A, _A2)
+
+
+@nb.njit(_RUN_SIG, cache=True, error_model="numpy")
+def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period, noise,
+            t_eval, rtol, atol, max_steps, T, Y, U, UU, HD, L):
+    """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps).
+
+    ``w`` is the run's work vector (modified: held input, law outputs).
+    """
+    NX = x0.shape[0]
+    K = np.zeros((7, NX))
+    y = x0.copy()
+    y_new = np.zeros(NX)
+    ytmp = np.zeros(NX)
+    xm = np.zeros(NX)
+    f = np.zeros(NX)
+    t_final = t_eval[t_eval.shape[0] - 1]
+    t = t_eval[0]
+    held = period > 0.0
+    w[W_HELD] = 1.0 if held else 0.0
+    k_sample = 0
+    nfev = 0
+    nsteps = 0
+    n_out = 0
+    status = 0
+    next_sample = np.inf
+    if held:
+        for i in range(NX):
+            xm[i] = y[i] + noise[0, i]
+        sample_input(observe, dist, nm, xm, w)
+        next_sample = t + period
+    rhs(t, y, w, f, dist)
+    nfev += 1
+    for i in range(NX):
+        if not (np.isfinite(f[i]) and np.isfinite(y[i])):
+            status = 1
+    g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+    if status == 0 and g_old < 0.0:
+        status = which
+    j_eval = 0
+    while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t:
+        record(observe, lengths, dist, nm, n_out, t_eval[j_eval], y, w, T, Y, U, UU, HD, L)
+        n_out += 1
+        j_eval += 1
+    if status != 0:
+        return status, n_out, nfev, nsteps
+    # initial step (SciPy select_initial_step, error estimator order 4)
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = np.sqrt(d0 / NX)
+    d1 = np.sqrt(d1 / NX)
+    t_bound = min(t_final, next_sample)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, t_bound - t)
+    for i in range(NX):
+        ytmp[i] = y[i] + h0 * f[i]
+    rhs(t + h0, ytmp, w, K[1], dist)
+    nfev += 1
+    d2 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((K[1, i] - f[i]) / sc) ** 2
+    d2 = np.sqrt(d2 / NX) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+    h_abs = min(100.0 * h0, h1, t_bound - t)
+    while t < t_final:
+        if nsteps >= max_steps:
+            status = 5
+            break
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs < min_step:
+            h_abs = min_step
+        accepted = False
+        rejected = False
+        h = 0.0
+        t_new = t
+        while not accepted:
+            if h_abs < min_step:
+                status = 4
+                break
+            t_new = t + h_abs
+            if t_new - t_bound > 0.0:
+                t_new = t_bound
+            h = t_new - t
+            h_abs = abs(h)
+            for i in range(NX):
+                K[0, i] = f[i]
+            for s in range(1, 7):
+                if s < 6:
+                    for i in range(NX):
+                        acc = 0.0
+                        for r in range(s):
+                            acc += RK_A[s, r] * K[r, i]
+                        ytmp[i] = y[i] + h * acc
+                    rhs(t + RK_C[s] * h, ytmp, w, K[s], dist)
+                else:
+                    for i in range(NX):
+                        acc = 0.0
+                        for r in range(6):
+                            acc += RK_B[r] * K[r, i]
+                        y_new[i] = y[i] + h * acc
+                    rhs(t + h, y_new, w, K[6], dist)
+            nfev += 6
+            finite = True
+            err = 0.0
+            for i in range(NX):
+                acc = 0.0
+                for r in range(7):
+                    acc += RK_E[r] * K[r, i]
+                e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
+                err += e * e
+                if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
+                    finite = False
+            if not finite:
+                status = 1
+                break
+            err = np.sqrt(err / NX)
+            if err < 1.0:
+                if err == 0.0:
+                    factor = MAX_FACTOR
+                else:
+                    factor = min(MAX_FACTOR, SAFETY * err ** (-0.2))
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                h_abs *= max(MIN_FACTOR, SAFETY * err ** (-0.2))
+                rejected = True
+        if status != 0:
+            break
+        nsteps += 1
+        # events: sign change of the margin over the step, located by bisection on the interpolant
+        g_new, which = event_value(y_new, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+        t_stop = t_new
+        if g_new < 0.0 <= g_old:
+            a_s = 0.0
+            b_s = 1.0
+            for _ in range(60):
+                mid = 0.5 * (a_s + b_s)
+                dense(y, K, h, mid, ytmp)
+                if not held:
+                    observe(ytmp, w, dist)
+                gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+                if gm < 0.0:
+                    b_s = mid
+                else:
+                    a_s = mid
+            t_stop = t + b_s * h
+            status = which
+        while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
+            dense(y, K, h, (t_eval[j_eval] - t) / h, ytmp)
+            record(observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, T, Y, U, UU, HD, L)
+            n_out += 1
+            j_eval += 1
+        if status != 0:
+            if n_out == 0 or T[n_out - 1] < t_stop:
+                dense(y, K, h, (t_stop - t) / h, ytmp)
+                record(observe, lengths, dist, nm, n_out, t_stop, ytmp, w, T, Y, U, UU, HD, L)
+                n_out += 1
+            break
+        g_old = g_new
+        t = t_new
+        for i in range(NX):
+            y[i] = y_new[i]
+            f[i] = K[6, i]
+        if held and t >= next_sample:
+            # zero-order hold: a new (noisy) measurement and a new input; the stages restart
+            k_sample += 1
+            for i in range(NX):
+                xm[i] = y[i] + noise[min(k_sample, noise.shape[0] - 1), i]
+            sample_input(observe, dist, nm, xm, w)
+            next_sample = t_eval[0] + (k_sample + 1) * period
+            rhs(t, y, w, f, dist)
+            nfev += 1
+            g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+            if g_old < 0.0:
+                status = which
+                break
+        t_bound = min(t_final, next_sample)
+    return status, n_out, nfev, nsteps
+
+
+@nb.njit(nt.void(_A, _A2, _A2, _A2, _A, _I, _I, _I, _A, _A, _A, _F, _A), cache=True, error_model="numpy")
+def run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, met):
+    """Per-run metrics (columns of METRICS in _native.py) from the samples."""
+    N = target.shape[0]
+    NM = lo.shape[0]
+    e0 = 0.0
+    for i in range(N):
+        e0 += (Y[0, i] - target[i]) ** 2
+    e0 = np.sqrt(e0)
+    last_out = -1
+    ef = 0.0
+    for k in range(n_out):
+        e = 0.0
+        for i in range(N):
+            e += (Y[k, i] - target[i]) ** 2
+        e = np.sqrt(e)
+        if e > band * e0:
+            last_out = k
+        ef = e
+    if e0 == 0.0:
+        st = 0.0
+    elif last_out == -1:
+        st = T[0]
+    elif last_out == n_out - 1:
+        st = np.nan
+    else:
+        st = T[last_out + 1]
+    umin = np.inf
+    umax = -np.inf
+    uabs = 0.0
+    viol = 0.0
+    hinc = 0.0
+    for k in range(n_out):
+        for a in range(NM):
+            x = U[k, a]
+            umin = min(umin, x)
+            umax = max(umax, x)
+            uabs = max(uabs, abs(x))
+            viol = max(viol, lo[a] - UU[k, a], UU[k, a] - hi[a])
+        if k > 0:
+            hinc = max(hinc, HD[k] - HD[k - 1])
+    met[0] = status
+    met[1] = T[n_out - 1]
+    met[2] = ef
+    met[3] = st
+    met[4] = umin
+    met[5] = umax
+    met[6] = uabs
+    met[7] = HD[0]
+    met[8] = HD[n_out - 1]
+    met[9] = hinc
+    met[10] = viol
+    met[11] = nfev
+    met[12] = n_out
+
+
+@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+                 _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
+def run_batch(rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
+              NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
+    """Runs in parallel (prange over the batch), each on its own copy of the work vector ``w0`` with the plant
+    parameters ``THP[b]`` at ``othp``; metrics into MET, kept samples into TRAJ."""
+    B = X0.shape[0]
+    NX = X0.shape[1]
+    S = t_eval.shape[0] + 1
+    lo = w0[W_LO:W_LO + nm].copy()
+    hi = w0[W_LO + nm:W_LO + 2 * nm].copy()
+    for b in nb.prange(B):
+        w = w0.copy()
+        for j in range(THP.shape[1]):
+            w[othp + j] = THP[b, j]
+        T = np.zeros(S)
+        Y = np.zeros((S, NX))
+        U = np.zeros((S, nm))
+        UU = np.zeros((S, nm))
+        HD = np.zeros(S)
+        L = np.zeros((S, max(nl, 1)))
+        noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
+        status, n_out, nfev, nsteps = run_one(rhs, observe, lengths, dist, nm, X0[b], w, lo_slack, check_slack, box_lo,
+                                              box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
+                                              T, Y, U, UU, HD, L)
+        run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, MET[b])
+        for j in range(keep.shape[0]):
+            k = min(keep[j], n_out - 1)
+            for i in range(NX):
+                TRAJ[b, j, i] = Y[k, i]
