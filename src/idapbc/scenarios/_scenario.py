@@ -23,7 +23,7 @@ from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
 from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, simulate
-from idapbc.sim._options import check_scipy_options, default_integrator, realism_options
+from idapbc.sim._options import default_integrator, realism_options
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
 
@@ -73,7 +73,8 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
             raise ScenarioError(f"scenario file {str(text_path)!r} does not exist")
         source, text, base = str(text_path), text_path.read_text(), text_path.resolve().parent
     elif builtin.is_file():
-        source, text, base = f"built-in scenario {name_or_path!r}", builtin.read_text(), None
+        # robot / model files of built-in scenarios are resolved beside them (e.g. data/robots/)
+        source, text, base = f"built-in scenario {name_or_path!r}", builtin.read_text(), Path(str(builtin)).parent
     else:
         raise ScenarioError(f"no scenario named {str(name_or_path)!r}: built-in scenarios are {sorted(list_scenarios())}; "
                             "or give the path of a .toml file")
@@ -84,7 +85,7 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
     validate_config(raw, source)
     merged = apply_overrides(raw, overrides)
     config = validate_config(merged, source + (" with overrides" if overrides else ""))
-    name = config.get("scenario", {}).get("name", text_path.stem if base else str(name_or_path))
+    name = config.get("scenario", {}).get("name", str(name_or_path) if source.startswith("built-in") else text_path.stem)
     for select in SCENARIO_KINDS:
         kind = select(config, base)
         if kind is not None:
@@ -240,12 +241,11 @@ class Scenario:
             traj = loop.run(q0, p0, sim.get("t_final", 20.0), plant_params=plant_params, samples=sim.get("samples"),
                             rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), **realism_options(sim))
         else:
-            check_scipy_options(sim, self.source)
             start = time.perf_counter()
             matched, unmatched = self.disturbances
             traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
                             method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                            samples=sim.get("samples"), matched=matched, unmatched=unmatched)
+                            samples=sim.get("samples"), matched=matched, unmatched=unmatched, **realism_options(sim))
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

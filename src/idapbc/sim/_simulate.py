@@ -1,4 +1,12 @@
-"""One simulation entry point: plant + controller integrated with SciPy ``solve_ivp``."""
+"""One simulation entry point: plant + controller integrated with SciPy ``solve_ivp`` (the reference).
+
+The realism options (zero-order hold at ``control_rate``, seeded measurement
+noise, stop events ``non_finite``, ``cable_slack``, ``left_box``) have the
+semantics of the native loop (:mod:`idapbc.sim._realism`): with a hold the
+run is integrated piecewise between the sample instants, so no step crosses a
+jump of the input; the slack and box conditions are terminal ``solve_ivp``
+events located on the dense output.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +15,25 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau, solve_ivp
 
 from idapbc.control import IDAPBCController
 from idapbc.errors import SimulationError
 from idapbc.numeric import CompiledModel
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._realism import Realism, realism_problems
 from idapbc.sim._trajectory import Trajectory
 
 __all__ = ["simulate"]
 
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+_SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+_IVP_OWN = ("t_eval", "events", "dense_output", "vectorized", "args")  # set by simulate itself
+
+
+class _NonFinite(Exception):
+    """The right-hand side (or an event) met a non-finite value or a floating-point failure."""
+
 
 
 def simulate(
@@ -34,9 +50,17 @@ def simulate(
     samples: int | None = None,
     matched: Callable[[float], np.ndarray] | None = None,
     unmatched: Callable[[float], np.ndarray] | None = None,
+    control_rate: float | None = None,
+    noise: Any = None,
+    seed: int | None = None,
+    box: Any = None,
+    saturate: bool = True,
     solve_ivp_kwargs: Mapping[str, Any] | None = None,
 ) -> Trajectory:
-    """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` with ``u = controller(t, q, p)``.
+    """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the IDA-PBC law ``u`` (2.15).
+
+    ``metrics["stop_reason"]`` says why the run ended: ``completed``,
+    ``non_finite``, ``cable_slack`` or ``left_box``, as in ``NativeLoop.run``.
 
     Parameters
     ----------
@@ -55,6 +79,19 @@ def simulate(
         Matched disturbance entering with the inputs: ``p' = ... + G (u + d)``.
     unmatched : callable ``f(t) -> (n,)``, optional
         Unmatched generalized force: ``p' = ... + f``.
+    control_rate : float, optional
+        Sampled-data control: the input is computed at ``t_k = k / control_rate`` from the
+        measured state and held (zero-order hold); the run is integrated piecewise between samples.
+    noise : float or 2n floats, optional
+        Standard deviation of Gaussian measurement noise on (q, p) at each sample instant
+        (needs ``control_rate``); drawn as in the native loop, so both see the same noise.
+    seed : int, optional
+        Seed of the noise.
+    box : n pairs (low, high), optional
+        The run stops with ``left_box`` when a coordinate leaves its interval.
+    saturate : bool
+        Apply the input bounds (5.48); with ``False`` a tension below its lower bound
+        (0 when none is given) stops the run with ``cable_slack``.
     solve_ivp_kwargs : mapping, optional
         Further options for ``solve_ivp`` (e.g. ``max_step``).
 
@@ -79,14 +116,41 @@ def simulate(
         problems.append(f"method {method!r} is not one of {list(METHODS)}")
     if not (rtol > 0 and atol > 0):
         problems.append(f"rtol and atol must be positive, got {rtol}, {atol}")
+    own = sorted(set(solve_ivp_kwargs or {}) & set(_IVP_OWN))
+    if own:
+        problems.append(f"solve_ivp_kwargs must not set {own}: simulate sets them itself")
+    bounds = controller.bounds
+    assert bounds is not None
+    realism, more = realism_problems(design_model, bounds.lower, t_final, control_rate, noise, seed, box, saturate)
+    problems += more
     if problems:
         raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
+    assert realism is not None
     plant = plant or controller.compiled.model
     theta = plant.model.param_values(plant_params or {})
+    options = dict(solve_ivp_kwargs or {})
+    nfev = [0]
 
-    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+    def law(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+        uu = controller.unsaturated(q, p)
+        return bounds.saturate(uu) if realism.saturate else uu
+
+    def guarded(f: Callable[..., Any]) -> Callable[..., Any]:
+        def g(*args: Any) -> Any:
+            try:
+                out = f(*args)
+            except (FloatingPointError, np.linalg.LinAlgError, ZeroDivisionError, OverflowError) as exc:
+                raise _NonFinite(str(exc)) from exc
+            if not np.all(np.isfinite(out)):
+                raise _NonFinite("non-finite value")
+            return out
+        return g
+
+    @guarded
+    def dynamics(t: float, x: np.ndarray, held_u: np.ndarray | None) -> np.ndarray:
+        nfev[0] += 1
         q, p = x[:n], x[n:]
-        u = controller(t, q, p)
+        u = law(q, p) if held_u is None else held_u
         _, v, gH, G, R = plant.momentum_gradient(q, p, theta)
         if matched is not None:
             u = u + matched(t)
@@ -95,23 +159,21 @@ def simulate(
             pdot = pdot + unmatched(t)
         return np.concatenate([v, pdot])
 
+    law_checked = guarded(law)
     count = samples or max(201, int(round(100 * t_final)) + 1)
     t_eval = np.linspace(0.0, t_final, count)
+    x0 = np.concatenate([q0, p0])
     start = time.perf_counter()
     with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
-        try:
-            sol = solve_ivp(rhs, (0.0, t_final), np.concatenate([q0, p0]), method=method, rtol=rtol, atol=atol,
-                            t_eval=t_eval, **dict(solve_ivp_kwargs or {}))
-        except (FloatingPointError, np.linalg.LinAlgError) as exc:
-            raise SimulationError(f"the closed loop left the model's domain (numerical failure: {exc})") from exc
+        run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options)
     elapsed = time.perf_counter() - start
-    if sol.status < 0:
-        raise SimulationError(f"integration failed: {sol.message}")
-    t = sol.t
-    q, p = sol.y[:n].T, sol.y[n:].T
+    t, X, held, reason = run
+    q, p = X[:, :n], X[:, n:]
     u_unsat = np.array([controller.unsaturated(qk, pk) for qk, pk in zip(q, p, strict=True)])
-    assert controller.bounds is not None
-    u = controller.bounds.saturate(u_unsat)
+    if realism.held:
+        u = np.array(held)
+    else:
+        u = bounds.saturate(u_unsat) if realism.saturate else u_unsat
     Hd = np.array([controller.Hd(qk, pk) for qk, pk in zip(q, p, strict=True)])
     if "cable_lengths" in plant.output_names:
         lengths = np.array([plant.output("cable_lengths", qk, theta) for qk in q])
@@ -119,8 +181,10 @@ def simulate(
         lengths = np.zeros((len(t), 0))
     target = controller.compiled.target
     metrics = compute_metrics(t, q, u, Hd, target, lengths, design_model.input_kind)
-    metrics["rhs_evaluations"] = int(sol.nfev)
+    metrics["rhs_evaluations"] = int(nfev[0])
     metrics["integration_s"] = elapsed
+    metrics["stop_reason"] = reason
+    metrics["integrator"] = f"scipy-{method}"
     meta = {
         "model": design_model.name,
         "controller_params": design_model.params,
@@ -130,11 +194,145 @@ def simulate(
         "atol": atol,
         "q0": q0.tolist(),
         "p0": p0.tolist(),
-        "bounds": controller.bounds.to_dict() if controller.bounds is not None else None,
+        "bounds": bounds.to_dict(),
         "design_method": controller.compiled.design.method,
         "disturbance": {"matched": matched is not None, "unmatched": unmatched is not None},
+        "control_rate": control_rate, "noise": realism.sigma.tolist(), "seed": seed, "saturate": bool(saturate),
+        "box": None if realism.box is None else realism.box.tolist(),
     }
     return Trajectory(t=t, q=q, p=p, u=u, u_unsat=u_unsat, Hd=Hd, lengths=lengths, target=target,
                       coordinate_names=design_model.coordinate_names, input_names=design_model.input_names,
                       metrics=metrics, meta=meta)
 
+
+def _first_stop(slack: float, box: float) -> str | None:
+    """The stop reason for margins at one instant (the native loop's tie rule: the box wins only if smaller)."""
+    if min(slack, box) >= 0.0:
+        return None
+    return "left_box" if box < slack else "cable_slack"
+
+
+def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray], realism: Realism, x0: np.ndarray,
+               t_eval: np.ndarray, n: int, method: str, rtol: float, atol: float,
+               options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], str]:
+    """Integrate sample interval by sample interval (one interval without a hold); returns (t, x, held inputs, reason)."""
+    t_final = float(t_eval[-1])
+    noise = realism.noise_table()
+    T: list[float] = []
+    X: list[np.ndarray] = []
+    H: list[np.ndarray] = []
+    held_u: np.ndarray | None = None
+    reason = "completed"
+    try:
+        if realism.held:
+            held_u = law(x0[:n] + noise[0, :n], x0[n:] + noise[0, n:])
+        dynamics(0.0, x0, held_u)
+        u_check = held_u if realism.held else law(x0[:n], x0[n:])
+        reason = _first_stop(realism.slack_margin(u_check), realism.box_margin(x0[:n])) or reason
+    except _NonFinite:
+        reason = "non_finite"
+    T.append(float(t_eval[0]))
+    X.append(x0.copy())
+    H.append(held_u)
+    if reason != "completed":
+        return np.array(T), np.array(X), H, reason
+    j = 1  # next output sample
+    k = 0  # sample instant of the held input
+    t, x = 0.0, x0
+    while t < t_final:
+        t_next = min(t_final, (k + 1) * realism.period) if realism.held else t_final
+        j_end = j + int(np.searchsorted(t_eval[j:], t_next, side="right"))
+        outs = t_eval[j:j_end]
+        seg = _segment(dynamics, law, realism, held_u, t, t_next, x, outs, n, method, rtol, atol, options)
+        ts, xs, x_end, stop = seg
+        T += ts
+        X += xs
+        H += [held_u] * len(ts)
+        j += len(ts)
+        if stop is not None:
+            reason, t_stop, x_stop = stop
+            if reason != "non_finite" and (not T or T[-1] < t_stop):
+                T.append(t_stop)
+                X.append(x_stop)
+                H.append(held_u)
+            break
+        t, x = t_next, x_end
+        if not realism.held or t >= t_final:
+            continue
+        # zero-order hold: a new (noisy) measurement, a new held input, checked at once
+        k += 1
+        row = noise[min(k, noise.shape[0] - 1)]
+        try:
+            held_u = law(x[:n] + row[:n], x[n:] + row[n:])
+        except _NonFinite:
+            reason = "non_finite"
+            break
+        now = _first_stop(realism.slack_margin(held_u), realism.box_margin(x[:n]))
+        if now is not None:
+            reason = now
+            break
+    return np.array(T), np.array(X), H, reason
+
+
+def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray], realism: Realism,
+             held_u: np.ndarray | None, t0: float, t1: float, x0: np.ndarray, outs: np.ndarray, n: int, method: str,
+             rtol: float, atol: float, options: Mapping[str, Any]) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
+    """One interval ``(t0, t1]`` with terminal events; returns (output t, output x, x(t1), stop or None)."""
+
+    def fun(t: float, x: np.ndarray) -> np.ndarray:
+        return dynamics(t, x, held_u)
+
+    events: list[Callable[[float, np.ndarray], float]] = []
+    names: list[str] = []
+    if realism.box is not None:
+        events.append(lambda t, x: realism.box_margin(x[:n]))
+        names.append("left_box")
+    if realism.check_slack and held_u is None:  # a held input is constant: checked at the sample instants
+        events.append(lambda t, x: realism.slack_margin(law(x[:n], x[n:])))
+        names.append("cable_slack")
+    for ev in events:
+        ev.terminal = True  # type: ignore[attr-defined]
+        ev.direction = -1  # type: ignore[attr-defined]
+    te = np.unique(np.append(outs, t1))
+    is_out = np.isin(te, outs)
+    try:
+        sol = solve_ivp(fun, (t0, t1), x0, method=method, rtol=rtol, atol=atol, t_eval=te, events=events or None,
+                        **options)
+    except _NonFinite:
+        return _replay(fun, t0, t1, x0, outs, method, rtol, atol, options)
+    if sol.status < 0:
+        raise SimulationError(f"integration failed at t = {sol.t[-1] if sol.t.size else t0:g}: {sol.message}")
+    k = sol.t.size
+    ts = [float(v) for v, o in zip(sol.t, is_out[:k], strict=True) if o]
+    xs = [sol.y[:, i].copy() for i in range(k) if is_out[i]]
+    if sol.status == 1:
+        fired = [i for i, te_i in enumerate(sol.t_events) if te_i.size]
+        i = min(fired, key=lambda f: sol.t_events[f][0])
+        return ts, xs, sol.y_events[i][0], (names[i], float(sol.t_events[i][0]), sol.y_events[i][0].copy())
+    return ts, xs, sol.y[:, -1].copy(), None
+
+
+def _replay(fun: Callable[[float, np.ndarray], np.ndarray], t0: float, t1: float, x0: np.ndarray, outs: np.ndarray,
+            method: str, rtol: float, atol: float, options: Mapping[str, Any]) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
+    """Redo an interval that met a non-finite value step by step (the steps ``solve_ivp`` took), keeping the
+    outputs up to the last good step: the native loop's ``non_finite`` stop."""
+    ts: list[float] = []
+    xs: list[np.ndarray] = []
+    try:
+        solver = _SOLVERS[method](fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
+    except _NonFinite:
+        return ts, xs, x0, ("non_finite", t0, x0)
+    j = 0
+    while solver.status == "running":
+        try:
+            solver.step()
+        except _NonFinite:
+            break
+        if solver.status == "failed":
+            break
+        dense = solver.dense_output()
+        while j < outs.size and outs[j] <= solver.t:
+            ts.append(float(outs[j]))
+            xs.append(np.asarray(dense(outs[j]), dtype=float))
+            j += 1
+    return ts, xs, solver.y.copy(), ("non_finite", float(solver.t), solver.y.copy())
