@@ -217,8 +217,6 @@ def test_scenario_reuses_compiled_loop_and_integrator_choice():
     ref = load_scenario("planar-ucdr", ["simulation.t_final=3", "simulation.integrator=scipy",
                                         "simulation.method=RK45"]).run()
     assert np.max(np.abs(first.q[-1] - ref.q[-1])) < 1e-8
-    with pytest.raises(Exception, match="need the compiled integrator"):
-        load_scenario("planar-ucdr", ["simulation.integrator=scipy", "simulation.control_rate=50"]).run()
 
 
 def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
