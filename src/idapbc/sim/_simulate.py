@@ -147,8 +147,8 @@ def simulate(
         return g
 
     @guarded
-    def dynamics(t: float, x: np.ndarray, held_u: np.ndarray | None) -> np.ndarray:
-        nfev[0] += 1
+    def dynamics(t: float, x: np.ndarray, held_u: np.ndarray | None, count: bool = True) -> np.ndarray:
+        nfev[0] += count
         q, p = x[:n], x[n:]
         u = law(q, p) if held_u is None else held_u
         _, v, gH, G, R = plant.momentum_gradient(q, p, theta)
@@ -226,7 +226,7 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
     try:
         if realism.held:
             held_u = law(x0[:n] + noise[0, :n], x0[n:] + noise[0, n:])
-        dynamics(0.0, x0, held_u)
+        dynamics(0.0, x0, held_u, False)  # finite at the start? (solve_ivp's own first evaluation is counted)
         u_check = held_u if realism.held else law(x0[:n], x0[n:])
         reason = _first_stop(realism.slack_margin(u_check), realism.box_margin(x0[:n])) or reason
     except _NonFinite:
