@@ -9,7 +9,8 @@ from idapbc.model import CableRobot
 from idapbc.scenarios import list_scenarios, load_scenario
 
 
-def test_robot_file_is_the_three_cable_point_mass():
+def test_robot_file_is_the_three_cable_point_mass(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the robot file is found beside the built-in scenario, whatever the working directory
     sc = load_scenario("planar-point-3")
     model = sc.model
     assert (model.n, model.m, model.redundancy, model.underactuation) == (2, 3, 1, 0)

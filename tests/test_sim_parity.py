@@ -8,6 +8,8 @@ catalog scenario planar-ucdr (through ``load_scenario(...).controller`` and
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from idapbc.errors import SimulationError
 from idapbc.scenarios import load_scenario
@@ -130,3 +132,14 @@ def test_scenario_scipy_route_passes_the_options():
     native = load_scenario("planar-ucdr", sets + ["simulation.integrator=numba"]).run()
     assert ref.metrics["integrator"] == "scipy-DOP853" and native.metrics["integrator"] == "numba-dopri5"
     assert_agree(native, ref, "left_box")
+
+
+@settings(max_examples=8)
+@given(rate=st.floats(5.0, 200.0), sigma=st.sampled_from([0.0, 1e-3, 2e-2]), seed=st.integers(0, 2**31),
+       t_final=st.floats(0.05, 0.6))
+def test_property_zoh_runs_agree(planar, rate, sigma, seed, t_final):
+    """Any rate (sample instants off the output grid too), noise level, seed and horizon: the same run."""
+    opts = dict(control_rate=rate, noise=sigma or None, seed=seed, samples=31)
+    native, ref = both(planar, t_final, **opts)
+    assert_agree(native, ref, "completed", tol=1e-8)
+    assert np.array_equal(native.t, ref.t)
