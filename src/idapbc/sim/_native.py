@@ -22,6 +22,7 @@ runs it takes the same steps as ``solve_ivp(method="RK45")``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib.util
 import os
@@ -42,11 +43,12 @@ from idapbc.errors import SimulationError
 from idapbc.sim import _kernel
 from idapbc.sim._kernel import layout
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
 
 __all__ = ["METRICS", "STATUS", "NativeLoop", "cache_dir", "compile_closed_loop"]
 
-STATUS = {0: "completed", 1: "non_finite", 2: "cable_slack", 3: "left_box", 4: "step_too_small", 5: "max_steps"}
+STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
@@ -409,15 +411,6 @@ def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndar
     return np.array([float(params.get(s.name, v)) for s, v in model.parameters.items()])
 
 
-def _vec(value: Any, size: int, label: str, default: float) -> np.ndarray:
-    arr = np.full(size, default) if value is None else np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(size, float(arr))
-    if arr.shape != (size,):
-        raise SimulationError(f"{label} has {arr.size} entries, expected 1 or {size}")
-    return np.ascontiguousarray(arr, dtype=float)
-
-
 @dataclass(frozen=True, eq=False)
 class NativeLoop:
     """A compiled closed loop (plant + IDA-PBC controller + saturation + disturbances).
@@ -447,37 +440,22 @@ class NativeLoop:
             problems.append(f"t_final must be positive and finite, got {t_final}")
         if not (rtol > 0 and atol > 0):
             problems.append(f"rtol and atol must be positive, got {rtol}, {atol}")
-        if control_rate is not None and not (np.isfinite(control_rate) and control_rate > 0):
-            problems.append(f"control_rate must be a positive number of samples per second, got {control_rate}")
-        sigma = _vec(noise if noise is not None else 0.0, 2 * n, "noise (one standard deviation per q and p entry)", 0.0)
-        if np.any(sigma < 0):
-            problems.append(f"noise standard deviations must be >= 0, got {sigma.tolist()}")
-        if np.any(sigma > 0) and control_rate is None:
-            problems.append("measurement noise needs sampled-data control: set control_rate (samples per second)")
-        if box is not None:
-            b = np.asarray(box, dtype=float)
-            if b.shape != (n, 2) or np.any(b[:, 0] >= b[:, 1]):
-                problems.append(f"box must be {n} pairs [low, high] with low < high (one per coordinate "
-                                f"{list(model.coordinate_names)}), got {np.asarray(box).tolist()}")
-        if problems:
-            raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
         bounds = self.controller.bounds
         assert bounds is not None
+        real, more = realism_problems(model, bounds.lower, t_final, control_rate, noise, seed, box, saturate)
+        problems += more
+        if problems or real is None:
+            raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
         lo, hi = np.array(bounds.lower, dtype=float), np.array(bounds.upper, dtype=float)
-        lo_slack = np.where(np.isfinite(lo), lo, 0.0)
-        check_slack = model.input_kind == "tension" and not saturate
         count = samples or max(201, int(round(100 * t_final)) + 1)
-        period = 0.0 if control_rate is None else 1.0 / control_rate
-        k = 1 if control_rate is None else int(np.ceil(t_final * control_rate)) + 2
-        if box is None:
+        if real.box is None:
             box_lo, box_hi, use_box = np.zeros(n), np.zeros(n), False
         else:
-            b = np.asarray(box, dtype=float)
-            box_lo, box_hi, use_box = np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]), True
-        return {"lo": lo, "hi": hi, "sat": bool(saturate), "lo_slack": lo_slack, "check_slack": bool(check_slack),
-                "box_lo": box_lo, "box_hi": box_hi, "use_box": use_box, "period": float(period), "sigma": sigma,
-                "noise_rows": k, "seed": seed, "t_eval": np.linspace(0.0, float(t_final), int(count)),
-                "rtol": float(rtol), "atol": float(atol)}
+            box_lo, box_hi, use_box = np.ascontiguousarray(real.box[:, 0]), np.ascontiguousarray(real.box[:, 1]), True
+        return {"lo": lo, "hi": hi, "sat": real.saturate, "lo_slack": np.ascontiguousarray(real.lo_slack),
+                "check_slack": real.check_slack, "box_lo": box_lo, "box_hi": box_hi, "use_box": use_box,
+                "period": float(real.period), "sigma": real.sigma, "realism": real,
+                "t_eval": np.linspace(0.0, float(t_final), int(count)), "rtol": float(rtol), "atol": float(atol)}
 
     def work(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
         """The run's work vector (see :func:`idapbc.sim._kernel.layout`)."""
@@ -504,12 +482,8 @@ class NativeLoop:
         return w[off["uu"]:off["uu"] + m].copy(), w[off["u"]:off["u"] + m].copy(), float(hd)
 
     def noise(self, opts: Mapping[str, Any], seed: int | None) -> np.ndarray:
-        """Measurement noise at the sample instants (rows), seeded."""
-        sigma = opts["sigma"]
-        if not np.any(sigma > 0):
-            return np.zeros((1, 2 * self.model.n))
-        rng = np.random.default_rng(seed)
-        return rng.standard_normal((opts["noise_rows"], sigma.size)) * sigma
+        """Measurement noise at the sample instants (rows), seeded (:meth:`Realism.noise_table`)."""
+        return dataclasses.replace(opts["realism"], seed=seed).noise_table()
 
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
