@@ -12,7 +12,9 @@ import numpy as np
 from idapbc.errors import SimulationError
 from idapbc.sim._native import METRICS, STATUS, NativeLoop, plant_theta
 
-__all__ = ["BatchResult", "simulate_batch"]
+__all__ = ["BATCH_METHOD", "BatchResult", "simulate_batch"]
+
+BATCH_METHOD = "dopri5"  # the default native integrator of batches
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,7 +63,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
                    chunk_size: int = 4096, keep: int = 0, samples: int | None = None, tol: float = 1e-3,
                    rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None, noise: Any = None,
                    seed: int = 0, run_ids: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
-                   on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None) -> BatchResult:
+                   on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None,
+                   method: str = BATCH_METHOD) -> BatchResult:
     """Run the compiled loop from many initial states and plant parameter sets, in parallel.
 
     Parameters
@@ -89,6 +92,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
         Global run numbers (default ``0 .. B-1``).
     on_chunk : callable ``(first_index, metrics_of_chunk)``, optional
         Called as each chunk finishes.
+    method : ``"dopri5"`` or ``"dop853"``
+        The native integrator (:meth:`NativeLoop.run`).
 
     Returns
     -------
@@ -130,7 +135,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
         sl = slice(first, min(B, first + chunk_size))
         seeds = [[int(seed), int(ids[i])] for i in range(sl.start, sl.stop)]
         met, traj = loop.run_batch(x0[sl], theta[sl], t_final, samples=samples, keep=keep, rtol=rtol, atol=atol,
-                                   control_rate=control_rate, noise=noise, seeds=seeds, box=box, saturate=saturate)
+                                   control_rate=control_rate, noise=noise, seeds=seeds, box=box, saturate=saturate,
+                                   method=method)
         mets.append(met)
         if traj is not None:
             trajs.append(traj)

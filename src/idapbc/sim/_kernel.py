@@ -17,9 +17,16 @@ Everything a run needs lives in one work vector ``w``
 (:func:`layout`): flags, bounds, the held input, the law's outputs, plant and
 controller parameters, Kv and scratch space for the tension distribution.
 
-The integrator is Dormand-Prince 5(4) with SciPy RK45's step control (same
-initial step, safety 0.9, factor bounds 0.2 and 10, RMS error norm), its
-quartic dense output, event location by bisection on the interpolant, zero-order
+Two integrators share one driver (:func:`run_one`, ``method`` 0 or 1):
+Dormand-Prince 5(4) with SciPy RK45's step control (same initial step, safety
+0.9, factor bounds 0.2 and 10, RMS error norm) and its quartic dense output,
+and Dormand-Prince 8(5,3) with SciPy DOP853's (the tableau of
+``scipy.integrate._ivp.dop853_coefficients``, the blended 5th/3rd-order error
+norm, exponent -1/8, initial step for error order 7) and its 7th-order dense
+output, whose three extra stages are computed only for steps that hold an
+output sample or an event (as SciPy computes them lazily).  Both take the same
+steps and right-hand-side evaluations as ``solve_ivp`` with the same method.
+The driver does event location by bisection on the interpolant, zero-order
 hold and seeded measurement noise.  Status codes: 0 reached t_final, 1
 non-finite state, 2 cable slack, 3 left the box, 4 step size too small, 5 too
 many steps.
@@ -31,8 +38,9 @@ import numba as nb
 import numpy as np
 from numba import types as nt
 from scipy.integrate import RK45
+from scipy.integrate._ivp import dop853_coefficients as _dop853
 
-__all__ = ["DIST_T", "LEN_T", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "METHODS", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
 
 _F = nt.float64
 _I = nt.int64
@@ -196,6 +204,168 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 NMET = 13  # columns of METRICS in _native.py
 
+METHODS = ("dopri5", "dop853")  # the ``method`` codes 0 and 1 of run_one and run_batch
+
+# ------------------------------------------------------------------ Dormand-Prince 8(5,3), SciPy DOP853's step control
+D8_NS = int(_dop853.N_STAGES)  # 12 stages; stage 13 is f(t + h, y_new)
+D8_NSE = int(_dop853.N_STAGES_EXTENDED)  # 16: three more stages for the dense output
+D8_A = np.ascontiguousarray(_dop853.A, dtype=float)
+D8_B = np.ascontiguousarray(_dop853.B, dtype=float)
+D8_C = np.ascontiguousarray(_dop853.C, dtype=float)
+D8_E3 = np.ascontiguousarray(_dop853.E3, dtype=float)
+D8_E5 = np.ascontiguousarray(_dop853.E5, dtype=float)
+D8_D = np.ascontiguousarray(_dop853.D, dtype=float)
+D8_NF = int(_dop853.INTERPOLATOR_POWER)  # 7 rows of the dense-output coefficients
+if D8_NS != 12 or D8_NSE != 16 or D8_NF != 7 or D8_D.shape != (4, 16):  # pragma: no cover - SciPy changed its tableau
+    raise ImportError("scipy.integrate._ivp.dop853_coefficients has an unexpected shape; idapbc's DOP853 needs updating")
+# The stages below are written out, exact zeros of the tableau left out (which leaves every sum unchanged): the
+# sums then compile to straight-line code.  They assume this pattern of nonzero entries.
+_NONZERO = {"A": [(), (0,), (0, 1), (0, 2), (0, 2, 3), (0, 3, 4), (0, 3, 4, 5), (0, 3, 4, 5, 6), (0, 3, 4, 5, 6, 7),
+                  (0, 3, 4, 5, 6, 7, 8), (0, 3, 4, 5, 6, 7, 8, 9), (0, 3, 4, 5, 6, 7, 8, 9, 10),
+                  (0, 5, 6, 7, 8, 9, 10, 11), (0, 6, 7, 8, 9, 10, 11, 12), (0, 5, 6, 7, 10, 11, 12, 13),
+                  (0, 5, 6, 7, 8, 12, 13, 14)],
+            "B": (0, 5, 6, 7, 8, 9, 10, 11), "E3": (0, 5, 6, 7, 8, 9, 10, 11), "E5": (0, 5, 6, 7, 8, 9, 10, 11),
+            "D": (0, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)}
+
+
+def _nonzero(v: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(k) for k in np.flatnonzero(v))
+
+
+if ([_nonzero(row) for row in D8_A] != [tuple(r) for r in _NONZERO["A"]]
+        or any(_nonzero(v) != _NONZERO[k] for k, v in (("B", D8_B), ("E3", D8_E3), ("E5", D8_E5)))
+        or any(_nonzero(row) != _NONZERO["D"] for row in D8_D)):  # pragma: no cover - SciPy changed its tableau
+    raise ImportError("scipy.integrate._ivp.dop853_coefficients has new nonzero entries; idapbc's DOP853 needs updating")
+_A8, _B8, _C8, _E3, _E5, _D8 = D8_A, D8_B, D8_C, D8_E3, D8_E5, D8_D
+
+
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy")
+def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
+    """One DOP853 step (SciPy ``rk_step`` with DOP853's tableau): stages into K[0:12], y_new, f(t + h, y_new) into K[12]."""
+    NX = y.shape[0]
+    for i in range(NX):
+        K[0, i] = f[i]
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[1, 0] * K[0, i]) * h
+    rhs(t + _C8[1] * h, ytmp, w, K[1], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[2, 0] * K[0, i] + _A8[2, 1] * K[1, i]) * h
+    rhs(t + _C8[2] * h, ytmp, w, K[2], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[3, 0] * K[0, i] + _A8[3, 2] * K[2, i]) * h
+    rhs(t + _C8[3] * h, ytmp, w, K[3], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[4, 0] * K[0, i] + _A8[4, 2] * K[2, i] + _A8[4, 3] * K[3, i]) * h
+    rhs(t + _C8[4] * h, ytmp, w, K[4], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[5, 0] * K[0, i] + _A8[5, 3] * K[3, i] + _A8[5, 4] * K[4, i]) * h
+    rhs(t + _C8[5] * h, ytmp, w, K[5], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[6, 0] * K[0, i] + _A8[6, 3] * K[3, i] + _A8[6, 4] * K[4, i] + _A8[6, 5] * K[5, i]) * h
+    rhs(t + _C8[6] * h, ytmp, w, K[6], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[7, 0] * K[0, i] + _A8[7, 3] * K[3, i] + _A8[7, 4] * K[4, i] + _A8[7, 5] * K[5, i] +
+                          _A8[7, 6] * K[6, i]) * h
+    rhs(t + _C8[7] * h, ytmp, w, K[7], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[8, 0] * K[0, i] + _A8[8, 3] * K[3, i] + _A8[8, 4] * K[4, i] + _A8[8, 5] * K[5, i] +
+                          _A8[8, 6] * K[6, i] + _A8[8, 7] * K[7, i]) * h
+    rhs(t + _C8[8] * h, ytmp, w, K[8], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[9, 0] * K[0, i] + _A8[9, 3] * K[3, i] + _A8[9, 4] * K[4, i] + _A8[9, 5] * K[5, i] +
+                          _A8[9, 6] * K[6, i] + _A8[9, 7] * K[7, i] + _A8[9, 8] * K[8, i]) * h
+    rhs(t + _C8[9] * h, ytmp, w, K[9], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[10, 0] * K[0, i] + _A8[10, 3] * K[3, i] + _A8[10, 4] * K[4, i] + _A8[10, 5] * K[5, i] +
+                          _A8[10, 6] * K[6, i] + _A8[10, 7] * K[7, i] + _A8[10, 8] * K[8, i] +
+                          _A8[10, 9] * K[9, i]) * h
+    rhs(t + _C8[10] * h, ytmp, w, K[10], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[11, 0] * K[0, i] + _A8[11, 3] * K[3, i] + _A8[11, 4] * K[4, i] + _A8[11, 5] * K[5, i] +
+                          _A8[11, 6] * K[6, i] + _A8[11, 7] * K[7, i] + _A8[11, 8] * K[8, i] + _A8[11, 9] * K[9, i] +
+                          _A8[11, 10] * K[10, i]) * h
+    rhs(t + _C8[11] * h, ytmp, w, K[11], dist)
+    for i in range(NX):
+        y_new[i] = y[i] + h * (_B8[0] * K[0, i] + _B8[5] * K[5, i] + _B8[6] * K[6, i] + _B8[7] * K[7, i] +
+                               _B8[8] * K[8, i] + _B8[9] * K[9, i] + _B8[10] * K[10, i] + _B8[11] * K[11, i])
+    rhs(t + h, y_new, w, K[12], dist)
+
+
+@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy")
+def error853(K, y, y_new, h, rtol, atol):
+    """SciPy ``DOP853._estimate_error_norm`` (the 5th- and 3rd-order estimates blended) and whether y_new, f_new are finite."""
+    NX = y.shape[0]
+    e5n = 0.0
+    e3n = 0.0
+    finite = True
+    for i in range(NX):
+        sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+        a5 = (_E5[0] * K[0, i] + _E5[5] * K[5, i] + _E5[6] * K[6, i] + _E5[7] * K[7, i] + _E5[8] * K[8, i] +
+              _E5[9] * K[9, i] + _E5[10] * K[10, i] + _E5[11] * K[11, i])
+        a3 = (_E3[0] * K[0, i] + _E3[5] * K[5, i] + _E3[6] * K[6, i] + _E3[7] * K[7, i] + _E3[8] * K[8, i] +
+              _E3[9] * K[9, i] + _E3[10] * K[10, i] + _E3[11] * K[11, i])
+        e5 = a5 / sc
+        e3 = a3 / sc
+        e5n += e5 * e5
+        e3n += e3 * e3
+        if not (np.isfinite(y_new[i]) and np.isfinite(K[12, i])):
+            finite = False
+    if e5n == 0.0 and e3n == 0.0:
+        return 0.0, finite
+    return abs(h) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX), finite
+
+
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy")
+def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
+    """SciPy ``DOP853._dense_output_impl``: the three extra stages (K[13:16], three evaluations) and the 7 rows F."""
+    NX = y.shape[0]
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[13, 0] * K[0, i] + _A8[13, 6] * K[6, i] + _A8[13, 7] * K[7, i] + _A8[13, 8] * K[8, i] +
+                          _A8[13, 9] * K[9, i] + _A8[13, 10] * K[10, i] + _A8[13, 11] * K[11, i] +
+                          _A8[13, 12] * K[12, i]) * h
+    rhs(t + _C8[13] * h, ytmp, w, K[13], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[14, 0] * K[0, i] + _A8[14, 5] * K[5, i] + _A8[14, 6] * K[6, i] + _A8[14, 7] * K[7, i] +
+                          _A8[14, 10] * K[10, i] + _A8[14, 11] * K[11, i] + _A8[14, 12] * K[12, i] +
+                          _A8[14, 13] * K[13, i]) * h
+    rhs(t + _C8[14] * h, ytmp, w, K[14], dist)
+    for i in range(NX):
+        ytmp[i] = y[i] + (_A8[15, 0] * K[0, i] + _A8[15, 5] * K[5, i] + _A8[15, 6] * K[6, i] + _A8[15, 7] * K[7, i] +
+                          _A8[15, 8] * K[8, i] + _A8[15, 12] * K[12, i] + _A8[15, 13] * K[13, i] +
+                          _A8[15, 14] * K[14, i]) * h
+    rhs(t + _C8[15] * h, ytmp, w, K[15], dist)
+    for i in range(NX):
+        dy = y_new[i] - y[i]
+        F[0, i] = dy
+        F[1, i] = h * K[0, i] - dy
+        F[2, i] = 2.0 * dy - h * (K[12, i] + K[0, i])
+        F[3, i] = h * (_D8[0, 0] * K[0, i] + _D8[0, 5] * K[5, i] + _D8[0, 6] * K[6, i] + _D8[0, 7] * K[7, i] +
+                       _D8[0, 8] * K[8, i] + _D8[0, 9] * K[9, i] + _D8[0, 10] * K[10, i] + _D8[0, 11] * K[11, i] +
+                       _D8[0, 12] * K[12, i] + _D8[0, 13] * K[13, i] + _D8[0, 14] * K[14, i] + _D8[0, 15] * K[15, i])
+        F[4, i] = h * (_D8[1, 0] * K[0, i] + _D8[1, 5] * K[5, i] + _D8[1, 6] * K[6, i] + _D8[1, 7] * K[7, i] +
+                       _D8[1, 8] * K[8, i] + _D8[1, 9] * K[9, i] + _D8[1, 10] * K[10, i] + _D8[1, 11] * K[11, i] +
+                       _D8[1, 12] * K[12, i] + _D8[1, 13] * K[13, i] + _D8[1, 14] * K[14, i] + _D8[1, 15] * K[15, i])
+        F[5, i] = h * (_D8[2, 0] * K[0, i] + _D8[2, 5] * K[5, i] + _D8[2, 6] * K[6, i] + _D8[2, 7] * K[7, i] +
+                       _D8[2, 8] * K[8, i] + _D8[2, 9] * K[9, i] + _D8[2, 10] * K[10, i] + _D8[2, 11] * K[11, i] +
+                       _D8[2, 12] * K[12, i] + _D8[2, 13] * K[13, i] + _D8[2, 14] * K[14, i] + _D8[2, 15] * K[15, i])
+        F[6, i] = h * (_D8[3, 0] * K[0, i] + _D8[3, 5] * K[5, i] + _D8[3, 6] * K[6, i] + _D8[3, 7] * K[7, i] +
+                       _D8[3, 8] * K[8, i] + _D8[3, 9] * K[9, i] + _D8[3, 10] * K[10, i] + _D8[3, 11] * K[11, i] +
+                       _D8[3, 12] * K[12, i] + _D8[3, 13] * K[13, i] + _D8[3, 14] * K[14, i] + _D8[3, 15] * K[15, i])
+
+
+@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy")
+def dense853(y_old, F, s, out):
+    """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step."""
+    for i in range(y_old.shape[0]):
+        acc = 0.0
+        for k in range(D8_NF):
+            acc += F[D8_NF - 1 - k, i]
+            if k % 2 == 0:
+                acc *= s
+            else:
+                acc *= 1.0 - s
+        out[i] = y_old[i] + acc
+
 
 @nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy")
 def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
@@ -259,19 +429,35 @@ def sample_input(observe, dist, nm, xm, w):
         w[ouh + a] = w[ouh + nm + a]
 
 
-_RUN_SIG = nt.UniTuple(_I, 4)(RHS_T, OBS_T, LEN_T, DIST_T, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
+@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy")
+def interpolate(method, y_old, K, F, h, s, out):
+    """The method's dense output at fraction s of the step: RK45's quartic (K) or DOP853's 7th-order one (F)."""
+    if method == 0:
+        dense(y_old, K, h, s, out)
+    else:
+        dense853(y_old, F, s, out)
+
+
+_RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
                               _A, _A2, _A2, _A2, _A, _A2)
 
 
 @nb.njit(_RUN_SIG, cache=True, error_model="numpy")
-def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period, noise,
-            t_eval, rtol, atol, max_steps, T, Y, U, UU, HD, L):
+def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period,
+            noise, t_eval, rtol, atol, max_steps, T, Y, U, UU, HD, L):
     """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps).
 
-    ``w`` is the run's work vector (modified: held input, law outputs).
+    ``method`` 0 is Dormand-Prince 5(4) with SciPy RK45's step control, 1 is Dormand-Prince 8(5,3) with SciPy
+    DOP853's (error exponent -1/8, the blended 5th/3rd-order error norm, initial step for error order 7); the
+    three extra stages of DOP853's dense output are computed only for steps that hold an output sample or an
+    event, as SciPy does.  ``w`` is the run's work vector (modified: held input, law outputs).
     """
     NX = x0.shape[0]
-    K = np.zeros((7, NX))
+    dop853 = method == 1
+    K = np.zeros((D8_NSE if dop853 else 7, NX))
+    F = np.zeros((D8_NF if dop853 else 1, NX))
+    order = 7 if dop853 else 4  # of the error estimator
+    expo = -1.0 / (order + 1)
     y = x0.copy()
     y_new = np.zeros(NX)
     ytmp = np.zeros(NX)
@@ -307,7 +493,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
         j_eval += 1
     if status != 0:
         return status, n_out, nfev, nsteps
-    # initial step (SciPy select_initial_step, error estimator order 4)
+    # initial step (SciPy select_initial_step, error estimator order 4 or 7)
     d0 = 0.0
     d1 = 0.0
     for i in range(NX):
@@ -331,7 +517,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
     h_abs = min(100.0 * h0, h1, t_bound - t)
     while t < t_final:
         if nsteps >= max_steps:
@@ -353,62 +539,75 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
                 t_new = t_bound
             h = t_new - t
             h_abs = abs(h)
-            for i in range(NX):
-                K[0, i] = f[i]
-            for s in range(1, 7):
-                if s < 6:
-                    for i in range(NX):
-                        acc = 0.0
-                        for r in range(s):
-                            acc += RK_A[s, r] * K[r, i]
-                        ytmp[i] = y[i] + h * acc
-                    rhs(t + RK_C[s] * h, ytmp, w, K[s], dist)
-                else:
-                    for i in range(NX):
-                        acc = 0.0
-                        for r in range(6):
-                            acc += RK_B[r] * K[r, i]
-                        y_new[i] = y[i] + h * acc
-                    rhs(t + h, y_new, w, K[6], dist)
-            nfev += 6
-            finite = True
-            err = 0.0
-            for i in range(NX):
-                acc = 0.0
-                for r in range(7):
-                    acc += RK_E[r] * K[r, i]
-                e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
-                err += e * e
-                if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
-                    finite = False
-            if not finite:
-                status = 1
-                break
-            err = np.sqrt(err / NX)
+            if dop853:
+                stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w)
+                nfev += D8_NS
+                err, finite = error853(K, y, y_new, h, rtol, atol)
+                if not finite:
+                    status = 1
+                    break
+            else:
+                for i in range(NX):
+                    K[0, i] = f[i]
+                for s in range(1, 7):
+                    if s < 6:
+                        for i in range(NX):
+                            acc = 0.0
+                            for r in range(s):
+                                acc += RK_A[s, r] * K[r, i]
+                            ytmp[i] = y[i] + h * acc
+                        rhs(t + RK_C[s] * h, ytmp, w, K[s], dist)
+                    else:
+                        for i in range(NX):
+                            acc = 0.0
+                            for r in range(6):
+                                acc += RK_B[r] * K[r, i]
+                            y_new[i] = y[i] + h * acc
+                        rhs(t + h, y_new, w, K[6], dist)
+                nfev += 6
+                finite = True
+                err = 0.0
+                for i in range(NX):
+                    acc = 0.0
+                    for r in range(7):
+                        acc += RK_E[r] * K[r, i]
+                    e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
+                    err += e * e
+                    if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
+                        finite = False
+                if not finite:
+                    status = 1
+                    break
+                err = np.sqrt(err / NX)
             if err < 1.0:
                 if err == 0.0:
                     factor = MAX_FACTOR
                 else:
-                    factor = min(MAX_FACTOR, SAFETY * err ** (-0.2))
+                    factor = min(MAX_FACTOR, SAFETY * err ** expo)
                 if rejected:
                     factor = min(1.0, factor)
                 h_abs *= factor
                 accepted = True
             else:
-                h_abs *= max(MIN_FACTOR, SAFETY * err ** (-0.2))
+                h_abs *= max(MIN_FACTOR, SAFETY * err ** expo)
                 rejected = True
         if status != 0:
             break
         nsteps += 1
+        have_dense = not dop853  # DOP853: the extra stages only when the step is interpolated
         # events: sign change of the margin over the step, located by bisection on the interpolant
         g_new, which = event_value(y_new, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
         t_stop = t_new
         if g_new < 0.0 <= g_old:
+            if not have_dense:
+                prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
+                nfev += D8_NSE - D8_NS - 1
+                have_dense = True
             a_s = 0.0
             b_s = 1.0
             for _ in range(60):
                 mid = 0.5 * (a_s + b_s)
-                dense(y, K, h, mid, ytmp)
+                interpolate(method, y, K, F, h, mid, ytmp)
                 if not held:
                     observe(ytmp, w, dist)
                 gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
@@ -418,14 +617,18 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
                     a_s = mid
             t_stop = t + b_s * h
             status = which
+        if not have_dense and j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
+            prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
+            nfev += D8_NSE - D8_NS - 1
+            have_dense = True
         while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
-            dense(y, K, h, (t_eval[j_eval] - t) / h, ytmp)
+            interpolate(method, y, K, F, h, (t_eval[j_eval] - t) / h, ytmp)
             record(observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, T, Y, U, UU, HD, L)
             n_out += 1
             j_eval += 1
         if status != 0:
             if n_out == 0 or T[n_out - 1] < t_stop:
-                dense(y, K, h, (t_stop - t) / h, ytmp)
+                interpolate(method, y, K, F, h, (t_stop - t) / h, ytmp)
                 record(observe, lengths, dist, nm, n_out, t_stop, ytmp, w, T, Y, U, UU, HD, L)
                 n_out += 1
             break
@@ -433,7 +636,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
         t = t_new
         for i in range(NX):
             y[i] = y_new[i]
-            f[i] = K[6, i]
+            f[i] = K[D8_NS if dop853 else 6, i]
         if held and t >= next_sample:
             # zero-order hold: a new (noisy) measurement and a new input; the stages restart
             k_sample += 1
@@ -507,12 +710,12 @@ def run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, met)
     met[12] = n_out
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
-def run_batch(rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
+def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
               NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
-    """Runs in parallel (prange over the batch), each on its own copy of the work vector ``w0`` with the plant
-    parameters ``THP[b]`` at ``othp``; metrics into MET, kept samples into TRAJ."""
+    """Runs with ``method`` (0 DOPRI5, 1 DOP853) in parallel (prange over the batch), each on its own copy of the
+    work vector ``w0`` with the plant parameters ``THP[b]`` at ``othp``; metrics into MET, kept samples into TRAJ."""
     B = X0.shape[0]
     NX = X0.shape[1]
     S = t_eval.shape[0] + 1
@@ -529,8 +732,8 @@ def run_batch(rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, 
         HD = np.zeros(S)
         L = np.zeros((S, max(nl, 1)))
         noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
-        status, n_out, nfev, nsteps = run_one(rhs, observe, lengths, dist, nm, X0[b], w, lo_slack, check_slack, box_lo,
-                                              box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
+        status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, nm, X0[b], w, lo_slack, check_slack,
+                                              box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
                                               T, Y, U, UU, HD, L)
         run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, MET[b])
         for j in range(keep.shape[0]):

@@ -52,6 +52,7 @@ STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
+_METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
 
 
 def cache_dir() -> Path:
@@ -432,10 +433,12 @@ class NativeLoop:
         return self.controller.compiled.design.model
 
     def _options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any, seed: int | None,
-                 box: Any, saturate: bool, rtol: float, atol: float) -> dict[str, Any]:
+                 box: Any, saturate: bool, rtol: float, atol: float, method: str = "dopri5") -> dict[str, Any]:
         model = self.model
         n = model.n
         problems = []
+        if method not in _kernel.METHODS:
+            problems.append(f"method must be one of {list(_kernel.METHODS)} (native integrators), got {method!r}")
         if not (np.isfinite(t_final) and t_final > 0):
             problems.append(f"t_final must be positive and finite, got {t_final}")
         if not (rtol > 0 and atol > 0):
@@ -455,7 +458,8 @@ class NativeLoop:
         return {"lo": lo, "hi": hi, "sat": real.saturate, "lo_slack": np.ascontiguousarray(real.lo_slack),
                 "check_slack": real.check_slack, "box_lo": box_lo, "box_hi": box_hi, "use_box": use_box,
                 "period": float(real.period), "sigma": real.sigma, "realism": real,
-                "t_eval": np.linspace(0.0, float(t_final), int(count)), "rtol": float(rtol), "atol": float(atol)}
+                "t_eval": np.linspace(0.0, float(t_final), int(count)), "rtol": float(rtol), "atol": float(atol),
+                "method": _kernel.METHODS.index(method)}
 
     def work(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
         """The run's work vector (see :func:`idapbc.sim._kernel.layout`)."""
@@ -488,7 +492,7 @@ class NativeLoop:
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
             atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
-            box: Any = None, saturate: bool = True, max_steps: int = 200_000) -> Trajectory:
+            box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = "dopri5") -> Trajectory:
         """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
 
         Parameters
@@ -497,7 +501,7 @@ class NativeLoop:
         t_final : float
         plant_params : parameter values of the plant that differ from the controller's
         samples : number of output samples (default 100 per second, at least 201)
-        rtol, atol : tolerances of the Dormand-Prince 5(4) step control
+        rtol, atol : tolerances of the step control
         control_rate : float, optional
             Sampled-data control: the input is computed at this rate (Hz) and held (zero-order hold).
         noise : float or 2n floats, optional
@@ -509,10 +513,13 @@ class NativeLoop:
         saturate : bool
             Apply the input bounds (5.48); with ``False`` a tension below its lower bound
             (0 when none is given) stops the run with ``cable_slack``.
+        method : ``"dopri5"`` or ``"dop853"``
+            Dormand-Prince 5(4) with SciPy RK45's step control, or Dormand-Prince 8(5,3) with SciPy
+            DOP853's: the same steps as ``simulate(..., method="RK45")`` or ``method="DOP853"``.
         """
         model = self.model
         n = model.n
-        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol)
+        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)
         x0 = np.ascontiguousarray(np.concatenate([np.asarray(q0, dtype=float).reshape(-1),
                                                   np.zeros(n) if p0 is None else np.asarray(p0, dtype=float).reshape(-1)]))
         if x0.shape != (2 * n,) or not np.all(np.isfinite(x0)):
@@ -529,7 +536,7 @@ class NativeLoop:
         mod = self.module
         start = time.perf_counter()
         status, n_out, nfev, nsteps = _kernel.run_one(
-            mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+            opts["method"], mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
             opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
@@ -538,9 +545,9 @@ class NativeLoop:
         lengths = L[:k, :nl] if nl else np.zeros((k, 0))
         metrics = compute_metrics(T[:k], q, U[:k], HD[:k], cd.target, lengths, model.input_kind)
         metrics.update({"rhs_evaluations": int(nfev), "steps": int(nsteps), "integration_s": elapsed,
-                        "stop_reason": STATUS[int(status)], "integrator": "numba-dopri5"})
+                        "stop_reason": STATUS[int(status)], "integrator": f"numba-{method}"})
         meta = {"model": model.name, "controller_params": model.params,
-                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": "DOP5(4) numba",
+                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": _METHOD_NAMES[method],
                 "rtol": rtol, "atol": atol, "q0": x0[:n].tolist(), "p0": x0[n:].tolist(),
                 "bounds": self.controller.bounds.to_dict() if self.controller.bounds is not None else None,
                 "design_method": cd.design.method,
@@ -552,14 +559,14 @@ class NativeLoop:
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
                   noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
-                  band: float = 0.02, max_steps: int = 200_000) -> tuple[np.ndarray, np.ndarray | None]:
-        """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel.
+                  band: float = 0.02, max_steps: int = 200_000, method: str = "dopri5") -> tuple[np.ndarray, np.ndarray | None]:
+        """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel (``method`` as in :meth:`run`).
 
         Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;
         trajectories are ``keep`` states equally spaced over the output samples.
         """
         model = self.model
-        opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol)
+        opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol, method)
         x0 = np.ascontiguousarray(x0, dtype=float)
         theta = np.ascontiguousarray(theta, dtype=float)
         B = x0.shape[0]
@@ -574,7 +581,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
-        _kernel.run_batch(mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _kernel.run_batch(opts["method"], mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
                           np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
