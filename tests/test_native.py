@@ -201,7 +201,7 @@ def test_batch_equals_single_runs_and_ignores_chunking(planar_loop):
     assert all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
     assert a.trajectories.shape == (7, 5, 6)
     for i in (0, 6):
-        one = planar_loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601)
+        one = planar_loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601, method="dop853")
         assert a.metrics["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
         assert np.allclose(a.trajectories[i, -1], np.r_[one.q[-1], one.p[-1]], atol=1e-12)
 

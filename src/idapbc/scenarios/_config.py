@@ -27,7 +27,7 @@ SCHEMA: dict[str, dict[str, str]] = {
     "bounds": {"lower": "vector_or_number", "upper": "vector_or_number"},
     "plant": {"params": "params"},
     "simulation": {"q0": "vector", "p0": "vector", "t_final": "positive", "method": "str", "rtol": "positive",
-                   "atol": "positive", "samples": "int"},
+                   "atol": "positive", "samples": "int", "native_method": "str"},
     "disturbance": {"matched": "formulas", "unmatched": "formulas"},
     "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive"},
 }
@@ -46,6 +46,7 @@ CHOICES: dict[str, tuple[str, ...]] = {  # extended by register_choice
     "design.method": ("potential",),
     "design.shape": ("lncosh", "quadratic"),
     "simulation.method": ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"),
+    "simulation.native_method": ("dopri5", "dop853"),  # the compiled loop's integrator (idapbc.sim._kernel)
 }
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._scenario import Scenario
 from idapbc.sim import STATUS, simulate_batch
-from idapbc.sim._options import realism_options
+from idapbc.sim._options import native_method, realism_options
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -178,7 +178,8 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     res = simulate_batch(scenario.native, points, None, float(sim.get("t_final", 20.0)), plant_params=params, tol=tol,
                          chunk_size=chunk_size, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
                          atol=sim.get("atol", 1e-10), control_rate=opts["control_rate"], noise=opts["noise"],
-                         box=opts["box"], saturate=opts["saturate"], seed=int(sim.get("seed", 0)))
+                         box=opts["box"], saturate=opts["saturate"], seed=int(sim.get("seed", 0)),
+                         method=native_method(sim, batch=True))
     ok = res.converged & (res.metrics["bounds_violation"] <= 0.0)
     cd = scenario.compiled
     vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)

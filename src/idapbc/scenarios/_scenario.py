@@ -23,7 +23,7 @@ from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
 from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, simulate
-from idapbc.sim._options import default_integrator, realism_options
+from idapbc.sim._options import default_integrator, native_method, realism_options
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
 
@@ -239,7 +239,8 @@ class Scenario:
             loop = self.native
             start = time.perf_counter()
             traj = loop.run(q0, p0, sim.get("t_final", 20.0), plant_params=plant_params, samples=sim.get("samples"),
-                            rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), **realism_options(sim))
+                            rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), method=native_method(sim),
+                            **realism_options(sim))
         else:
             start = time.perf_counter()
             matched, unmatched = self.disturbances

@@ -32,7 +32,7 @@ from idapbc.errors import ScenarioError
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
 from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, simulate_batch
-from idapbc.sim._options import realism_options
+from idapbc.sim._options import native_method, realism_options
 
 __all__ = ["SweepSpec", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs"]
 
@@ -216,7 +216,7 @@ def run_chunk(spec: Mapping[str, Any]) -> dict[str, list[Any]]:
                              samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
                              control_rate=opts["control_rate"], noise=opts["noise"], box=opts["box"],
                              saturate=opts["saturate"], seed=int(spec.get("seed", 0)),
-                             run_ids=[int(spec["index"][r]) for r in members])
+                             run_ids=[int(spec["index"][r]) for r in members], method=native_method(sim, batch=True))
         for j, r in enumerate(members):
             table["run"].append(int(spec["index"][r]))
             for k in keys:

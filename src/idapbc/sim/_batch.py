@@ -11,10 +11,9 @@ import numpy as np
 
 from idapbc.errors import SimulationError
 from idapbc.sim._native import METRICS, STATUS, NativeLoop, plant_theta
+from idapbc.sim._options import BATCH_METHOD
 
-__all__ = ["BATCH_METHOD", "BatchResult", "simulate_batch"]
-
-BATCH_METHOD = "dopri5"  # the default native integrator of batches
+__all__ = ["BatchResult", "simulate_batch"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,7 +92,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     on_chunk : callable ``(first_index, metrics_of_chunk)``, optional
         Called as each chunk finishes.
     method : ``"dopri5"`` or ``"dop853"``
-        The native integrator (:meth:`NativeLoop.run`).
+        The native integrator (:meth:`NativeLoop.run`); batches default to DOP853 (fewer evaluations at the
+        same tolerance), single runs to DOPRI5.
 
     Returns
     -------

@@ -15,9 +15,9 @@ first-class function values and are compiled once per installation, not per
 model.  The cache directory is ``$IDAPBC_CACHE_DIR`` or
 ``~/.cache/idapbc/native``.
 
-The integrator reproduces SciPy RK45's step-size control (same initial step,
-safety factor 0.9, factor bounds 0.2 and 10, RMS error norm), so on smooth
-runs it takes the same steps as ``solve_ivp(method="RK45")``.
+The integrators reproduce SciPy's step-size control: ``method="dopri5"`` (the
+default of single runs) takes the same steps as ``solve_ivp(method="RK45")``,
+``method="dop853"`` (the default of batches) those of ``method="DOP853"``.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from idapbc.errors import SimulationError
 from idapbc.sim import _kernel
 from idapbc.sim._kernel import layout
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
 
@@ -492,7 +493,7 @@ class NativeLoop:
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
             atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
-            box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = "dopri5") -> Trajectory:
+            box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = RUN_METHOD) -> Trajectory:
         """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
 
         Parameters
@@ -559,8 +560,11 @@ class NativeLoop:
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
                   noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
-                  band: float = 0.02, max_steps: int = 200_000, method: str = "dopri5") -> tuple[np.ndarray, np.ndarray | None]:
-        """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel (``method`` as in :meth:`run`).
+                  band: float = 0.02, max_steps: int = 200_000,
+                  method: str = BATCH_METHOD) -> tuple[np.ndarray, np.ndarray | None]:
+        """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel.
+
+        ``method`` is as in :meth:`run`; batches default to ``"dop853"`` (fewer evaluations at the same tolerance).
 
         Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;
         trajectories are ``keep`` states equally spaced over the output samples.

@@ -6,14 +6,24 @@ import importlib.util
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["REALISM_KEYS", "default_integrator", "realism_options"]
+__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "default_integrator", "native_method", "realism_options"]
 
 REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
+# Native integrators (idapbc.sim._kernel.METHODS): single runs keep Dormand-Prince 5(4) (RK45's steps); batches
+# use DOP853, which at rtol 1e-8 needs ~40% fewer evaluations on the planar UCDR for a final state closer to the
+# exact one (benchmarks/bench_scale.py, part b).
+RUN_METHOD = "dopri5"
+BATCH_METHOD = "dop853"
 
 
 def default_integrator() -> str:
     """``"numba"`` when numba imports (it is a declared dependency), else ``"scipy"``."""
     return "numba" if importlib.util.find_spec("numba") is not None else "scipy"
+
+
+def native_method(sim: Mapping[str, Any], batch: bool = False) -> str:
+    """``simulation.native_method`` of a ``[simulation]`` table, else the default of single runs or of batches."""
+    return sim.get("native_method") or (BATCH_METHOD if batch else RUN_METHOD)
 
 
 def realism_options(sim: Mapping[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,202 @@
+"""The native DOP853 integrator (idapbc.sim._kernel, method="dop853") against SciPy's DOP853 and the native DOPRI5."""
+
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from idapbc.control import IDAPBCController, InputBounds
+from idapbc.design import certify, potential_shaping
+from idapbc.errors import IdapbcError
+from idapbc.model import CableRobot, get_model
+from idapbc.numeric import compile_design
+from idapbc.scenarios import load_scenario
+from idapbc.sim import compile_closed_loop, simulate, simulate_batch
+
+TOL = {"rtol": 1e-8, "atol": 1e-10}
+
+
+@pytest.fixture(scope="module")
+def planar():
+    ctrl = load_scenario("planar-ucdr").controller
+    return ctrl, compile_closed_loop(ctrl)
+
+
+@pytest.fixture(scope="module")
+def spatial():
+    d = potential_shaping(get_model("spatial-ucdr"), [1.5, -2.0, 0.0], gains=1.0, Kv=2.0)
+    ctrl = IDAPBCController(compile_design(d), InputBounds.create(2, [0.5, 0.5], [80.0, 80.0], input_kind="tension"))
+    return ctrl, compile_closed_loop(ctrl)
+
+
+@pytest.fixture(scope="module")
+def redundant():
+    """A point mass on three cables in the plane (m = 3 > n = 2): the tension distribution is in the loop."""
+    m, g = sp.symbols("m g", positive=True)
+    model = CableRobot(kind="planar-point", anchors=[(0, 0), (4, 0), (2, 1.0)], attachments=None, mass=m,
+                       gravity=(0, -g), parameters={"m": 2.0, "g": 9.81}, name="planar-point-3").model()
+    d = potential_shaping(model, [2.0, -2.0], gains=2.0, Kv=3.0)
+    assert certify(d).ok
+    ctrl = IDAPBCController(compile_design(d), InputBounds.create(3, [1.0] * 3, [80.0] * 3, input_kind="tension"))
+    return ctrl, compile_closed_loop(ctrl)
+
+
+def _x(tr):
+    return np.c_[tr.q, tr.p]
+
+
+def _same_as_scipy(ctrl, loop, q0, p0, t_final, **kw):
+    tr = loop.run(q0, p0, t_final, method="dop853", **TOL, **kw)
+    ref = simulate(ctrl, q0, p0, t_final, method="DOP853", **TOL, **kw)
+    assert tr.metrics["stop_reason"] == ref.metrics["stop_reason"]
+    assert tr.metrics["integrator"] == "numba-dop853" and tr.meta["method"] == "DOP8(5,3) numba"
+    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]  # the same steps and lazy dense outputs
+    assert np.array_equal(tr.t, ref.t)
+    assert np.max(np.abs(_x(tr)[-1] - _x(ref)[-1])) < 1e-8
+    assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8  # every dense-output sample
+    assert np.allclose(tr.u, ref.u, atol=1e-7) and np.allclose(tr.Hd, ref.Hd, atol=1e-8)
+    return tr, ref
+
+
+def test_planar_equals_scipy_dop853(planar):
+    ctrl, loop = planar
+    tr, _ = _same_as_scipy(ctrl, loop, [4.0, -2.0, 0.0], None, 20.0)
+    assert tr.metrics["final_error"] < 1e-3
+    # fewer evaluations than DOPRI5 at the same tolerance, for a final state at least as close to an exact one
+    five = loop.run([4.0, -2.0, 0.0], None, 20.0, **TOL)
+    exact = loop.run([4.0, -2.0, 0.0], None, 20.0, method="dop853", rtol=1e-13, atol=1e-15)
+    assert five.metrics["integrator"] == "numba-dopri5"
+    assert tr.metrics["rhs_evaluations"] < 0.7 * five.metrics["rhs_evaluations"]
+    assert np.max(np.abs(_x(tr)[-1] - _x(exact)[-1])) <= np.max(np.abs(_x(five)[-1] - _x(exact)[-1]))
+
+
+def test_planar_without_samples_evaluates_no_dense_output(planar):
+    # two samples (t = 0 and t_final): only the last step is interpolated, 3 extra evaluations in all
+    ctrl, loop = planar
+    tr, _ = _same_as_scipy(ctrl, loop, [4.0, -2.0, 0.0], None, 20.0, samples=2)
+    dense = loop.run([4.0, -2.0, 0.0], None, 20.0, method="dop853", samples=2001)
+    assert (tr.metrics["rhs_evaluations"] - 2 - 3) % 12 == 0
+    assert dense.metrics["steps"] == tr.metrics["steps"]  # samples never change the steps ...
+    extra = dense.metrics["rhs_evaluations"] - tr.metrics["rhs_evaluations"]
+    assert extra > 0 and extra % 3 == 0 and extra // 3 < tr.metrics["steps"]  # ... only which steps are interpolated
+
+
+def test_planar_mismatch_equals_scipy(planar):
+    ctrl, loop = planar
+    tr = loop.run([4.2, -2.5, 0.1], None, 8.0, plant_params={"m": 2.2, "I": 0.2}, method="dop853", **TOL)
+    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=ctrl.compiled.model, plant_params={"m": 2.2, "I": 0.2},
+                   method="DOP853", **TOL)
+    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+    assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8
+
+
+def test_spatial_equals_scipy_dop853(spatial):
+    ctrl, loop = spatial
+    tr, _ = _same_as_scipy(ctrl, loop, [1.2, -1.6, 0.3], [0.1, 0.0, -0.2], 10.0)
+    assert tr.metrics["stop_reason"] == "completed"
+
+
+def test_redundant_robot_equals_scipy_dop853(redundant):
+    ctrl, loop = redundant
+    tr, _ = _same_as_scipy(ctrl, loop, [1.0, -1.0], None, 15.0)
+    assert tr.metrics["final_error"] < 1e-3
+    assert np.all(tr.u_unsat >= 1.0 - 1e-9) and np.all(tr.u_unsat <= 80.0 + 1e-9)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.lists(st.floats(-0.4, 0.4), min_size=3, max_size=3), st.floats(1.0, 4.0))
+def test_random_starts_take_scipys_steps(planar, dq, t_final):
+    ctrl, loop = planar
+    q0 = np.array([4.0, -2.0, 0.0]) + np.array(dq)
+    _same_as_scipy(ctrl, loop, q0, None, t_final, samples=51)
+
+
+def test_box_event_agrees_with_dopri5_and_scipy(planar):
+    ctrl, loop = planar
+    box = [[3.9, 4.5], [-2.3, -1.0], [-1.0, 1.0]]
+    tr = loop.run([4.0, -2.0, 0.0], None, 20.0, box=box, method="dop853")
+    five = loop.run([4.0, -2.0, 0.0], None, 20.0, box=box)
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, box=box, method="DOP853", **TOL)
+    assert tr.metrics["stop_reason"] == five.metrics["stop_reason"] == ref.metrics["stop_reason"] == "left_box"
+    b = np.array(box)
+    assert abs(np.min(np.minimum(tr.q[-1] - b[:, 0], b[:, 1] - tr.q[-1]))) < 1e-8  # located on the interpolant
+    assert abs(tr.t[-1] - five.t[-1]) < 1e-6 and np.max(np.abs(_x(tr)[-1] - _x(five)[-1])) < 1e-6
+    assert abs(tr.t[-1] - ref.t[-1]) < 1e-8 and np.max(np.abs(_x(tr)[-1] - _x(ref)[-1])) < 1e-8
+    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+
+
+def test_slack_event_agrees_with_dopri5(planar):
+    ctrl, loop = planar
+    slack = compile_closed_loop(IDAPBCController(ctrl.compiled, InputBounds.create(2, [15.0, 1.0], [60.0, 60.0],
+                                                                                   input_kind="tension")))
+    assert slack.module is loop.module  # bounds are run-time inputs: the same compiled module
+    tr = slack.run([5.5, -1.2, 0.4], None, 10.0, saturate=False, method="dop853")
+    five = slack.run([5.5, -1.2, 0.4], None, 10.0, saturate=False)
+    assert tr.metrics["stop_reason"] == five.metrics["stop_reason"] == "cable_slack"
+    assert abs(tr.u[-1, 0] - 15.0) < 1e-6 and 0.1 < tr.t[-1] < 10.0
+    assert abs(tr.t[-1] - five.t[-1]) < 1e-6 and np.max(np.abs(_x(tr)[-1] - _x(five)[-1])) < 1e-6
+
+
+@pytest.mark.parametrize("noise, seed", [(None, None), (0.01, 3)])
+def test_zero_order_hold_agrees_with_dopri5(planar, noise, seed):
+    _, loop = planar
+    kw = {"control_rate": 20.0, "noise": noise, "seed": seed, "samples": 301}
+    tr = loop.run([4.0, -2.0, 0.0], None, 3.0, method="dop853", **kw)
+    five = loop.run([4.0, -2.0, 0.0], None, 3.0, **kw)
+    assert tr.metrics["stop_reason"] == "completed"
+    assert np.max(np.abs(_x(tr) - _x(five))) < 1e-6
+    assert np.array_equal(tr.u[(tr.t > 0.0) & (tr.t < 0.049)], five.u[(five.t > 0.0) & (five.t < 0.049)])
+    seg = (tr.t > 0.01) & (tr.t < 0.049)
+    assert np.ptp(tr.u[seg], axis=0).max() == 0.0  # the applied input is held between sample instants
+    again = loop.run([4.0, -2.0, 0.0], None, 3.0, method="dop853", **kw)
+    assert np.array_equal(tr.q, again.q)
+
+
+def test_non_finite_state_stops_both_integrators_alike(planar):
+    ctrl, _ = planar
+    t = sp.Symbol("t", real=True)
+    loop = compile_closed_loop(ctrl, unmatched=[0, 0, sp.sqrt(1 - t / 2) / 20])  # NaN past t = 2
+    tr = loop.run([4.0, -2.0, 0.0], None, 4.0, method="dop853")
+    five = loop.run([4.0, -2.0, 0.0], None, 4.0)
+    assert tr.metrics["stop_reason"] == five.metrics["stop_reason"] == "non_finite"
+    assert 1.5 < tr.t[-1] <= 2.0 and 1.5 < five.t[-1] <= 2.0 and np.all(np.isfinite(tr.q))
+
+
+def test_batch_equals_single_runs(planar):
+    _, loop = planar
+    rng = np.random.default_rng(2)
+    q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.15, (5, 3))
+    masses = 2.0 + rng.normal(0, 0.05, 5)
+    a = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=2, keep=4, samples=601,
+                       method="dop853")
+    b = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, keep=4, samples=601)  # the default
+    assert all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
+    five = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, keep=4, samples=601, method="dopri5")
+    assert np.all(a.metrics["rhs_evaluations"] < five.metrics["rhs_evaluations"])
+    assert np.allclose(a.trajectories, five.trajectories, atol=1e-7)
+    for i in (0, 4):
+        one = loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601, method="dop853")
+        assert a.metrics["rhs_evaluations"][i] == one.metrics["rhs_evaluations"]
+        assert np.allclose(a.trajectories[i, -1], _x(one)[-1], atol=1e-12)
+
+
+def test_scenario_key_selects_the_native_integrator():
+    sets = ["simulation.t_final=3", "simulation.native_method=dop853"]
+    tr = load_scenario("planar-ucdr", sets).run()
+    ref = load_scenario("planar-ucdr", ["simulation.t_final=3", "simulation.integrator=scipy"]).run()  # DOP853
+    assert tr.metrics["integrator"] == "numba-dop853" and ref.metrics["integrator"] == "scipy-DOP853"
+    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+    assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8
+    assert load_scenario("planar-ucdr", ["simulation.t_final=3"]).run().metrics["integrator"] == "numba-dopri5"
+    with pytest.raises(IdapbcError, match="native_method"):
+        load_scenario("planar-ucdr", ["simulation.native_method=rk4"]).run()
+
+
+def test_unknown_method_is_reported_with_the_other_problems(planar):
+    _, loop = planar
+    with pytest.raises(IdapbcError) as err:
+        loop.run([4.0, -2.0, 0.0], None, -1.0, method="rk4")
+    assert "dopri5" in str(err.value) and "dop853" in str(err.value) and "t_final" in str(err.value)
+    with pytest.raises(IdapbcError, match="dop853"):
+        simulate_batch(loop, [[4.0, -2.0, 0.0]], t_final=1.0, method="DOP853")
