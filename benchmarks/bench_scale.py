@@ -6,7 +6,9 @@ a. one planar 20 s run (rtol 1e-8): idapbc's compiled loop versus the same
    closed loop (the NumPy IDA-PBC law + plant) in python-control
    (``nlsys`` + ``input_output_response``, optional ``bench`` extra) and in
    SciPy ``solve_ivp`` (RK45 = the same method, and DOP853), in the same run;
-b. batch throughput: planar 20 s trajectories per second on all cores;
+b. batch throughput: planar 20 s trajectories per second on all cores, with
+   the native DOPRI5 and DOP853 integrators on the same batch in the same run
+   (the ratio; DOP853 is the batch default);
 c. cost versus batch size, horizon and number of cables (point masses on 2 to
    8 cables from ``CableRobot``; more cables than coordinates use the
    closed-form tension distribution);
@@ -101,24 +103,45 @@ def part_a(repeat: int) -> dict:
     return out
 
 
-def _batch(loop, B: int, t_final: float, seed: int = 0) -> float:
+def _batch(loop, B: int, t_final: float, seed: int = 0, method: str | None = None, result: bool = False):
     from idapbc import simulate_batch
 
     rng = np.random.default_rng(seed)
     q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.2, (B, 3))
-    res = simulate_batch(loop, q0, t_final=t_final, chunk_size=4096)
+    res = simulate_batch(loop, q0, t_final=t_final, chunk_size=4096, **({"method": method} if method else {}))
     assert res.converged.mean() > 0.9 or t_final < 20
-    return res.wall_s
+    return res if result else res.wall_s
 
 
-def part_b() -> dict:
+def part_b(rounds: int = 2) -> dict:
+    """The same 10,000 runs with each native integrator, alternating (best of ``rounds``: the machine may be shared)."""
     import numba
 
+    from idapbc.sim._options import BATCH_METHOD
+
     sc = _planar()
-    _batch(sc.native, 64, 20.0)  # compile / load the parallel kernel
-    wall = _batch(sc.native, 10_000, 20.0, seed=1)
-    return {"batch_runs": 10_000, "t_final": 20.0, "wall_s": wall, "trajectories_per_s": 10_000 / wall,
-            "threads": numba.get_num_threads(), "cores": os.cpu_count()}
+    methods = ("dopri5", "dop853")
+    for method in methods:
+        _batch(sc.native, 64, 20.0, method=method)  # compile / load the parallel kernel
+    walls: dict[str, list[float]] = {m: [] for m in methods}
+    runs = {}
+    for _ in range(rounds):
+        for method in methods:
+            runs[method] = _batch(sc.native, 10_000, 20.0, seed=1, method=method, result=True)
+            walls[method].append(runs[method].wall_s)
+    out: dict = {"batch_runs": 10_000, "t_final": 20.0, "rtol": 1e-8, "default_method": BATCH_METHOD,
+                 "threads": numba.get_num_threads(), "cores": os.cpu_count()}
+    for method in methods:
+        wall = min(walls[method])
+        out[method] = {"wall_s": wall, "trajectories_per_s": 10_000 / wall, "wall_s_all": walls[method],
+                       "rhs_evaluations_mean": float(np.mean(runs[method].metrics["rhs_evaluations"])),
+                       "converged": float(runs[method].converged.mean())}
+    out["wall_s"] = out[BATCH_METHOD]["wall_s"]
+    out["trajectories_per_s"] = out[BATCH_METHOD]["trajectories_per_s"]
+    out["ratio_dop853_over_dopri5_throughput"] = out["dop853"]["trajectories_per_s"] / out["dopri5"]["trajectories_per_s"]
+    out["final_error_max_difference"] = float(np.nanmax(np.abs(runs["dop853"].metrics["final_error"]
+                                                                - runs["dopri5"].metrics["final_error"])))
+    return out
 
 
 def _robot(kind: str, k: int):

@@ -40,7 +40,7 @@ from numba import types as nt
 from scipy.integrate import RK45
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
-__all__ = ["DIST_T", "LEN_T", "METHODS", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
 
 _F = nt.float64
 _I = nt.int64
@@ -57,6 +57,38 @@ LEN_SIG = nt.void(_A, _A, _A)
 RHS_T = nt.FunctionType(RHS_SIG)
 OBS_T = nt.FunctionType(OBS_SIG)
 LEN_T = nt.FunctionType(LEN_SIG)
+
+
+
+class FunctionValue(nt.WrapperAddressProtocol):
+    """A compiled function passed to the kernel as a first-class function value, its address looked up once.
+
+    Numba resolves a dispatcher given for a ``FunctionType`` argument at every call from Python (about 30 us
+    each, 120 us for the four functions of a run); this object hands numba the address directly.
+    """
+
+    def __init__(self, dispatcher: object, sig: object) -> None:
+        from numba.experimental.function_type import _get_wrapper_address
+
+        self.dispatcher = dispatcher  # keeps the compiled code alive
+        self._sig = sig
+        self._addr = _get_wrapper_address(dispatcher, sig)
+
+    def __wrapper_address__(self) -> int:
+        return self._addr
+
+    def signature(self) -> object:
+        return self._sig
+
+
+def entry(dispatcher: object) -> object:
+    """The compiled entry point of a kernel function with one explicit signature: a call skips numba's type
+    resolution of the arguments (the caller passes exactly the declared types), else the dispatcher itself."""
+    try:
+        return dispatcher.overloads[dispatcher.signatures[0]].entry_point  # type: ignore[attr-defined]
+    except (AttributeError, IndexError, KeyError):  # pragma: no cover - another numba
+        return dispatcher
+
 
 # header of the work vector; the rest is laid out by `layout`
 W_HELD = 0  # 1.0: the input is the held one (zero-order hold), else the law

@@ -54,6 +54,8 @@ METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
+_RUN_ONE = _kernel.entry(_kernel.run_one)
+_RUN_BATCH = _kernel.entry(_kernel.run_batch)
 
 
 def cache_dir() -> Path:
@@ -433,6 +435,16 @@ class NativeLoop:
     def model(self):  # noqa: ANN201
         return self.controller.compiled.design.model
 
+    def _functions(self) -> tuple[Any, ...]:
+        """rhs, observe, lengths, distribute as first-class function values for the kernel (made once)."""
+        fns = self.__dict__.get("_fns")
+        if fns is None:
+            mod, k = self.module, _kernel
+            fns = (k.FunctionValue(mod.rhs, k.RHS_SIG), k.FunctionValue(mod.observe, k.OBS_SIG),
+                   k.FunctionValue(mod.lengths, k.LEN_SIG), k.FunctionValue(k.distribute, k.DIST_SIG))
+            object.__setattr__(self, "_fns", fns)
+        return fns
+
     def _options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any, seed: int | None,
                  box: Any, saturate: bool, rtol: float, atol: float, method: str = "dopri5") -> dict[str, Any]:
         model = self.model
@@ -534,10 +546,9 @@ class NativeLoop:
         nl = self.module.NL
         L = np.zeros((S, max(nl, 1)))
         w = self.work(opts, thp)
-        mod = self.module
         start = time.perf_counter()
-        status, n_out, nfev, nsteps = _kernel.run_one(
-            opts["method"], mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+        status, n_out, nfev, nsteps = _RUN_ONE(
+            opts["method"], *self._functions(), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
             opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
@@ -585,7 +596,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
-        _kernel.run_batch(opts["method"], mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _RUN_BATCH(opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
                           np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
