@@ -200,3 +200,16 @@ def test_unknown_method_is_reported_with_the_other_problems(planar):
     assert "dopri5" in str(err.value) and "dop853" in str(err.value) and "t_final" in str(err.value)
     with pytest.raises(IdapbcError, match="dop853"):
         simulate_batch(loop, [[4.0, -2.0, 0.0]], t_final=1.0, method="DOP853")
+
+
+def test_kernel_is_called_without_per_call_function_resolution(planar):
+    import pickle
+
+    from idapbc.sim import _kernel
+
+    _, loop = planar
+    assert _kernel.entry(_kernel.run_one) is not _kernel.run_one  # the compiled entry point (no argument typing)
+    fns = loop._functions()
+    assert loop._functions() is fns and [type(f).__name__ for f in fns] == ["FunctionValue"] * 4
+    again = pickle.loads(pickle.dumps(fns[3]))  # re-resolved, not a copied address
+    assert again.__wrapper_address__() == fns[3].__wrapper_address__()

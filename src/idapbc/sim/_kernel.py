@@ -80,6 +80,9 @@ class FunctionValue(nt.WrapperAddressProtocol):
     def signature(self) -> object:
         return self._sig
 
+    def __reduce__(self) -> tuple[object, tuple[object, object]]:  # an address never leaves its process
+        return FunctionValue, (self.dispatcher, self._sig)
+
 
 def entry(dispatcher: object) -> object:
     """The compiled entry point of a kernel function with one explicit signature: a call skips numba's type
