@@ -4,14 +4,16 @@ A generated closed-loop module (:mod:`idapbc.sim._native`) defines three
 numba functions with fixed signatures, straight-line code for one model and
 design:
 
-* ``rhs(t, x, w, dx, dist)``: the closed loop (2.18) with the law (2.15)/(2.19);
-* ``observe(x, w, dist) -> Hd``: the law at ``x`` (written into ``w``) and Hd (2.10);
+* ``rhs(t, x, w, dx, dist)``: the closed loop (2.18) with the law (2.15)/(2.19)
+  (its inputs written into ``w``), or the held input;
+* ``observe(x, w, dist) -> Hd``: the desired Hamiltonian (2.10);
 * ``lengths(x, w, out)``: the cable lengths.
 
 They are passed to the integrators below as first-class function values
 (``numba.types.FunctionType``), so this module is compiled (and cached by
 numba, ``cache=True``) once, whatever the model: a new model only compiles its
-three functions.  ``dist`` is :func:`distribute` (the tension distribution for
+three functions, and the law is compiled once, inside ``rhs`` (the kernel
+gets the law at a point from ``rhs`` with the hold switched off).  ``dist`` is :func:`distribute` (the tension distribution for
 m > n), passed the same way so that a model's functions never link its code.
 Everything a run needs lives in one work vector ``w``
 (:func:`layout`): flags, bounds, the held input, the law's outputs, plant and
@@ -233,13 +235,23 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@nb.njit(nt.void(OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
+@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy")
+def law_at(rhs, dist, x, w, scratch):
+    """The law (not the held input) at ``x`` into ``w``: ``rhs`` with the hold switched off (dx into scratch)."""
+    held = w[W_HELD]
+    w[W_HELD] = 0.0
+    rhs(0.0, x, w, scratch, dist)
+    w[W_HELD] = held
+
+
+@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
          error_model="numpy")
-def record(observe, lengths, dist, nm, k, tk, x, w, T, Y, U, UU, HD, L):
+def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
     """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
     T[k] = tk
     for i in range(x.shape[0]):
         Y[k, i] = x[i]
+    law_at(rhs, dist, x, w, scratch)
     HD[k] = observe(x, w, dist)
     held = w[W_HELD] != 0.0
     ouh = W_LO + 2 * nm
@@ -250,10 +262,10 @@ def record(observe, lengths, dist, nm, k, tk, x, w, T, Y, U, UU, HD, L):
     lengths(x, w, L[k])
 
 
-@nb.njit(nt.void(OBS_T, DIST_T, _I, _A, _A), cache=True, error_model="numpy")
-def sample_input(observe, dist, nm, xm, w):
+@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy")
+def sample_input(rhs, dist, nm, xm, w, scratch):
     """Zero-order hold: the law at the measured state, stored as the held input."""
-    observe(xm, w, dist)
+    law_at(rhs, dist, xm, w, scratch)
     ouh = W_LO + 2 * nm
     for a in range(nm):
         w[ouh + a] = w[ouh + nm + a]
@@ -277,6 +289,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
     ytmp = np.zeros(NX)
     xm = np.zeros(NX)
     f = np.zeros(NX)
+    dxs = np.zeros(NX)
     t_final = t_eval[t_eval.shape[0] - 1]
     t = t_eval[0]
     held = period > 0.0
@@ -290,7 +303,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
     if held:
         for i in range(NX):
             xm[i] = y[i] + noise[0, i]
-        sample_input(observe, dist, nm, xm, w)
+        sample_input(rhs, dist, nm, xm, w, dxs)
         next_sample = t + period
     rhs(t, y, w, f, dist)
     nfev += 1
@@ -302,7 +315,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
         status = which
     j_eval = 0
     while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t:
-        record(observe, lengths, dist, nm, n_out, t_eval[j_eval], y, w, T, Y, U, UU, HD, L)
+        record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], y, w, dxs, T, Y, U, UU, HD, L)
         n_out += 1
         j_eval += 1
     if status != 0:
@@ -410,7 +423,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
                 mid = 0.5 * (a_s + b_s)
                 dense(y, K, h, mid, ytmp)
                 if not held:
-                    observe(ytmp, w, dist)
+                    law_at(rhs, dist, ytmp, w, dxs)
                 gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
                 if gm < 0.0:
                     b_s = mid
@@ -420,13 +433,13 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
             status = which
         while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
             dense(y, K, h, (t_eval[j_eval] - t) / h, ytmp)
-            record(observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, T, Y, U, UU, HD, L)
+            record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, dxs, T, Y, U, UU, HD, L)
             n_out += 1
             j_eval += 1
         if status != 0:
             if n_out == 0 or T[n_out - 1] < t_stop:
                 dense(y, K, h, (t_stop - t) / h, ytmp)
-                record(observe, lengths, dist, nm, n_out, t_stop, ytmp, w, T, Y, U, UU, HD, L)
+                record(rhs, observe, lengths, dist, nm, n_out, t_stop, ytmp, w, dxs, T, Y, U, UU, HD, L)
                 n_out += 1
             break
         g_old = g_new
@@ -439,7 +452,7 @@ def run_one(rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_l
             k_sample += 1
             for i in range(NX):
                 xm[i] = y[i] + noise[min(k_sample, noise.shape[0] - 1), i]
-            sample_input(observe, dist, nm, xm, w)
+            sample_input(rhs, dist, nm, xm, w, dxs)
             next_sample = t_eval[0] + (k_sample + 1) * period
             rhs(t, y, w, f, dist)
             nfev += 1

@@ -3,8 +3,8 @@
 :func:`compile_closed_loop` prints the model terms (M, dM/dq, grad V, G, R),
 the design terms (Md, dMd/dq, grad Vd, J2(q, p), Vd), the cable lengths and the
 disturbances of t as straight-line Python (``sympy.cse`` + SymPy's Python code
-printer) in three functions with fixed signatures, ``rhs``, ``observe`` and
-``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
+printer) in three functions with fixed signatures, ``rhs``, ``observe`` (Hd)
+and ``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
 saturation (5.48) and, for m > n, the tension distribution of
 control/_redundant.py), and writes the module to
 ``<cache>/idapbc_native_<hash>.py``.  The functions are
@@ -301,11 +301,17 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                     f"ua_{a} = ua"]
         return out
 
-    # the law and Hd at x (output samples, zero-order hold, events): observe(x, w, dist) -> Hd
-    po = _Program("o_")
-    uuo, OT = _controller_lines(po, model, design, md_eq_m, sub_c, ps, off, with_hd=True)
+    # the desired Hamiltonian (2.10) at x: observe(x, w, dist) -> 1/2 p^T Md^-1 p + Vd(q) (the kernel gets the law
+    # at x from rhs, so the law is compiled once)
+    ph = _Program("h_")
+    Mh = sp.Matrix(model.M) if md_eq_m else sp.Matrix(design.Md)
+    vals = ph.exprs([_tanh(sp.sympify(e).xreplace(sub_c)) for e in [*Mh, design.Vd]], "h")
+    wp = ph.chol_solve(sp.Matrix(n, n, vals[:n * n]), ps)
+    vd = vals[n * n]
+    hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * wp[i] for i in range(n)) + vd, "H")
     observe = [_jit("OBS_SIG"), "def observe(x, w, dist):",
-               *ind(state + load_c + po.lines + saturation(uuo) + [f"return {printer.doprint(OT['Hd'])}"]), "", ""]
+               *ind(state + [f"thc_{i} = w[{off['thc'] + i}]" for i in range(len(thc))] + ph.lines
+                    + [f"return {printer.doprint(hd)}"]), "", ""]
     # closed loop: rhs(t, x, w, dx, dist)
     pk = _Program("k_")
     uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps, off)
@@ -367,7 +373,7 @@ def _jit(sig: str) -> str:
 
 
 _KERNEL_SOURCE = Path(_kernel.__file__).read_text()
-_GENERATOR_VERSION = "7"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
+_GENERATOR_VERSION = "8"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
@@ -477,6 +483,7 @@ class NativeLoop:
         opts = self._options(1.0, 2, None, None, None, None, saturate, 1e-8, 1e-10)
         w = self.work(opts, self.controller.compiled.theta)
         x = np.ascontiguousarray(np.r_[np.asarray(q, dtype=float), np.asarray(p, dtype=float)])
+        _kernel.law_at(self.module.rhs, _kernel.distribute, x, w, np.zeros(x.size))
         hd = self.module.observe(x, w, _kernel.distribute)
         off, m = self.module.LAYOUT, self.model.m
         return w[off["uu"]:off["uu"] + m].copy(), w[off["u"]:off["u"] + m].copy(), float(hd)
