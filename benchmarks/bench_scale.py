@@ -10,8 +10,8 @@ b. batch throughput: planar 20 s trajectories per second on all cores;
 c. cost versus batch size, horizon and number of cables (point masses on 2 to
    8 cables from ``CableRobot``; more cables than coordinates use the
    closed-form tension distribution);
-d. design + certificate + compile time for every catalog model, cold (fresh
-   cache directory, new process) and cached (second process).
+d. design + certificate + compile time for every built-in scenario's model and
+   design, cold (fresh cache directory, new process) and cached (second process).
 
 Run: ``.venv/bin/python benchmarks/bench_scale.py [--part a b] [--repeat N]``.
 """
@@ -184,30 +184,33 @@ def part_c() -> dict:
 
 
 _D_CODE = r"""
-import json, time, sys
+import json, sys, time
 t0 = time.perf_counter()
-from idapbc.model import get_model, list_models
-from idapbc.design import potential_shaping, certify
-from idapbc.numeric import compile_design
-from idapbc import IDAPBCController, load_scenario
-from idapbc.sim import compile_closed_loop
-imp = time.perf_counter() - t0
-out = {"import_s": imp}
-targets = {"planar-ucdr": ([3.0, -3.5, None], {"invariants": "chi_psi", "gains": 0.1, "Kv": 3.0}),
-           "spatial-ucdr": ([1.5, -2.0, 0.0], {"gains": 1.0, "Kv": 2.0})}
-for name in list_models():
-    if name not in targets:
-        out[name] = "no benchmark target"
+import idapbc.sim._kernel  # the generic kernel: compiled once per installation, then loaded from numba's cache
+from idapbc.scenarios import list_scenarios, load_scenario
+from idapbc.control import IDAPBCController
+out = {"import_s": time.perf_counter() - t0, "scenarios": {}}
+for name in list_scenarios():
+    t0 = time.perf_counter()
+    sc = load_scenario(name)
+    try:
+        model = sc.model
+        t1 = time.perf_counter()
+        _ = sc.certificate
+        ctrl = sc.controller
+    except Exception as exc:  # port-Hamiltonian scenarios have no mechanical model / IDA-PBC controller
+        out["scenarios"][name] = f"skipped: {type(exc).__name__}"
         continue
-    tgt, kw = targets[name]
-    t0 = time.perf_counter(); m = get_model(name); t1 = time.perf_counter()
-    d = potential_shaping(m, tgt, **kw); t2 = time.perf_counter()
-    certify(d); t3 = time.perf_counter()
-    cd = compile_design(d); t4 = time.perf_counter()
-    loop = compile_closed_loop(IDAPBCController(cd)); t5 = time.perf_counter()
-    loop.run(d.target, t_final=0.01, samples=2); t6 = time.perf_counter()
-    out[name] = {"model_s": t1 - t0, "design_s": t2 - t1, "certify_s": t3 - t2, "compile_design_s": t4 - t3,
-                 "compile_native_s": t5 - t4, "first_run_s": t6 - t5}
+    if not isinstance(ctrl, IDAPBCController):
+        out["scenarios"][name] = "skipped: not a mechanical IDA-PBC loop"
+        continue
+    t2 = time.perf_counter()
+    _ = sc.native
+    t3 = time.perf_counter()
+    tm = sc.timings
+    out["scenarios"][name] = {"model_s": t1 - t0, "design_s": tm.get("design_s", 0.0), "certify_s": tm.get("certify_s", 0.0),
+                              "compile_design_s": t2 - t1 - tm.get("design_s", 0.0) - tm.get("certify_s", 0.0),
+                              "compile_native_s": t3 - t2, "n": model.n, "m": model.m}
 print(json.dumps(out))
 """
 
@@ -219,8 +222,24 @@ def part_d() -> dict:
         for _ in range(2):
             res = subprocess.run([sys.executable, "-c", _D_CODE], capture_output=True, text=True, env=env, check=True)
             runs.append(json.loads(res.stdout))
-    return {"cold": runs[0], "cached": runs[1],
-            "note": "compile_native_s includes numba's once-per-process start-up when the loop is the first one loaded"}
+    table = {}
+    for name, cold in runs[0]["scenarios"].items():
+        hot = runs[1]["scenarios"].get(name)
+        if not isinstance(cold, dict) or not isinstance(hot, dict):
+            table[name] = cold
+            continue
+        table[name] = {"n": cold["n"], "m": cold["m"],
+                       "cold": {k: round(v, 3) for k, v in cold.items() if k.endswith("_s")},
+                       "cached": {k: round(v, 3) for k, v in hot.items() if k.endswith("_s")},
+                       "cold_compile_s": round(cold["compile_design_s"] + cold["compile_native_s"], 3),
+                       "cached_compile_s": round(hot["compile_design_s"] + hot["compile_native_s"], 3)}
+    timed = [v for v in table.values() if isinstance(v, dict)]
+    return {"import_s": {"cold": runs[0]["import_s"], "cached": runs[1]["import_s"]}, "scenarios": table,
+            "cold_compile_s_max": max(v["cold_compile_s"] for v in timed),
+            "cold_compile_s_median": statistics.median(v["cold_compile_s"] for v in timed),
+            "cached_compile_s_max": max(v["cached_compile_s"] for v in timed),
+            "note": "compile = compile_design (lambdify) + native (code generation + numba); a fresh cache directory "
+                    "for the generated modules; the generic kernel is compiled once per installation"}
 
 
 def main() -> None:

@@ -26,10 +26,12 @@ import dataclasses
 import hashlib
 import importlib.util
 import os
+import re
 import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -222,6 +224,9 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     return uu, dict(T, v=v, gH=gH, Hd=hd)
 
 
+_FLOAT_SREPR = re.compile(r"Float\('[^']*', precision=\d+\)")
+
+
 class _Lifted:
     """A design's Md, Vd, J2 with every Float constant replaced by a symbol ``kc_i``.
 
@@ -234,14 +239,14 @@ class _Lifted:
         exprs = (sp.Matrix(design.Md), sp.sympify(design.Vd), sp.Matrix(design.J2))
         # Name constants by their structural role (the sub-terms they sit in, all constants masked), not by
         # traversal order, which SymPy's canonical argument order makes depend on the values themselves.
-        K = sp.Symbol("K")
         roles: dict[sp.Float, set[str]] = {}
         for expr in exprs:
             for node in sp.preorder_traversal(expr):
-                for arg in getattr(node, "args", ()):
-                    if isinstance(arg, sp.Float):
-                        masked = node.xreplace({f: K for f in node.atoms(sp.Float)})
-                        roles.setdefault(arg, set()).add(sp.srepr(masked))
+                floats_here = [a for a in getattr(node, "args", ()) if isinstance(a, sp.Float)]
+                if floats_here:
+                    masked = _FLOAT_SREPR.sub("K", sp.srepr(node))
+                    for arg in floats_here:
+                        roles.setdefault(arg, set()).add(masked)
         order = sorted(roles, key=lambda f: ("|".join(sorted(roles[f])), float(f)))
         floats = {f: sp.Symbol(f"kc_{i}", real=True) for i, f in enumerate(order)}
         self.symbols = tuple(floats.values())
@@ -249,27 +254,40 @@ class _Lifted:
         self.Md = sp.ImmutableMatrix(design.Md).xreplace(floats)
         self.Vd = sp.sympify(design.Vd).xreplace(floats)
         self.J2 = sp.ImmutableMatrix(design.J2).xreplace(floats)
-        self.grad_Vd = sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in design.model.coordinates])
         self.model = design.model
+
+    @cached_property
+    def grad_Vd(self) -> sp.ImmutableMatrix:
+        return sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in self.model.coordinates])
+
+
+_LIFTED: dict[int, tuple[Any, _Lifted]] = {}
+
+
+def _lifted(design: Any) -> _Lifted:
+    """:class:`_Lifted` of a design, computed once per design object (designs are frozen)."""
+    hit = _LIFTED.get(id(design))
+    if hit is not None and hit[0] is design:
+        return hit[1]
+    if len(_LIFTED) > 64:
+        _LIFTED.clear()
+    out = _Lifted(design)
+    _LIFTED[id(design)] = (design, out)
+    return out
 
 
 def controller_theta(controller: IDAPBCController) -> np.ndarray:
     """Run-time controller vector: model parameters, then the design's lifted constants."""
-    lifted = _Lifted(controller.compiled.design)
+    lifted = _lifted(controller.compiled.design)
     return np.ascontiguousarray(np.concatenate([controller.compiled.theta, lifted.values]), dtype=float)
 
-
-def _layout(controller: IDAPBCController) -> dict[str, int]:
-    model = controller.compiled.design.model
-    n_ctrl = len(model.parameter_symbols) + len(_Lifted(controller.compiled.design).symbols)
-    return layout(model.n, model.m, len(model.parameter_symbols), n_ctrl)
 
 
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the native closed loop of ``controller`` (see the module docstring)."""
     cd = controller.compiled
-    design = _Lifted(cd.design)
+    design = _lifted(cd.design)
     model = design.model
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
@@ -381,7 +399,7 @@ def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatc
     import numba  # a declared dependency: fail loudly if missing
 
     cd = controller.compiled
-    d = _Lifted(cd.design)
+    d = _lifted(cd.design)
     mdl = d.model
     parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, str(bool(cd.Md_equals_M)),
              sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
