@@ -3,8 +3,8 @@
 :func:`compile_closed_loop` prints the model terms (M, dM/dq, grad V, G, R),
 the design terms (Md, dMd/dq, grad Vd, J2(q, p), Vd), the cable lengths and the
 disturbances of t as straight-line Python (``sympy.cse`` + SymPy's Python code
-printer) in three functions with fixed signatures, ``rhs``, ``observe`` and
-``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
+printer) in three functions with fixed signatures, ``rhs``, ``observe`` (Hd)
+and ``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
 saturation (5.48) and, for m > n, the tension distribution of
 control/_redundant.py), and writes the module to
 ``<cache>/idapbc_native_<hash>.py``.  The functions are
@@ -26,10 +26,12 @@ import dataclasses
 import hashlib
 import importlib.util
 import os
+import re
 import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -226,6 +228,9 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     return uu, dict(T, v=v, gH=gH, Hd=hd)
 
 
+_FLOAT_SREPR = re.compile(r"Float\('[^']*', precision=\d+\)")
+
+
 class _Lifted:
     """A design's Md, Vd, J2 with every Float constant replaced by a symbol ``kc_i``.
 
@@ -238,14 +243,14 @@ class _Lifted:
         exprs = (sp.Matrix(design.Md), sp.sympify(design.Vd), sp.Matrix(design.J2))
         # Name constants by their structural role (the sub-terms they sit in, all constants masked), not by
         # traversal order, which SymPy's canonical argument order makes depend on the values themselves.
-        K = sp.Symbol("K")
         roles: dict[sp.Float, set[str]] = {}
         for expr in exprs:
             for node in sp.preorder_traversal(expr):
-                for arg in getattr(node, "args", ()):
-                    if isinstance(arg, sp.Float):
-                        masked = node.xreplace({f: K for f in node.atoms(sp.Float)})
-                        roles.setdefault(arg, set()).add(sp.srepr(masked))
+                floats_here = [a for a in getattr(node, "args", ()) if isinstance(a, sp.Float)]
+                if floats_here:
+                    masked = _FLOAT_SREPR.sub("K", sp.srepr(node))
+                    for arg in floats_here:
+                        roles.setdefault(arg, set()).add(masked)
         order = sorted(roles, key=lambda f: ("|".join(sorted(roles[f])), float(f)))
         floats = {f: sp.Symbol(f"kc_{i}", real=True) for i, f in enumerate(order)}
         self.symbols = tuple(floats.values())
@@ -253,27 +258,40 @@ class _Lifted:
         self.Md = sp.ImmutableMatrix(design.Md).xreplace(floats)
         self.Vd = sp.sympify(design.Vd).xreplace(floats)
         self.J2 = sp.ImmutableMatrix(design.J2).xreplace(floats)
-        self.grad_Vd = sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in design.model.coordinates])
         self.model = design.model
+
+    @cached_property
+    def grad_Vd(self) -> sp.ImmutableMatrix:
+        return sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in self.model.coordinates])
+
+
+_LIFTED: dict[int, tuple[Any, _Lifted]] = {}
+
+
+def _lifted(design: Any) -> _Lifted:
+    """:class:`_Lifted` of a design, computed once per design object (designs are frozen)."""
+    hit = _LIFTED.get(id(design))
+    if hit is not None and hit[0] is design:
+        return hit[1]
+    if len(_LIFTED) > 64:
+        _LIFTED.clear()
+    out = _Lifted(design)
+    _LIFTED[id(design)] = (design, out)
+    return out
 
 
 def controller_theta(controller: IDAPBCController) -> np.ndarray:
     """Run-time controller vector: model parameters, then the design's lifted constants."""
-    lifted = _Lifted(controller.compiled.design)
+    lifted = _lifted(controller.compiled.design)
     return np.ascontiguousarray(np.concatenate([controller.compiled.theta, lifted.values]), dtype=float)
 
-
-def _layout(controller: IDAPBCController) -> dict[str, int]:
-    model = controller.compiled.design.model
-    n_ctrl = len(model.parameter_symbols) + len(_Lifted(controller.compiled.design).symbols)
-    return layout(model.n, model.m, len(model.parameter_symbols), n_ctrl)
 
 
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the native closed loop of ``controller`` (see the module docstring)."""
     cd = controller.compiled
-    design = _Lifted(cd.design)
+    design = _lifted(cd.design)
     model = design.model
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
@@ -305,11 +323,17 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                     f"ua_{a} = ua"]
         return out
 
-    # the law and Hd at x (output samples, zero-order hold, events): observe(x, w, dist) -> Hd
-    po = _Program("o_")
-    uuo, OT = _controller_lines(po, model, design, md_eq_m, sub_c, ps, off, with_hd=True)
+    # the desired Hamiltonian (2.10) at x: observe(x, w, dist) -> 1/2 p^T Md^-1 p + Vd(q) (the kernel gets the law
+    # at x from rhs, so the law is compiled once)
+    ph = _Program("h_")
+    Mh = sp.Matrix(model.M) if md_eq_m else sp.Matrix(design.Md)
+    vals = ph.exprs([_tanh(sp.sympify(e).xreplace(sub_c)) for e in [*Mh, design.Vd]], "h")
+    wp = ph.chol_solve(sp.Matrix(n, n, vals[:n * n]), ps)
+    vd = vals[n * n]
+    hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * wp[i] for i in range(n)) + vd, "H")
     observe = [_jit("OBS_SIG"), "def observe(x, w, dist):",
-               *ind(state + load_c + po.lines + saturation(uuo) + [f"return {printer.doprint(OT['Hd'])}"]), "", ""]
+               *ind(state + [f"thc_{i} = w[{off['thc'] + i}]" for i in range(len(thc))] + ph.lines
+                    + [f"return {printer.doprint(hd)}"]), "", ""]
     # closed loop: rhs(t, x, w, dx, dist)
     pk = _Program("k_")
     uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps, off)
@@ -371,7 +395,7 @@ def _jit(sig: str) -> str:
 
 
 _KERNEL_SOURCE = Path(_kernel.__file__).read_text()
-_GENERATOR_VERSION = "7"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
+_GENERATOR_VERSION = "8"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
@@ -379,7 +403,7 @@ def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatc
     import numba  # a declared dependency: fail loudly if missing
 
     cd = controller.compiled
-    d = _Lifted(cd.design)
+    d = _lifted(cd.design)
     mdl = d.model
     parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, str(bool(cd.Md_equals_M)),
              sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
@@ -494,6 +518,7 @@ class NativeLoop:
         opts = self._options(1.0, 2, None, None, None, None, saturate, 1e-8, 1e-10)
         w = self.work(opts, self.controller.compiled.theta)
         x = np.ascontiguousarray(np.r_[np.asarray(q, dtype=float), np.asarray(p, dtype=float)])
+        _kernel.law_at(self.module.rhs, _kernel.distribute, x, w, np.zeros(x.size))
         hd = self.module.observe(x, w, _kernel.distribute)
         off, m = self.module.LAYOUT, self.model.m
         return w[off["uu"]:off["uu"] + m].copy(), w[off["u"]:off["u"] + m].copy(), float(hd)
