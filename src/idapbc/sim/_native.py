@@ -15,9 +15,9 @@ first-class function values and are compiled once per installation, not per
 model.  The cache directory is ``$IDAPBC_CACHE_DIR`` or
 ``~/.cache/idapbc/native``.
 
-The integrator reproduces SciPy RK45's step-size control (same initial step,
-safety factor 0.9, factor bounds 0.2 and 10, RMS error norm), so on smooth
-runs it takes the same steps as ``solve_ivp(method="RK45")``.
+The integrators reproduce SciPy's step-size control: ``method="dopri5"`` (the
+default of single runs) takes the same steps as ``solve_ivp(method="RK45")``,
+``method="dop853"`` (the default of batches) those of ``method="DOP853"``.
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ from idapbc.errors import SimulationError
 from idapbc.sim import _kernel
 from idapbc.sim._kernel import layout
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes
 
@@ -54,6 +55,9 @@ STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
+_METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
+_RUN_ONE = _kernel.entry(_kernel.run_one)
+_RUN_BATCH = _kernel.entry(_kernel.run_batch)
 
 
 def cache_dir() -> Path:
@@ -455,11 +459,23 @@ class NativeLoop:
     def model(self):  # noqa: ANN201
         return self.controller.compiled.design.model
 
+    def _functions(self) -> tuple[Any, ...]:
+        """rhs, observe, lengths, distribute as first-class function values for the kernel (made once)."""
+        fns = self.__dict__.get("_fns")
+        if fns is None:
+            mod, k = self.module, _kernel
+            fns = (k.FunctionValue(mod.rhs, k.RHS_SIG), k.FunctionValue(mod.observe, k.OBS_SIG),
+                   k.FunctionValue(mod.lengths, k.LEN_SIG), k.FunctionValue(k.distribute, k.DIST_SIG))
+            object.__setattr__(self, "_fns", fns)
+        return fns
+
     def _options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any, seed: int | None,
-                 box: Any, saturate: bool, rtol: float, atol: float) -> dict[str, Any]:
+                 box: Any, saturate: bool, rtol: float, atol: float, method: str = "dopri5") -> dict[str, Any]:
         model = self.model
         n = model.n
         problems = []
+        if method not in _kernel.METHODS:
+            problems.append(f"method must be one of {list(_kernel.METHODS)} (native integrators), got {method!r}")
         if not (np.isfinite(t_final) and t_final > 0):
             problems.append(f"t_final must be positive and finite, got {t_final}")
         if not (rtol > 0 and atol > 0):
@@ -479,7 +495,8 @@ class NativeLoop:
         return {"lo": lo, "hi": hi, "sat": real.saturate, "lo_slack": np.ascontiguousarray(real.lo_slack),
                 "check_slack": real.check_slack, "box_lo": box_lo, "box_hi": box_hi, "use_box": use_box,
                 "period": float(real.period), "sigma": real.sigma, "realism": real,
-                "t_eval": np.linspace(0.0, float(t_final), int(count)), "rtol": float(rtol), "atol": float(atol)}
+                "t_eval": np.linspace(0.0, float(t_final), int(count)), "rtol": float(rtol), "atol": float(atol),
+                "method": _kernel.METHODS.index(method)}
 
     def work(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
         """The run's work vector (see :func:`idapbc.sim._kernel.layout`)."""
@@ -513,7 +530,7 @@ class NativeLoop:
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
             atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
-            box: Any = None, saturate: bool = True, max_steps: int = 200_000) -> Trajectory:
+            box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = RUN_METHOD) -> Trajectory:
         """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
 
         Parameters
@@ -522,7 +539,7 @@ class NativeLoop:
         t_final : float
         plant_params : parameter values of the plant that differ from the controller's
         samples : number of output samples (default 100 per second, at least 201)
-        rtol, atol : tolerances of the Dormand-Prince 5(4) step control
+        rtol, atol : tolerances of the step control
         control_rate : float, optional
             Sampled-data control: the input is computed at this rate (Hz) and held (zero-order hold).
         noise : float or 2n floats, optional
@@ -534,10 +551,13 @@ class NativeLoop:
         saturate : bool
             Apply the input bounds (5.48); with ``False`` a tension below its lower bound
             (0 when none is given) stops the run with ``cable_slack``.
+        method : ``"dopri5"`` or ``"dop853"``
+            Dormand-Prince 5(4) with SciPy RK45's step control, or Dormand-Prince 8(5,3) with SciPy
+            DOP853's: the same steps as ``simulate(..., method="RK45")`` or ``method="DOP853"``.
         """
         model = self.model
         n = model.n
-        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol)
+        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)
         x0 = np.ascontiguousarray(np.concatenate([np.asarray(q0, dtype=float).reshape(-1),
                                                   np.zeros(n) if p0 is None else np.asarray(p0, dtype=float).reshape(-1)]))
         if x0.shape != (2 * n,) or not np.all(np.isfinite(x0)):
@@ -551,10 +571,9 @@ class NativeLoop:
         nl = self.module.NL
         L = np.zeros((S, max(nl, 1)))
         w = self.work(opts, thp)
-        mod = self.module
         start = time.perf_counter()
-        status, n_out, nfev, nsteps = _kernel.run_one(
-            mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+        status, n_out, nfev, nsteps = _RUN_ONE(
+            opts["method"], *self._functions(), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
             opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
@@ -563,9 +582,9 @@ class NativeLoop:
         lengths = L[:k, :nl] if nl else np.zeros((k, 0))
         metrics = compute_metrics(T[:k], q, U[:k], HD[:k], cd.target, lengths, model.input_kind)
         metrics.update({"rhs_evaluations": int(nfev), "steps": int(nsteps), "integration_s": elapsed,
-                        "stop_reason": STATUS[int(status)], "integrator": "numba-dopri5"})
+                        "stop_reason": STATUS[int(status)], "integrator": f"numba-{method}"})
         meta = {"model": model.name, "controller_params": model.params,
-                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": "DOP5(4) numba",
+                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": _METHOD_NAMES[method],
                 "rtol": rtol, "atol": atol, "q0": x0[:n].tolist(), "p0": x0[n:].tolist(),
                 "bounds": self.controller.bounds.to_dict() if self.controller.bounds is not None else None,
                 "design_method": cd.design.method,
@@ -577,14 +596,17 @@ class NativeLoop:
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
                   noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
-                  band: float = 0.02, max_steps: int = 200_000) -> tuple[np.ndarray, np.ndarray | None]:
+                  band: float = 0.02, max_steps: int = 200_000,
+                  method: str = BATCH_METHOD) -> tuple[np.ndarray, np.ndarray | None]:
         """Run ``x0[b]`` (B, 2n) with plant parameters ``theta[b]`` (B, k) in parallel.
+
+        ``method`` is as in :meth:`run`; batches default to ``"dop853"`` (fewer evaluations at the same tolerance).
 
         Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;
         trajectories are ``keep`` states equally spaced over the output samples.
         """
         model = self.model
-        opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol)
+        opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol, method)
         x0 = np.ascontiguousarray(x0, dtype=float)
         theta = np.ascontiguousarray(theta, dtype=float)
         B = x0.shape[0]
@@ -599,7 +621,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
-        _kernel.run_batch(mod.rhs, mod.observe, mod.lengths, _kernel.distribute, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _RUN_BATCH(opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
                           np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
