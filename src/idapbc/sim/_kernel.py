@@ -42,7 +42,7 @@ from numba import types as nt
 from scipy.integrate import RK45
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
-__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
 
 _F = nt.float64
 _I = nt.int64
@@ -70,7 +70,7 @@ class FunctionValue(nt.WrapperAddressProtocol):
     """
 
     def __init__(self, dispatcher: object, sig: object) -> None:
-        from numba.experimental.function_type import _get_wrapper_address
+        from numba.experimental.function_type import _get_wrapper_address  # see function_value for the fallback
 
         self.dispatcher = dispatcher  # keeps the compiled code alive
         self._sig = sig
@@ -84,6 +84,15 @@ class FunctionValue(nt.WrapperAddressProtocol):
 
     def __reduce__(self) -> tuple[object, tuple[object, object]]:  # an address never leaves its process
         return FunctionValue, (self.dispatcher, self._sig)
+
+
+def function_value(dispatcher: object, sig: object) -> object:
+    """:class:`FunctionValue` of ``dispatcher``, or the dispatcher itself (slower per call from Python, same
+    results) where this numba does not have the private helper it relies on."""
+    try:
+        return FunctionValue(dispatcher, sig)
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - another numba
+        return dispatcher
 
 
 def entry(dispatcher: object) -> object:

@@ -464,8 +464,8 @@ class NativeLoop:
         fns = self.__dict__.get("_fns")
         if fns is None:
             mod, k = self.module, _kernel
-            fns = (k.FunctionValue(mod.rhs, k.RHS_SIG), k.FunctionValue(mod.observe, k.OBS_SIG),
-                   k.FunctionValue(mod.lengths, k.LEN_SIG), k.FunctionValue(k.distribute, k.DIST_SIG))
+            fns = (k.function_value(mod.rhs, k.RHS_SIG), k.function_value(mod.observe, k.OBS_SIG),
+                   k.function_value(mod.lengths, k.LEN_SIG), k.function_value(k.distribute, k.DIST_SIG))
             object.__setattr__(self, "_fns", fns)
         return fns
 
