@@ -84,6 +84,7 @@ def part_a(repeat: int) -> dict:
         "final_state_difference_vs_scipy_rk45": float(np.max(np.abs(sol.y[:, -1] - np.r_[tr.q[-1], tr.p[-1]]))),
     }
     out["ratio_scipy_rk45_over_idapbc_run"] = out["scipy_rk45_same_rhs_s"] / out["idapbc_run_s_median"]
+    out["ratio_scipy_rk45_over_idapbc_kernel"] = out["scipy_rk45_same_rhs_s"] / out["idapbc_kernel_s_median"]
     try:
         import control as ct
     except ImportError:
@@ -99,6 +100,10 @@ def part_a(repeat: int) -> dict:
     out["python_control_s"] = statistics.median(pc)
     out["python_control_version"] = ct.__version__
     out["ratio_python_control_over_idapbc_run"] = out["python_control_s"] / out["idapbc_run_s_median"]
+    # the compiled part alone, with the same 2001 output samples (and u, Hd, lengths at each) / with none
+    out["ratio_python_control_over_idapbc_kernel"] = out["python_control_s"] / out["idapbc_kernel_s_median"]
+    out["ratio_python_control_over_idapbc_kernel_no_outputs"] = (out["python_control_s"]
+                                                                 / out["idapbc_kernel_s_median_no_outputs"])
     out["final_state_difference_vs_python_control"] = float(np.max(np.abs(resp.states[:, -1] - np.r_[tr.q[-1], tr.p[-1]])))
     return out
 
