@@ -31,7 +31,7 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -42,8 +42,6 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from idapbc.control import IDAPBCController
 from idapbc.errors import SimulationError
-from idapbc.sim import _kernel
-from idapbc.sim._kernel import layout
 from idapbc.sim._metrics import compute_metrics
 from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
 from idapbc.sim._realism import STOP_REASONS, realism_problems
@@ -56,8 +54,25 @@ METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
-_RUN_ONE = _kernel.entry(_kernel.run_one)
-_RUN_BATCH = _kernel.entry(_kernel.run_batch)
+
+
+class _LazyKernel:
+    """:mod:`idapbc.sim._kernel`, imported at first use: ``import idapbc`` does not load numba, and the first
+    import after an install (when numba compiles the kernel, ~10 s) happens only when a native loop is built."""
+
+    def __getattr__(self, name: str) -> Any:
+        import idapbc.sim._kernel as kernel
+
+        return getattr(kernel, name)
+
+
+_kernel = _LazyKernel()
+
+
+@cache
+def _entries() -> tuple[Any, Any]:
+    """Compiled entry points of the single-run and batch drivers (:func:`idapbc.sim._kernel.entry`)."""
+    return _kernel.entry(_kernel.run_one), _kernel.entry(_kernel.run_batch)
 
 
 def cache_dir() -> Path:
@@ -296,7 +311,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
     n_plant = len(model.parameter_symbols)
-    off = layout(n, m, n_plant, n_plant + len(design.symbols))
+    off = _kernel.layout(n, m, n_plant, n_plant + len(design.symbols))
     qn = [f"q_{i}" for i in range(n)]
     pn = [f"p_{i}" for i in range(n)]
     qs = [sp.Symbol(a, real=True) for a in qn]
@@ -394,7 +409,7 @@ def _jit(sig: str) -> str:
     return f'@nb.njit({sig}, cache=True, error_model="numpy")'
 
 
-_KERNEL_SOURCE = Path(_kernel.__file__).read_text()
+_KERNEL_SOURCE = Path(__file__).with_name("_kernel.py").read_text()
 _GENERATOR_VERSION = "8"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
@@ -572,7 +587,7 @@ class NativeLoop:
         L = np.zeros((S, max(nl, 1)))
         w = self.work(opts, thp)
         start = time.perf_counter()
-        status, n_out, nfev, nsteps = _RUN_ONE(
+        status, n_out, nfev, nsteps = _entries()[0](
             opts["method"], *self._functions(), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
             opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
@@ -621,7 +636,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
-        _RUN_BATCH(opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _entries()[1](opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
                           np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
