@@ -64,7 +64,7 @@ def test_controller_equals_2_15(name, variant):
 
 
 @pytest.mark.parametrize(("name", "t_final", "limit"), [
-    ("pendubot", 60.0, 0.05), ("vtol", 120.0, 5e-3), ("spidercrane-2d", 60.0, 1e-3),
+    ("pendubot", 30.0, 1e-3), ("vtol", 120.0, 5e-3), ("spidercrane-2d", 60.0, 1e-3),
     ("spatial-ucdr-total", 40.0, 0.15), ("spatial-ucdr-total-04", 40.0, 0.2), ("spatial-ucdr-md", 40.0, 0.3)])
 def test_scenarios_converge(name, t_final, limit):
     sc = load_scenario(name, [f"simulation.t_final={t_final}", "simulation.rtol=1e-7", "simulation.atol=1e-9"])

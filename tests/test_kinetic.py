@@ -141,8 +141,8 @@ def test_cart_pole_case1_design_certified_and_converges():
     d = benchmark_design(get_model("cart-pole"))
     assert certify(d, budget=1.0, points=12).ok
     assert d.notes[0].startswith("Sec. 4.3 case 1")
-    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 60.0)
-    assert traj.metrics["final_error"] < 0.05 and traj.metrics["Hd_max_increase"] < 1e-8
+    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 30.0)
+    assert traj.metrics["final_error"] < 1e-3 and traj.metrics["Hd_max_increase"] < 1e-8
 
 
 def test_sida_cart_pole_4_49_to_4_50():

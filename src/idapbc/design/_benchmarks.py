@@ -138,13 +138,14 @@ def _pendubot_syms(model: MechanicalModel) -> tuple[sp.Symbol, ...]:
 
 @register_designer("pendubot", description="constant lambda3, lambda4 = -2 lambda3 (the literature's design, [84]); works")
 def pendubot_constant_lambda(model: MechanicalModel, target: Sequence[float] = (float(sp.pi), 0.0),
-                             gains: Mapping[str, Any] | None = None, Kv: Any = 3.0) -> Design:
+                             gains: Mapping[str, Any] | None = None, Kv: Any = 60.0) -> Design:
     """Pendubot with ``e2^T Md M^-1 = lambda3 (1, -2)``: (A.19) holds for constant lambdas with lambda4 = -2 lambda3.
 
     ``Md = [[d, lambda3 (c1 - c2)], [., lambda3 (c3 cos q2 - c2)]]`` (needs c3 > c2),
     ``Vd = (c5 g / lambda3) cos(q1 + q2) + kp/2 (2 (q1 - q1*) + q2)^2``; J2 from (4.14).
     """
-    g_ = _gains(gains or {}, {"lambda3": 0.3, "d": 15.0, "kp": 0.3}, "pendubot design")
+    # defaults from the linearised closed loop (slowest eigenvalue -0.77; Md > 0 for |q2| < 0.6 needs d > ~3.8)
+    g_ = _gains(gains or {}, {"lambda3": 0.1, "d": 5.0, "kp": 30.0}, "pendubot design")
     q1, q2 = model.coordinates
     c1, c2, c3, c4, c5, g = _pendubot_syms(model)
     lam = g_["lambda3"]
@@ -414,7 +415,8 @@ def cart_pole_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0
     integral ``z = q1 - int gamma1/gamma2 dq2``.  The design is valid where ``gamma2 != 0``:
     ``|q2| < acos(r/n)``.  Parameters are fixed at the model's defaults (exact rationals).
     """
-    g_ = _gains(gains or {}, {"n": 4.0, "lam": -1000.0, "kp": 1.0}, "cart-pole design")
+    # defaults from the linearised closed loop with Kv = 10 (slowest eigenvalue -1.05)
+    g_ = _gains(gains or {}, {"n": 4.0, "lam": -10000.0, "kp": 0.3}, "cart-pole design")
     x, th = model.coordinates
     if any(abs(t) > 1e-15 for t in target):
         raise DesignError(f"this cart-pole design stabilizes the upright position at the origin, got {list(target)}")
