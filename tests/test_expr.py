@@ -38,3 +38,13 @@ def test_polynomial_in_sin_cos_reduces(coeffs, power):
     identity = poly * (s**2 + c**2) ** power - poly
     assert prove_zero(identity).proved
     assert not prove_zero(identity + s * x).proved
+
+
+def test_prove_zero_square_roots_of_composite_numbers():
+    """sqrt(55) = sqrt(5) sqrt(11) must be known to the algebraic reduction (cart-pole residuals need it)."""
+    x = sp.Symbol("x", real=True)
+    e = 1 / (sp.sqrt(5) + sp.cos(x)) - sp.sqrt(11) / (sp.sqrt(55) + sp.sqrt(11) * sp.cos(x))
+    assert sp.expand(e) != 0
+    assert prove_zero(e, budget=10).method == "algebraic reduction"
+    assert prove_zero(sp.sqrt(6) / (sp.sqrt(2) + x) - sp.sqrt(3) / (1 + x / sp.sqrt(2)), budget=10).proved
+    assert not prove_zero(sp.sqrt(55) - sp.sqrt(5), budget=2).proved

@@ -139,7 +139,11 @@ def test_cart_pole_case1_design_certified_and_converges():
     from idapbc.sim import simulate
 
     d = benchmark_design(get_model("cart-pole"))
-    assert certify(d, budget=1.0, points=12).ok
+    cert = certify(d, budget=15.0, points=12)
+    assert cert.ok
+    # proved exactly at the model's (rational) parameter values, where the design's constants were computed
+    for name in ("kinetic_matching (2.16)", "potential_matching (2.17)"):
+        assert cert[name].method == "symbolic (algebraic reduction, at the exact parameter values)"
     assert d.notes[0].startswith("Sec. 4.3 case 1")
     traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 30.0)
     assert traj.metrics["final_error"] < 1e-3 and traj.metrics["Hd_max_increase"] < 1e-8

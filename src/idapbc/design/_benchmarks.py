@@ -13,6 +13,7 @@ Designers are looked up by model name and variant with :func:`benchmark_design`.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import sympy as sp
@@ -448,6 +449,8 @@ def cart_pole_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0
     z = x - _int_ratio_cos(A, B, C, D, th)
     Vd = Vp - Vp.subs(th, 0) + g_["kp"] / 2 * (z - z.subs({x: 0, th: 0})) ** 2
     limit = float(sp.acos(-C / D))
-    return _finish(model, target, res.Md, Vd, res.J2, Kv, "cart-pole (Sec. 4.3 case 1)",
-                   [res.route, f"valid for |q2| < {limit:.4g} (gamma2 = 0 there)", "parameters fixed at the model defaults"],
-                   {"n": n, "lam": float(g_["lam"]), "kp": float(g_["kp"]), "b1": float(-n * r / l)})
+    d = _finish(model, target, res.Md, Vd, res.J2, Kv, "cart-pole (Sec. 4.3 case 1)",
+                [res.route, f"valid for |q2| < {limit:.4g} (gamma2 = 0 there)", "parameters fixed at the model defaults"],
+                {"n": n, "lam": float(g_["lam"]), "kp": float(g_["kp"]), "b1": float(-n * r / l)})
+    # Md, Vd hold the exact default parameter values: (2.16), (2.17) are identities only there
+    return replace(d, structure=dict(d.structure, exact_parameters=True))

@@ -5,6 +5,11 @@ A check passes only when its condition holds: the matching residuals (2.16),
 below tolerance at many seeded points in high precision, marked as such) *and*
 evaluate below 1e-9 at seeded random configurations and momenta; Md > 0;
 grad Vd(q*) = 0; Hess Vd(q*) > 0; q* is an equilibrium (3.12); Kv > 0.
+
+A design whose constants were computed from the model's parameter values
+(``design.structure["exact_parameters"] = True``, e.g. the cart-pole of
+Sec. 4.3) satisfies (2.16), (2.17) only at those values: its residuals are
+proved with the exact (rational) parameter values substituted.
 """
 
 from __future__ import annotations
@@ -155,7 +160,7 @@ def _projected_values(ev: _Evaluator, bracket: sp.MatrixBase, at: Sequence[Seque
 
 
 def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None,
-                    projected: bool = False, prefer_structural: bool = False) -> Check:
+                    projected: bool = False, prefer_structural: bool = False, exact: dict[sp.Symbol, sp.Expr] | None = None) -> Check:
     vals = _projected_values(ev, residual) if projected else ev.values(residual)
     worst = float(np.max(np.abs(vals))) if vals.size else float("inf")
     numeric_ok = vals.shape[0] > 0 and worst < TOL
@@ -167,8 +172,8 @@ def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: 
     elif prefer_structural and structural is not None and structural[1].proved:
         proof = ZeroProof("unknown", "structural proof preferred (design.structure['prefer_structural'])")
     else:
-        proof = prove_zero(residual, budget=budget)
-    method = f"symbolic ({proof.method})"
+        proof = prove_zero(residual.subs(exact) if exact else residual, budget=budget)
+    method = f"symbolic ({proof.method}{', at the exact parameter values' if exact else ''})"
     if not proof.proved and structural is not None and structural[1].proved:
         why = ("G has full row rank" if ev.model.m >= ev.model.n else
                "G_perp too large to form; numeric check uses (I - G G^+)" if projected else
@@ -234,7 +239,10 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     if design.Md_equals_M and all(e == 0 for e in design.J2):
         structural_kin = ("Md = M and J2 = 0, so every term of (2.16) cancels", ZeroProof("zero", "by construction"))
     prefer = bool(design.structure.get("prefer_structural", False))
-    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin, projected, prefer))
+    # designs valid at the model's parameter values only (constants computed from them): prove there, exactly
+    exact = ({s: sp.nsimplify(v, rational=True) for s, v in model.parameters.items()}
+             if design.structure.get("exact_parameters") else None)
+    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, budget, structural_kin, projected, prefer, exact))
 
     # (2.17) potential energy matching (Prop. 6: only its homogeneous part) ----------
     if prop6 is not None:
@@ -264,7 +272,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
         if not checks[-1].method.startswith("structural"):
             checks[-1] = _matching_check("kinetic_matching (2.16)", kin, ev, budget, trivial, projected, prefer)
     pot_name = "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" if prop6 is not None else "potential_matching (2.17)"
-    checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected, prefer))
+    checks.append(_matching_check(pot_name, pot, ev, budget, structural_pot, projected, prefer, exact))
 
     # Md > 0 -----------------------------------------------------------------------
     Md = sp.Matrix(design.Md)

@@ -77,6 +77,20 @@ def _algebraize(expr: sp.Expr) -> tuple[sp.Expr, list[sp.Expr], list[sp.Symbol]]
             return s if isinstance(e, sp.sin) else c
         if isinstance(e, sp.Pow):
             base, ex = e.args
+            if ex.is_Rational and not ex.is_Integer and ex.q == 2 and base.is_Rational and base > 0:
+                # sqrt(p/q) = sqrt(p q)/q, and sqrt of an integer = product of sqrt(prime): one root per prime,
+                # so that sqrt(55) = sqrt(5) sqrt(11) is known to the reduction
+                n, out_ = base.p * base.q, sp.Rational(1, base.q)
+                for prime, mult in sp.factorint(n).items():
+                    out_ *= sp.Integer(prime) ** (mult // 2)
+                    if mult % 2:
+                        key = sp.Integer(prime)
+                        if key not in roots:
+                            r = fresh("r")
+                            roots[key] = r
+                            root_rel.append((r, key))
+                        out_ *= roots[key]
+                return out_**ex.p
             if ex.is_Rational and not ex.is_Integer and ex.q == 2:
                 b = walk(base)
                 if b not in roots:
