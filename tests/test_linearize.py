@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from idapbc.control import IDAPBCController
 from idapbc.design import benchmark_design, potential_shaping
@@ -31,6 +33,21 @@ def test_linearization_equals_analytic_form():
     assert lin.hurwitz and lin.uncontrollable.size == 0 and lin.residual < 1e-9
     assert lin.slowest == lin.eigenvalues[0] and lin.eigenvalues.real.max() == lin.slowest.real
     assert lin.summary()["slowest_real"] == pytest.approx(np.linalg.eigvals(A).real.max(), abs=1e-6)
+
+
+@settings(max_examples=5)
+@given(k=st.floats(0.05, 2.0), kv=st.floats(0.2, 20.0))
+def test_linearization_property_gains(k, kv):
+    """For any gains: A matches the analytic form, and the slowest mode is damped (Theorem 1 design, no uncontrollable mode)."""
+    d = potential_shaping(get_model("planar-ucdr"), [4.0, -2.0, 0.0], gains=k, Kv=kv)
+    m = d.model
+    lin = linearize_closed_loop(IDAPBCController(compile_design(d)))
+    q = np.array(d.target)
+    M, H, G = (_numeric(m, e, q) for e in (m.M, d.hess_Vd, m.G))
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((3, 3)), Mi], [-H, -G @ d.Kv @ G.T @ Mi]])  # Md = M
+    assert np.allclose(lin.A, A, atol=1e-5 * np.abs(A).max())
+    assert lin.hurwitz and lin.uncontrollable.size == 0
 
 
 def test_not_an_equilibrium_is_reported():
