@@ -112,7 +112,7 @@ def test_spatial_md_corrected_a_bound():
 
 
 def test_acrobot_constant_lambda_limits_reported():
-    with pytest.raises(DesignError, match="requires c5 > c4"):
+    with pytest.raises(DesignError, match="requires c5 > c4.*l1 > lc2.*every physical acrobot"):
         benchmark_design(get_model("acrobot"))
     d = benchmark_design(get_model("acrobot").with_params(c4=1.0, c5=2.0))
     assert certify(d).ok

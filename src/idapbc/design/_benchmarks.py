@@ -234,7 +234,10 @@ def acrobot_constant_lambda(model: MechanicalModel, target: Sequence[float] = (0
         raise DesignError(f"acrobot, constant lambda: Md11 = lambda3 (c1 - c2) > 0 needs lambda3 > 0, and (4.26) "
                           f"= lambda3 g (c5 - c4) > 0 needs lambda3 (c5 - c4) > 0; with c1 = {vals['c1']}, c2 = {vals['c2']}, "
                           f"c4 = {vals['c4']}, c5 = {vals['c5']}, lambda3 = {float(lam)} they cannot both hold (requires c5 > c4 "
-                          "and lambda3 > 0): this design family cannot stabilize this acrobot")
+                          "and lambda3 > 0): this design family cannot stabilize this acrobot"
+                          + ("; with c3 > c2 the link data force l1 > lc2 (c3 = m2 l1 lc2, c2 = m2 lc2^2 + I2), so "
+                             "c5 = m2 lc2 < m2 l1 <= c4 for every physical acrobot with these inertias"
+                             if vals["c3"] > vals["c2"] else ""))
     Md = sp.Matrix([[lam * (c1 - c2), lam * (c3 * sp.cos(q2) - c2)], [lam * (c3 * sp.cos(q2) - c2), g_["d"]]])
     sol = solve_J2(model, Md)
     if not sol.ok:
