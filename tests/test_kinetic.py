@@ -112,7 +112,7 @@ def test_spatial_md_corrected_a_bound():
 
 
 def test_acrobot_constant_lambda_limits_reported():
-    with pytest.raises(DesignError, match="requires c5 > c4"):
+    with pytest.raises(DesignError, match="requires c5 > c4.*l1 > lc2.*every physical acrobot"):
         benchmark_design(get_model("acrobot"))
     d = benchmark_design(get_model("acrobot").with_params(c4=1.0, c5=2.0))
     assert certify(d).ok
@@ -139,10 +139,14 @@ def test_cart_pole_case1_design_certified_and_converges():
     from idapbc.sim import simulate
 
     d = benchmark_design(get_model("cart-pole"))
-    assert certify(d, budget=1.0, points=12).ok
+    cert = certify(d, budget=15.0, points=12)
+    assert cert.ok
+    # proved exactly at the model's (rational) parameter values, where the design's constants were computed
+    for name in ("kinetic_matching (2.16)", "potential_matching (2.17)"):
+        assert cert[name].method == "symbolic (algebraic reduction, at the exact parameter values)"
     assert d.notes[0].startswith("Sec. 4.3 case 1")
-    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 60.0)
-    assert traj.metrics["final_error"] < 0.05 and traj.metrics["Hd_max_increase"] < 1e-8
+    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 30.0)
+    assert traj.metrics["final_error"] < 1e-3 and traj.metrics["Hd_max_increase"] < 1e-8
 
 
 def test_sida_cart_pole_4_49_to_4_50():

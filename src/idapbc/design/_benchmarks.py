@@ -13,6 +13,7 @@ Designers are looked up by model name and variant with :func:`benchmark_design`.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import sympy as sp
@@ -138,13 +139,14 @@ def _pendubot_syms(model: MechanicalModel) -> tuple[sp.Symbol, ...]:
 
 @register_designer("pendubot", description="constant lambda3, lambda4 = -2 lambda3 (the literature's design, [84]); works")
 def pendubot_constant_lambda(model: MechanicalModel, target: Sequence[float] = (float(sp.pi), 0.0),
-                             gains: Mapping[str, Any] | None = None, Kv: Any = 3.0) -> Design:
+                             gains: Mapping[str, Any] | None = None, Kv: Any = 60.0) -> Design:
     """Pendubot with ``e2^T Md M^-1 = lambda3 (1, -2)``: (A.19) holds for constant lambdas with lambda4 = -2 lambda3.
 
     ``Md = [[d, lambda3 (c1 - c2)], [., lambda3 (c3 cos q2 - c2)]]`` (needs c3 > c2),
     ``Vd = (c5 g / lambda3) cos(q1 + q2) + kp/2 (2 (q1 - q1*) + q2)^2``; J2 from (4.14).
     """
-    g_ = _gains(gains or {}, {"lambda3": 0.3, "d": 15.0, "kp": 0.3}, "pendubot design")
+    # defaults from the linearised closed loop (slowest eigenvalue -0.77; Md > 0 for |q2| < 0.6 needs d > ~3.8)
+    g_ = _gains(gains or {}, {"lambda3": 0.1, "d": 5.0, "kp": 30.0}, "pendubot design")
     q1, q2 = model.coordinates
     c1, c2, c3, c4, c5, g = _pendubot_syms(model)
     lam = g_["lambda3"]
@@ -232,7 +234,10 @@ def acrobot_constant_lambda(model: MechanicalModel, target: Sequence[float] = (0
         raise DesignError(f"acrobot, constant lambda: Md11 = lambda3 (c1 - c2) > 0 needs lambda3 > 0, and (4.26) "
                           f"= lambda3 g (c5 - c4) > 0 needs lambda3 (c5 - c4) > 0; with c1 = {vals['c1']}, c2 = {vals['c2']}, "
                           f"c4 = {vals['c4']}, c5 = {vals['c5']}, lambda3 = {float(lam)} they cannot both hold (requires c5 > c4 "
-                          "and lambda3 > 0): this design family cannot stabilize this acrobot")
+                          "and lambda3 > 0): this design family cannot stabilize this acrobot"
+                          + ("; with c3 > c2 the link data force l1 > lc2 (c3 = m2 l1 lc2, c2 = m2 lc2^2 + I2), so "
+                             "c5 = m2 lc2 < m2 l1 <= c4 for every physical acrobot with these inertias"
+                             if vals["c3"] > vals["c2"] else ""))
     Md = sp.Matrix([[lam * (c1 - c2), lam * (c3 * sp.cos(q2) - c2)], [lam * (c3 * sp.cos(q2) - c2), g_["d"]]])
     sol = solve_J2(model, Md)
     if not sol.ok:
@@ -414,7 +419,8 @@ def cart_pole_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0
     integral ``z = q1 - int gamma1/gamma2 dq2``.  The design is valid where ``gamma2 != 0``:
     ``|q2| < acos(r/n)``.  Parameters are fixed at the model's defaults (exact rationals).
     """
-    g_ = _gains(gains or {}, {"n": 4.0, "lam": -1000.0, "kp": 1.0}, "cart-pole design")
+    # defaults from the linearised closed loop with Kv = 10 (slowest eigenvalue -1.05)
+    g_ = _gains(gains or {}, {"n": 4.0, "lam": -10000.0, "kp": 0.3}, "cart-pole design")
     x, th = model.coordinates
     if any(abs(t) > 1e-15 for t in target):
         raise DesignError(f"this cart-pole design stabilizes the upright position at the origin, got {list(target)}")
@@ -446,6 +452,8 @@ def cart_pole_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0
     z = x - _int_ratio_cos(A, B, C, D, th)
     Vd = Vp - Vp.subs(th, 0) + g_["kp"] / 2 * (z - z.subs({x: 0, th: 0})) ** 2
     limit = float(sp.acos(-C / D))
-    return _finish(model, target, res.Md, Vd, res.J2, Kv, "cart-pole (Sec. 4.3 case 1)",
-                   [res.route, f"valid for |q2| < {limit:.4g} (gamma2 = 0 there)", "parameters fixed at the model defaults"],
-                   {"n": n, "lam": float(g_["lam"]), "kp": float(g_["kp"]), "b1": float(-n * r / l)})
+    d = _finish(model, target, res.Md, Vd, res.J2, Kv, "cart-pole (Sec. 4.3 case 1)",
+                [res.route, f"valid for |q2| < {limit:.4g} (gamma2 = 0 there)", "parameters fixed at the model defaults"],
+                {"n": n, "lam": float(g_["lam"]), "kp": float(g_["kp"]), "b1": float(-n * r / l)})
+    # Md, Vd hold the exact default parameter values: (2.16), (2.17) are identities only there
+    return replace(d, structure=dict(d.structure, exact_parameters=True))
