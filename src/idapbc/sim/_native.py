@@ -197,7 +197,8 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
 
 
 def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, sub: Mapping[sp.Symbol, sp.Symbol],
-                      p: Sequence[sp.Expr], off: Mapping[str, int], with_hd: bool = False) -> tuple[list[sp.Expr], dict[str, Any]]:
+                      p: Sequence[sp.Expr], off: Mapping[str, int], with_hd: bool = False,
+                      kv_diagonal: bool = False) -> tuple[list[sp.Expr], dict[str, Any]]:
     """The law (2.15)/(2.19) on program values: returns (unsaturated u, the model terms with v, grad_q H
     and, with ``with_hd``, the desired Hamiltonian (2.10) ``Hd``).  With more inputs than coordinates the
     force is handed to the kernel's tension distribution (``distribute``, as control/_redundant.py)."""
@@ -219,7 +220,9 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
         r = [prog.let(gH[i] + sp.Rational(1, 2) * sum(R[i, j] * v[j] for j in range(n))
                       - sum(Md[i, j] * t2[j] for j in range(n)) + J2w[i], "r") for i in range(n)]
     Gtw = [prog.let(sum(G[i, a] * w[i] for i in range(n)), "G") for a in range(m)]
-    Kv = [[sp.Symbol(f"Kv_{a}_{b}") for b in range(m)] for a in range(m)]
+    # a diagonal Kv (the usual choice) keeps the damping injection O(m), not O(m^2), in the number of inputs
+    Kv = [[sp.Symbol(f"Kv_{a}_{b}") if (a == b or not kv_diagonal) else sp.Integer(0) for b in range(m)]
+          for a in range(m)]
     KvGtw = [prog.let(sum(Kv[a][b] * Gtw[b] for b in range(m)), "u") for a in range(m)]
     if m <= n:
         GtG = sp.Matrix(m, m, lambda a, b: sum(G[i, a] * G[i, b] for i in range(n)))
@@ -302,6 +305,11 @@ def controller_theta(controller: IDAPBCController) -> np.ndarray:
 
 
 
+def _kv_diagonal(controller: IDAPBCController) -> bool:
+    Kv = np.asarray(controller.compiled.Kv, dtype=float)
+    return bool(np.all(Kv == np.diag(np.diag(Kv))))
+
+
 def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the native closed loop of ``controller`` (see the module docstring)."""
@@ -310,6 +318,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     model = design.model
     n, m = model.n, model.m
     md_eq_m = bool(cd.Md_equals_M)
+    kv_diagonal = _kv_diagonal(controller)
     n_plant = len(model.parameter_symbols)
     off = _kernel.layout(n, m, n_plant, n_plant + len(design.symbols))
     qn = [f"q_{i}" for i in range(n)]
@@ -323,7 +332,8 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     sub_p = base | dict(zip(model.parameter_symbols, thp, strict=True))
     state = [f"{qn[i]} = x[{i}]" for i in range(n)] + [f"{pn[i]} = x[{n + i}]" for i in range(n)]
     load_c = ([f"thc_{i} = w[{off['thc'] + i}]" for i in range(len(thc))]
-              + [f"Kv_{a}_{b} = w[{off['Kv'] + a * m + b}]" for a in range(m) for b in range(m)])
+              + [f"Kv_{a}_{b} = w[{off['Kv'] + a * m + b}]" for a in range(m) for b in range(m)
+                 if a == b or not kv_diagonal])
     load_p = [f"thp_{i} = w[{off['thp'] + i}]" for i in range(len(thp))]
     printer = _Printer()
 
@@ -351,7 +361,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                     + [f"return {printer.doprint(hd)}"]), "", ""]
     # closed loop: rhs(t, x, w, dx, dist)
     pk = _Program("k_")
-    uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps, off)
+    uu2, CT = _controller_lines(pk, model, design, md_eq_m, sub_c, ps, off, kv_diagonal=kv_diagonal)
     pp = _Program("r_")
     P = _terms(pp, model, design, sub_p, False, "p")
     v = pp.chol_solve(P["M"], ps)
@@ -421,6 +431,7 @@ def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatc
     d = _lifted(cd.design)
     mdl = d.model
     parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, str(bool(cd.Md_equals_M)),
+             str(_kv_diagonal(controller)),
              sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
              sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")), sp.srepr(d.Md),
              sp.srepr(d.Vd), sp.srepr(d.J2), sp.srepr(None if matched is None else tuple(matched)),
