@@ -201,11 +201,13 @@ def part_c() -> dict:
                                      "min_tension": float(tr.u.min())}
     growth = {}
     for kind in ("planar-point", "spatial-point"):
-        ks = np.array([cables[f"{kind}-{k}"]["cables"] for k in range(3, 9)], dtype=float)
-        cost = np.array([cables[f"{kind}-{k}"]["ns_per_rhs"] for k in range(3, 9)])
+        # one code path: more cables than coordinates (the tension distribution); k <= n solve G^T G instead
+        rows = [v for key, v in cables.items() if key.startswith(f"{kind}-") and v["n"] < v["cables"]]
+        ks = np.array([v["cables"] for v in rows], dtype=float)
+        cost = np.array([v["ns_per_rhs"] for v in rows])
         slope, icpt = np.polyfit(ks, cost, 1)
-        growth[kind] = {"ns_per_rhs_per_cable": slope, "ns_per_rhs_intercept": icpt,
-                        "log_log_exponent_3_to_8": float(np.polyfit(np.log(ks), np.log(cost), 1)[0])}
+        growth[kind] = {"cables": ks.astype(int).tolist(), "ns_per_rhs_per_cable": slope, "ns_per_rhs_intercept": icpt,
+                        "log_log_exponent": float(np.polyfit(np.log(ks), np.log(cost), 1)[0])}
     return {"batch_size_s": sizes, "per_run_ms_vs_batch": {B: w / B * 1e3 for B, w in sizes.items()},
             "horizon_s_1000_runs": horizons, "cost_vs_cables": cables, "cable_growth": growth,
             "note": "k > n cables use the closed-form tension distribution (control/_redundant.py) in the kernel"}
