@@ -248,3 +248,20 @@ def test_report_json_has_stop_reason(capsys):
                  "simulation.box=[[3.9,4.5],[-2.3,-1.0],[-1.0,1.0]]"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["stop_reason"] == "left_box"
+
+
+def test_batch_metrics_from_the_steps_agree_with_dense_samples(planar_loop):
+    """Batch metrics are accumulated over the accepted steps (no interpolation); on a dense sample grid a single
+    run's metrics (sim/_metrics.py) must agree with them to the resolution of the grid."""
+    q0 = np.array([[4.0, -2.0, 0.0], [4.3, -2.4, 0.1]])
+    res = simulate_batch(planar_loop, q0, t_final=12.0, method="dopri5")
+    for i in range(2):
+        one = planar_loop.run(q0[i], None, 12.0, samples=24001)  # 0.5 ms apart
+        m = res.metrics
+        assert m["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
+        assert m["settling_time"][i] == pytest.approx(one.metrics["settling_time"], abs=0.2)  # one step ~ 0.1 s
+        u = one.u
+        # an extremum between two steps is missed by at most the curvature over one step
+        assert m["min_input"][i] == pytest.approx(u.min(), abs=0.01) and m["max_input"][i] == pytest.approx(u.max(), abs=0.01)
+        assert m["Hd_initial"][i] == pytest.approx(float(one.Hd[0]), abs=1e-12)
+        assert m["Hd_max_increase"][i] <= 1e-9 and one.metrics["stop_reason"] == "completed" and m["status"][i] == 0

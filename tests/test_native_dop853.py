@@ -177,8 +177,13 @@ def test_batch_equals_single_runs(planar):
     assert np.allclose(a.trajectories, five.trajectories, atol=1e-7)
     for i in (0, 4):
         one = loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601, method="dop853")
-        assert a.metrics["rhs_evaluations"][i] == one.metrics["rhs_evaluations"]
+        # the batch takes the same steps; its metrics come from the steps, so only kept samples need dense stages
+        assert a.metrics["rhs_evaluations"][i] < one.metrics["rhs_evaluations"]
+        assert a.metrics["samples"][i] == one.metrics["steps"] + 1
         assert np.allclose(a.trajectories[i, -1], _x(one)[-1], atol=1e-12)
+        assert a.metrics["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
+        assert a.metrics["Hd_initial"][i] == pytest.approx(float(one.Hd[0]), abs=1e-12)
+        assert a.metrics["Hd_final"][i] == pytest.approx(float(one.Hd[-1]), abs=1e-12)
 
 
 def test_scenario_key_selects_the_native_integrator():

@@ -80,7 +80,9 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     keep : int
         Number of equally spaced states kept per run (0: none).
     samples : int, optional
-        Output samples per run on which metrics are evaluated (default 10 per second, at least 101).
+        Output times per run from which the ``keep`` trajectory states are taken (default 10 per second, at
+        least 101).  The metrics are taken over every accepted integrator step (the start, each step's end,
+        the stop point), so they need no interpolation; ``metrics["samples"]`` is the number of those points.
     tol : float
         ``converged`` means the run completed with ``|q(T) - q*| <= tol``.
     rtol, atol, control_rate, noise, box, saturate

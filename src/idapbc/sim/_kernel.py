@@ -248,7 +248,6 @@ DP = np.ascontiguousarray(RK45.P, dtype=float)
 SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
-NMET = 13  # columns of METRICS in _native.py
 
 METHODS = ("dopri5", "dop853")  # the ``method`` codes 0 and 1 of run_one and run_batch
 
@@ -494,19 +493,95 @@ def interpolate(method, y_old, K, F, h, s, out):
         dense853(y_old, F, s, out)
 
 
+
+# metrics accumulated along the accepted steps (batches): no dense output is needed for them
+A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HINC, A_COUNT, A_T = range(13)
+NACC = 13
+
+
+@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy")
+def accumulate(acc, t, x, w, nm, target, band, hd):
+    """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held)."""
+    e = 0.0
+    for i in range(target.shape[0]):
+        e += (x[i] - target[i]) ** 2
+    e = np.sqrt(e)
+    first = acc[A_COUNT] == 0.0
+    if first:
+        acc[A_E0] = e
+        acc[A_SETTLE] = t
+        acc[A_HD0] = hd
+        acc[A_UMIN] = np.inf
+        acc[A_UMAX] = -np.inf
+    else:
+        acc[A_HINC] = max(acc[A_HINC], hd - acc[A_HDP])
+    if e > band * acc[A_E0]:
+        acc[A_OUT] = 1.0  # settling pending: the next point inside the band
+    elif acc[A_OUT] != 0.0:
+        acc[A_OUT] = 0.0
+        acc[A_SETTLE] = t
+    held = w[W_HELD] != 0.0
+    ouh = W_LO + 2 * nm
+    for a in range(nm):
+        u = w[ouh + a] if held else w[ouh + nm + a]
+        uu = w[ouh + 2 * nm + a]
+        acc[A_UMIN] = min(acc[A_UMIN], u)
+        acc[A_UMAX] = max(acc[A_UMAX], u)
+        acc[A_UABS] = max(acc[A_UABS], abs(u))
+        acc[A_VIOL] = max(acc[A_VIOL], w[W_LO + a] - uu, uu - w[W_LO + nm + a])
+    acc[A_HDP] = hd
+    acc[A_EF] = e
+    acc[A_T] = t
+    acc[A_COUNT] += 1.0
+
+
+@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy")
+def finish(acc, status, nfev, met):
+    """The accumulated metrics into the columns of METRICS (_native.py)."""
+    if acc[A_E0] == 0.0:
+        st = 0.0
+    elif acc[A_OUT] != 0.0:
+        st = np.nan
+    else:
+        st = acc[A_SETTLE]
+    met[0] = status
+    met[1] = acc[A_T]
+    met[2] = acc[A_EF]
+    met[3] = st
+    met[4] = acc[A_UMIN]
+    met[5] = acc[A_UMAX]
+    met[6] = acc[A_UABS]
+    met[7] = acc[A_HD0]
+    met[8] = acc[A_HDP]
+    met[9] = acc[A_HINC]
+    met[10] = acc[A_VIOL]
+    met[11] = nfev
+    met[12] = acc[A_COUNT]
+
+
+@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy")
+def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band):
+    """The law (not the held input) and Hd at a point that is not a stage end, then :func:`accumulate`."""
+    law_at(rhs, dist, x, w, scratch)
+    accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
+
+
 _RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
+                              _B, _A, _A, _F,
                               _A, _A2, _A2, _A2, _A, _A2)
 
 
 @nb.njit(_RUN_SIG, cache=True, error_model="numpy")
 def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period,
-            noise, t_eval, rtol, atol, max_steps, T, Y, U, UU, HD, L):
+            noise, t_eval, rtol, atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
     """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps).
 
     ``method`` 0 is Dormand-Prince 5(4) with SciPy RK45's step control, 1 is Dormand-Prince 8(5,3) with SciPy
     DOP853's (error exponent -1/8, the blended 5th/3rd-order error norm, initial step for error order 7); the
     three extra stages of DOP853's dense output are computed only for steps that hold an output sample or an
-    event, as SciPy does.  ``w`` is the run's work vector (modified: held input, law outputs).
+    event, as SciPy does.  ``w`` is the run's work vector (modified: held input, law outputs).  With ``stream``
+    the metrics are accumulated into ``macc`` at the start, at every accepted step and at a stop point
+    (:func:`accumulate`), so only the ``t_eval`` samples themselves need the dense output.
     """
     NX = x0.shape[0]
     dop853 = method == 1
@@ -543,6 +618,10 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
     g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
     if status == 0 and g_old < 0.0:
         status = which
+    if stream:
+        if held:
+            law_at(rhs, dist, y, w, dxs)  # the law at the true state, for the unsaturated-input metric
+        accumulate(macc, t, y, w, nm, target, band, observe(y, w, dist))
     j_eval = 0
     while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t:
         record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], y, w, dxs, T, Y, U, UU, HD, L)
@@ -674,6 +753,10 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
                     a_s = mid
             t_stop = t + b_s * h
             status = which
+        if stream and status == 0:  # the last stage was at (t_new, y_new): the law there is in w
+            if held:
+                law_at(rhs, dist, y_new, w, dxs)
+            accumulate(macc, t_new, y_new, w, nm, target, band, observe(y_new, w, dist))
         if not have_dense and j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
             prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
             nfev += D8_NSE - D8_NS - 1
@@ -688,6 +771,9 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
                 interpolate(method, y, K, F, h, (t_stop - t) / h, ytmp)
                 record(rhs, observe, lengths, dist, nm, n_out, t_stop, ytmp, w, dxs, T, Y, U, UU, HD, L)
                 n_out += 1
+            if stream:
+                interpolate(method, y, K, F, h, (t_stop - t) / h, ytmp)
+                accumulate_point(rhs, observe, dist, nm, t_stop, ytmp, w, dxs, macc, target, band)
             break
         g_old = g_new
         t = t_new
@@ -711,73 +797,16 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
     return status, n_out, nfev, nsteps
 
 
-@nb.njit(nt.void(_A, _A2, _A2, _A2, _A, _I, _I, _I, _A, _A, _A, _F, _A), cache=True, error_model="numpy")
-def run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, met):
-    """Per-run metrics (columns of METRICS in _native.py) from the samples."""
-    N = target.shape[0]
-    NM = lo.shape[0]
-    e0 = 0.0
-    for i in range(N):
-        e0 += (Y[0, i] - target[i]) ** 2
-    e0 = np.sqrt(e0)
-    last_out = -1
-    ef = 0.0
-    for k in range(n_out):
-        e = 0.0
-        for i in range(N):
-            e += (Y[k, i] - target[i]) ** 2
-        e = np.sqrt(e)
-        if e > band * e0:
-            last_out = k
-        ef = e
-    if e0 == 0.0:
-        st = 0.0
-    elif last_out == -1:
-        st = T[0]
-    elif last_out == n_out - 1:
-        st = np.nan
-    else:
-        st = T[last_out + 1]
-    umin = np.inf
-    umax = -np.inf
-    uabs = 0.0
-    viol = 0.0
-    hinc = 0.0
-    for k in range(n_out):
-        for a in range(NM):
-            x = U[k, a]
-            umin = min(umin, x)
-            umax = max(umax, x)
-            uabs = max(uabs, abs(x))
-            viol = max(viol, lo[a] - UU[k, a], UU[k, a] - hi[a])
-        if k > 0:
-            hinc = max(hinc, HD[k] - HD[k - 1])
-    met[0] = status
-    met[1] = T[n_out - 1]
-    met[2] = ef
-    met[3] = st
-    met[4] = umin
-    met[5] = umax
-    met[6] = uabs
-    met[7] = HD[0]
-    met[8] = HD[n_out - 1]
-    met[9] = hinc
-    met[10] = viol
-    met[11] = nfev
-    met[12] = n_out
-
-
 @nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
 def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
               NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
     """Runs with ``method`` (0 DOPRI5, 1 DOP853) in parallel (prange over the batch), each on its own copy of the
-    work vector ``w0`` with the plant parameters ``THP[b]`` at ``othp``; metrics into MET, kept samples into TRAJ."""
+    work vector ``w0`` with the plant parameters ``THP[b]`` at ``othp``; metrics (accumulated over the accepted
+    steps) into MET, the samples at ``t_eval`` (the kept ones) into TRAJ."""
     B = X0.shape[0]
     NX = X0.shape[1]
     S = t_eval.shape[0] + 1
-    lo = w0[W_LO:W_LO + nm].copy()
-    hi = w0[W_LO + nm:W_LO + 2 * nm].copy()
     for b in nb.prange(B):
         w = w0.copy()
         for j in range(THP.shape[1]):
@@ -789,10 +818,11 @@ def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo
         HD = np.zeros(S)
         L = np.zeros((S, max(nl, 1)))
         noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
+        acc = np.zeros(NACC)
         status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, nm, X0[b], w, lo_slack, check_slack,
                                               box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
-                                              T, Y, U, UU, HD, L)
-        run_metrics(T, Y, U, UU, HD, n_out, status, nfev, target, lo, hi, band, MET[b])
+                                              True, acc, target, band, T, Y, U, UU, HD, L)
+        finish(acc, status, nfev, MET[b])
         for j in range(keep.shape[0]):
             k = min(keep[j], n_out - 1)
             for i in range(NX):

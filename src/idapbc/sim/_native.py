@@ -53,6 +53,7 @@ STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _TIME = sp.Symbol("t", real=True)
+_NO_ACC = np.zeros(1)  # single runs keep their metrics from the samples (sim/_metrics.py)
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
 
 
@@ -601,7 +602,7 @@ class NativeLoop:
         status, n_out, nfev, nsteps = _entries()[0](
             opts["method"], *self._functions(), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
-            opts["atol"], int(max_steps), T, Y, U, UU, HD, L)
+            opts["atol"], int(max_steps), False, _NO_ACC, _NO_ACC, 0.0, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
         q, p = Y[:k, :n], Y[:k, n:]
@@ -628,8 +629,9 @@ class NativeLoop:
 
         ``method`` is as in :meth:`run`; batches default to ``"dop853"`` (fewer evaluations at the same tolerance).
 
-        Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``;
-        trajectories are ``keep`` states equally spaced over the output samples.
+        Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``; the metrics are taken
+        over the start, every accepted step and the stop point (no interpolation: ``samples`` in the metrics is
+        their number), trajectories are ``keep`` states equally spaced over the ``samples`` output times.
         """
         model = self.model
         opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol, method)
@@ -643,15 +645,19 @@ class NativeLoop:
             NOISE = np.zeros((1, 1, 2 * model.n))
         S = opts["t_eval"].size
         keep_idx = np.linspace(0, S - 1, keep).round().astype(np.int64) if keep else np.zeros(0, dtype=np.int64)
+        # the metrics are accumulated over the accepted steps: only the kept samples (and both ends) are interpolated
+        full = opts["t_eval"]
+        grid = np.unique(np.r_[full[0], full[keep_idx], full[-1]])
+        keep_pos = np.searchsorted(grid, full[keep_idx]).astype(np.int64)
         TRAJ = np.zeros((B, keep_idx.size, 2 * model.n))
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
         _entries()[1](opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
-                          opts["period"], NOISE, opts["t_eval"], opts["rtol"], opts["atol"], int(max_steps),
-                          np.ascontiguousarray(self.controller.compiled.target, dtype=float), float(band), keep_idx,
-                          TRAJ, MET)
+                          opts["period"], NOISE, np.ascontiguousarray(grid), opts["rtol"], opts["atol"],
+                          int(max_steps), np.ascontiguousarray(self.controller.compiled.target, dtype=float),
+                          float(band), keep_pos, TRAJ, MET)
         return MET, (TRAJ if keep else None)
 
 
