@@ -108,12 +108,13 @@ def entry(dispatcher: object) -> object:
 W_HELD = 0  # 1.0: the input is the held one (zero-order hold), else the law
 W_SAT = 1  # 1.0: saturate the law into [lo, hi] (5.48)
 W_MARGIN = 2  # reference tension above a one-sided bound (tension distribution)
-W_LO = 3
+W_SAME = 3  # 1.0: the plant's parameters are the controller's (set once per run: rhs then reuses the law's terms)
+W_LO = 4
 
 
 def layout(n: int, m: int, n_plant: int, n_ctrl: int) -> dict[str, int]:
     """Offsets of the blocks of the work vector ``w`` (and its size, ``"size"``)."""
-    off = {"held": W_HELD, "sat": W_SAT, "margin": W_MARGIN, "lo": W_LO}
+    off = {"held": W_HELD, "sat": W_SAT, "margin": W_MARGIN, "same": W_SAME, "lo": W_LO}
     k = W_LO
     for name, size in (("lo", m), ("hi", m), ("uheld", m), ("u", m), ("uu", m), ("thp", n_plant), ("thc", n_ctrl),
                        ("Kv", m * m), ("G", n * m), ("f", n), ("scratch", n * n + 2 * n + 2 * m)):
@@ -809,8 +810,12 @@ def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo
     S = t_eval.shape[0] + 1
     for b in nb.prange(B):
         w = w0.copy()
+        same = 1.0
         for j in range(THP.shape[1]):
             w[othp + j] = THP[b, j]
+            if THP[b, j] != w[othp + THP.shape[1] + j]:  # the controller's parameters follow the plant's
+                same = 0.0
+        w[W_SAME] = same
         T = np.zeros(S)
         Y = np.zeros((S, NX))
         U = np.zeros((S, nm))

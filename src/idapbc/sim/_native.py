@@ -375,8 +375,8 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     for pv, cv in zip([*P["G"], *P["R"], *v, *gH], [*CT["G"], *CT["R"], *CT["v"], *CT["gH"]], strict=True):
         if isinstance(pv, sp.Symbol) and pv != cv:
             alias.append(f"{pv} = {printer.doprint(cv)}")
-    same = ["same = not held"] + [f"if w[{off['thp'] + i}] != w[{off['thc'] + i}]:\n        same = False"
-                                  for i in range(n_plant)]
+    assert off["thc"] == off["thp"] + n_plant  # the kernel's run_batch relies on it when it sets w[same]
+    same = [f"same = (not held) and w[{off['same']}] != 0.0"]
     ua = [sp.Symbol(f"ua_{a}") for a in range(m)]
     ins = [ua[a] + (sp.Symbol(f"dm_{a}") if matched is not None else 0) for a in range(m)]
     tsym = sp.Symbol("t")
@@ -421,7 +421,7 @@ def _jit(sig: str) -> str:
 
 
 _KERNEL_SOURCE = Path(__file__).with_name("_kernel.py").read_text()
-_GENERATOR_VERSION = "8"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
+_GENERATOR_VERSION = "9"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
@@ -532,10 +532,11 @@ class NativeLoop:
         w = np.zeros(off["size"])
         w[off["sat"]] = 1.0 if opts["sat"] else 0.0
         w[off["margin"]] = float(self.controller.margin)
+        assert self.thc is not None
+        w[off["same"]] = float(np.array_equal(thp, self.thc[:thp.size]))
         w[off["lo"]:off["lo"] + m] = opts["lo"]
         w[off["hi"]:off["hi"] + m] = opts["hi"]
         w[off["thp"]:off["thp"] + thp.size] = thp
-        assert self.thc is not None
         w[off["thc"]:off["thc"] + self.thc.size] = self.thc
         w[off["Kv"]:off["Kv"] + m * m] = np.asarray(self.controller.compiled.Kv, dtype=float).reshape(-1)
         return w
