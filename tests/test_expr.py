@@ -1,3 +1,4 @@
+import pytest
 import sympy as sp
 from hypothesis import given
 from hypothesis import strategies as st
@@ -48,3 +49,22 @@ def test_prove_zero_square_roots_of_composite_numbers():
     assert prove_zero(e, budget=10).method == "algebraic reduction"
     assert prove_zero(sp.sqrt(6) / (sp.sqrt(2) + x) - sp.sqrt(3) / (1 + x / sp.sqrt(2)), budget=10).proved
     assert not prove_zero(sp.sqrt(55) - sp.sqrt(5), budget=2).proved
+
+
+def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
+    import time
+
+    import sympy as sp
+
+    from idapbc.expr import time_limit
+    from idapbc.expr._timeout import BudgetExceeded, _interruptible
+
+    x = sp.Symbol("x")
+    start = time.perf_counter()
+    with pytest.raises(BudgetExceeded):
+        with time_limit(0.2):
+            while True:
+                sp.expand((x + 1) ** 25)
+    assert time.perf_counter() - start < 2.0
+    # an alarm landing in, e.g., hypothesis's garbage-collector callback must not raise there (it would be lost)
+    assert _interruptible(sp.__file__) and not _interruptible("/venv/site-packages/hypothesis/internal/junkdrawer.py")
