@@ -389,15 +389,26 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                  for i, e in enumerate(unmatched)]
     pdot = [pp.let(-gH[i] - sum(P["R"][i, j] * v[j] for j in range(n)) + sum(P["G"][i, a] * ins[a] for a in range(m))
                    + (sp.Symbol(f"df_{i}") if unmatched is not None else 0), "d") for i in range(n)]
-    rhs = [_jit("RHS_SIG"), "def rhs(t, x, w, dx, dist):",
-           *ind(state + load_p), "    held = w[0] != 0.0", "    if held:",
-           *ind([f"ua_{a} = w[{off['uheld'] + a}]" for a in range(m)]
-                + [f"w[{off['u'] + a}] = ua_{a}" for a in range(m)], 2),
-           "    else:", *ind(load_c + pk.lines + saturation(uu2), 2),
-           *ind(same), "    if same:", *ind(alias or ["pass"], 2), "    else:", *ind(plant_lines or ["pass"], 2),
-           *ind(dist + pp.lines),
-           *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
-                + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
+    tail = [*ind(dist + pp.lines), *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
+                                         + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
+    # rhs: continuous control of a plant with the controller's parameters (the common case): the law, then the
+    # plant from the law's terms; compiled at import
+    rhs = [_jit("RHS_SIG"), "def rhs(t, x, w, dx, dist):", *ind(state + load_c + pk.lines + saturation(uu2)),
+           *ind(alias), *tail]
+    # the general closed loop (held input, plant parameters that differ): compiled at first use (rhs_full())
+    rhs_full = ["def _rhs_full(t, x, w, dx, dist):",
+                *ind(state + load_p), "    held = w[0] != 0.0", "    if held:",
+                *ind([f"ua_{a} = w[{off['uheld'] + a}]" for a in range(m)]
+                     + [f"w[{off['u'] + a}] = ua_{a}" for a in range(m)], 2),
+                "    else:", *ind(load_c + pk.lines + saturation(uu2), 2),
+                *ind(same), "    if same:", *ind(alias or ["pass"], 2), "    else:", *ind(plant_lines or ["pass"], 2),
+                *tail,
+                "_RHS_FULL = []", "", "",
+                "def rhs_full():",
+                '    """The general right-hand side, compiled (or loaded from numba\'s cache) at the first call."""',
+                "    if not _RHS_FULL:",
+                f"        _RHS_FULL.append({_jit('RHS_SIG')[1:]}(_rhs_full))",
+                "    return _RHS_FULL[0]", "", ""]
     lens = model.outputs.get("cable_lengths")
     nl = 0 if lens is None else len(lens)
     pl = _Program("l_")
@@ -413,7 +424,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
         f"HAS_MATCHED = {matched is not None}", f"HAS_UNMATCHED = {unmatched is not None}",
         f"LAYOUT = {off!r}", "", "",
     ]
-    return "\n".join(head + observe + rhs + lenf)
+    return "\n".join(head + observe + rhs + rhs_full + lenf)
 
 
 def _jit(sig: str) -> str:
@@ -421,7 +432,7 @@ def _jit(sig: str) -> str:
 
 
 _KERNEL_SOURCE = Path(__file__).with_name("_kernel.py").read_text()
-_GENERATOR_VERSION = "9"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
+_GENERATOR_VERSION = "10"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
@@ -486,15 +497,25 @@ class NativeLoop:
     def model(self):  # noqa: ANN201
         return self.controller.compiled.design.model
 
-    def _functions(self) -> tuple[Any, ...]:
-        """rhs, observe, lengths, distribute as first-class function values for the kernel (made once)."""
-        fns = self.__dict__.get("_fns")
-        if fns is None:
+    def _functions(self, general: bool = False) -> tuple[Any, ...]:
+        """rhs, observe, lengths, distribute as first-class function values for the kernel (made once each).
+
+        ``general``: the right-hand side for a held input or plant parameters that differ from the controller's
+        (``module.rhs_full()``, compiled at its first use); else the lean one (``module.rhs``).
+        """
+        cache = self.__dict__.setdefault("_fns", {})
+        if general not in cache:
             mod, k = self.module, _kernel
-            fns = (k.function_value(mod.rhs, k.RHS_SIG), k.function_value(mod.observe, k.OBS_SIG),
-                   k.function_value(mod.lengths, k.LEN_SIG), k.function_value(k.distribute, k.DIST_SIG))
-            object.__setattr__(self, "_fns", fns)
-        return fns
+            rhs = mod.rhs_full() if general else mod.rhs
+            cache[general] = (k.function_value(rhs, k.RHS_SIG), k.function_value(mod.observe, k.OBS_SIG),
+                              k.function_value(mod.lengths, k.LEN_SIG), k.function_value(k.distribute, k.DIST_SIG))
+        return cache[general]
+
+    def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
+        """Whether a run needs the general right-hand side (zero-order hold, or a plant that differs)."""
+        assert self.thc is not None
+        rows = np.atleast_2d(thp)
+        return bool(opts["period"] > 0.0 or not np.all(rows == self.thc[:rows.shape[1]]))
 
     def _options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any, seed: int | None,
                  box: Any, saturate: bool, rtol: float, atol: float, method: str = "dopri5") -> dict[str, Any]:
@@ -601,7 +622,7 @@ class NativeLoop:
         w = self.work(opts, thp)
         start = time.perf_counter()
         status, n_out, nfev, nsteps = _entries()[0](
-            opts["method"], *self._functions(), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
+            opts["method"], *self._functions(self._general(opts, thp)), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
             opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
             opts["atol"], int(max_steps), False, _NO_ACC, _NO_ACC, 0.0, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
@@ -654,7 +675,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(self.controller.compiled.theta, dtype=float))
-        _entries()[1](opts["method"], *self._functions(), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _entries()[1](opts["method"], *self._functions(self._general(opts, theta)), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, np.ascontiguousarray(grid), opts["rtol"], opts["atol"],
                           int(max_steps), np.ascontiguousarray(self.controller.compiled.target, dtype=float),
