@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import sympy as sp
@@ -336,19 +336,11 @@ class Statics:
         return np.asarray(res.x) if res.status == 0 else None
 
 
-_STATICS: dict[int, tuple[MechanicalModel, Statics]] = {}
-
-
+@lru_cache(maxsize=32)
 def statics(model: MechanicalModel) -> Statics:
-    """Numeric statics of ``model`` (see :class:`Statics`); cached per model object (models are frozen)."""
-    hit = _STATICS.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    if len(_STATICS) > 32:
-        _STATICS.clear()
-    st = Statics(model)
-    _STATICS[id(model)] = (model, st)
-    return st
+    """Numeric statics of ``model`` (see :class:`Statics`); cached per model object (models are frozen, hashed
+    by identity)."""
+    return Statics(model)
 
 
 def aras_theta(x: float, y: float, l1: float, l2: float, a: float, b: float) -> float:

@@ -31,7 +31,7 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cache, cached_property
+from functools import cache, cached_property, lru_cache
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -284,19 +284,10 @@ class _Lifted:
         return sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in self.model.coordinates])
 
 
-_LIFTED: dict[int, tuple[Any, _Lifted]] = {}
-
-
+@lru_cache(maxsize=64)
 def _lifted(design: Any) -> _Lifted:
-    """:class:`_Lifted` of a design, computed once per design object (designs are frozen)."""
-    hit = _LIFTED.get(id(design))
-    if hit is not None and hit[0] is design:
-        return hit[1]
-    if len(_LIFTED) > 64:
-        _LIFTED.clear()
-    out = _Lifted(design)
-    _LIFTED[id(design)] = (design, out)
-    return out
+    """:class:`_Lifted` of a design, computed once per design object (designs are frozen, hashed by identity)."""
+    return _Lifted(design)
 
 
 def controller_theta(controller: IDAPBCController) -> np.ndarray:
