@@ -13,7 +13,9 @@ c. cost versus batch size, horizon and number of cables (point masses on 2 to
    8 cables from ``CableRobot``; more cables than coordinates use the
    closed-form tension distribution);
 d. design + certificate + compile time for every built-in scenario's model and
-   design, cold (fresh cache directory, new process) and cached (second process).
+   design, cold (fresh cache directory, new process) and cached (second process),
+   with the llvmlite backend (the default) and, as the baseline in the same run,
+   numba compiling the same generated functions (``IDAPBC_NATIVE_BACKEND=numba``).
 
 Run: ``.venv/bin/python benchmarks/bench_scale.py [--part a b] [--repeat N]``.
 """
@@ -240,14 +242,15 @@ for name in list_scenarios():
     tm = sc.timings
     out["scenarios"][name] = {"model_s": t1 - t0, "design_s": tm.get("design_s", 0.0), "certify_s": tm.get("certify_s", 0.0),
                               "compile_design_s": t2 - t1 - tm.get("design_s", 0.0) - tm.get("certify_s", 0.0),
-                              "compile_native_s": t3 - t2, "n": model.n, "m": model.m}
+                              "compile_native_s": t3 - t2, "n": model.n, "m": model.m, "backend": sc.native.backend}
 print(json.dumps(out))
 """
 
 
-def part_d() -> dict:
+def _compile_runs(backend: str) -> dict:
+    """Cold and cached compile times of every scenario with one backend (fresh cache directory, two processes)."""
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, IDAPBC_CACHE_DIR=cache)
+        env = dict(os.environ, IDAPBC_CACHE_DIR=cache, IDAPBC_NATIVE_BACKEND=backend)
         runs = []
         for _ in range(2):
             res = subprocess.run([sys.executable, "-c", _D_CODE], capture_output=True, text=True, env=env, check=True)
@@ -258,7 +261,7 @@ def part_d() -> dict:
         if not isinstance(cold, dict) or not isinstance(hot, dict):
             table[name] = cold
             continue
-        table[name] = {"n": cold["n"], "m": cold["m"],
+        table[name] = {"n": cold["n"], "m": cold["m"], "backend": cold["backend"],
                        "cold": {k: round(v, 3) for k, v in cold.items() if k.endswith("_s")},
                        "cached": {k: round(v, 3) for k, v in hot.items() if k.endswith("_s")},
                        "cold_compile_s": round(cold["compile_design_s"] + cold["compile_native_s"], 3),
@@ -268,8 +271,21 @@ def part_d() -> dict:
             "cold_compile_s_max": max(v["cold_compile_s"] for v in timed),
             "cold_compile_s_median": statistics.median(v["cold_compile_s"] for v in timed),
             "cached_compile_s_max": max(v["cached_compile_s"] for v in timed),
-            "note": "compile = compile_design (lambdify) + native (code generation + numba); a fresh cache directory "
-                    "for the generated modules; the generic kernel is compiled once per installation"}
+            "cached_compile_s_median": statistics.median(v["cached_compile_s"] for v in timed)}
+
+
+def part_d() -> dict:
+    llvm, numba = _compile_runs("llvm"), _compile_runs("numba")
+    ratios = {}
+    for name, row in llvm["scenarios"].items():
+        base = numba["scenarios"].get(name)
+        if isinstance(row, dict) and isinstance(base, dict):
+            ratios[name] = {"cold_numba_over_llvm": round(base["cold_compile_s"] / max(row["cold_compile_s"], 1e-9), 2),
+                            "cached_numba_over_llvm": round(base["cached_compile_s"] / max(row["cached_compile_s"], 1e-9), 2)}
+    return {"llvm": llvm, "numba_baseline": numba, "ratios": ratios,
+            "note": "compile = compile_design (NumPy functions, generated at first use) + native (code generation + "
+                    "llvmlite or numba); a fresh cache directory per backend; the generic kernel is compiled once "
+                    "per installation"}
 
 
 def main() -> None:

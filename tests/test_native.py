@@ -114,7 +114,7 @@ def test_general_model_matches_scipy_with_disturbances(general):
 
 def test_generated_code_has_no_dense_linear_algebra(general):
     src = generate_source(general[0])
-    assert "linalg" not in src and "def observe(" in src and "def rhs(" in src and "def lengths(" in src
+    assert "linalg" not in src and "def _observe(" in src and "def _rhs(" in src and "def _lengths(" in src
     assert "run_one" not in src  # the integrator is the shared kernel (idapbc.sim._kernel), compiled once
 
 
@@ -226,9 +226,12 @@ def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
         "d = potential_shaping(get_model('planar-ucdr'), [3.0, -3.5, None], invariants='chi_psi', gains=0.1, Kv=3.0)\n"
         "c = IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind='tension'))\n"
         "loop = compile_closed_loop(c)\n"
-        "s = loop.module.rhs.stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
+        "s = loop.module.numba_functions()[0].stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
+    # the numba backend (the llvm one's object cache: tests/test_llvm.py)
+    env = dict(os.environ, IDAPBC_NATIVE_BACKEND="numba")
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     hits, misses, path = out.stdout.split()
     assert int(hits) >= 1 and int(misses) == 0
     assert os.path.basename(path) == planar_loop.path.name

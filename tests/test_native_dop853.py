@@ -215,6 +215,9 @@ def test_kernel_is_called_without_per_call_function_resolution(planar):
     _, loop = planar
     assert _kernel.entry(_kernel.run_one) is not _kernel.run_one  # the compiled entry point (no argument typing)
     fns = loop._functions()
-    assert loop._functions() is fns and [type(f).__name__ for f in fns] == ["FunctionValue"] * 4
+    assert loop.backend == "llvm" and loop._functions() is fns  # rhs, observe, lengths: sim/_llvm.py
+    assert [type(f).__name__ for f in fns] == ["Address"] * 3 + ["FunctionValue"]
     again = pickle.loads(pickle.dumps(fns[3]))  # re-resolved, not a copied address
     assert again.__wrapper_address__() == fns[3].__wrapper_address__()
+    rhs = pickle.loads(pickle.dumps(fns[0]))  # reloaded from the cached object code
+    assert rhs.__wrapper_address__() != 0 and rhs.signature() == fns[0].signature()

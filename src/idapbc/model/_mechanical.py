@@ -348,8 +348,15 @@ class MechanicalModel:
         return _replace(self, parameters=new)
 
     def param_values(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:
-        """Parameter values in ``parameter_symbols`` order, with overrides."""
-        return np.array([float(v) for v in self.with_params(overrides or {}).parameters.values()])
+        """Parameter values in ``parameter_symbols`` order, with overrides (unknown names are errors).
+
+        Unlike :meth:`with_params`, no model is built (so the numeric checks of M and G do not rerun).
+        """
+        changes = dict(overrides or {})
+        unknown = sorted(set(changes) - set(self.params))
+        if unknown:
+            raise ModelError(f"model {self.name!r} has no parameter(s) {unknown}; its parameters are {sorted(self.params)}")
+        return np.array([float(changes.get(s.name, v)) for s, v in self.parameters.items()])
 
     def describe(self) -> str:
         """A short human-readable summary."""

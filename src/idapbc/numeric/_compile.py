@@ -6,13 +6,20 @@ compiled function: ``f(q, p, theta)`` with ``q``, ``p`` arrays of length n in
 ``model.parameter_symbols`` order (see :meth:`MechanicalModel.param_values`).
 Matrices are never inverted symbolically: the closed loop solves linear
 systems with the compiled ``M``, ``Md`` and ``G`` at run time.
+
+The NumPy functions are generated at their first call (:class:`_Deferred`):
+the native closed loop (:mod:`idapbc.sim`) generates its own code from the
+design's expressions and never calls them, so building it does not pay for
+SymPy's printing of expressions it will not use (0.3-0.5 s for the spidercam).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -23,8 +30,31 @@ from idapbc.model import MechanicalModel
 __all__ = ["CompiledDesign", "CompiledModel", "compile_design", "compile_model"]
 
 
-def _lambdify(args: list[sp.Symbol], exprs: list[sp.Basic]) -> Callable[..., list[np.ndarray]]:
-    return sp.lambdify(args, exprs, modules="numpy", cse=True)
+class _Deferred:
+    """``sympy.lambdify(args, make(), ...)``, generated at the first call (thread-safe) and reused after."""
+
+    def __init__(self, args: list[sp.Symbol], make: Callable[[], Any], cse: bool = True) -> None:
+        self._args, self._make, self._cse = args, make, cse
+        self._fn: Callable[..., Any] | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def generated(self) -> bool:
+        """Whether the function has been generated yet."""
+        return self._fn is not None
+
+    def __call__(self, *values: Any) -> Any:
+        fn = self._fn
+        if fn is None:
+            with self._lock:
+                if self._fn is None:
+                    self._fn = sp.lambdify(self._args, self._make(), modules="numpy", cse=self._cse)
+                fn = self._fn
+        return fn(*values)
+
+
+def _lambdify(args: list[sp.Symbol], make: Callable[[], list[sp.Basic]]) -> Callable[..., list[np.ndarray]]:
+    return _Deferred(args, make)
 
 
 def _gradient_stack(mat: sp.MatrixBase, coords: tuple[sp.Symbol, ...]) -> list[sp.Matrix]:
@@ -77,12 +107,15 @@ def compile_model(model: MechanicalModel) -> CompiledModel:
     start = time.perf_counter()
     args = list(model.coordinates) + list(model.parameters)
     M_constant = not (set(model.M.free_symbols) & set(model.coordinates))
-    exprs: list[sp.Basic] = [sp.Matrix(model.M), sp.Matrix(model.grad_V), sp.Matrix(model.G), sp.Matrix(model.R), sp.Integer(0)]
-    if not M_constant:
-        exprs += _gradient_stack(model.M, model.coordinates)
+
+    def exprs() -> list[sp.Basic]:
+        out: list[sp.Basic] = [sp.Matrix(model.M), sp.Matrix(model.grad_V), sp.Matrix(model.G), sp.Matrix(model.R),
+                               sp.Integer(0)]
+        return out + ([] if M_constant else _gradient_stack(model.M, model.coordinates))
+
     terms = _lambdify(args, exprs)
-    V = sp.lambdify(args, model.V, modules="numpy")
-    outputs = {k: sp.lambdify(args, v, modules="numpy", cse=True) for k, v in model.outputs.items()}
+    V = _Deferred(args, lambda: model.V, cse=False)
+    outputs = {k: _Deferred(args, lambda v=v: v) for k, v in model.outputs.items()}
     return CompiledModel(model, M_constant, terms, V, outputs, time.perf_counter() - start)
 
 
@@ -141,10 +174,12 @@ def compile_design(design: Design, compiled_model: CompiledModel | None = None) 
     args = list(model.coordinates) + list(model.momenta) + list(model.parameters)
     Md_constant = not (set(design.Md.free_symbols) & set(model.coordinates))
     J2_zero = all(e == 0 for e in design.J2)
-    exprs: list[sp.Basic] = [sp.Matrix(design.Md), sp.Matrix(design.grad_Vd), sp.Matrix(design.J2)]
-    if not Md_constant:
-        exprs += _gradient_stack(design.Md, model.coordinates)
+
+    def exprs() -> list[sp.Basic]:
+        out: list[sp.Basic] = [sp.Matrix(design.Md), sp.Matrix(design.grad_Vd), sp.Matrix(design.J2)]
+        return out + ([] if Md_constant else _gradient_stack(design.Md, model.coordinates))
+
     terms = _lambdify(args, exprs)
-    Vd = sp.lambdify(list(model.coordinates) + list(model.parameters), design.Vd, modules="numpy")
+    Vd = _Deferred(list(model.coordinates) + list(model.parameters), lambda: design.Vd, cse=False)
     return CompiledDesign(design, cm, Md_constant, design.Md_equals_M, J2_zero, model.param_values(), np.array(design.Kv),
                           np.array(design.target), terms, Vd, time.perf_counter() - start)

@@ -42,7 +42,7 @@ from numba import types as nt
 from scipy.integrate import RK45
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
-__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
 
 _F = nt.float64
 _I = nt.int64
@@ -456,6 +456,12 @@ def law_at(rhs, dist, x, w, scratch):
     w[W_HELD] = 0.0
     rhs(0.0, x, w, scratch, dist)
     w[W_HELD] = held
+
+
+@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy")
+def observe_at(observe, dist, x, w):
+    """Hd at ``x`` (``observe`` called from compiled code, whatever compiled it)."""
+    return observe(x, w, dist)
 
 
 @nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.util
+import json
 import os
 import re
 import sys
@@ -128,7 +129,8 @@ class _Program:
         idx = [k for k, e in enumerate(exprs) if not (e.is_Number or e.is_Symbol)]
         out = list(exprs)
         if idx:
-            repl, red = sp.cse([exprs[k] for k in idx], symbols=sp.numbered_symbols(f"{self.prefix}c{hint}_"))
+            with sp.evaluate(False):
+                repl, red = sp.cse([exprs[k] for k in idx], symbols=sp.numbered_symbols(f"{self.prefix}c{hint}_"))
             self.lines += [f"{a} = {self.printer.doprint(b)}" for a, b in repl]
             for k, e in zip(idx, red, strict=True):
                 out[k] = self.let(e, hint)
@@ -152,6 +154,14 @@ class _Program:
         return x
 
 
+def _rename(expr: Any, sub: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
+    """``expr`` with symbols renamed, not re-evaluated: renaming leaves an evaluated expression evaluated, and
+    SymPy's re-evaluation of every function node (assumption queries on cosh, exp, ...) is most of the cost
+    of code generation on large models (spidercam: 0.6 s)."""
+    with sp.evaluate(False):
+        return sp.sympify(expr).xreplace(sub)
+
+
 def _tanh(expr: sp.Expr) -> sp.Expr:
     """``sinh(a) / cosh(a) -> tanh(a)`` (gradients of ln cosh): one transcendental instead of two."""
 
@@ -164,10 +174,14 @@ def _tanh(expr: sp.Expr) -> sp.Expr:
             if f.is_Pow and f.exp == -1 and isinstance(f.base, sp.cosh) and f.base.args[0] in sinhs:
                 a = f.base.args[0]
                 rest = [g for g in factors if g is not f and g is not sinhs[a]]
-                return sp.Mul(sp.tanh(a), *rest)
+                return sp.Mul(sp.tanh(a, evaluate=False), *rest, evaluate=False)
         return e
 
-    return sp.sympify(expr).replace(lambda e: e.is_Mul, fix)
+    expr = sp.sympify(expr)
+    if not (expr.has(sp.sinh) and expr.has(sp.cosh)):
+        return expr
+    with sp.evaluate(False):  # not re-evaluated: SymPy's assumption queries on large tanh arguments dominate codegen
+        return expr.replace(lambda e: e.is_Mul, fix)
 
 
 def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.Symbol], with_design: bool,
@@ -183,7 +197,7 @@ def _terms(prog: _Program, model: Any, design: Any, sub: Mapping[sp.Symbol, sp.S
         ex += list(Md) + [sp.diff(Md[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
         ex += list(design.grad_Vd) + list(sp.Matrix(design.J2))
     ex += list(extra)
-    vals = prog.exprs([_tanh(sp.sympify(e).xreplace(sub)) for e in ex], hint)
+    vals = prog.exprs([_tanh(_rename(e, sub)) for e in ex], hint)
     it = iter(vals)
 
     def take(rows: int, cols: int) -> sp.Matrix:
@@ -204,7 +218,7 @@ def _controller_lines(prog: _Program, model: Any, design: Any, md_eq_m: bool, su
     and, with ``with_hd``, the desired Hamiltonian (2.10) ``Hd``).  With more inputs than coordinates the
     force is handed to the kernel's tension distribution (``distribute``, as control/_redundant.py)."""
     n, m = model.n, model.m
-    T = _terms(prog, model, design, sub, True, "k", [sp.sympify(design.Vd).xreplace(sub)] if with_hd else ())
+    T = _terms(prog, model, design, sub, True, "k", [_rename(design.Vd, sub)] if with_hd else ())
     M, dM, gV, G, R, Md, dMd, gVd, J2 = (T[k] for k in ("M", "dM", "gV", "G", "R", "Md", "dMd", "gVd", "J2"))
     v = prog.chol_solve(M, p)
     gH = [prog.let(gV[k] - sp.Rational(1, 2) * sum(v[i] * dM[k][i, j] * v[j] for i in range(n) for j in range(n)), "g")
@@ -281,6 +295,8 @@ class _Lifted:
 
     @cached_property
     def grad_Vd(self) -> sp.ImmutableMatrix:
+        # differentiated with the constants symbolic (not lifted from the design's grad Vd): differentiation can
+        # merge constants into new value-dependent ones, and the key (of Md, Vd, J2) must fix the generated code
         return sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in self.model.coordinates])
 
 
@@ -290,10 +306,10 @@ def _lifted(design: Any) -> _Lifted:
     return _Lifted(design)
 
 
-def controller_theta(controller: IDAPBCController) -> np.ndarray:
+def controller_theta(controller: IDAPBCController, lifted_values: np.ndarray | None = None) -> np.ndarray:
     """Run-time controller vector: model parameters, then the design's lifted constants."""
-    lifted = _lifted(controller.compiled.design)
-    return np.ascontiguousarray(np.concatenate([controller.compiled.theta, lifted.values]), dtype=float)
+    values = _lifted(controller.compiled.design).values if lifted_values is None else lifted_values
+    return np.ascontiguousarray(np.concatenate([controller.compiled.theta, values]), dtype=float)
 
 
 
@@ -344,11 +360,11 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     # at x from rhs, so the law is compiled once)
     ph = _Program("h_")
     Mh = sp.Matrix(model.M) if md_eq_m else sp.Matrix(design.Md)
-    vals = ph.exprs([_tanh(sp.sympify(e).xreplace(sub_c)) for e in [*Mh, design.Vd]], "h")
+    vals = ph.exprs([_tanh(_rename(e, sub_c)) for e in [*Mh, design.Vd]], "h")
     wp = ph.chol_solve(sp.Matrix(n, n, vals[:n * n]), ps)
     vd = vals[n * n]
     hd = ph.let(sp.Rational(1, 2) * sum(ps[i] * wp[i] for i in range(n)) + vd, "H")
-    observe = [_jit("OBS_SIG"), "def observe(x, w, dist):",
+    observe = ["def _observe(x, w, dist):",
                *ind(state + [f"thc_{i} = w[{off['thc'] + i}]" for i in range(len(thc))] + ph.lines
                     + [f"return {printer.doprint(hd)}"]), "", ""]
     # closed loop: rhs(t, x, w, dx, dist)
@@ -384,7 +400,7 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
                                          + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
     # rhs: continuous control of a plant with the controller's parameters (the common case): the law, then the
     # plant from the law's terms; compiled at import
-    rhs = [_jit("RHS_SIG"), "def rhs(t, x, w, dx, dist):", *ind(state + load_c + pk.lines + saturation(uu2)),
+    rhs = ["def _rhs(t, x, w, dx, dist):", *ind(state + load_c + pk.lines + saturation(uu2)),
            *ind(alias), *tail]
     # the general closed loop (held input, plant parameters that differ): compiled at first use (rhs_full())
     rhs_full = ["def _rhs_full(t, x, w, dx, dist):",
@@ -403,10 +419,17 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     lens = model.outputs.get("cable_lengths")
     nl = 0 if lens is None else len(lens)
     pl = _Program("l_")
-    lv = pl.exprs([sp.sympify(e).xreplace(sub_p) for e in (lens or [])], "o")
-    lenf = [_jit("LEN_SIG"), "def lengths(x, w, out):",
+    lv = pl.exprs([_rename(e, sub_p) for e in (lens or [])], "o")
+    lenf = ["def _lengths(x, w, out):",
             *ind(state + load_p + pl.lines + [f"out[{i}] = {printer.doprint(lv[i])}" for i in range(nl)] + ["return"]),
-            "", ""]
+            "", "",
+            "_NUMBA = []", "", "",
+            "def numba_functions():",
+            '    """rhs, observe, lengths compiled by numba (or loaded from its cache): the fallback of llvmlite."""',
+            "    if not _NUMBA:",
+            f"        _NUMBA.extend([{_jit('RHS_SIG')[1:]}(_rhs), {_jit('OBS_SIG')[1:]}(_observe),",
+            f"                       {_jit('LEN_SIG')[1:]}(_lengths)])",
+            "    return tuple(_NUMBA)", "", ""]
     head = [
         "# generated by idapbc.sim._native: do not edit (the file name is the hash of this text)",
         "import math", "", "import numba as nb", "",
@@ -423,23 +446,54 @@ def _jit(sig: str) -> str:
 
 
 _KERNEL_SOURCE = Path(__file__).with_name("_kernel.py").read_text()
-_GENERATOR_VERSION = "10"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
+_GENERATOR_SOURCE = Path(__file__).read_text()  # this file: a change of the generator changes every key
+_GENERATOR_VERSION = "11"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
 def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
-    """Hash of everything the generated source depends on (cheap: no code generation)."""
+    """Hash of everything the generated source depends on (no code generation)."""
+    d = _lifted(controller.compiled.design)
+    parts = [*_common_parts(controller, matched, unmatched), sp.srepr(d.Md), sp.srepr(d.Vd), sp.srepr(d.J2)]
+    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
+
+
+def _common_parts(controller: IDAPBCController, matched: Sequence[sp.Expr] | None,
+                  unmatched: Sequence[sp.Expr] | None) -> list[str]:
     import numba  # a declared dependency: fail loudly if missing
 
     cd = controller.compiled
-    d = _lifted(cd.design)
-    mdl = d.model
-    parts = [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, str(bool(cd.Md_equals_M)),
-             str(_kv_diagonal(controller)),
-             sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
-             sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")), sp.srepr(d.Md),
-             sp.srepr(d.Vd), sp.srepr(d.J2), sp.srepr(None if matched is None else tuple(matched)),
-             sp.srepr(None if unmatched is None else tuple(unmatched))]
-    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
+    mdl = cd.design.model
+    return [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, _GENERATOR_SOURCE,
+            str(bool(cd.Md_equals_M)), str(_kv_diagonal(controller)),
+            sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
+            sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")),
+            sp.srepr(None if matched is None else tuple(matched)), sp.srepr(None if unmatched is None else tuple(unmatched))]
+
+
+def _resolve(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None,
+             directory: Path) -> tuple[str, np.ndarray]:
+    """``(module key, lifted constant values)`` of a closed loop.
+
+    Lifting the design's constants (:class:`_Lifted`) and hashing the lifted expressions cost more than the
+    cached load itself on large models, so the result is kept in a small index file named by a hash of the
+    design's raw expressions: a cached run reads it instead of lifting again.
+    """
+    design = controller.compiled.design
+    parts = _common_parts(controller, matched, unmatched) + [sp.srepr(design.Md), sp.srepr(design.Vd),
+                                                               sp.srepr(design.J2)]
+    raw = hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
+    index = directory / f"idapbc_index_{raw}.json"
+    try:
+        data = json.loads(index.read_text())
+        key, values = str(data["key"]), np.array([float.fromhex(v) for v in data["values"]], dtype=float)
+        if re.fullmatch(r"[0-9a-f]{20}", key) and values.ndim == 1:
+            return key, values
+    except (OSError, ValueError, KeyError, TypeError):
+        pass  # no index yet (or an unreadable one): lift, and write it
+    key, values = _key(controller, matched, unmatched), _lifted(design).values
+    text = json.dumps({"key": key, "values": [float.hex(float(v)) for v in values]})
+    atomic_write_bytes(index, lambda fh: fh.write(text.encode()))
+    return key, values
 
 
 def _load(key: str, make_source: Any, directory: Path | None) -> tuple[ModuleType, Path]:
@@ -456,6 +510,61 @@ def _load(key: str, make_source: Any, directory: Path | None) -> tuple[ModuleTyp
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module, path
+
+
+BACKENDS = ("llvm", "numba")
+_LLVM_FUNCTIONS = {
+    "_rhs": ("idapbc_rhs", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
+    "_observe": ("idapbc_observe", {"x": "array", "w": "array", "dist": "function"}, "double"),
+    "_lengths": ("idapbc_lengths", {"x": "array", "w": "array", "out": "array"}, "void"),
+}
+
+
+def native_backend() -> str:
+    """``$IDAPBC_NATIVE_BACKEND``: ``"llvm"`` (default: llvmlite compiles the straight-line functions) or
+    ``"numba"`` (numba compiles them, as it compiles the kernel)."""
+    name = os.environ.get("IDAPBC_NATIVE_BACKEND", "llvm").strip().lower()
+    if name not in BACKENDS:
+        raise SimulationError(f"IDAPBC_NATIVE_BACKEND must be one of {list(BACKENDS)}, got {name!r}")
+    return name
+
+
+def _numba_functions(module: ModuleType) -> tuple[Any, ...]:
+    rhs, observe, lengths = module.numba_functions()
+    k = _kernel
+    return k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG)
+
+
+def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
+    """``(backend, note, (rhs, observe, lengths))`` of a generated module.
+
+    llvmlite translates the module's straight-line functions to LLVM IR (:mod:`idapbc.sim._llvm`); the object
+    code is cached beside the module, named by the host (CPU, features, llvmlite version).  A construct the
+    translator does not handle falls back to numba, and ``note`` says which.
+    """
+    if native_backend() == "numba":
+        return "numba", "", _numba_functions(module)
+    from idapbc.sim import _llvm
+
+    k = _kernel
+    sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG}
+    host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
+    obj_path = path.with_name(f"{path.stem}.{host}.o")
+    try:
+        note = "cached"
+        if obj_path.is_file():
+            obj = obj_path.read_bytes()
+        else:
+            note = ""
+            obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_FUNCTIONS))
+            atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+        addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_FUNCTIONS.values()])
+    except _llvm.Unsupported as exc:
+        return "numba", f"llvm: {exc}", _numba_functions(module)
+    except (AttributeError, RuntimeError, OSError) as exc:  # an llvmlite without the API used here, an unwritable cache
+        return "numba", f"llvm failed ({type(exc).__name__}: {exc})", _numba_functions(module)
+    values = tuple(_llvm.Address(addresses[sym], sigs[name], obj_path, sym) for name, (sym, _, _) in _LLVM_FUNCTIONS.items())
+    return "llvm", note, values
 
 
 def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
@@ -483,6 +592,9 @@ class NativeLoop:
     source_hash: str
     seconds: float
     thc: np.ndarray | None = None  # controller parameters + lifted design constants (set by compile_closed_loop)
+    functions: tuple[Any, ...] | None = None  # lean rhs, observe, lengths as function values (compile_closed_loop)
+    backend: str = "numba"  # what compiled them: "llvm" (sim/_llvm.py) or "numba"
+    backend_note: str = ""  # why numba, when llvm was asked for; "cached" when llvm loaded its object code
 
     @property
     def model(self):  # noqa: ANN201
@@ -496,10 +608,14 @@ class NativeLoop:
         """
         cache = self.__dict__.setdefault("_fns", {})
         if general not in cache:
-            mod, k = self.module, _kernel
-            rhs = mod.rhs_full() if general else mod.rhs
-            cache[general] = (k.function_value(rhs, k.RHS_SIG), k.function_value(mod.observe, k.OBS_SIG),
-                              k.function_value(mod.lengths, k.LEN_SIG), k.function_value(k.distribute, k.DIST_SIG))
+            k = _kernel
+            if self.functions is None:  # built by hand, not by compile_closed_loop: numba
+                object.__setattr__(self, "functions", _numba_functions(self.module))
+            assert self.functions is not None
+            rhs, observe, lengths = self.functions
+            if general:
+                rhs = k.function_value(self.module.rhs_full(), k.RHS_SIG)
+            cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG))
         return cache[general]
 
     def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
@@ -558,8 +674,9 @@ class NativeLoop:
         opts = self._options(1.0, 2, None, None, None, None, saturate, 1e-8, 1e-10)
         w = self.work(opts, self.controller.compiled.theta)
         x = np.ascontiguousarray(np.r_[np.asarray(q, dtype=float), np.asarray(p, dtype=float)])
-        _kernel.law_at(self.module.rhs, _kernel.distribute, x, w, np.zeros(x.size))
-        hd = self.module.observe(x, w, _kernel.distribute)
+        rhs, observe, _, dist = self._functions()
+        _kernel.law_at(rhs, dist, x, w, np.zeros(x.size))
+        hd = _kernel.observe_at(observe, dist, x, w)
         off, m = self.module.LAYOUT, self.model.m
         return w[off["uu"]:off["uu"] + m].copy(), w[off["u"]:off["u"] + m].copy(), float(hd)
 
@@ -715,10 +832,12 @@ def compile_closed_loop(controller: IDAPBCController, *, matched: Sequence[sp.Ex
                 problems.append(f"{label} disturbance {e} uses {extra}; only t is allowed")
     if problems:
         raise SimulationError(problems, header="cannot compile the closed loop")
-    key = _key(controller, matched, unmatched)
-    module, path = _load(key, lambda: generate_source(controller, matched, unmatched),
-                         Path(directory) if directory is not None else None)
-    loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0, controller_theta(controller))
+    folder = Path(directory) if directory is not None else cache_dir()
+    key, lifted_values = _resolve(controller, matched, unmatched, folder)
+    module, path = _load(key, lambda: generate_source(controller, matched, unmatched), folder)
+    backend, note, functions = _compiled_functions(module, path)
+    loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0,
+                      controller_theta(controller, lifted_values), functions, backend, note)
     if warm:
         loop.run(np.asarray(controller.compiled.target), t_final=1e-3, samples=2)
     object.__setattr__(loop, "seconds", time.perf_counter() - start)

@@ -1,0 +1,497 @@
+"""Straight-line closed-loop functions compiled to machine code with llvmlite, bypassing numba's front end.
+
+The generated closed loop (:mod:`idapbc.sim._native`) is a few hundred to a
+few thousand scalar assignments.  numba's type inference and lowering cost
+about 0.7 ms per arithmetic operation (measured: the spidercam's lean
+right-hand side, ~800 operations, takes 1.3-1.9 s), while LLVM itself needs
+a small fraction of that.  This module translates the three straight-line
+functions of a generated module (``_rhs``, ``_observe``, ``_lengths``) from
+their Python syntax tree directly to LLVM IR, optimises and compiles it with
+llvmlite (numba's own LLVM binding) and caches the object code on disk.
+
+The functions have exactly the C ABI numba uses for first-class function
+values of the kernel's signatures (``RHS_SIG``, ``OBS_SIG``, ``LEN_SIG`` in
+:mod:`idapbc.sim._kernel`): arrays are passed as numba's array structs by
+value, the ``dist`` function value as numba's function struct, a ``void``
+result as a null pointer.  The argument types are taken from numba's data
+model at translation time, so the kernel calls them like numba-compiled
+functions.
+
+Semantics follow numba's ``error_model="numpy"`` (IEEE floats, no Python
+exceptions): ``min``/``max`` of two values as Python (the first unless the
+second is strictly smaller/larger), ``if`` statements as selects (the bodies
+are pure assignments and stores), comparisons ordered except ``!=``.  Any
+construct outside this subset raises :class:`Unsupported` and the caller
+falls back to numba.
+"""
+
+from __future__ import annotations
+
+import ast
+import ctypes
+import ctypes.util
+import math
+import struct
+import threading
+from collections.abc import Callable, Iterable, Mapping
+from functools import cache
+from typing import Any
+
+__all__ = ["Address", "Unsupported", "compile_ir", "load_object", "target_id", "translate"]
+
+
+class Unsupported(Exception):
+    """A construct the translator does not handle (the caller falls back to numba)."""
+
+
+# libm functions of SymPy's Python printer (math.<name>), by arity
+_LIBM1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "exp",
+          "expm1", "log", "log1p", "log2", "log10", "erf", "erfc", "floor", "ceil", "cbrt")
+_LIBM2 = ("atan2", "hypot", "copysign", "fmod")
+_LIBM_RENAME = {"gamma": "tgamma", "lgamma": "lgamma"}
+_INTRINSIC1 = {"sqrt": "llvm.sqrt.f64", "fabs": "llvm.fabs.f64", "abs": "llvm.fabs.f64"}
+_CONST = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf}
+_CMP = {ast.Lt: "olt", ast.LtE: "ole", ast.Gt: "ogt", ast.GtE: "oge", ast.Eq: "oeq", ast.NotEq: "une"}
+
+
+def _hex(v: float) -> str:
+    return f"0x{struct.unpack('<Q', struct.pack('<d', float(v)))[0]:016X}"
+
+
+def _power_value(a: float, c: float) -> float:
+    """``a ** c`` as the generated code computes it (see :meth:`_Function.power`)."""
+    if c == 0.0:
+        return 1.0
+    if c.is_integer() and abs(c) <= 64:
+        k, r, base = int(abs(c)), None, a
+        while k:
+            if k & 1:
+                r = base if r is None else r * base
+            k >>= 1
+            if k:
+                base = base * base
+        assert r is not None
+        return r if c > 0 else 1.0 / r
+    if (2 * c).is_integer() and abs(c) <= 64:
+        k = int(abs(c) - 0.5)
+        s = math.sqrt(a)
+        r = s if k == 0 else _power_value(a, float(k)) * s
+        return r if c > 0 else 1.0 / r
+    return math.pow(a, c)
+
+
+class _Value:
+    __slots__ = ("ref", "kind", "const")
+
+    def __init__(self, ref: str, kind: str = "double", const: float | bool | None = None) -> None:
+        self.ref, self.kind, self.const = ref, kind, const
+
+
+def _constant(v: float | bool) -> _Value:
+    if isinstance(v, bool):
+        return _Value("true" if v else "false", "i1", v)
+    return _Value(_hex(v), "double", float(v))
+
+
+class _Function:
+    """One function's body: Python statements -> LLVM instructions (SSA, program order)."""
+
+    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str) -> None:
+        self.fn, self.arr_ty = fn, arr_ty
+        self.lines: list[str] = []
+        self.count = 0
+        self.env: dict[str, _Value] = {}
+        self.arrays: dict[str, str] = {}  # array argument -> its data pointer
+        self.externals: set[str] = set()
+        self.args = [a.arg for a in fn.args.args]
+        self.arg_kinds = arg_kinds
+        self.returned: _Value | None = None
+
+    # ---------------------------------------------------------------- helpers
+    def tmp(self) -> str:
+        self.count += 1
+        return f"%v{self.count}"
+
+    def emit(self, text: str) -> str:
+        ref = self.tmp()
+        self.lines.append(f"  {ref} = {text}")
+        return ref
+
+    def op(self, code: str, a: _Value, b: _Value, fold: Callable[[float, float], float] | None = None) -> _Value:
+        if fold is not None and a.const is not None and b.const is not None and a.kind == b.kind == "double":
+            try:
+                return _constant(fold(a.const, b.const))
+            except (ArithmeticError, ValueError):
+                pass
+        return _Value(self.emit(f"{code} double {self.num(a).ref}, {self.num(b).ref}"))
+
+    def num(self, v: _Value) -> _Value:
+        if v.kind == "double":
+            return v
+        if v.const is not None:
+            return _constant(float(v.const))
+        return _Value(self.emit(f"uitofp i1 {v.ref} to double"))
+
+    def boolean(self, v: _Value) -> _Value:
+        if v.kind == "i1":
+            return v
+        if v.const is not None:
+            return _constant(bool(v.const))
+        return _Value(self.emit(f"fcmp une double {v.ref}, {_hex(0.0)}"), "i1")
+
+    def call(self, name: str, *args: _Value) -> _Value:
+        self.externals.add(name)
+        params = ", ".join(f"double {self.num(a).ref}" for a in args)
+        return _Value(self.emit(f"call double @{name}({params})"))
+
+    def select(self, c: _Value, a: _Value, b: _Value) -> _Value:
+        if c.const is not None:
+            return a if c.const else b
+        if a.kind != b.kind:
+            a, b = self.num(a), self.num(b)
+        return _Value(self.emit(f"select i1 {c.ref}, {a.kind} {a.ref}, {b.kind} {b.ref}"), a.kind)
+
+    def pointer(self, node: ast.Subscript) -> str:
+        if not (isinstance(node.value, ast.Name) and node.value.id in self.arrays):
+            raise Unsupported(f"subscript of {ast.dump(node.value)}")
+        idx = node.slice
+        if not (isinstance(idx, ast.Constant) and type(idx.value) is int and idx.value >= 0):
+            raise Unsupported("non-constant index")
+        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value}")
+
+    # ---------------------------------------------------------------- expressions
+    def expr(self, node: ast.expr) -> _Value:  # noqa: C901 - one dispatch over the node kinds
+        if isinstance(node, ast.Constant):
+            if type(node.value) in (int, float, bool):
+                return _constant(node.value)
+            raise Unsupported(f"constant {node.value!r}")
+        if isinstance(node, ast.Name):
+            if node.id in self.env:
+                return self.env[node.id]
+            if node.id in ("True", "False"):
+                return _constant(node.id == "True")
+            raise Unsupported(f"name {node.id}")
+        if isinstance(node, ast.Subscript):
+            return _Value(self.emit(f"load double, ptr {self.pointer(node)}"))
+        if isinstance(node, ast.Attribute):
+            if isinstance(node.value, ast.Name) and node.value.id == "math" and node.attr in _CONST:
+                return _constant(_CONST[node.attr])
+            raise Unsupported(f"attribute {node.attr}")
+        if isinstance(node, ast.UnaryOp):
+            a = self.expr(node.operand)
+            if isinstance(node.op, ast.USub):
+                if a.const is not None and a.kind == "double":
+                    return _constant(-a.const)
+                return _Value(self.emit(f"fneg double {self.num(a).ref}"))
+            if isinstance(node.op, ast.UAdd):
+                return self.num(a)
+            if isinstance(node.op, ast.Not):
+                b = self.boolean(a)
+                return _constant(not b.const) if b.const is not None else _Value(self.emit(f"xor i1 {b.ref}, true"), "i1")
+            raise Unsupported(type(node.op).__name__)
+        if isinstance(node, ast.BinOp):
+            a, b = self.expr(node.left), self.expr(node.right)
+            if isinstance(node.op, ast.Add):
+                return self.op("fadd", a, b, lambda x, y: x + y)
+            if isinstance(node.op, ast.Sub):
+                return self.op("fsub", a, b, lambda x, y: x - y)
+            if isinstance(node.op, ast.Mult):
+                return self.op("fmul", a, b, lambda x, y: x * y)
+            if isinstance(node.op, ast.Div):
+                return self.op("fdiv", a, b, lambda x, y: x / y)
+            if isinstance(node.op, ast.Pow):
+                return self.power(a, b)
+            raise Unsupported(type(node.op).__name__)
+        if isinstance(node, ast.Compare):
+            left = self.expr(node.left)
+            out: _Value | None = None
+            for cmp_op, right_node in zip(node.ops, node.comparators, strict=True):
+                code = _CMP.get(type(cmp_op))
+                if code is None:
+                    raise Unsupported(type(cmp_op).__name__)
+                right = self.expr(right_node)
+                c = _Value(self.emit(f"fcmp {code} double {self.num(left).ref}, {self.num(right).ref}"), "i1")
+                out = c if out is None else _Value(self.emit(f"and i1 {out.ref}, {c.ref}"), "i1")
+                left = right
+            assert out is not None
+            return out
+        if isinstance(node, ast.BoolOp):
+            vals = [self.boolean(self.expr(v)) for v in node.values]
+            code = "and" if isinstance(node.op, ast.And) else "or"
+            acc = vals[0]
+            for v in vals[1:]:
+                acc = _Value(self.emit(f"{code} i1 {acc.ref}, {v.ref}"), "i1")
+            return acc
+        if isinstance(node, ast.IfExp):
+            return self.select(self.boolean(self.expr(node.test)), self.expr(node.body), self.expr(node.orelse))
+        if isinstance(node, ast.Call):
+            return self.function(node)
+        raise Unsupported(type(node).__name__)
+
+    def power(self, a: _Value, b: _Value) -> _Value:
+        if a.const is not None and b.const is not None:
+            try:  # folded with the same algorithm the generated code runs
+                return _constant(_power_value(float(a.const), float(b.const)))
+            except (ArithmeticError, ValueError):
+                pass
+        if b.const is not None:
+            c = float(b.const)
+            if c == 0.0:
+                return _constant(1.0)
+            if c.is_integer() and abs(c) <= 64:
+                r = self.integer_power(a, int(abs(c)))
+                return r if c > 0 else self.op("fdiv", _constant(1.0), r)
+            if (2 * c).is_integer() and abs(c) <= 64:  # x**(k + 1/2) = x**k * sqrt(x)
+                k = int(abs(c) - 0.5)
+                s = self.call("llvm.sqrt.f64", a)
+                r = s if k == 0 else self.op("fmul", self.integer_power(a, k), s)
+                return r if c > 0 else self.op("fdiv", _constant(1.0), r)
+        return self.call("llvm.pow.f64", a, b)
+
+    def integer_power(self, a: _Value, k: int) -> _Value:
+        result: _Value | None = None
+        base = self.num(a)
+        while k:
+            if k & 1:
+                result = base if result is None else self.op("fmul", result, base)
+            k >>= 1
+            if k:
+                base = self.op("fmul", base, base)
+        assert result is not None
+        return result
+
+    def function(self, node: ast.Call) -> _Value:
+        if node.keywords:
+            raise Unsupported("keyword arguments")
+        f = node.func
+        args = [self.expr(a) for a in node.args]
+        if isinstance(f, ast.Name) and f.id in ("min", "max") and len(args) >= 2:
+            acc = self.num(args[0])
+            for nxt in args[1:]:
+                nxt = self.num(nxt)
+                code = "olt" if f.id == "min" else "ogt"
+                c = _Value(self.emit(f"fcmp {code} double {nxt.ref}, {acc.ref}"), "i1")
+                acc = self.select(c, nxt, acc)
+            return acc
+        if isinstance(f, ast.Name) and f.id == "abs" and len(args) == 1:
+            return self.call("llvm.fabs.f64", *args)
+        if isinstance(f, ast.Name) and f.id == "float" and len(args) == 1:
+            return self.num(args[0])
+        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math":
+            name = f.attr
+            if name in _INTRINSIC1 and len(args) == 1:
+                return self.call(_INTRINSIC1[name], *args)
+            if name == "pow" and len(args) == 2:
+                return self.power(args[0], args[1])
+            if (name in _LIBM1 or name in _LIBM_RENAME) and len(args) == 1:
+                return self.call(_LIBM_RENAME.get(name, name), *args)
+            if name in _LIBM2 and len(args) == 2:
+                return self.call(name, *args)
+        raise Unsupported(f"call {ast.unparse(node)}")
+
+    # ---------------------------------------------------------------- statements
+    def block(self, body: Iterable[ast.stmt], cond: _Value | None) -> None:
+        for st in body:
+            self.statement(st, cond)
+
+    def statement(self, st: ast.stmt, cond: _Value | None) -> None:  # noqa: C901
+        if isinstance(st, ast.Pass) or (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant)):
+            return
+        if isinstance(st, ast.Assign) and len(st.targets) == 1:
+            value = self.expr(st.value)
+            target = st.targets[0]
+            if isinstance(target, ast.Name):
+                if cond is not None and target.id in self.env:
+                    value = self.select(cond, value, self.env[target.id])
+                self.env[target.id] = value
+                return
+            if isinstance(target, ast.Subscript):
+                ptr = self.pointer(target)
+                val = self.num(value)
+                if cond is not None:
+                    old = _Value(self.emit(f"load double, ptr {ptr}"))
+                    val = self.select(cond, val, old)
+                self.lines.append(f"  store double {val.ref}, ptr {ptr}")
+                return
+        if isinstance(st, ast.If):
+            c = self.boolean(self.expr(st.test))
+            inner = c if cond is None else _Value(self.emit(f"and i1 {cond.ref}, {c.ref}"), "i1")
+            neg = _Value(self.emit(f"xor i1 {c.ref}, true"), "i1")
+            other = neg if cond is None else _Value(self.emit(f"and i1 {cond.ref}, {neg.ref}"), "i1")
+            # assignments under a condition select against the value before them, so running the else branch
+            # after the then branch (their conditions exclusive) leaves every name and store as Python would
+            self.block(st.body, inner)
+            self.block(st.orelse, other)
+            return
+        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call) and isinstance(st.value.func, ast.Name):
+            name = st.value.func.id
+            if cond is None and self.arg_kinds.get(name) == "function":
+                self.call_function_value(name, st.value.args)
+                return
+        if isinstance(st, ast.Return) and cond is None:
+            self.returned = None if st.value is None else self.num(self.expr(st.value))
+            return
+        raise Unsupported(f"statement {ast.unparse(st)[:80]}")
+
+    def call_function_value(self, name: str, args: list[ast.expr]) -> None:
+        """``dist(w, n, m, ...)``: a numba function value (void(array, int64 x 8)) called through its C address."""
+        if not args or not (isinstance(args[0], ast.Name) and args[0].id in self.arrays):
+            raise Unsupported("function value call without an array first argument")
+        ints = []
+        for a in args[1:]:
+            if not (isinstance(a, ast.Constant) and type(a.value) is int):
+                raise Unsupported("function value call with non-constant integer arguments")
+            ints.append(f"i64 {a.value}")
+        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
+        self.lines.append(f"  call ptr {addr}({self.arr_ty} %arg.{args[0].id}, {', '.join(ints)})")
+
+    # ---------------------------------------------------------------- the function
+    def translate(self, name: str, returns: str) -> str:
+        params = []
+        for a in self.args:
+            kind = self.arg_kinds[a]
+            if kind == "double":
+                params.append(f"double %arg.{a}")
+                self.env[a] = _Value(f"%arg.{a}")
+            elif kind == "array":
+                params.append(f"{self.arr_ty} %arg.{a}")
+            elif kind == "function":
+                params.append(f"{{ptr, ptr, ptr}} %arg.{a}")
+            else:  # pragma: no cover - a signature this module does not know
+                raise Unsupported(f"argument kind {kind}")
+        for a in self.args:
+            if self.arg_kinds[a] == "array":
+                self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
+        self.block(self.fn.body, None)
+        if returns == "double":
+            if self.returned is None:
+                raise Unsupported(f"{self.fn.name} returns no value")
+            ret = f"  ret double {self.returned.ref}"
+        else:
+            ret = "  ret ptr null"
+        return "\n".join([f"define {returns} @{name}({', '.join(params)}) nounwind {{", "entry:", *self.lines, ret, "}"])
+
+
+@cache
+def _array_type() -> str:
+    """numba's array struct for ``float64[::1]`` (its data model), with opaque pointers."""
+    from numba import types as nt
+    from numba.core.registry import cpu_target
+
+    ty = str(cpu_target.target_context.data_model_manager.lookup(nt.float64[::1]).get_value_type())
+    import re
+
+    return re.sub(r"i8\*|double\*", "ptr", ty)
+
+
+def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]]) -> str:
+    """LLVM IR of the named functions of a generated module.
+
+    ``functions`` maps the Python function name to ``(symbol, argument kinds, return kind)``: kinds ``"double"``,
+    ``"array"`` (float64[::1]), ``"function"`` (the tension distribution's function value); returns
+    ``"double"`` or ``"void"``.
+    """
+    tree = ast.parse(source)
+    defs = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
+    arr_ty = _array_type()
+    bodies, externals = [], set()
+    for pyname, (symbol, kinds, returns) in functions.items():
+        if pyname not in defs:
+            raise Unsupported(f"no function {pyname}")
+        fn = _Function(defs[pyname], kinds, arr_ty)
+        if set(fn.args) != set(kinds):
+            raise Unsupported(f"{pyname} has arguments {fn.args}, expected {sorted(kinds)}")
+        bodies.append(fn.translate(symbol, "double" if returns == "double" else "ptr"))
+        externals |= fn.externals
+    decls = []
+    for name in sorted(externals):
+        arity = 2 if name in _LIBM2 or name == "llvm.pow.f64" else 1
+        decls.append(f"declare double @{name}({', '.join(['double'] * arity)})")
+    return "\n".join(["; generated by idapbc.sim._llvm from the closed loop's Python source", *decls, "", *bodies, ""])
+
+
+# ---------------------------------------------------------------------------- compile and load
+_LOCK = threading.Lock()
+_ENGINES: list[Any] = []  # loaded code lives as long as the process
+
+
+@cache
+def _machine() -> Any:
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    target = llvm.Target.from_default_triple()
+    tm = target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(),
+                                      opt=3, codemodel="jitdefault")
+    libm = ctypes.util.find_library("m")
+    if libm:
+        llvm.load_library_permanently(libm)
+    return tm
+
+
+@cache
+def target_id() -> str:
+    """What compiled object code depends on: llvmlite, the host CPU and its features (part of the cache key)."""
+    import llvmlite
+    import llvmlite.binding as llvm
+
+    _machine()
+    return f"{llvmlite.__version__}|{llvm.get_process_triple()}|{llvm.get_host_cpu_name()}|{llvm.get_host_cpu_features().flatten()}"
+
+
+def compile_ir(ir_text: str) -> bytes:
+    """Verify, optimise (LLVM -O3, no fast-math) and compile IR to object code for this host."""
+    import llvmlite.binding as llvm
+
+    with _LOCK:
+        tm = _machine()
+        mod = llvm.parse_assembly(ir_text)
+        mod.verify()
+        pto = llvm.create_pipeline_tuning_options(speed_level=3)
+        pb = llvm.create_pass_builder(tm, pto)
+        pb.getModulePassManager().run(mod, pb)
+        return bytes(tm.emit_object(mod))
+
+
+def load_object(obj: bytes, symbols: Iterable[str]) -> dict[str, int]:
+    """Load object code into this process; the addresses of ``symbols``."""
+    import llvmlite.binding as llvm
+
+    with _LOCK:
+        tm = _machine()
+        engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), tm)
+        engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+        engine.finalize_object()
+        _ENGINES.append(engine)
+        out = {s: engine.get_function_address(s) for s in symbols}
+    missing = [s for s, a in out.items() if not a]
+    if missing:
+        raise Unsupported(f"symbols {missing} not found in the object code")
+    return out
+
+
+def _reload(path: str, symbol: str, sig: Any) -> Address:
+    with open(path, "rb") as fh:
+        return Address(load_object(fh.read(), [symbol])[symbol], sig, path, symbol)
+
+
+try:  # numba is a declared dependency; this module is imported only when a native loop is built
+    from numba import types as _nt
+
+    class Address(_nt.WrapperAddressProtocol):
+        """A loaded function as a numba first-class function value of signature ``sig``."""
+
+        def __init__(self, address: int, sig: Any, path: Any, symbol: str) -> None:
+            self._address, self._sig, self._path, self._symbol = int(address), sig, str(path), symbol
+
+        def __wrapper_address__(self) -> int:
+            return self._address
+
+        def signature(self) -> Any:
+            return self._sig
+
+        def __reduce__(self) -> tuple[Any, ...]:  # an address never leaves its process: reload the object file
+            return _reload, (self._path, self._symbol, self._sig)
+except ImportError:  # pragma: no cover - numba missing: the native loop is unavailable anyway
+    pass

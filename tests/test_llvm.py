@@ -1,0 +1,210 @@
+"""The llvmlite backend of the native loop (sim/_llvm.py): the generated Python, translated to LLVM IR, computes
+what the Python computes; unsupported constructs fall back to numba; object code is cached per host."""
+
+import math
+import os
+import subprocess
+import sys
+
+import numba as nb
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from idapbc.control import IDAPBCController, InputBounds
+from idapbc.design import potential_shaping
+from idapbc.model import get_model
+from idapbc.numeric import compile_design
+from idapbc.scenarios import load_scenario
+from idapbc.sim import _kernel as K
+from idapbc.sim import _llvm, compile_closed_loop
+from idapbc.sim._native import _LLVM_FUNCTIONS
+
+
+@nb.njit(cache=True)
+def _call_rhs(f, t, x, w, dx, d):
+    f(t, x, w, dx, d)
+
+
+@nb.njit(cache=True)
+def _call_obs(f, x, w, d):
+    return f(x, w, d)
+
+
+@nb.njit(cache=True)
+def _call_len(f, x, w, o):
+    f(x, w, o)
+
+
+def _planar_controller():
+    d = potential_shaping(get_model("planar-ucdr"), [3.0, -3.5, None], invariants="chi_psi", gains=0.1, Kv=3.0)
+    return IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind="tension"))
+
+
+def _agree(a, b, rtol=1e-12):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    same_nan = np.array_equal(np.isnan(a), np.isnan(b))
+    ok = np.isfinite(a) & np.isfinite(b)
+    return same_nan and np.array_equal(np.isinf(a), np.isinf(b)) and np.all(np.abs(a[ok] - b[ok]) <= rtol * (1 + np.abs(b[ok])))
+
+
+def _compare_with_python(loop, seed=0, trials=40):
+    """The loop's llvm functions against the generated Python functions themselves, at seeded random states."""
+    mod = loop.module
+    assert loop.backend == "llvm", loop.backend_note
+    rhs, observe, lengths, dist = loop._functions()
+    rng = np.random.default_rng(seed)
+    n = mod.N
+    base = loop.work(loop._options(1.0, 2, None, None, None, None, True, 1e-8, 1e-10), loop.thc[:len(loop.model.parameters)])
+    with np.errstate(all="ignore"):
+        for k in range(trials):
+            x = np.asarray(loop.controller.compiled.target.tolist() * 2, dtype=float)[:2 * n]
+            x = x + rng.normal(scale=0.3, size=2 * n)
+            w1 = base.copy()
+            w1[1] = float(k % 2)  # saturation on and off
+            w2 = w1.copy()
+            d1, d2 = np.zeros(2 * n), np.zeros(2 * n)
+            _call_rhs(rhs, 0.37 * k, x, w1, d1, dist)
+            mod._rhs(0.37 * k, x, w2, d2, K.distribute)
+            assert _agree(d1, d2) and _agree(w1, w2)
+            assert _agree(_call_obs(observe, x, w1, dist), mod._observe(x, w1, K.distribute))
+            l1, l2 = np.zeros(max(mod.NL, 1)), np.zeros(max(mod.NL, 1))
+            _call_len(lengths, x, w1, l1)
+            mod._lengths(x, w1, l2)
+            assert _agree(l1, l2)
+
+
+def test_planar_loop_is_compiled_by_llvm_and_equals_its_python_source():
+    _compare_with_python(compile_closed_loop(_planar_controller()))
+
+
+def test_disturbances_and_redundant_cables_equal_their_python_source():
+    t = sp.Symbol("t", real=True)
+    loop = compile_closed_loop(_planar_controller(), matched=[sp.sin(3 * t) / 5, sp.Piecewise((1, t < 2), (sp.exp(-t), True))],
+                               unmatched=[sp.atan2(t, 2) / 20, sp.cos(t) ** 3 / 20, sp.sqrt(1 + t) ** 3])
+    _compare_with_python(loop, seed=1)
+    sc = load_scenario("planar-point-3")  # m > n: the rhs calls the kernel's tension distribution
+    assert "dist(w" in sc.native.path.read_text()
+    _compare_with_python(sc.native, seed=2)
+
+
+def test_llvm_and_numba_backends_give_the_same_trajectory(monkeypatch):
+    ctrl = _planar_controller()
+    a = compile_closed_loop(ctrl).run([4.0, -2.0, 0.0], None, 5.0)
+    monkeypatch.setenv("IDAPBC_NATIVE_BACKEND", "numba")
+    loop = compile_closed_loop(ctrl)
+    assert loop.backend == "numba"
+    b = loop.run([4.0, -2.0, 0.0], None, 5.0)
+    assert a.metrics["rhs_evaluations"] == b.metrics["rhs_evaluations"]
+    assert np.max(np.abs(a.q - b.q)) < 1e-12 and np.max(np.abs(a.u - b.u)) < 1e-9
+
+
+def test_bad_backend_name_is_an_error(monkeypatch):
+    monkeypatch.setenv("IDAPBC_NATIVE_BACKEND", "gcc")
+    with pytest.raises(Exception, match="IDAPBC_NATIVE_BACKEND must be one of"):
+        compile_closed_loop(_planar_controller())
+
+
+def test_an_untranslatable_construct_falls_back_to_numba():
+    t = sp.Symbol("t", real=True)
+    loop = compile_closed_loop(_planar_controller(), matched=[sp.Mod(t, 1) / 10, sp.Integer(0)])  # prints t % 1
+    assert loop.backend == "numba" and "Mod" in loop.backend_note
+    tr = loop.run([4.0, -2.0, 0.0], None, 2.0)
+    assert tr.metrics["stop_reason"] == "completed"
+
+
+def test_second_process_loads_the_object_code_from_the_cache(tmp_path):
+    code = (
+        "from idapbc.model import get_model\nfrom idapbc.design import potential_shaping\n"
+        "from idapbc.numeric import compile_design\nfrom idapbc.control import IDAPBCController\n"
+        "from idapbc.sim import compile_closed_loop\n"
+        "d = potential_shaping(get_model('spatial-ucdr'), [1.2, -2.0, 0.0], gains=1.0, Kv=2.0)\n"
+        "loop = compile_closed_loop(IDAPBCController(compile_design(d)))\n"
+        "print(loop.backend, loop.backend_note or '-', loop.path.name)\n"
+    )
+    env = dict(os.environ, IDAPBC_CACHE_DIR=str(tmp_path))
+    first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout.split()
+    second = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout.split()
+    assert first[:2] == ["llvm", "-"] and second[:2] == ["llvm", "cached"] and first[2] == second[2]
+    assert len(list(tmp_path.glob("idapbc_native_*.o"))) == 1 and len(list(tmp_path.glob("idapbc_index_*.json"))) == 1
+
+
+# ------------------------------------------------------------------ the translator on random expressions
+_NAMES = ["x[0]", "x[1]", "x[2]", "w[0]"]
+
+
+def _pw(a, c):
+    """The translator's documented power (sim/_llvm.py): integer exponents by repeated squaring, half-integers
+    through sqrt, others math.pow (IEEE where Python would go complex)."""
+    if c == 0:
+        return 1.0
+    if float(c).is_integer() and abs(c) <= 64:
+        k, r, base = int(abs(c)), None, float(a)
+        while k:
+            if k & 1:
+                r = base if r is None else r * base
+            k >>= 1
+            if k:
+                base = base * base
+        return r if c > 0 else 1.0 / r
+    if float(2 * c).is_integer() and abs(c) <= 64:
+        k = int(abs(c) - 0.5)
+        s = math.sqrt(a)
+        r = s if k == 0 else _pw(a, k) * s
+        return r if c > 0 else 1.0 / r
+    return math.pow(a, c)
+
+
+def _exprs():
+    """Pairs (translated source, Python reference) of random expressions."""
+    leaf = st.sampled_from(_NAMES + ["0.5", "2", "3/7", "-1.25", "math.pi", "1e-3"]).map(lambda v: (v, v))
+
+    def grow(sub):
+        return st.one_of(
+            st.tuples(sub, st.sampled_from(["+", "-", "*", "/"]), sub).map(
+                lambda a: (f"({a[0][0]} {a[1]} {a[2][0]})", f"({a[0][1]} {a[1]} {a[2][1]})")),
+            st.tuples(sub, st.sampled_from(["2", "3", "-1", "-2", "5", "1/2", "-1/2", "3/2", "-5/2", "0.3", "0"])).map(
+                lambda a: (f"(({a[0][0]})**({a[1]}))", f"_pw({a[0][1]}, {a[1]})")),
+            st.tuples(st.sampled_from(["math.sin", "math.cos", "math.exp", "math.atan", "math.tanh", "abs", "-"]), sub).map(
+                lambda a: (f"{a[0]}({a[1][0]})", f"{a[0]}({a[1][1]})")),
+            st.tuples(st.sampled_from(["min", "max", "math.atan2", "math.hypot"]), sub, sub).map(
+                lambda a: (f"{a[0]}({a[1][0]}, {a[2][0]})", f"{a[0]}({a[1][1]}, {a[2][1]})")),
+            st.tuples(sub, st.sampled_from(["<", "<=", ">", ">=", "==", "!="]), sub, sub, sub).map(
+                lambda a: (f"(({a[3][0]}) if ({a[0][0]} {a[1]} {a[2][0]}) else ({a[4][0]}))",
+                           f"(({a[3][1]}) if ({a[0][1]} {a[1]} {a[2][1]}) else ({a[4][1]}))")),
+        )
+
+    return st.recursive(leaf, grow, max_leaves=10)
+
+
+def _source(expr):
+    return (f"def _lengths(x, w, out):\n    a = {expr}\n    if w[1] != 0.0:\n        a = min(max(a, -1.0), 1.0)\n"
+            f"    else:\n        out[1] = a * 2\n    out[0] = a\n    return\n")
+
+
+@settings(max_examples=150)
+@given(_exprs(), st.lists(st.floats(-3, 3, allow_nan=False), min_size=4, max_size=4), st.booleans())
+def test_translated_expression_computes_what_python_computes(pair, values, flag):
+    expr, ref = pair
+    x, w = np.array(values[:3]), np.array([values[3], float(flag)])
+    py = np.zeros(2)
+    try:
+        ns = {"math": math, "_pw": _pw}
+        exec(_source(ref), ns)
+        ns["_lengths"](x, w, py)
+    except (ArithmeticError, ValueError, TypeError):  # Python raises where IEEE arithmetic gives inf/nan
+        assume(False)
+    ir = _llvm.translate(_source(expr), {"_lengths": _LLVM_FUNCTIONS["_lengths"]})
+    addr = _llvm.load_object(_llvm.compile_ir(ir), ["idapbc_lengths"])["idapbc_lengths"]
+    out = np.zeros(2)
+    _call_len(_llvm.Address(addr, K.LEN_SIG, "", "idapbc_lengths"), x, w, out)
+    assert _agree(out, py, rtol=1e-13), (expr, out, py)
+
+
+@pytest.mark.parametrize("body", ["a = x[0] % 2.0", "a = x[k]", "a = [x[0]]", "a = math.factorial(3)", "for i in range(2):\n        pass"])
+def test_unsupported_constructs_are_reported(body):
+    src = f"def _lengths(x, w, out):\n    k = 0\n    {body}\n    return\n"
+    with pytest.raises(_llvm.Unsupported):
+        _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})
