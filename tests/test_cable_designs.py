@@ -162,3 +162,18 @@ def test_cable_scenarios_converge_inside_bounds(name, t_final, spidercam_scenari
     else:
         err = np.linalg.norm(traj.q - traj.target, axis=1)
         assert err[-1] < 0.25 * err[0]  # z converges very slowly, as Sec. 7.1.2 notes
+
+
+def test_legs_honour_the_integrator_hold_noise_and_events():
+    """simulation.legs with a zero-order hold and seeded noise: the native loop and SciPy agree, the hold and the
+    noise change the run, and an event in the first leg ends the run there."""
+    sets = ["simulation.control_rate=50", "simulation.noise=1e-4", "simulation.seed=5"]
+    native = load_scenario("aras-ucdr", sets).run()
+    ref = load_scenario("aras-ucdr", [*sets, 'simulation.integrator="scipy"']).run()
+    plain = load_scenario("aras-ucdr").run()
+    assert native.metrics["integrator"].startswith("numba") and ref.metrics["integrator"].startswith("scipy")
+    assert native.metrics["stop_reason"] == ref.metrics["stop_reason"] == "completed"
+    assert np.max(np.abs(native.q[-1] - ref.q[-1])) < 1e-8 and len(native.metrics["legs"]) == 2
+    assert np.max(np.abs(native.q[-1] - plain.q[-1])) > 1e-5  # the hold and the noise matter
+    boxed = load_scenario("aras-ucdr", ["simulation.box=[[0.68,0.78],[-1.1,-0.98],[-1,1]]"]).run()
+    assert boxed.metrics["stop_reason"] == "left_box" and len(boxed.metrics["legs"]) == 1 and boxed.t[-1] < 25.0

@@ -55,6 +55,8 @@ def _compare_with_python(loop, seed=0, trials=40):
     mod = loop.module
     assert loop.backend == "llvm", loop.backend_note
     rhs, observe, lengths, dist = loop._functions()
+    full = loop._functions(general=True)[0]
+    assert full is loop.functions[3]  # the general rhs (zero-order hold, plant mismatch) is llvm's too
     rng = np.random.default_rng(seed)
     n = mod.N
     base = loop.work(loop._options(1.0, 2, None, None, None, None, True, 1e-8, 1e-10), loop.thc[:len(loop.model.parameters)])
@@ -68,6 +70,12 @@ def _compare_with_python(loop, seed=0, trials=40):
             d1, d2 = np.zeros(2 * n), np.zeros(2 * n)
             _call_rhs(rhs, 0.37 * k, x, w1, d1, dist)
             mod._rhs(0.37 * k, x, w2, d2, K.distribute)
+            assert _agree(d1, d2) and _agree(w1, w2)
+            w1[0], w1[3] = float(k % 3 == 0), float(k % 4 < 2)  # held input or not, plant = controller or not
+            w1[mod.LAYOUT["thp"]] *= 1.1 if k % 4 >= 2 else 1.0
+            w2 = w1.copy()
+            _call_rhs(full, 0.37 * k, x, w1, d1, dist)
+            mod._rhs_full(0.37 * k, x, w2, d2, K.distribute)
             assert _agree(d1, d2) and _agree(w1, w2)
             assert _agree(_call_obs(observe, x, w1, dist), mod._observe(x, w1, K.distribute))
             l1, l2 = np.zeros(max(mod.NL, 1)), np.zeros(max(mod.NL, 1))
@@ -181,7 +189,8 @@ def _exprs():
 
 def _source(expr):
     return (f"def _lengths(x, w, out):\n    a = {expr}\n    if w[1] != 0.0:\n        a = min(max(a, -1.0), 1.0)\n"
-            f"    else:\n        out[1] = a * 2\n    out[0] = a\n    return\n")
+            f"    else:\n        if a > 0.5:\n            b = a\n        else:\n            b = -a\n        out[1] = b * 2\n"
+            f"    out[0] = a\n    return\n")
 
 
 @settings(max_examples=150)

@@ -92,9 +92,9 @@ def test_non_finite_state_stops_both():
     q0 = sc.config["simulation"]["q0"]
     native = sc.native.run(q0, None, 2.0)
     ref = simulate(sc.controller, q0, None, 2.0, method="RK45", matched=sc.disturbances[0])
-    # RK45 takes the native loop's steps: both keep the samples up to the last good step
-    assert_agree(native, ref, "non_finite", tol=1e-9, dt=1e-12)
-    assert 0.9 < ref.t[-1] < 1.0 and np.all(np.isfinite(ref.q))
+    # RK45 takes the native loop's steps: both keep the samples up to the last good step, then that step
+    assert_agree(native, ref, "non_finite", tol=1e-7, dt=1e-8)
+    assert 0.99 < ref.t[-1] < 1.0 and ref.t[-2] == pytest.approx(0.99) and np.all(np.isfinite(ref.q))
 
 
 BAD = [
@@ -143,3 +143,14 @@ def test_property_zoh_runs_agree(planar, rate, sigma, seed, t_final):
     native, ref = both(planar, t_final, **opts)
     assert_agree(native, ref, "completed", tol=1e-8)
     assert np.array_equal(native.t, ref.t)
+
+
+@pytest.mark.parametrize("force", ["1/(1-t)", "tan(1.5707963267948966*t)"])
+def test_step_size_below_float_spacing_stops_both_routes(force):
+    """A force that blows up at t = 1: both integrators stop with step_too_small at the last accepted step."""
+    sets = [f'disturbance.unmatched=["{force}","0","0"]', "simulation.t_final=2"]
+    native = load_scenario("planar-ucdr", sets).run()
+    ref = load_scenario("planar-ucdr", [*sets, 'simulation.integrator="scipy"', 'simulation.method="RK45"']).run()
+    assert native.metrics["stop_reason"] == ref.metrics["stop_reason"] == "step_too_small"
+    assert 1 - 1e-12 < native.t[-1] < 1.0 and abs(native.t[-1] - ref.t[-1]) < 1e-13
+    assert np.max(np.abs(native.q[-1] - ref.q[-1])) < 1e-9

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import sympy as sp
 
 from idapbc.control import IDAPBCController
 from idapbc.design import Design, certify, prop6_design, theorem1_design
@@ -24,8 +25,9 @@ from idapbc.model import MechanicalModel
 from idapbc.numeric import compile_design
 from idapbc.scenarios._config import _check_value, register_keys, register_kind
 from idapbc.scenarios._designs import register_design_method, resolve_gains
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import Trajectory, compile_closed_loop, simulate
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._options import native_method, realism_options
 
 __all__ = ["run_legs"]
 
@@ -119,7 +121,11 @@ def run_legs(scenario: Any) -> Trajectory:
     base.pop("target", None)
     base.pop("target_lengths", None)
     matched, unmatched = scenario.disturbances
+    exprs = scenario.disturbance_exprs
     plant, plant_params = scenario.plant
+    native = scenario.integrator == "numba"
+    realism = realism_options(sim)
+    tsym = sp.Symbol("t", real=True)
     parts: list[Trajectory] = []
     legs_info = []
     t0 = 0.0
@@ -132,18 +138,28 @@ def run_legs(scenario: Any) -> Trajectory:
             raise ScenarioError([f"simulation.legs[{i}]: {p_}" for p_ in exc.problems]) from exc
         ctrl = IDAPBCController(compile_design(design, plant if plant.model is model else None), scenario.bounds)
         shift = t0
-        traj = simulate(ctrl, q, p, leg["t_final"], plant=plant, plant_params=plant_params,
-                        method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                        samples=sim.get("samples"),
-                        matched=(lambda t, s=shift: matched(t + s)) if matched else None,
-                        unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None)
+        # each leg restarts the zero-order hold at its start; its noise draws are seeded with seed + leg index
+        opts = dict(realism, seed=None if realism["seed"] is None else int(realism["seed"]) + i)
+        if native:  # the disturbances of t, shifted to the leg's start; legs of one design structure share a module
+            d_m, d_u = ([e.xreplace({tsym: tsym + shift}) for e in ex] if ex is not None and shift else ex for ex in exprs)
+            traj = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u).run(
+                q, p, leg["t_final"], plant_params=plant_params, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
+                atol=sim.get("atol", 1e-10), method=native_method(sim), **opts)
+        else:
+            traj = simulate(ctrl, q, p, leg["t_final"], plant=plant, plant_params=plant_params,
+                            method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                            samples=sim.get("samples"),
+                            matched=(lambda t, s=shift: matched(t + s)) if matched else None,
+                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, **opts)
         legs_info.append({"target": list(design.target), "t_start": t0, "t_final": leg["t_final"],
                           "final_error": traj.metrics["final_error"], "settling_time": traj.metrics["settling_time"],
                           "min_tension": traj.metrics.get("min_tension"), "certified": cert.ok,
-                          "constants": dict(design.constants)})
+                          "constants": dict(design.constants), "stop_reason": traj.metrics["stop_reason"]})
         parts.append(traj)
         q, p = traj.q[-1], traj.p[-1]
         t0 += float(traj.t[-1])
+        if traj.metrics["stop_reason"] != "completed":  # an event ended the run: later legs do not start
+            break
     offsets = np.cumsum([0.0] + [float(tr.t[-1]) for tr in parts[:-1]])
     keep = [slice(None)] + [slice(1, None)] * (len(parts) - 1)  # drop repeated junction samples
     cat = lambda name: np.concatenate([getattr(tr, name)[k] for tr, k in zip(parts, keep, strict=True)])  # noqa: E731
@@ -153,6 +169,9 @@ def run_legs(scenario: Any) -> Trajectory:
     metrics = compute_metrics(t, qs, us, Hd, last.target, lengths, model.input_kind)
     metrics["Hd_max_increase"] = max(tr.metrics["Hd_max_increase"] for tr in parts)  # Hd changes between legs
     metrics["legs"] = legs_info
+    metrics["stop_reason"] = last.metrics["stop_reason"]
+    metrics["integrator"] = last.metrics["integrator"]
+    metrics["rhs_evaluations"] = sum(int(tr.metrics.get("rhs_evaluations", 0)) for tr in parts)
     st = legs_info[-1]["settling_time"]  # settling of the last leg, on the common time axis
     metrics["settling_time"] = None if st is None else st + legs_info[-1]["t_start"]
     meta = dict(parts[0].meta, legs=len(parts))

@@ -801,6 +801,11 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
                 status = which
                 break
         t_bound = min(t_final, next_sample)
+    if (status == 1 or status == 4 or status == 5) and (n_out == 0 or T[n_out - 1] < t):
+        # stopped inside a step (non-finite stage, step size below the float spacing, too many steps): the stop
+        # point is the last accepted state, as in the SciPy route
+        record(rhs, observe, lengths, dist, nm, n_out, t, y, w, dxs, T, Y, U, UU, HD, L)
+        n_out += 1
     return status, n_out, nfev, nsteps
 
 

@@ -19,10 +19,11 @@ functions.
 
 Semantics follow numba's ``error_model="numpy"`` (IEEE floats, no Python
 exceptions): ``min``/``max`` of two values as Python (the first unless the
-second is strictly smaller/larger), ``if`` statements as selects (the bodies
-are pure assignments and stores), comparisons ordered except ``!=``.  Any
-construct outside this subset raises :class:`Unsupported` and the caller
-falls back to numba.
+second is strictly smaller/larger), comparisons ordered except ``!=``,
+``if``/``else`` as branches, integer powers by repeated squaring and
+half-integer ones through ``sqrt``.  Any construct outside this subset
+(loops, ``%``, non-constant indices, ...) raises :class:`Unsupported` and the
+caller falls back to numba.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ _LIBM1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "
 _LIBM2 = ("atan2", "hypot", "copysign", "fmod")
 _LIBM_RENAME = {"gamma": "tgamma", "lgamma": "lgamma"}
 _INTRINSIC1 = {"sqrt": "llvm.sqrt.f64", "fabs": "llvm.fabs.f64", "abs": "llvm.fabs.f64"}
-_CONST = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf}
+_CONST = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
 _CMP = {ast.Lt: "olt", ast.LtE: "ole", ast.Gt: "ogt", ast.GtE: "oge", ast.Eq: "oeq", ast.NotEq: "une"}
 
 
@@ -106,6 +107,9 @@ class _Function:
         self.args = [a.arg for a in fn.args.args]
         self.arg_kinds = arg_kinds
         self.returned: _Value | None = None
+        self.label = "entry"  # the current basic block
+        self.blocks = 0  # if statements translated so far (block names)
+        self.depth = 0  # nesting of if statements
 
     # ---------------------------------------------------------------- helpers
     def tmp(self) -> str:
@@ -290,48 +294,72 @@ class _Function:
         raise Unsupported(f"call {ast.unparse(node)}")
 
     # ---------------------------------------------------------------- statements
-    def block(self, body: Iterable[ast.stmt], cond: _Value | None) -> None:
+    def block(self, body: Iterable[ast.stmt]) -> None:
         for st in body:
-            self.statement(st, cond)
+            self.statement(st)
 
-    def statement(self, st: ast.stmt, cond: _Value | None) -> None:  # noqa: C901
+    def statement(self, st: ast.stmt) -> None:  # noqa: C901
         if isinstance(st, ast.Pass) or (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant)):
             return
         if isinstance(st, ast.Assign) and len(st.targets) == 1:
             value = self.expr(st.value)
             target = st.targets[0]
             if isinstance(target, ast.Name):
-                if cond is not None and target.id in self.env:
-                    value = self.select(cond, value, self.env[target.id])
                 self.env[target.id] = value
                 return
             if isinstance(target, ast.Subscript):
                 ptr = self.pointer(target)
-                val = self.num(value)
-                if cond is not None:
-                    old = _Value(self.emit(f"load double, ptr {ptr}"))
-                    val = self.select(cond, val, old)
-                self.lines.append(f"  store double {val.ref}, ptr {ptr}")
+                self.lines.append(f"  store double {self.num(value).ref}, ptr {ptr}")
                 return
         if isinstance(st, ast.If):
-            c = self.boolean(self.expr(st.test))
-            inner = c if cond is None else _Value(self.emit(f"and i1 {cond.ref}, {c.ref}"), "i1")
-            neg = _Value(self.emit(f"xor i1 {c.ref}, true"), "i1")
-            other = neg if cond is None else _Value(self.emit(f"and i1 {cond.ref}, {neg.ref}"), "i1")
-            # assignments under a condition select against the value before them, so running the else branch
-            # after the then branch (their conditions exclusive) leaves every name and store as Python would
-            self.block(st.body, inner)
-            self.block(st.orelse, other)
+            self.branch(st)
             return
         if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call) and isinstance(st.value.func, ast.Name):
             name = st.value.func.id
-            if cond is None and self.arg_kinds.get(name) == "function":
+            if self.arg_kinds.get(name) == "function":
                 self.call_function_value(name, st.value.args)
                 return
-        if isinstance(st, ast.Return) and cond is None:
+        if isinstance(st, ast.Return) and self.depth == 0:
             self.returned = None if st.value is None else self.num(self.expr(st.value))
             return
         raise Unsupported(f"statement {ast.unparse(st)[:80]}")
+
+    def branch(self, st: ast.If) -> None:
+        """``if``/``else`` as two blocks and phi nodes (LLVM turns short ones into selects)."""
+        c = self.boolean(self.expr(st.test))
+        if c.const is not None:
+            self.block(st.body if c.const else st.orelse)
+            return
+        self.blocks += 1
+        then_l, else_l, end_l = (f"{kind}{self.blocks}" for kind in ("then", "else", "end"))
+        self.lines.append(f"  br i1 {c.ref}, label %{then_l}, label %{else_l}")
+        before = dict(self.env)
+        self.depth += 1
+        ends = []
+        for label, body in ((then_l, st.body), (else_l, st.orelse)):
+            self.env = dict(before)
+            self.lines.append(f"{label}:")
+            self.label = label
+            self.block(body)
+            ends.append((dict(self.env), self.label))
+            self.lines.append(f"  br label %{end_l}")
+        self.depth -= 1
+        self.lines.append(f"{end_l}:")
+        self.label = end_l
+        (env_a, end_a), (env_b, end_b) = ends
+        merged: dict[str, _Value] = {}
+        for k in list(env_a) + [k for k in env_b if k not in env_a]:
+            a, b = env_a.get(k), env_b.get(k)
+            if a is b and a is not None:
+                merged[k] = a
+                continue
+            kind = (a or b).kind  # type: ignore[union-attr]
+            if a is not None and b is not None and a.kind != b.kind:
+                raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
+            ra = a.ref if a is not None else "undef"  # bound on one branch only: Python would not read it after
+            rb = b.ref if b is not None else "undef"
+            merged[k] = _Value(self.emit(f"phi {kind} [{ra}, %{end_a}], [{rb}, %{end_b}]"), kind)
+        self.env = merged
 
     def call_function_value(self, name: str, args: list[ast.expr]) -> None:
         """``dist(w, n, m, ...)``: a numba function value (void(array, int64 x 8)) called through its C address."""
@@ -362,7 +390,7 @@ class _Function:
         for a in self.args:
             if self.arg_kinds[a] == "array":
                 self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
-        self.block(self.fn.body, None)
+        self.block(self.fn.body)
         if returns == "double":
             if self.returned is None:
                 raise Unsupported(f"{self.fn.name} returns no value")
@@ -415,19 +443,31 @@ _LOCK = threading.Lock()
 _ENGINES: list[Any] = []  # loaded code lives as long as the process
 
 
+def _new_machine() -> Any:
+    """A target machine for this host (an execution engine takes ownership of the one it is given)."""
+    import llvmlite.binding as llvm
+
+    _initialize()
+    target = llvm.Target.from_default_triple()
+    return target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(),
+                                        opt=3, codemodel="jitdefault")
+
+
 @cache
-def _machine() -> Any:
+def _initialize() -> None:
     import llvmlite.binding as llvm
 
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
-    target = llvm.Target.from_default_triple()
-    tm = target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(),
-                                      opt=3, codemodel="jitdefault")
     libm = ctypes.util.find_library("m")
-    if libm:
+    if libm:  # sin, atan2, ... of the generated code
         llvm.load_library_permanently(libm)
-    return tm
+
+
+@cache
+def _machine() -> Any:
+    """The target machine that compiles (never handed to an engine)."""
+    return _new_machine()
 
 
 @cache
@@ -459,8 +499,7 @@ def load_object(obj: bytes, symbols: Iterable[str]) -> dict[str, int]:
     import llvmlite.binding as llvm
 
     with _LOCK:
-        tm = _machine()
-        engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), tm)
+        engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), _new_machine())
         engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
         engine.finalize_object()
         _ENGINES.append(engine)

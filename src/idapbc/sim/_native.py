@@ -517,6 +517,7 @@ _LLVM_FUNCTIONS = {
     "_rhs": ("idapbc_rhs", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
     "_observe": ("idapbc_observe", {"x": "array", "w": "array", "dist": "function"}, "double"),
     "_lengths": ("idapbc_lengths", {"x": "array", "w": "array", "out": "array"}, "void"),
+    "_rhs_full": ("idapbc_rhs_full", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
 }
 
 
@@ -532,11 +533,12 @@ def native_backend() -> str:
 def _numba_functions(module: ModuleType) -> tuple[Any, ...]:
     rhs, observe, lengths = module.numba_functions()
     k = _kernel
-    return k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG)
+    return (k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG),
+            None)  # the general rhs: numba compiles it at its first use (module.rhs_full())
 
 
 def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
-    """``(backend, note, (rhs, observe, lengths))`` of a generated module.
+    """``(backend, note, (rhs, observe, lengths, general rhs or None))`` of a generated module.
 
     llvmlite translates the module's straight-line functions to LLVM IR (:mod:`idapbc.sim._llvm`); the object
     code is cached beside the module, named by the host (CPU, features, llvmlite version).  A construct the
@@ -547,7 +549,7 @@ def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple
     from idapbc.sim import _llvm
 
     k = _kernel
-    sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG}
+    sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG, "_rhs_full": k.RHS_SIG}
     host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
     obj_path = path.with_name(f"{path.stem}.{host}.o")
     try:
@@ -592,7 +594,7 @@ class NativeLoop:
     source_hash: str
     seconds: float
     thc: np.ndarray | None = None  # controller parameters + lifted design constants (set by compile_closed_loop)
-    functions: tuple[Any, ...] | None = None  # lean rhs, observe, lengths as function values (compile_closed_loop)
+    functions: tuple[Any, ...] | None = None  # rhs, observe, lengths, general rhs as function values (compile_closed_loop)
     backend: str = "numba"  # what compiled them: "llvm" (sim/_llvm.py) or "numba"
     backend_note: str = ""  # why numba, when llvm was asked for; "cached" when llvm loaded its object code
 
@@ -612,9 +614,9 @@ class NativeLoop:
             if self.functions is None:  # built by hand, not by compile_closed_loop: numba
                 object.__setattr__(self, "functions", _numba_functions(self.module))
             assert self.functions is not None
-            rhs, observe, lengths = self.functions
+            rhs, observe, lengths, full = self.functions
             if general:
-                rhs = k.function_value(self.module.rhs_full(), k.RHS_SIG)
+                rhs = full if full is not None else k.function_value(self.module.rhs_full(), k.RHS_SIG)
             cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG))
         return cache[general]
 

@@ -251,7 +251,7 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
         j += len(ts)
         if stop is not None:
             reason, t_stop, x_stop = stop
-            if reason != "non_finite" and (not T or T[-1] < t_stop):
+            if not T or T[-1] < t_stop:  # the stop point (for non_finite, the last accepted step), as natively
                 T.append(t_stop)
                 X.append(x_stop)
                 H.append(held_u)
@@ -300,8 +300,8 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
                         **options)
     except _NonFinite:
         return _replay(fun, t0, t1, x0, outs, method, rtol, atol, options)
-    if sol.status < 0:
-        raise SimulationError(f"integration failed at t = {sol.t[-1] if sol.t.size else t0:g}: {sol.message}")
+    if sol.status < 0:  # the step size fell below the spacing of floats: stop there, as the native loop does
+        return _replay(fun, t0, t1, x0, outs, method, rtol, atol, options, reason="step_too_small")
     k = sol.t.size
     ts = [float(v) for v, o in zip(sol.t, is_out[:k], strict=True) if o]
     xs = [sol.y[:, i].copy() for i in range(k) if is_out[i]]
@@ -313,26 +313,33 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
 
 
 def _replay(fun: Callable[[float, np.ndarray], np.ndarray], t0: float, t1: float, x0: np.ndarray, outs: np.ndarray,
-            method: str, rtol: float, atol: float, options: Mapping[str, Any]) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
-    """Redo an interval that met a non-finite value step by step (the steps ``solve_ivp`` took), keeping the
-    outputs up to the last good step: the native loop's ``non_finite`` stop."""
+            method: str, rtol: float, atol: float, options: Mapping[str, Any],
+            reason: str = "non_finite") -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
+    """Redo an interval that met a non-finite value (or a step size below the float spacing) step by step (the
+    steps ``solve_ivp`` took), keeping the outputs up to the last good step: the native loop's ``non_finite``
+    (``step_too_small``) stop."""
     ts: list[float] = []
     xs: list[np.ndarray] = []
     try:
         solver = _SOLVERS[method](fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
     except _NonFinite:
         return ts, xs, x0, ("non_finite", t0, x0)
+    stop = reason
     j = 0
     while solver.status == "running":
         try:
             solver.step()
         except _NonFinite:
+            stop = "non_finite"
             break
         if solver.status == "failed":
+            stop = "step_too_small"
             break
         dense = solver.dense_output()
         while j < outs.size and outs[j] <= solver.t:
             ts.append(float(outs[j]))
             xs.append(np.asarray(dense(outs[j]), dtype=float))
             j += 1
-    return ts, xs, solver.y.copy(), ("non_finite", float(solver.t), solver.y.copy())
+    if solver.status == "finished":  # pragma: no cover - the replay takes solve_ivp's steps, so it fails too
+        return ts, xs, solver.y.copy(), None
+    return ts, xs, solver.y.copy(), (stop, float(solver.t), solver.y.copy())
