@@ -143,26 +143,12 @@ def test_second_process_loads_the_object_code_from_the_cache(tmp_path):
 _NAMES = ["x[0]", "x[1]", "x[2]", "w[0]"]
 
 
-def _pw(a, c):
-    """The translator's documented power (sim/_llvm.py): integer exponents by repeated squaring, half-integers
-    through sqrt, others math.pow (IEEE where Python would go complex)."""
-    if c == 0:
-        return 1.0
-    if float(c).is_integer() and abs(c) <= 64:
-        k, r, base = int(abs(c)), None, float(a)
-        while k:
-            if k & 1:
-                r = base if r is None else r * base
-            k >>= 1
-            if k:
-                base = base * base
-        return r if c > 0 else 1.0 / r
-    if float(2 * c).is_integer() and abs(c) <= 64:
-        k = int(abs(c) - 0.5)
-        s = math.sqrt(a)
-        r = s if k == 0 else _pw(a, k) * s
-        return r if c > 0 else 1.0 / r
-    return math.pow(a, c)
+_pw = _llvm._power_value  # the power the translated code computes (checked against Python's below)
+
+
+@given(st.floats(0.01, 100.0), st.sampled_from([2, 3, -1, -2, 5, 0.5, -0.5, 1.5, -2.5, 0.3, 0, 17, -7.5]))
+def test_the_documented_power_is_pythons_to_rounding(a, c):
+    assert _pw(a, float(c)) == pytest.approx(a ** c, rel=1e-14)
 
 
 def _exprs():
@@ -200,7 +186,7 @@ def test_translated_expression_computes_what_python_computes(pair, values, flag)
     x, w = np.array(values[:3]), np.array([values[3], float(flag)])
     py = np.zeros(2)
     try:
-        ns = {"math": math, "_pw": _pw}
+        ns = {"math": math, "_pw": lambda a, c: _pw(float(a), float(c))}
         exec(_source(ref), ns)
         ns["_lengths"](x, w, py)
     except (ArithmeticError, ValueError, TypeError):  # Python raises where IEEE arithmetic gives inf/nan
