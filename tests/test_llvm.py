@@ -203,3 +203,10 @@ def test_unsupported_constructs_are_reported(body):
     src = f"def _lengths(x, w, out):\n    k = 0\n    {body}\n    return\n"
     with pytest.raises(_llvm.Unsupported):
         _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})
+
+
+def test_a_loop_built_twice_in_one_process_shares_its_machine_code():
+    first = compile_closed_loop(_planar_controller())
+    engines = len(_llvm._ENGINES)
+    again = compile_closed_loop(_planar_controller())
+    assert again.backend_note == "loaded" and again.functions is first.functions and len(_llvm._ENGINES) == engines

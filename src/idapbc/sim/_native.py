@@ -546,6 +546,18 @@ def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple
     """
     if native_backend() == "numba":
         return "numba", "", _numba_functions(module)
+    done = _LOADED.get(str(path))
+    if done is not None:  # already loaded in this process (sweeps build a loop per chunk): no second copy
+        return done[0], "loaded" if done[0] == "llvm" else done[1], done[2]
+    result = _llvm_functions(module, path)
+    _LOADED[str(path)] = result
+    return result
+
+
+_LOADED: dict[str, tuple[str, str, tuple[Any, ...]]] = {}
+
+
+def _llvm_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
     from idapbc.sim import _llvm
 
     k = _kernel
@@ -596,7 +608,7 @@ class NativeLoop:
     thc: np.ndarray | None = None  # controller parameters + lifted design constants (set by compile_closed_loop)
     functions: tuple[Any, ...] | None = None  # rhs, observe, lengths, general rhs as function values (compile_closed_loop)
     backend: str = "numba"  # what compiled them: "llvm" (sim/_llvm.py) or "numba"
-    backend_note: str = ""  # why numba, when llvm was asked for; "cached" when llvm loaded its object code
+    backend_note: str = ""  # why numba when llvm was asked for; llvm: "cached" (object code from disk), "loaded" (in this process)
 
     @property
     def model(self):  # noqa: ANN201
