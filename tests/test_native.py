@@ -268,3 +268,22 @@ def test_batch_metrics_from_the_steps_agree_with_dense_samples(planar_loop):
         assert m["min_input"][i] == pytest.approx(u.min(), abs=0.01) and m["max_input"][i] == pytest.approx(u.max(), abs=0.01)
         assert m["Hd_initial"][i] == pytest.approx(float(one.Hd[0]), abs=1e-12)
         assert m["Hd_max_increase"][i] <= 1e-9 and one.metrics["stop_reason"] == "completed" and m["status"][i] == 0
+
+
+def test_designs_that_differ_only_in_their_numbers_share_one_module():
+    """Gains equal (the default k3 = k4), different, swapped, and another target: one generated module; the
+    lifted constants reproduce each design exactly."""
+    from idapbc.sim._native import _key, _lifted
+
+    variants = [[], ["design.gains.k3=0.12"], ["design.gains.k3=0.13", "design.gains.k4=0.15"],
+                ['design.target=[3.2,-3.4,"null"]']]
+    keys = set()
+    for sets in variants:
+        sc = load_scenario("planar-ucdr", sets)
+        keys.add(_key(sc.controller, None, None))
+        lifted = _lifted(sc.design)
+        back = dict(zip(lifted.symbols, lifted.values, strict=True))
+        at = dict(zip(sc.model.coordinates, (3.1, -3.3, -0.2), strict=True))
+        at |= dict(zip(sc.model.parameter_symbols, sc.model.param_values(), strict=True))
+        assert float(lifted.Vd.xreplace(back).subs(at)) == pytest.approx(float(sc.design.Vd.subs(at)), rel=1e-14)
+    assert len(keys) == 1

@@ -7,7 +7,10 @@ cable; ``design.Kv`` a number, a diagonal or a matrix.
 
 ``[simulation] legs = [{target = [...], t_final = ...}, ...]`` runs the legs
 one after the other in one trajectory: leg i is designed for its own target
-(or ``target_lengths``), certified, and starts where leg i-1 ended.
+(or ``target_lengths``), certified, and starts where leg i-1 ended.  Legs
+run with the scenario's integrator and ``[simulation]`` options: the
+zero-order hold restarts at each leg, leg i's noise is seeded with
+``seed + i``, and an event (box, slack cable, ...) ends the run in its leg.
 """
 
 from __future__ import annotations

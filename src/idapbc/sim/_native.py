@@ -273,24 +273,39 @@ class _Lifted:
     """
 
     def __init__(self, design: Any) -> None:
-        exprs = (sp.Matrix(design.Md), sp.sympify(design.Vd), sp.Matrix(design.J2))
-        # Name constants by their structural role (the sub-terms they sit in, all constants masked), not by
-        # traversal order, which SymPy's canonical argument order makes depend on the values themselves.
-        roles: dict[sp.Float, set[str]] = {}
+        exprs = (sp.ImmutableMatrix(design.Md), sp.sympify(design.Vd), sp.ImmutableMatrix(design.J2))
+        # Name constants by their structural role (the sub-term they sit in, all constants masked), not by
+        # traversal order, which SymPy's canonical argument order makes depend on the values themselves.  Each
+        # occurrence gets the symbol of its (role, value): two gains that happen to be equal stay two constants,
+        # so designs whose numbers coincide share the module of those whose numbers differ.
+        masks: dict[sp.Basic, str] = {}
+
+        def mask(node: sp.Basic) -> str:
+            if node not in masks:
+                masks[node] = _FLOAT_SREPR.sub("K", sp.srepr(node))
+            return masks[node]
+
+        slots: set[tuple[str, float]] = set()
         for expr in exprs:
             for node in sp.preorder_traversal(expr):
-                floats_here = [a for a in getattr(node, "args", ()) if isinstance(a, sp.Float)]
-                if floats_here:
-                    masked = _FLOAT_SREPR.sub("K", sp.srepr(node))
-                    for arg in floats_here:
-                        roles.setdefault(arg, set()).add(masked)
-        order = sorted(roles, key=lambda f: ("|".join(sorted(roles[f])), float(f)))
-        floats = {f: sp.Symbol(f"kc_{i}", real=True) for i, f in enumerate(order)}
-        self.symbols = tuple(floats.values())
-        self.values = np.array([float(f) for f in floats], dtype=float)
-        self.Md = sp.ImmutableMatrix(design.Md).xreplace(floats)
-        self.Vd = sp.sympify(design.Vd).xreplace(floats)
-        self.J2 = sp.ImmutableMatrix(design.J2).xreplace(floats)
+                for arg in getattr(node, "args", ()):
+                    if isinstance(arg, sp.Float):
+                        slots.add((mask(node), float(arg)))
+        order = sorted(slots)
+        symbol = {slot: sp.Symbol(f"kc_{i}", real=True) for i, slot in enumerate(order)}
+
+        def lift(node: sp.Basic) -> sp.Basic:
+            args = getattr(node, "args", ())
+            if not args or not any(a.has(sp.Float) for a in args):
+                return node
+            new = [symbol[(mask(node), float(a))] if isinstance(a, sp.Float) else lift(a) for a in args]
+            return node.func(*new)
+
+        self.symbols = tuple(symbol.values())
+        self.values = np.array([value for _, value in order], dtype=float)
+        self.Md = sp.ImmutableMatrix(sp.Matrix(exprs[0]).applyfunc(lift))
+        self.Vd = lift(exprs[1])
+        self.J2 = sp.ImmutableMatrix(sp.Matrix(exprs[2]).applyfunc(lift))
         self.model = design.model
 
     @cached_property
