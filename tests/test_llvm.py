@@ -23,17 +23,17 @@ from idapbc.sim import _llvm, compile_closed_loop
 from idapbc.sim._native import _LLVM_FUNCTIONS
 
 
-@nb.njit(cache=True)
+@nb.njit
 def _call_rhs(f, t, x, w, dx, d):
     f(t, x, w, dx, d)
 
 
-@nb.njit(cache=True)
+@nb.njit
 def _call_obs(f, x, w, d):
     return f(x, w, d)
 
 
-@nb.njit(cache=True)
+@nb.njit
 def _call_len(f, x, w, o):
     f(x, w, o)
 
@@ -115,12 +115,23 @@ def test_bad_backend_name_is_an_error(monkeypatch):
         compile_closed_loop(_planar_controller())
 
 
-def test_an_untranslatable_construct_falls_back_to_numba():
+def test_an_untranslatable_construct_falls_back_to_numba(monkeypatch, tmp_path):
     t = sp.Symbol("t", real=True)
-    loop = compile_closed_loop(_planar_controller(), matched=[sp.Mod(t, 1) / 10, sp.Integer(0)])  # prints t % 1
-    assert loop.backend == "numba" and "Mod" in loop.backend_note
-    tr = loop.run([4.0, -2.0, 0.0], None, 2.0)
-    assert tr.metrics["stop_reason"] == "completed"
+    saw = [sp.Mod(t, 1) / 10 + sp.Rational(1, 7), sp.Integer(0)]  # a sawtooth: printed as t % 1, translated
+    _compare_with_python(compile_closed_loop(_planar_controller(), matched=[sp.Mod(t, 1) / 10, sp.Integer(0)]), seed=3)
+
+    def refuse(*args, **kw):
+        raise _llvm.Unsupported("a construct outside the subset")
+
+    monkeypatch.setattr(_llvm, "translate", refuse)
+    fallback = compile_closed_loop(_planar_controller(), matched=saw, directory=tmp_path)  # no object code there
+    assert fallback.backend == "numba" and "outside the subset" in fallback.backend_note
+    monkeypatch.undo()
+    monkeypatch.setattr("idapbc.sim._native._LOADED", {})
+    loop = compile_closed_loop(_planar_controller(), matched=saw, directory=tmp_path)  # the same module, translated
+    assert loop.backend == "llvm" and loop.module is fallback.module
+    a, b = loop.run([4.0, -2.0, 0.0], None, 2.0), fallback.run([4.0, -2.0, 0.0], None, 2.0)
+    assert a.metrics["stop_reason"] == b.metrics["stop_reason"] == "completed" and np.max(np.abs(a.q - b.q)) < 1e-12
 
 
 def test_second_process_loads_the_object_code_from_the_cache(tmp_path):
@@ -157,7 +168,7 @@ def _exprs():
 
     def grow(sub):
         return st.one_of(
-            st.tuples(sub, st.sampled_from(["+", "-", "*", "/"]), sub).map(
+            st.tuples(sub, st.sampled_from(["+", "-", "*", "/", "%"]), sub).map(
                 lambda a: (f"({a[0][0]} {a[1]} {a[2][0]})", f"({a[0][1]} {a[1]} {a[2][1]})")),
             st.tuples(sub, st.sampled_from(["2", "3", "-1", "-2", "5", "1/2", "-1/2", "3/2", "-5/2", "0.3", "0"])).map(
                 lambda a: (f"(({a[0][0]})**({a[1]}))", f"_pw({a[0][1]}, {a[1]})")),
@@ -198,7 +209,7 @@ def test_translated_expression_computes_what_python_computes(pair, values, flag)
     assert _agree(out, py, rtol=1e-13), (expr, out, py)
 
 
-@pytest.mark.parametrize("body", ["a = x[0] % 2.0", "a = x[k]", "a = [x[0]]", "a = math.factorial(3)", "for i in range(2):\n        pass"])
+@pytest.mark.parametrize("body", ["a = x[0] // 2.0", "a = x[k]", "a = [x[0]]", "a = math.factorial(3)", "for i in range(2):\n        pass"])
 def test_unsupported_constructs_are_reported(body):
     src = f"def _lengths(x, w, out):\n    k = 0\n    {body}\n    return\n"
     with pytest.raises(_llvm.Unsupported):
@@ -210,3 +221,36 @@ def test_a_loop_built_twice_in_one_process_shares_its_machine_code():
     engines = len(_llvm._ENGINES)
     again = compile_closed_loop(_planar_controller())
     assert again.backend_note == "loaded" and again.functions is first.functions and len(_llvm._ENGINES) == engines
+
+
+_X, _Y = sp.symbols("x_0 x_1", real=True)
+_FUNCTIONS = [sp.sign(_X), sp.Heaviside(_X), sp.Abs(_X), sp.Min(_X, _Y), sp.Max(_X, _Y, 0), sp.floor(_X), sp.ceiling(_X),
+              sp.Mod(_X, 2), sp.Mod(_X, -0.7), sp.cot(_X), sp.sec(_X), sp.csc(_X), sp.acot(_X), sp.log(_X, 2), sp.cbrt(_X),
+              sp.real_root(_X, 3), sp.Piecewise((_X, _X < 0), (_Y, True)), sp.sinc(_X), sp.asinh(_X), sp.acosh(1 + _X**2),
+              sp.atanh(_X / 10), sp.erf(_X), sp.erfc(_X), sp.log(1 + _X**2), sp.sqrt(_X**2 + _Y**2), _X ** sp.Rational(5, 3),
+              _X**_Y, sp.gamma(_X), sp.loggamma(2 + _X**2), sp.asin(_X / 10), sp.acos(_X / 10), sp.atan2(_Y, _X),
+              sp.tanh(_X), sp.sinh(_X) / sp.cosh(_X), sp.exp(_X) * sp.pi, _X**-3, 1 / sp.sqrt(_X) ** 5]
+
+
+@pytest.mark.parametrize("expr", _FUNCTIONS, ids=str)
+def test_sympy_functions_of_models_compute_what_their_python_computes(expr):
+    """What SymPy's printer emits for the functions a model or disturbance may use (the generator's printer)."""
+    from idapbc.sim._native import _Printer
+
+    src = f"def _lengths(x, w, out):\n    x_0 = x[0]\n    x_1 = x[1]\n    out[0] = {_Printer().doprint(expr)}\n    return\n"
+    ir = _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})
+    f = _llvm.Address(_llvm.load_object(_llvm.compile_ir(ir), ["idapbc_lengths"])["idapbc_lengths"], K.LEN_SIG, "", "")
+    ns = {"math": math}
+    exec(src, ns)
+    checked = 0
+    for xv in (-2.3, -0.7, 0.0, 0.4, 1.9):
+        for yv in (-1.1, 0.6):
+            x, py, out = np.array([xv, yv]), np.zeros(1), np.zeros(1)
+            try:
+                ns["_lengths"](x, np.zeros(2), py)
+            except (ArithmeticError, ValueError, TypeError):  # outside the function's domain in Python
+                continue
+            _call_len(f, x, np.zeros(2), out)
+            assert _agree(out, py, rtol=1e-13), (xv, yv, out, py)
+            checked += 1
+    assert checked >= 3

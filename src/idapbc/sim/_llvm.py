@@ -22,7 +22,7 @@ exceptions): ``min``/``max`` of two values as Python (the first unless the
 second is strictly smaller/larger), comparisons ordered except ``!=``,
 ``if``/``else`` as branches, integer powers by repeated squaring and
 half-integer ones through ``sqrt``.  Any construct outside this subset
-(loops, ``%``, non-constant indices, ...) raises :class:`Unsupported` and the
+(loops, ``//``, non-constant indices, ...) raises :class:`Unsupported` and the
 caller falls back to numba.
 """
 
@@ -205,6 +205,8 @@ class _Function:
                 return self.op("fdiv", a, b, lambda x, y: x / y)
             if isinstance(node.op, ast.Pow):
                 return self.power(a, b)
+            if isinstance(node.op, ast.Mod):
+                return self.modulo(a, b)
             raise Unsupported(type(node.op).__name__)
         if isinstance(node, ast.Compare):
             left = self.expr(node.left)
@@ -251,6 +253,19 @@ class _Function:
                 r = s if k == 0 else self.op("fmul", self.integer_power(a, k), s)
                 return r if c > 0 else self.op("fdiv", _constant(1.0), r)
         return self.call("llvm.pow.f64", a, b)
+
+    def modulo(self, a: _Value, b: _Value) -> _Value:
+        """Python's float ``a % b``: C's fmod moved to the sign of ``b`` (a zero takes the sign of ``b``)."""
+        a, b = self.num(a), self.num(b)
+        r = self.call("fmod", a, b)
+        zero = _constant(0.0)
+        nonzero = _Value(self.emit(f"fcmp une double {r.ref}, {zero.ref}"), "i1")
+        r_neg = _Value(self.emit(f"fcmp olt double {r.ref}, {zero.ref}"), "i1")
+        b_neg = _Value(self.emit(f"fcmp olt double {b.ref}, {zero.ref}"), "i1")
+        differ = _Value(self.emit(f"xor i1 {r_neg.ref}, {b_neg.ref}"), "i1")
+        adjust = _Value(self.emit(f"and i1 {nonzero.ref}, {differ.ref}"), "i1")
+        r = self.select(adjust, self.op("fadd", r, b), r)
+        return self.select(nonzero, r, self.call("copysign", zero, b))
 
     def integer_power(self, a: _Value, k: int) -> _Value:
         result: _Value | None = None
