@@ -38,11 +38,6 @@ class _Deferred:
         self._fn: Callable[..., Any] | None = None
         self._lock = threading.Lock()
 
-    @property
-    def generated(self) -> bool:
-        """Whether the function has been generated yet."""
-        return self._fn is not None
-
     def __call__(self, *values: Any) -> Any:
         fn = self._fn
         if fn is None:
@@ -51,10 +46,6 @@ class _Deferred:
                     self._fn = sp.lambdify(self._args, self._make(), modules="numpy", cse=self._cse)
                 fn = self._fn
         return fn(*values)
-
-
-def _lambdify(args: list[sp.Symbol], make: Callable[[], list[sp.Basic]]) -> Callable[..., list[np.ndarray]]:
-    return _Deferred(args, make)
 
 
 def _gradient_stack(mat: sp.MatrixBase, coords: tuple[sp.Symbol, ...]) -> list[sp.Matrix]:
@@ -113,7 +104,7 @@ def compile_model(model: MechanicalModel) -> CompiledModel:
                                sp.Integer(0)]
         return out + ([] if M_constant else _gradient_stack(model.M, model.coordinates))
 
-    terms = _lambdify(args, exprs)
+    terms = _Deferred(args, exprs)
     V = _Deferred(args, lambda: model.V, cse=False)
     outputs = {k: _Deferred(args, lambda v=v: v) for k, v in model.outputs.items()}
     return CompiledModel(model, M_constant, terms, V, outputs, time.perf_counter() - start)
@@ -179,7 +170,7 @@ def compile_design(design: Design, compiled_model: CompiledModel | None = None) 
         out: list[sp.Basic] = [sp.Matrix(design.Md), sp.Matrix(design.grad_Vd), sp.Matrix(design.J2)]
         return out + ([] if Md_constant else _gradient_stack(design.Md, model.coordinates))
 
-    terms = _lambdify(args, exprs)
+    terms = _Deferred(args, exprs)
     Vd = _Deferred(list(model.coordinates) + list(model.parameters), lambda: design.Vd, cse=False)
     return CompiledDesign(design, cm, Md_constant, design.Md_equals_M, J2_zero, model.param_values(), np.array(design.Kv),
                           np.array(design.target), terms, Vd, time.perf_counter() - start)

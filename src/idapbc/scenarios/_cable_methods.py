@@ -123,10 +123,11 @@ def run_legs(scenario: Any) -> Trajectory:
     base = dict(scenario.config.get("design", {}))
     base.pop("target", None)
     base.pop("target_lengths", None)
-    matched, unmatched = scenario.disturbances
-    exprs = scenario.disturbance_exprs
     plant, plant_params = scenario.plant
     native = scenario.integrator == "numba"
+    # the native loop takes the disturbance formulas, SciPy their NumPy functions
+    exprs = scenario.disturbance_exprs if native else (None, None)
+    matched, unmatched = (None, None) if native else scenario.disturbances
     realism = realism_options(sim)
     tsym = sp.Symbol("t", real=True)
     parts: list[Trajectory] = []

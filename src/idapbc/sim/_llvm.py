@@ -32,6 +32,7 @@ import ast
 import ctypes
 import ctypes.util
 import math
+import re
 import struct
 import threading
 from collections.abc import Callable, Iterable, Mapping
@@ -422,8 +423,6 @@ def _array_type() -> str:
     from numba.core.registry import cpu_target
 
     ty = str(cpu_target.target_context.data_model_manager.lookup(nt.float64[::1]).get_value_type())
-    import re
-
     return re.sub(r"i8\*|double\*", "ptr", ty)
 
 

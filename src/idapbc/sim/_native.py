@@ -1,18 +1,18 @@
-"""Native closed loops: SymPy -> Python source -> numba, cached on disk by a hash of the source.
+"""Native closed loops: SymPy -> Python source -> machine code (llvmlite, or numba), cached on disk.
 
 :func:`compile_closed_loop` prints the model terms (M, dM/dq, grad V, G, R),
 the design terms (Md, dMd/dq, grad Vd, J2(q, p), Vd), the cable lengths and the
 disturbances of t as straight-line Python (``sympy.cse`` + SymPy's Python code
-printer) in three functions with fixed signatures, ``rhs``, ``observe`` (Hd)
-and ``lengths`` (the generic IDA-PBC law (2.15)/(2.19), the plant (2.18),
-saturation (5.48) and, for m > n, the tension distribution of
-control/_redundant.py), and writes the module to
-``<cache>/idapbc_native_<hash>.py``.  The functions are
-``numba.njit(signature, cache=True)``: numba's cache lives beside that file, so a
-second process with the same expressions imports it without recompiling.  The
-integrators (:mod:`idapbc.sim._kernel`) take the three functions as
-first-class function values and are compiled once per installation, not per
-model.  The cache directory is ``$IDAPBC_CACHE_DIR`` or
+printer) in four functions with fixed signatures, ``_rhs``, ``_observe`` (Hd),
+``_lengths`` and ``_rhs_full`` (held input, plant parameters that differ): the
+generic IDA-PBC law (2.15)/(2.19), the plant (2.18), saturation (5.48) and,
+for m > n, the tension distribution of control/_redundant.py.  The module is
+written to ``<cache>/idapbc_native_<hash>.py``; :mod:`idapbc.sim._llvm`
+translates the four functions to machine code, cached beside it (numba
+compiles them instead for a construct the translator does not handle, or with
+``IDAPBC_NATIVE_BACKEND=numba``).  The integrators (:mod:`idapbc.sim._kernel`)
+take the functions as first-class function values and are compiled by numba
+once per installation, not per model.  The cache directory is ``$IDAPBC_CACHE_DIR`` or
 ``~/.cache/idapbc/native``.
 
 The integrators reproduce SciPy's step-size control: ``method="dopri5"`` (the
@@ -414,10 +414,10 @@ def generate_source(controller: IDAPBCController, matched: Sequence[sp.Expr] | N
     tail = [*ind(dist + pp.lines), *ind([f"dx[{i}] = {printer.doprint(v[i])}" for i in range(n)]
                                          + [f"dx[{n + i}] = {printer.doprint(pdot[i])}" for i in range(n)]), "", ""]
     # rhs: continuous control of a plant with the controller's parameters (the common case): the law, then the
-    # plant from the law's terms; compiled at import
+    # plant from the law's terms
     rhs = ["def _rhs(t, x, w, dx, dist):", *ind(state + load_c + pk.lines + saturation(uu2)),
            *ind(alias), *tail]
-    # the general closed loop (held input, plant parameters that differ): compiled at first use (rhs_full())
+    # the general closed loop (held input, plant parameters that differ)
     rhs_full = ["def _rhs_full(t, x, w, dx, dist):",
                 *ind(state + load_p), "    held = w[0] != 0.0", "    if held:",
                 *ind([f"ua_{a} = w[{off['uheld'] + a}]" for a in range(m)]
@@ -462,13 +462,15 @@ def _jit(sig: str) -> str:
 
 _KERNEL_SOURCE = Path(__file__).with_name("_kernel.py").read_text()
 _GENERATOR_SOURCE = Path(__file__).read_text()  # this file: a change of the generator changes every key
-_GENERATOR_VERSION = "11"  # 6: three functions with fixed signatures, generic kernel in idapbc.sim._kernel; 7: fast tanh
 
 
-def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None) -> str:
-    """Hash of everything the generated source depends on (no code generation)."""
+def _key(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, unmatched: Sequence[sp.Expr] | None,
+         common: Sequence[str] | None = None) -> str:
+    """Hash of everything the generated source depends on (no code generation): :func:`_common_parts` (pass
+    them as ``common`` when already computed) and the design's lifted expressions."""
     d = _lifted(controller.compiled.design)
-    parts = [*_common_parts(controller, matched, unmatched), sp.srepr(d.Md), sp.srepr(d.Vd), sp.srepr(d.J2)]
+    parts = [*(common if common is not None else _common_parts(controller, matched, unmatched)), sp.srepr(d.Md),
+             sp.srepr(d.Vd), sp.srepr(d.J2)]
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
 
 
@@ -478,7 +480,7 @@ def _common_parts(controller: IDAPBCController, matched: Sequence[sp.Expr] | Non
 
     cd = controller.compiled
     mdl = cd.design.model
-    return [_GENERATOR_VERSION, numba.__version__, sys.version, _KERNEL_SOURCE, _GENERATOR_SOURCE,
+    return [numba.__version__, sys.version, _KERNEL_SOURCE, _GENERATOR_SOURCE,
             str(bool(cd.Md_equals_M)), str(_kv_diagonal(controller)),
             sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
             sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")),
@@ -494,8 +496,8 @@ def _resolve(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, un
     design's raw expressions: a cached run reads it instead of lifting again.
     """
     design = controller.compiled.design
-    parts = _common_parts(controller, matched, unmatched) + [sp.srepr(design.Md), sp.srepr(design.Vd),
-                                                               sp.srepr(design.J2)]
+    common = _common_parts(controller, matched, unmatched)
+    parts = [*common, sp.srepr(design.Md), sp.srepr(design.Vd), sp.srepr(design.J2)]
     raw = hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
     index = directory / f"idapbc_index_{raw}.json"
     try:
@@ -505,7 +507,7 @@ def _resolve(controller: IDAPBCController, matched: Sequence[sp.Expr] | None, un
             return key, values
     except (OSError, ValueError, KeyError, TypeError):
         pass  # no index yet (or an unreadable one): lift, and write it
-    key, values = _key(controller, matched, unmatched), _lifted(design).values
+    key, values = _key(controller, matched, unmatched, common), _lifted(design).values
     text = json.dumps({"key": key, "values": [float.hex(float(v)) for v in values]})
     atomic_write_bytes(index, lambda fh: fh.write(text.encode()))
     return key, values
