@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,38 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from idapbc._io import atomic_write_bytes, json_safe
+
 __all__ = ["Trajectory", "atomic_write_bytes", "json_safe"]
 
 _ARRAYS = ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target")
-
-
-def json_safe(obj: Any) -> Any:
-    """A copy of nested dicts/lists with non-finite floats replaced by ``None`` (strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    return obj
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], write: Any) -> Path:
-    """Write through ``write(fileobj)`` to a temporary file, then rename over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 @dataclass(frozen=True, eq=False)

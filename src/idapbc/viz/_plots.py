@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from idapbc.sim import atomic_write_bytes  # noqa: E402
+from idapbc._io import atomic_write_bytes  # noqa: E402
 
 if TYPE_CHECKING:
     from idapbc.sim import Trajectory
