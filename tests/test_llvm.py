@@ -62,7 +62,7 @@ def _compare_with_python(loop, seed=0, trials=40):
     base = loop.work(loop._options(1.0, 2, None, None, None, None, True, 1e-8, 1e-10), loop.thc[:len(loop.model.parameters)])
     with np.errstate(all="ignore"):
         for k in range(trials):
-            x = np.asarray(loop.controller.compiled.target.tolist() * 2, dtype=float)[:2 * n]
+            x = np.asarray(loop.controller.program.target.tolist() * 2, dtype=float)[:2 * n]
             x = x + rng.normal(scale=0.3, size=2 * n)
             w1 = base.copy()
             w1[1] = float(k % 2)  # saturation on and off
@@ -235,7 +235,7 @@ _FUNCTIONS = [sp.sign(_X), sp.Heaviside(_X), sp.Abs(_X), sp.Min(_X, _Y), sp.Max(
 @pytest.mark.parametrize("expr", _FUNCTIONS, ids=str)
 def test_sympy_functions_of_models_compute_what_their_python_computes(expr):
     """What SymPy's printer emits for the functions a model or disturbance may use (the generator's printer)."""
-    from idapbc.sim._native import _Printer
+    from idapbc.numeric._program import Printer as _Printer
 
     src = f"def _lengths(x, w, out):\n    x_0 = x[0]\n    x_1 = x[1]\n    out[0] = {_Printer().doprint(expr)}\n    return\n"
     ir = _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})

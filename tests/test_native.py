@@ -15,10 +15,9 @@ from hypothesis import strategies as st
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Design, potential_shaping
 from idapbc.model import MechanicalModel, get_model
-from idapbc.numeric import compile_design
+from idapbc.numeric import compile_design, generate_source
 from idapbc.scenarios import load_scenario
 from idapbc.sim import compile_closed_loop, simulate, simulate_batch
-from idapbc.sim._native import generate_source
 
 
 def _planar_controller(**kw):
@@ -113,7 +112,7 @@ def test_general_model_matches_scipy_with_disturbances(general):
 
 
 def test_generated_code_has_no_dense_linear_algebra(general):
-    src = generate_source(general[0])
+    src = generate_source(general[0].program)
     assert "linalg" not in src and "def _observe(" in src and "def _rhs(" in src and "def _lengths(" in src
     assert "run_one" not in src  # the integrator is the shared kernel (idapbc.sim._kernel), compiled once
 
@@ -226,7 +225,7 @@ def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
         "d = potential_shaping(get_model('planar-ucdr'), [3.0, -3.5, None], invariants='chi_psi', gains=0.1, Kv=3.0)\n"
         "c = IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind='tension'))\n"
         "loop = compile_closed_loop(c)\n"
-        "s = loop.module.numba_functions()[0].stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
+        "from idapbc.sim import _kernel as k\ns = loop.module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG)[0].stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
     )
     # the numba backend (the llvm one's object cache: tests/test_llvm.py)
     env = dict(os.environ, IDAPBC_NATIVE_BACKEND="numba")
@@ -273,14 +272,15 @@ def test_batch_metrics_from_the_steps_agree_with_dense_samples(planar_loop):
 def test_designs_that_differ_only_in_their_numbers_share_one_module():
     """Gains equal (the default k3 = k4), different, swapped, and another target: one generated module; the
     lifted constants reproduce each design exactly."""
-    from idapbc.sim._native import _key, _lifted
+    from idapbc.numeric import lifted as _lifted
+    from idapbc.numeric._codegen import _common_parts, _key
 
     variants = [[], ["design.gains.k3=0.12"], ["design.gains.k3=0.13", "design.gains.k4=0.15"],
                 ['design.target=[3.2,-3.4,"null"]']]
     keys = set()
     for sets in variants:
         sc = load_scenario("planar-ucdr", sets)
-        keys.add(_key(sc.controller, None, None))
+        keys.add(_key(sc.controller.program, _common_parts(sc.controller.program, None, None)))
         lifted = _lifted(sc.design)
         back = dict(zip(lifted.symbols, lifted.values, strict=True))
         at = dict(zip(sc.model.coordinates, (3.1, -3.3, -0.2), strict=True))

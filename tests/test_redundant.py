@@ -10,7 +10,7 @@ from idapbc.control import IDAPBCController, InputBounds, distribute_tensions
 from idapbc.control._redundant import reference_tensions
 from idapbc.design import certify, potential_shaping
 from idapbc.model import CableRobot
-from idapbc.numeric import compile_design
+from idapbc.numeric import compile_design, layout
 from idapbc.sim import _kernel, compile_closed_loop, simulate
 
 
@@ -26,7 +26,7 @@ def _problem(seed: int, n: int, extra: int, finite_upper: bool):
 
 def _kernel_distribute(G, f, lo, hi, margin=1.0):
     n, m = G.shape
-    off = _kernel.layout(n, m, 0, 0)
+    off = layout(n, m, 0, 0)
     w = np.zeros(off["size"])
     w[off["margin"]] = margin
     w[off["lo"]:off["lo"] + m] = lo

@@ -1,33 +1,39 @@
-"""The IDA-PBC law (2.15) with natural damping (2.18)-(2.20) and saturation (5.47).
+"""A controller is a value: a law (a :class:`~idapbc.numeric.ControllerProgram`) with its bounds.
 
-With ``v = M^-1 p`` and ``w = Md^-1 p`` (so ``grad_p Hd = w``), the closed
-loop (2.19) is matched by
-
-    G u = grad_q H + R v - Md M^-1 grad_q Hd + J2 w
-          - 1/2 (R M^-1 Md + Md M^-1 R) w - G Kv G^T w,
-
-and u is its least-squares solution (``(G^T G)^-1 G^T``, (2.15)), solved
-numerically at each call.  Without natural damping this is exactly (2.15):
-``u_es = (G^T G)^-1 G^T (grad_q H - Md M^-1 grad_q Hd + J2 Md^-1 p)``,
-``u_di = -Kv G^T grad_p Hd``.  Bounds saturate the whole law, as in (5.47).
+Every law is evaluated through the code generated from its program (the same
+source as the native loop's): :meth:`Controller.evaluate` gives the applied
+input (saturated (5.48), tensions distributed for m > n) and ``z'``.
+:class:`IDAPBCController` builds the program of a compiled design and a law of
+:mod:`idapbc.control._laws` (``"ida-pbc"`` by default).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
 from idapbc.control._bounds import InputBounds
-from idapbc.control._redundant import distribute_tensions
-from idapbc.numeric import CompiledDesign
+from idapbc.control._laws import make_program
+from idapbc.numeric import (
+    CompiledDesign,
+    ControllerProgram,
+    StateLayout,
+    controller_vector,
+    load_program_module,
+    py_distribute,
+    work_vector,
+)
 
-__all__ = ["IDAPBCController"]
+__all__ = ["Controller", "IDAPBCController"]
 
 
 @dataclass(frozen=True, eq=False)
-class IDAPBCController:
-    """``u(t, q, p)`` of (2.15) for a compiled design, with optional bounds.
+class Controller:
+    """A law with its own state and its input bounds.
 
     Examples
     --------
@@ -40,40 +46,108 @@ class IDAPBCController:
     [19.773, 19.773]
     """
 
-    compiled: CompiledDesign
+    program: ControllerProgram
     bounds: InputBounds | None = None
     margin: float = 1.0  # redundant robots (m > n): reference tension above a one-sided bound (control/_redundant.py)
+    compiled: CompiledDesign | None = None  # the compiled design the law was built from, if any
 
     def __post_init__(self) -> None:
-        m = self.compiled.design.model
+        m = self.program.model
         if self.bounds is None:
             object.__setattr__(self, "bounds", InputBounds.create(m.m, input_kind=m.input_kind, names=m.input_names))
 
-    def unsaturated(self, q: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """The law (2.15)/(2.19) before saturation."""
-        cd = self.compiled
-        theta = cd.theta
-        M, v, gH, G, R = cd.model.momentum_gradient(q, p, theta)
-        Md, dMd, gVd, J2 = cd.terms(q, p)
-        w = v if cd.Md_equals_M else np.linalg.solve(Md, p)
-        gHd = gVd if cd.Md_constant else gVd - 0.5 * np.einsum("i,kij,j->k", w, dMd, w)
-        if cd.Md_equals_M:
-            rhs = gH - gHd + J2 @ w  # w = v: the natural-damping terms cancel
-        else:
-            MdMi = Md @ np.linalg.inv(M)
-            rhs = gH + R @ v - MdMi @ gHd + J2 @ w - 0.5 * (R @ v + MdMi @ (R @ w))
-        if G.shape[1] > G.shape[0]:  # more inputs than coordinates: distribute the force G u (control/_redundant.py)
+    @property
+    def law(self) -> str:
+        return self.program.law
+
+    @property
+    def model(self) -> Any:
+        return self.program.model
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.program.target
+
+    @property
+    def layout(self) -> StateLayout:
+        return StateLayout(tuple(self.program.model.coordinate_names), self.program.z_names)
+
+    @cached_property
+    def _generated(self) -> tuple[Any, np.ndarray]:
+        module, _, values = load_program_module(self.program)
+        return module, controller_vector(self.program, values)
+
+    def _work(self, saturate: bool = True) -> tuple[Any, np.ndarray]:
+        """The generated module and a fresh work vector (the law writes its outputs into it)."""
+        cache = self.__dict__.setdefault("_works", {})
+        if saturate not in cache:
+            module, thc = self._generated
             assert self.bounds is not None
-            return distribute_tensions(G, rhs - G @ (cd.Kv @ (G.T @ w)), self.bounds.lower, self.bounds.upper,
-                                       self.margin)
-        GtG = G.T @ G
-        u_es = np.linalg.solve(GtG, G.T @ rhs)
-        return u_es - cd.Kv @ (G.T @ w)
+            cache[saturate] = (module, work_vector(module, self.program, thc, self.program.model.param_values(),
+                                                   np.asarray(self.bounds.lower), np.asarray(self.bounds.upper),
+                                                   saturate and self.bounds.active, self.margin))
+        module, w = cache[saturate]
+        return module, w.copy()
 
-    def __call__(self, t: float, q: np.ndarray, p: np.ndarray) -> np.ndarray:
-        u = self.unsaturated(q, p)
-        assert self.bounds is not None
-        return self.bounds.saturate(u) if self.bounds.active else u
+    def _state(self, q: Any, p: Any, z: Any) -> np.ndarray:
+        n, nz = self.program.model.n, self.program.nz
+        zz = self.program.z0 if z is None else np.asarray(z, dtype=float).reshape(-1)
+        q, p = np.asarray(q, dtype=float).reshape(-1), np.asarray(p, dtype=float).reshape(-1)
+        if q.shape != (n,) or p.shape != (n,) or zz.shape != (nz,):
+            raise ValueError(f"the law {self.law!r} takes q, p of {n} entries and z of {nz} "
+                             f"({list(self.program.z_names)}); got {q.size}, {p.size}, {zz.size}")
+        return np.concatenate([q, p, zz])
 
-    def Hd(self, q: np.ndarray, p: np.ndarray) -> float:
-        return self.compiled.Hd(q, p)
+    def evaluate(self, t: float, q: Any, p: Any, z: Any = None, *, saturate: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(u, z')``: the applied input (saturated, tensions distributed) and the controller state's rate."""
+        module, w = self._work(saturate)
+        x = self._state(q, p, z)
+        dx = np.zeros(x.size)
+        module._law(float(t), x, w, dx, py_distribute)
+        off, m, n = module.LAYOUT, self.program.model.m, self.program.model.n
+        return w[off["u"]:off["u"] + m].copy(), dx[2 * n:].copy()
+
+    def unsaturated(self, q: Any, p: Any, z: Any = None, t: float = 0.0) -> np.ndarray:
+        """The law before saturation (for m > n: the distributed tensions)."""
+        return self.evaluate(t, q, p, z, saturate=False)[0]
+
+    def __call__(self, t: float, q: Any, p: Any, z: Any = None) -> np.ndarray:
+        return self.evaluate(t, q, p, z)[0]
+
+    def storage(self, q: Any, p: Any, z: Any = None) -> float:
+        """The law's storage function (Hd (2.10) for IDA-PBC, Hd_new (6.5) for the observer)."""
+        module, w = self._work()
+        return float(module._observe(self._state(q, p, z), w, py_distribute))
+
+    def Hd(self, q: Any, p: Any, z: Any = None) -> float:
+        return self.storage(q, p, z)
+
+    def monitors(self, t: float, q: Any, p: Any, z: Any = None) -> dict[str, float]:
+        """The law's named monitor signals at one point."""
+        module, w = self._work()
+        out = np.zeros(max(1, module.NMON))
+        module._monitors(float(t), self._state(q, p, z), w, out, py_distribute)
+        return {name: float(out[k]) for k, name in enumerate(self.program.monitors)}
+
+    def monitor_table(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Monitor signals (rows of ``x = (q, p, z)`` at times ``t``), shape (len(t), number of monitors)."""
+        module, w = self._work()
+        k = module.NMON
+        out = np.zeros((len(t), k))
+        row = np.zeros(max(1, k))
+        for i in range(len(t)):
+            module._monitors(float(t[i]), np.ascontiguousarray(x[i], dtype=float), w, row, py_distribute)
+            out[i] = row[:k]
+        return out
+
+
+class IDAPBCController(Controller):
+    """The controller of a compiled design: IDA-PBC (2.15) by default, or another law built on the design.
+
+    ``IDAPBCController(compiled, bounds=None, margin=1.0, law="ida-pbc", params=None)``; ``params`` are the law's
+    (e.g. ``{"A": 10.0}`` for ``law="observer"``; ``Kv`` defaults to the design's).
+    """
+
+    def __init__(self, compiled: CompiledDesign, bounds: InputBounds | None = None, margin: float = 1.0, *,
+                 law: str = "ida-pbc", params: Mapping[str, Any] | None = None) -> None:
+        super().__init__(make_program(law, compiled, params), bounds, margin, compiled)

@@ -42,6 +42,8 @@ from numba import types as nt
 from scipy.integrate import RK45
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
+from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
+
 __all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
 
 _F = nt.float64
@@ -104,24 +106,7 @@ def entry(dispatcher: object) -> object:
         return dispatcher
 
 
-# header of the work vector; the rest is laid out by `layout`
-W_HELD = 0  # 1.0: the input is the held one (zero-order hold), else the law
-W_SAT = 1  # 1.0: saturate the law into [lo, hi] (5.48)
-W_MARGIN = 2  # reference tension above a one-sided bound (tension distribution)
-W_SAME = 3  # 1.0: the plant's parameters are the controller's (set once per run: rhs then reuses the law's terms)
-W_LO = 4
-
-
-def layout(n: int, m: int, n_plant: int, n_ctrl: int) -> dict[str, int]:
-    """Offsets of the blocks of the work vector ``w`` (and its size, ``"size"``)."""
-    off = {"held": W_HELD, "sat": W_SAT, "margin": W_MARGIN, "same": W_SAME, "lo": W_LO}
-    k = W_LO
-    for name, size in (("lo", m), ("hi", m), ("uheld", m), ("u", m), ("uu", m), ("thp", n_plant), ("thc", n_ctrl),
-                       ("Kv", m * m), ("G", n * m), ("f", n), ("scratch", n * n + 2 * n + 2 * m)):
-        off[name] = k
-        k += size
-    off["size"] = k
-    return off
+# the work vector's header and blocks are laid out by idapbc.numeric.layout (the generated code's contract)
 
 
 # ------------------------------------------------------------------ tension distribution (control/_redundant.py)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau, solve_ivp
 
-from idapbc.control import IDAPBCController
+from idapbc.control import Controller
 from idapbc.errors import SimulationError
 from idapbc.numeric import CompiledModel
 from idapbc.sim._metrics import compute_metrics
@@ -37,7 +37,7 @@ class _NonFinite(Exception):
 
 
 def simulate(
-    controller: IDAPBCController,
+    controller: Controller,
     q0: Sequence[float],
     p0: Sequence[float] | None = None,
     t_final: float = 20.0,
@@ -56,8 +56,13 @@ def simulate(
     box: Any = None,
     saturate: bool = True,
     solve_ivp_kwargs: Mapping[str, Any] | None = None,
+    z0: Sequence[float] | None = None,
 ) -> Trajectory:
-    """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the IDA-PBC law ``u`` (2.15).
+    """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the controller's law, and the
+    controller state ``z' = f_z(t, q, p, z)``: the state is ``x = (q, p, z)``.
+
+    The law is the Python code generated from the controller's program (the native loop's source); the plant is
+    the NumPy model.
 
     ``metrics["stop_reason"]`` says why the run ended: ``completed``,
     ``non_finite``, ``cable_slack`` or ``left_box``, as in ``NativeLoop.run``.
@@ -94,13 +99,15 @@ def simulate(
         (0 when none is given) stops the run with ``cable_slack``.
     solve_ivp_kwargs : mapping, optional
         Further options for ``solve_ivp`` (e.g. ``max_step``).
+    z0 : initial controller state (default: the program's)
 
     Returns
     -------
     Trajectory
     """
-    design_model = controller.compiled.design.model
+    design_model = controller.program.model
     n = design_model.n
+    nz = controller.program.nz
     q0 = np.asarray(q0, dtype=float)
     p0 = np.zeros(n) if p0 is None else np.asarray(p0, dtype=float)
     problems = []
@@ -108,8 +115,11 @@ def simulate(
         problems.append(f"q0 has {q0.size} entries, expected {n} ({list(design_model.coordinate_names)})")
     if p0.shape != (n,):
         problems.append(f"p0 has {p0.size} entries, expected {n}")
-    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(p0))):
-        problems.append("q0 and p0 must be finite")
+    z0 = controller.program.z0 if z0 is None else np.asarray(z0, dtype=float).reshape(-1)
+    if z0.shape != (nz,):
+        problems.append(f"z0 has {z0.size} entries, expected {nz} ({list(controller.program.z_names)})")
+    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(p0)) and np.all(np.isfinite(z0))):
+        problems.append("q0, p0 and z0 must be finite")
     if not (np.isfinite(t_final) and t_final > 0):
         problems.append(f"t_final must be positive and finite, got {t_final}")
     if method not in METHODS:
@@ -126,14 +136,18 @@ def simulate(
     if problems:
         raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
     assert realism is not None
-    plant = plant or controller.compiled.model
+    if plant is None:
+        from idapbc.numeric import compile_model
+
+        plant = controller.compiled.model if controller.compiled is not None else compile_model(design_model)
     theta = plant.model.param_values(plant_params or {})
     options = dict(solve_ivp_kwargs or {})
     nfev = [0]
+    sat = bool(realism.saturate)
 
-    def law(q: np.ndarray, p: np.ndarray) -> np.ndarray:
-        uu = controller.unsaturated(q, p)
-        return bounds.saturate(uu) if realism.saturate else uu
+    def law(x: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The applied input at the (measured) state ``x = (q, p, z)``."""
+        return controller.evaluate(t, x[:n], x[n:2 * n], x[2 * n:], saturate=sat)[0]
 
     def guarded(f: Callable[..., Any]) -> Callable[..., Any]:
         def g(*args: Any) -> Any:
@@ -149,37 +163,40 @@ def simulate(
     @guarded
     def dynamics(t: float, x: np.ndarray, held_u: np.ndarray | None, count: bool = True) -> np.ndarray:
         nfev[0] += count
-        q, p = x[:n], x[n:]
-        u = law(q, p) if held_u is None else held_u
+        q, p = x[:n], x[n:2 * n]
+        u, zdot = controller.evaluate(t, q, p, x[2 * n:], saturate=sat)
+        if held_u is not None:  # the controller state runs on while the input is held (as natively)
+            u = held_u
         _, v, gH, G, R = plant.momentum_gradient(q, p, theta)
         if matched is not None:
             u = u + matched(t)
         pdot = -gH - R @ v + G @ u
         if unmatched is not None:
             pdot = pdot + unmatched(t)
-        return np.concatenate([v, pdot])
+        return np.concatenate([v, pdot, zdot])
 
     law_checked = guarded(law)
     count = samples or max(201, int(round(100 * t_final)) + 1)
     t_eval = np.linspace(0.0, t_final, count)
-    x0 = np.concatenate([q0, p0])
+    x0 = np.concatenate([q0, p0, z0])
     start = time.perf_counter()
     with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
         run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options)
     elapsed = time.perf_counter() - start
     t, X, held, reason = run
-    q, p = X[:, :n], X[:, n:]
-    u_unsat = np.array([controller.unsaturated(qk, pk) for qk, pk in zip(q, p, strict=True)])
+    q, p, z = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
+    u_unsat = np.array([controller.unsaturated(qk, pk, zk, tk) for qk, pk, zk, tk in zip(q, p, z, t, strict=True)])
     if realism.held:
         u = np.array(held)
     else:
         u = bounds.saturate(u_unsat) if realism.saturate else u_unsat
-    Hd = np.array([controller.Hd(qk, pk) for qk, pk in zip(q, p, strict=True)])
+    Hd = np.array([controller.storage(qk, pk, zk) for qk, pk, zk in zip(q, p, z, strict=True)])
+    mons = controller.monitor_table(t, X) if controller.program.monitors else np.zeros((len(t), 0))
     if "cable_lengths" in plant.output_names:
         lengths = np.array([plant.output("cable_lengths", qk, theta) for qk in q])
     else:
         lengths = np.zeros((len(t), 0))
-    target = controller.compiled.target
+    target = controller.program.target
     metrics = compute_metrics(t, q, u, Hd, target, lengths, design_model.input_kind)
     metrics["rhs_evaluations"] = int(nfev[0])
     metrics["integration_s"] = elapsed
@@ -195,14 +212,23 @@ def simulate(
         "q0": q0.tolist(),
         "p0": p0.tolist(),
         "bounds": bounds.to_dict(),
-        "design_method": controller.compiled.design.method,
+        "design_method": None if controller.program.design is None else controller.program.design.method,
+        "law": controller.program.law, "z0": z0.tolist(),
         "disturbance": {"matched": matched is not None, "unmatched": unmatched is not None},
         "control_rate": control_rate, "noise": realism.sigma.tolist(), "seed": seed, "saturate": bool(saturate),
         "box": None if realism.box is None else realism.box.tolist(),
     }
     return Trajectory(t=t, q=q, p=p, u=u, u_unsat=u_unsat, Hd=Hd, lengths=lengths, target=target,
                       coordinate_names=design_model.coordinate_names, input_names=design_model.input_names,
-                      metrics=metrics, meta=meta)
+                      metrics=metrics, meta=meta, z=z, z_names=controller.program.z_names, monitors=mons,
+                      monitor_names=controller.program.monitors)
+
+
+def _measured(x: np.ndarray, noise_row: np.ndarray, n: int) -> np.ndarray:
+    """The state as the controller measures it: noise on (q, p), none on its own state z."""
+    xm = x.copy()
+    xm[:2 * n] += noise_row[:2 * n]
+    return xm
 
 
 def _first_stop(slack: float, box: float) -> str | None:
@@ -225,9 +251,9 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
     reason = "completed"
     try:
         if realism.held:
-            held_u = law(x0[:n] + noise[0, :n], x0[n:] + noise[0, n:])
+            held_u = law(_measured(x0, noise[0], n), 0.0)
         dynamics(0.0, x0, held_u, False)  # finite at the start? (solve_ivp's own first evaluation is counted)
-        u_check = held_u if realism.held else law(x0[:n], x0[n:])
+        u_check = held_u if realism.held else law(x0, 0.0)
         reason = _first_stop(realism.slack_margin(u_check), realism.box_margin(x0[:n])) or reason
     except _NonFinite:
         reason = "non_finite"
@@ -263,7 +289,7 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
         k += 1
         row = noise[min(k, noise.shape[0] - 1)]
         try:
-            held_u = law(x[:n] + row[:n], x[n:] + row[n:])
+            held_u = law(_measured(x, row, n), t)
         except _NonFinite:
             reason = "non_finite"
             break
@@ -288,7 +314,7 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
         events.append(lambda t, x: realism.box_margin(x[:n]))
         names.append("left_box")
     if realism.check_slack and held_u is None:  # a held input is constant: checked at the sample instants
-        events.append(lambda t, x: realism.slack_margin(law(x[:n], x[n:])))
+        events.append(lambda t, x: realism.slack_margin(law(x, t)))
         names.append("cable_slack")
     for ev in events:
         ev.terminal = True  # type: ignore[attr-defined]
