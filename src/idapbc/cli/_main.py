@@ -31,6 +31,11 @@ def report(traj: Trajectory) -> dict[str, Any]:
     out["constants"] = traj.meta.get("constants", {})
     out["coordinates"] = list(traj.coordinate_names)
     out["inputs"] = list(traj.input_names)
+    out["law"] = traj.meta.get("law", "ida-pbc")
+    out["z_final"] = {nm: float(traj.z[-1, k]) for k, nm in enumerate(traj.z_names)} if len(traj.t) else {}
+    out["monitors"] = {nm: {"min": float(traj.monitors[:, k].min()), "max": float(traj.monitors[:, k].max()),
+                            "final": float(traj.monitors[-1, k])}
+                       for k, nm in enumerate(traj.monitor_names)} if len(traj.t) else {}
     return json_safe(out)
 
 

@@ -366,6 +366,13 @@ class ControllerProgram:
     def nz(self) -> int:
         return len(self.z_names)
 
+    def project(self, z: np.ndarray) -> np.ndarray:
+        """``z`` (rows of states) clamped into the box: the value the law sees.  The rate is zeroed at the
+        boundary, so the integrated state leaves the box only by a step's integration error."""
+        if self.z_box is None:
+            return np.asarray(z, dtype=float)
+        return np.clip(np.asarray(z, dtype=float), self.z_box[:, 0], self.z_box[:, 1])
+
     @property
     def lifted_design(self) -> Lifted | None:
         return None if self.design is None else lifted(self.design)

@@ -29,7 +29,11 @@ SCHEMA: dict[str, dict[str, str]] = {
     "simulation": {"q0": "vector", "p0": "vector", "t_final": "positive", "method": "str", "rtol": "positive",
                    "atol": "positive", "samples": "int", "native_method": "str"},
     "disturbance": {"matched": "formulas", "unmatched": "formulas"},
-    "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive"},
+    # the controller law (idapbc.control.LAWS) and its parameters
+    "controller": {"law": "str", "A": "matrix", "Kv": "matrix", "nu0": "vector", "Kp": "matrix", "Kd": "matrix",
+                   "coordinates": "names"},
+    "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive",
+                 "Hd_increase_max": "number"},
 }
 
 
@@ -47,6 +51,7 @@ CHOICES: dict[str, tuple[str, ...]] = {  # extended by register_choice
     "design.shape": ("lncosh", "quadratic"),
     "simulation.method": ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"),
     "simulation.native_method": ("dopri5", "dop853"),  # the compiled loop's integrator (idapbc.sim._kernel)
+    "controller.law": ("ida-pbc", "observer", "pd-gravity"),  # idapbc.control.LAWS
 }
 
 
@@ -101,6 +106,10 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         if isinstance(v, list) and v and all(isinstance(r, list) for r in v):
             return [[_finite(f"{key}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)]
         return _check_value(key, "vector_or_number", v)
+    if kind == "names":
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+            raise ScenarioError(f"{key}: expected a list of names (strings), got {v!r}")
+        return list(v)
     if kind == "formulas":
         if not isinstance(v, list) or not v:
             raise ScenarioError(f"{key}: expected a list of formulas in t (strings or numbers), got {v!r}")

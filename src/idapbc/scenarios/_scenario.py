@@ -16,7 +16,7 @@ import sympy as sp
 
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Certificate, Design, certify
-from idapbc.errors import ModelError, ScenarioError
+from idapbc.errors import DesignError, ModelError, ScenarioError
 from idapbc.expr import parse_expression
 from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
@@ -157,7 +157,13 @@ class Scenario:
 
     @cached_property
     def controller(self) -> IDAPBCController:
-        return IDAPBCController(self.compiled, self.bounds)
+        """``[controller] law`` (default ``"ida-pbc"``) with its parameters, on the scenario's design."""
+        sec = self._section("controller")
+        law = sec.pop("law", "ida-pbc")
+        try:
+            return IDAPBCController(self.compiled, self.bounds, law=law, params=sec)
+        except DesignError as exc:
+            raise ScenarioError([f"controller: {p}" for p in exc.problems]) from exc
 
     @cached_property
     def plant(self) -> tuple[CompiledModel, dict[str, float]]:
@@ -256,9 +262,7 @@ class Scenario:
         metrics["expectations"] = self._expectations(metrics)
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
                     constants=self.design.constants)
-        return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd,
-                          lengths=traj.lengths, target=traj.target, coordinate_names=traj.coordinate_names,
-                          input_names=traj.input_names, metrics=metrics, meta=meta)
+        return traj.replace(metrics=metrics, meta=meta)
 
     def _expectations(self, metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         exp = self._section("expected")
@@ -271,5 +275,8 @@ class Scenario:
         if "settling_time_max" in exp:
             st = metrics["settling_time"]
             out["settling_time_max"] = {"limit": exp["settling_time_max"], "ok": st is not None and st <= exp["settling_time_max"]}
+        if "Hd_increase_max" in exp:  # the law's storage function (Hd, Hd_new, ...) along the samples
+            inc = metrics.get("Hd_max_increase")
+            out["Hd_increase_max"] = {"limit": exp["Hd_increase_max"], "ok": inc is not None and inc <= exp["Hd_increase_max"]}
         return out
 

@@ -320,7 +320,7 @@ class NativeLoop:
             opts["atol"], int(max_steps), False, _NO_ACC, _NO_ACC, 0.0, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
-        q, p, z = Y[:k, :n], Y[:k, n:2 * n], Y[:k, 2 * n:]
+        q, p, z = Y[:k, :n], Y[:k, n:2 * n], program.project(Y[:k, 2 * n:])
         lengths = L[:k, :nl] if nl else np.zeros((k, 0))
         metrics = compute_metrics(T[:k], q, U[:k], HD[:k], program.target, lengths, model.input_kind)
         mons = self.controller.monitor_table(T[:k], Y[:k]) if program.monitors else np.zeros((k, 0))

@@ -184,7 +184,7 @@ def simulate(
         run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options)
     elapsed = time.perf_counter() - start
     t, X, held, reason = run
-    q, p, z = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
+    q, p, z = X[:, :n], X[:, n:2 * n], controller.program.project(X[:, 2 * n:])
     u_unsat = np.array([controller.unsaturated(qk, pk, zk, tk) for qk, pk, zk, tk in zip(q, p, z, t, strict=True)])
     if realism.held:
         u = np.array(held)

@@ -1,0 +1,166 @@
+"""Controllers as programs: stateful laws (observer of Prop. 3), a law that is not IDA-PBC (PD with gravity
+compensation), projection of the controller state, one source for the native loop and the Python route."""
+
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from idapbc import load_scenario
+from idapbc.control import Controller, IDAPBCController, InputBounds
+from idapbc.design import certify, potential_shaping
+from idapbc.errors import DesignError, ScenarioError
+from idapbc.model import CableRobot, get_model
+from idapbc.numeric import ControllerProgram, LawOutput, compile_design
+from idapbc.sim import Trajectory, compile_closed_loop, simulate
+
+
+@pytest.fixture(scope="module")
+def observer():
+    sc = load_scenario("planar-ucdr-observer")
+    return sc, sc.native
+
+
+def test_observer_scenario_converges_with_hd_new_non_increasing(observer):
+    """Fig. 7.4: Prop. 3 converges; Hd_new = Hd + nu^T nu / 2 never increases (6.5); nu returns to 0."""
+    sc, _ = observer
+    tr = sc.run()
+    m = tr.metrics
+    assert m["stop_reason"] == "completed" and m["final_error"] < 1e-3
+    assert all(e["ok"] for e in m["expectations"].values())
+    assert np.all(np.diff(tr.Hd) <= 1e-9) and m["Hd_max_increase"] <= 1e-9
+    assert tr.z_names == ("nu_x", "nu_y", "nu_theta") and tr.z.shape == (tr.t.size, 3)
+    assert np.max(np.abs(tr.z[0])) == 0.0 and np.max(np.abs(tr.z[-1])) < 1e-3 < np.max(np.abs(tr.z))
+    # the storage is the design's Hd plus nu^T nu / 2 (the monitor "Hd" is the design's)
+    assert np.allclose(tr.Hd, tr.monitor("Hd") + 0.5 * np.sum(tr.z ** 2, axis=1), rtol=0, atol=1e-9)
+    assert np.allclose(tr.monitor("nu_norm"), np.linalg.norm(tr.z, axis=1), atol=1e-12)
+
+
+def test_observer_damping_is_not_the_plain_law(observer):
+    """The observer law differs from (2.15) away from rest and equals it at rest with nu = 0."""
+    sc, _ = observer
+    plain = IDAPBCController(sc.compiled, sc.bounds)
+    obs = sc.controller
+    q, p = np.array([3.5, -3.0, 0.1]), np.array([0.4, -0.2, 0.05])
+    assert not np.allclose(plain(0.0, q, p), obs(0.0, q, p, np.zeros(3)))
+    assert np.allclose(plain(0.0, q, np.zeros(3)), obs(0.0, q, np.zeros(3), np.zeros(3)), atol=1e-12)
+    # nu' = -A nu + G Kv G^T Md^-1 p (Md = M here, A = 10 I, Kv = 3 I)
+    _, zdot = obs.evaluate(0.0, q, p, [0.1, 0.2, 0.3])
+    M, v, _, G, _ = sc.compiled.model.momentum_gradient(q, p, sc.model.param_values())
+    assert np.allclose(zdot, -10.0 * np.array([0.1, 0.2, 0.3]) + G @ (3.0 * (G.T @ np.linalg.solve(M, p))), atol=1e-12)
+
+
+def test_stateful_law_native_equals_scipy(observer):
+    sc, loop = observer
+    tr = loop.run([4.0, -2.0, 0.0], None, 8.0, z0=[0.05, -0.02, 0.01])
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 8.0, method="RK45", z0=[0.05, -0.02, 0.01])
+    x = np.c_[tr.q, tr.p, tr.z]
+    xr = np.c_[ref.q, ref.p, ref.z]
+    assert x.shape == xr.shape and np.max(np.abs(x - xr)) < 1e-8
+    assert np.allclose(tr.u, ref.u, atol=1e-7) and np.allclose(tr.Hd, ref.Hd, atol=1e-8)
+    assert np.allclose(tr.monitors, ref.monitors, atol=1e-8)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-0.5, 0.5), min_size=9, max_size=9))
+def test_compiled_law_equals_python_law(observer, x):
+    sc, loop = observer
+    q = np.array([3.5, -3.0, 0.0]) + np.array(x[:3])
+    p, z = np.array(x[3:6]), np.array(x[6:])
+    uu, u, hd = loop.law(q, p, z=z)
+    assert np.allclose(uu, sc.controller.unsaturated(q, p, z), rtol=1e-12, atol=1e-12)
+    assert np.allclose(u, sc.controller(0.0, q, p, z), rtol=1e-12, atol=1e-12)
+    assert hd == pytest.approx(sc.controller.storage(q, p, z), rel=1e-12, abs=1e-12)
+
+
+def test_trajectory_with_controller_state_saves_and_loads(observer, tmp_path):
+    sc, loop = observer
+    tr = loop.run([4.0, -2.0, 0.0], None, 2.0)
+    back = Trajectory.load(tr.save(tmp_path / "obs.npz"))
+    assert back.equals(tr) and back.z_names == tr.z_names and back.monitor_names == ("Hd", "nu_norm")
+
+
+def test_batch_runs_carry_the_controller_state(observer):
+    _, loop = observer
+    x0 = np.array([[4.0, -2.0, 0.0, 0.0, 0.0, 0.0], [3.5, -3.0, 0.1, 0.0, 0.0, 0.0]])
+    met, traj = loop.run_batch(x0, np.tile(loop.model.param_values(), (2, 1)), 40.0, keep=3)
+    assert traj is not None and traj.shape == (2, 3, 9)
+    assert np.all(met[:, 2] < 1e-3)  # final_error
+    with pytest.raises(Exception, match="shape"):
+        loop.run_batch(np.zeros((2, 5)), np.tile(loop.model.param_values(), (2, 1)), 1.0)
+
+
+def test_observer_needs_a_positive_definite_a():
+    with pytest.raises(ScenarioError, match="positive definite"):
+        _ = load_scenario("planar-ucdr-observer", ["controller.A=-1.0"]).controller
+    with pytest.raises(ScenarioError, match="no parameter"):
+        _ = load_scenario("planar-ucdr", ["controller.A=2.0"]).controller
+    with pytest.raises(ScenarioError, match="not one of"):
+        load_scenario("planar-ucdr", ['controller.law="sliding"'])
+
+
+# ---------------------------------------------------------------- a law that is not IDA-PBC
+
+def _point_robot():
+    m, g = sp.symbols("m g", positive=True)
+    return CableRobot(kind="planar-point", anchors=[(0, 0), (4, 0)], attachments=None, mass=m, gravity=(0, -g),
+                      parameters={"m": 2.0, "g": 9.81}, name="point-2").model()
+
+
+def test_pd_with_gravity_compensation_runs_through_the_same_pipeline():
+    """A fully actuated point under two cables: PD + gravity compensation converges, its energy-like storage
+    (kinetic energy + 1/2 e^T Kp e) is non-increasing, and the native loop equals the Python route."""
+    model = _point_robot()
+    d = potential_shaping(model, [2.0, -2.0], gains=1.0, Kv=1.0)
+    assert certify(d).ok
+    ctrl = IDAPBCController(compile_design(d), InputBounds.create(2, 0.0, 200.0, input_kind="tension"), law="pd-gravity",
+                            params={"Kp": 20.0, "Kd": [8.0, 8.0], "coordinates": ["x", "y"]})
+    assert ctrl.law == "pd-gravity" and ctrl.program.design is None
+    # gravity compensation: at rest at the target the input holds the weight (G u = grad V)
+    u = ctrl(0.0, [2.0, -2.0], [0.0, 0.0])
+    G = np.array(sp.Matrix(model.G).subs({**dict(zip(model.coordinates, (2.0, -2.0), strict=True)),
+                                          **dict(zip(model.parameter_symbols, model.param_values(), strict=True))}),
+                 dtype=float)
+    assert np.allclose(G @ u, [0.0, 2.0 * 9.81], atol=1e-10)
+    loop = compile_closed_loop(ctrl)
+    tr = loop.run([1.0, -1.0], None, 10.0)
+    ref = simulate(ctrl, [1.0, -1.0], None, 10.0, method="RK45")
+    assert tr.metrics["final_error"] < 1e-4 and tr.metrics["stop_reason"] == "completed"
+    assert np.max(np.abs(np.c_[tr.q, tr.p] - np.c_[ref.q, ref.p])) < 1e-8
+    assert tr.metrics["Hd_max_increase"] <= 1e-9
+
+
+def test_pd_gravity_needs_its_gains():
+    d = potential_shaping(_point_robot(), [2.0, -2.0], gains=1.0, Kv=1.0)
+    with pytest.raises(DesignError, match="needs Kp"):
+        IDAPBCController(compile_design(d), law="pd-gravity", params={"Kd": 1.0})
+    with pytest.raises(DesignError, match="distinct names"):
+        IDAPBCController(compile_design(d), law="pd-gravity", params={"Kp": 1.0, "Kd": 1.0, "coordinates": ["w"]})
+
+
+# ---------------------------------------------------------------- projection of the controller state
+
+def ramp_law(ctx):
+    """u = 0 and an integrator z' = c (c = params['c']) projected onto [0, 0.5] (a test law)."""
+    c = ctx.param("c")[0, 0]
+    return LawOutput(u=[sp.Integer(0)] * ctx.m, zdot=[c])
+
+
+@pytest.mark.parametrize("c", [1.0, -1.0])
+def test_projection_clamps_the_state_and_zeroes_the_outward_rate(c):
+    model = get_model("ball-beam")
+    prog = ControllerProgram("ramp", model, np.zeros(model.n), ramp_law, z_names=("s",), z0=[0.25],
+                             z_box=[[0.0, 0.5]], params={"c": c})
+    ctrl = Controller(prog)
+    q0 = [0.0, 0.0]
+    tr = compile_closed_loop(ctrl).run(q0, None, 2.0)
+    ref = simulate(ctrl, q0, None, 2.0, method="RK45")
+    edge = 0.5 if c > 0 else 0.0
+    for run in (tr, ref):
+        assert np.all(run.z >= -1e-12) and np.all(run.z <= 0.5 + 1e-12)
+        assert run.z[-1, 0] == pytest.approx(edge, abs=1e-9)
+        hit = np.argmax(np.isclose(run.z[:, 0], edge, atol=1e-9))
+        assert run.t[hit] == pytest.approx(0.25, abs=0.02)  # |c| = 1 from 0.25
+    assert ctrl.evaluate(0.0, q0, [0.0, 0.0], [edge])[1][0] == 0.0  # at the boundary, outward: zero rate
+    assert ctrl.evaluate(0.0, q0, [0.0, 0.0], [0.25])[1][0] == c
