@@ -14,6 +14,8 @@ __all__ = [
     "IdapbcError",
     "ModelError",
     "DesignError",
+    "NoSolutionError",
+    "PDEError",
     "CertificateError",
     "EquilibriumError",
     "BoundsError",
@@ -63,3 +65,11 @@ class ScenarioError(IdapbcError):
 
 class SimulationError(IdapbcError):
     """A simulation could not be set up or run."""
+
+
+class PDEError(IdapbcError):
+    """A PDE is malformed (shapes, symbols)."""
+
+
+class NoSolutionError(PDEError):
+    """No certified solution was found (or none exists); the message says which and why."""

@@ -127,8 +127,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_roa(args: argparse.Namespace) -> int:
-    from idapbc.scenarios._roa import region_of_attraction
-    from idapbc.scenarios._sweep import _encode, default_format
+    from idapbc.scenarios import default_format, region_of_attraction
+    from idapbc.scenarios import encode_table as _encode
 
     scenario = load_scenario(args.scenario, args.set or None)
     roa = region_of_attraction(scenario, args.grid or [], tol=args.tol)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from idapbc.control._bounds import InputBounds
-from idapbc.numeric._ph import CompiledPHDesign
+from idapbc.numeric import CompiledPHDesign
 
 __all__ = ["PHController"]
 

@@ -3,6 +3,6 @@
 ``idapbc/model/_distribution.py``); it lives in the model layer because the
 designs use it too (the constants of Theorem 1 are static tensions)."""
 
-from idapbc.model._distribution import distribute_tensions, reference_tensions
+from idapbc.model import distribute_tensions, reference_tensions
 
 __all__ = ["distribute_tensions", "reference_tensions"]

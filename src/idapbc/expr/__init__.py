@@ -3,5 +3,7 @@
 from idapbc.expr._parse import FUNCTIONS, ExpressionError, parse_expression, parse_matrix
 from idapbc.expr._timeout import BudgetExceeded, time_limit
 from idapbc.expr._zero import ZeroProof, prove_zero
+from idapbc.expr._zero import _algebraize as algebraize
+from idapbc.expr._zero import _exact as exact
 
-__all__ = ["FUNCTIONS", "BudgetExceeded", "ExpressionError", "ZeroProof", "parse_expression", "parse_matrix", "prove_zero", "time_limit"]
+__all__ = ["algebraize", "exact", "FUNCTIONS", "BudgetExceeded", "ExpressionError", "ZeroProof", "parse_expression", "parse_matrix", "prove_zero", "time_limit"]

@@ -25,7 +25,8 @@ from collections.abc import Sequence
 import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
-from idapbc.expr._zero import _algebraize, _exact
+from idapbc.expr import algebraize as _algebraize
+from idapbc.expr import exact as _exact
 
 __all__ = ["coefficient_matrix", "nullspace", "span_solutions"]
 

@@ -20,8 +20,7 @@ from typing import Any
 
 import sympy as sp
 
-from idapbc.model import MechanicalModel
-from idapbc.model._annihilator import clear_row_denominators
+from idapbc.model import MechanicalModel, clear_row_denominators
 from idapbc.pde._solve import ROUTES, PDEError, PDESolution, solve_pde
 
 __all__ = ["PotentialPDE", "potential_pde", "solve_potential_pde"]

@@ -44,7 +44,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from idapbc.errors import IdapbcError
+from idapbc.errors import NoSolutionError, PDEError
 from idapbc.expr import BudgetExceeded, prove_zero, time_limit
 from idapbc.pde._basis import default_basis
 from idapbc.pde._linear import span_solutions
@@ -64,12 +64,7 @@ __all__ = [
 ROUTES = ("trivial", "ansatz", "sympy", "pfaffian")
 
 
-class PDEError(IdapbcError):
-    """A PDE is malformed (shapes, symbols)."""
-
-
-class NoSolutionError(PDEError):
-    """No certified solution was found (or none exists); the message says which and why."""
+# PDEError, NoSolutionError live in idapbc.errors (re-exported by idapbc.pde)
 
 
 @dataclass(frozen=True)

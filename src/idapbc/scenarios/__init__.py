@@ -8,8 +8,9 @@ from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catal
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
+from idapbc.scenarios._roa import region_of_attraction
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
-from idapbc.scenarios._sweep import sweep
+from idapbc.scenarios._sweep import default_format, encode_table, sweep
 
 __all__ = [
     "DESIGN_METHODS",
@@ -26,5 +27,8 @@ __all__ = [
     "register_scenario_kind",
     "resolve_gains",
     "sweep",
+    "default_format",
+    "encode_table",
+    "region_of_attraction",
     "validate_config",
 ]

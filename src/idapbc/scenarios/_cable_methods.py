@@ -28,9 +28,7 @@ from idapbc.model import MechanicalModel
 from idapbc.numeric import compile_design
 from idapbc.scenarios._config import _check_value, register_keys, register_kind
 from idapbc.scenarios._designs import register_design_method, resolve_gains
-from idapbc.sim import Trajectory, compile_closed_loop, simulate
-from idapbc.sim._metrics import compute_metrics
-from idapbc.sim._options import native_method, realism_options
+from idapbc.sim import Trajectory, compile_closed_loop, compute_metrics, native_method, realism_options, simulate
 
 __all__ = ["run_legs"]
 

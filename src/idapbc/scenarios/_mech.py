@@ -15,10 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from idapbc.design import Design
-from idapbc.design._benchmarks import benchmark_design
-from idapbc.design._j2 import damping_J2
-from idapbc.design._kinetic import kinetic_procedure
+from idapbc.design import Design, benchmark_design, damping_J2, kinetic_procedure
 from idapbc.errors import ScenarioError
 from idapbc.expr import parse_expression
 from idapbc.model import MechanicalModel

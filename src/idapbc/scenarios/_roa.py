@@ -24,8 +24,7 @@ import numpy as np
 
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._scenario import Scenario
-from idapbc.sim import STATUS, simulate_batch
-from idapbc.sim._options import native_method, realism_options
+from idapbc.sim import STATUS, native_method, realism_options, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -64,7 +63,7 @@ class RegionOfAttraction:
                 "estimate_contained": bool(np.all(self.converged[inside])) if inside.any() else None}
 
     def plot(self, path: Any = None):  # noqa: ANN201
-        from idapbc.viz._roa import plot_roa
+        from idapbc.viz import plot_roa
 
         return plot_roa(self, path)
 

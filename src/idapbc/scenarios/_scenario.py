@@ -22,8 +22,7 @@ from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
-from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, simulate
-from idapbc.sim._options import default_integrator, native_method, realism_options
+from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, default_integrator, native_method, realism_options, simulate
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
 

@@ -31,8 +31,7 @@ import numpy as np
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
-from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, simulate_batch
-from idapbc.sim._options import native_method, realism_options
+from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, native_method, realism_options, simulate_batch
 
 __all__ = ["SweepSpec", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs"]
 
@@ -230,7 +229,7 @@ def run_chunk(spec: Mapping[str, Any]) -> dict[str, list[Any]]:
     return {k: [v[i] for i in order] for k, v in table.items()}
 
 
-def _encode(table: Mapping[str, list[Any]], fmt: str) -> bytes:
+def encode_table(table: Mapping[str, list[Any]], fmt: str) -> bytes:
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -376,7 +375,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     def finish(i: int, table: dict[str, list[Any]]) -> None:
         done[i] = table
         if outdir is not None:
-            data = _encode(table, fmt)
+            data = encode_table(table, fmt)
             atomic_write_bytes(outdir / "chunks" / f"chunk-{i:05d}.{fmt}", lambda fh: fh.write(data))
 
     start = time.perf_counter()
@@ -398,7 +397,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     summary = _summary(table, wall, sum(len(chunks[i]) for i in specs))
     summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys})
     if outdir is not None:
-        data = _encode(table, fmt)
+        data = encode_table(table, fmt)
         atomic_write_bytes(outdir / f"results.{fmt}", lambda fh: fh.write(data))
         text = json.dumps(json_safe(summary), indent=2).encode()
         atomic_write_bytes(outdir / "summary.json", lambda fh: fh.write(text))

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from idapbc.control._ph import PHController
+from idapbc.control import PHController
 from idapbc.errors import SimulationError
 from idapbc.sim._metrics import compute_metrics
 from idapbc.sim._simulate import METHODS
