@@ -54,7 +54,7 @@ def _compare_with_python(loop, seed=0, trials=40):
     """The loop's llvm functions against the generated Python functions themselves, at seeded random states."""
     mod = loop.module
     assert loop.backend == "llvm", loop.backend_note
-    rhs, observe, lengths, dist = loop._functions()
+    rhs, observe, lengths, dist = loop._functions()[:4]
     full = loop._functions(general=True)[0]
     assert full is loop.functions[3]  # the general rhs (zero-order hold, plant mismatch) is llvm's too
     rng = np.random.default_rng(seed)

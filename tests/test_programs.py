@@ -12,7 +12,7 @@ from idapbc.control import Controller, IDAPBCController, InputBounds
 from idapbc.design import certify, potential_shaping
 from idapbc.errors import DesignError, ScenarioError
 from idapbc.model import CableRobot, get_model
-from idapbc.numeric import ControllerProgram, LawOutput, compile_design
+from idapbc.numeric import ControllerProgram, LawOutput, Switch, compile_design
 from idapbc.sim import Trajectory, compile_closed_loop, simulate
 
 
@@ -164,3 +164,56 @@ def test_projection_clamps_the_state_and_zeroes_the_outward_rate(c):
         assert run.t[hit] == pytest.approx(0.25, abs=0.02)  # |c| = 1 from 0.25
     assert ctrl.evaluate(0.0, q0, [0.0, 0.0], [edge])[1][0] == 0.0  # at the boundary, outward: zero rate
     assert ctrl.evaluate(0.0, q0, [0.0, 0.0], [0.25])[1][0] == c
+
+
+# ---------------------------------------------------------------- discrete modes switched by a located event
+
+def boost_law(ctx):
+    """IDA-PBC whose damping is tripled once Hd has dropped below params['Hth'] (a mode z in {0, 1})."""
+    from idapbc.control._laws import _damping, _es_force, _shaped
+    from idapbc.numeric import default_storage
+
+    r, w, _, shared = _es_force(ctx)
+    mode = ctx.z[0]
+    damp = _damping(ctx, ctx.param("Kv"), w)
+    out = _shaped(ctx, r, [(1 + 2 * mode) * d for d in damp])
+    out.zdot = [sp.Integer(0)]
+    out.shared = shared
+    out.switches = [Switch(default_storage(ctx) - ctx.param("Hth")[0, 0], {0: sp.Integer(1)})]
+    return out
+
+
+@pytest.fixture(scope="module")
+def boost():
+    sc = load_scenario("planar-ucdr")
+    d = sc.design
+    prog = ControllerProgram("boost", d.model, sc.compiled.target, boost_law, design=d, z_names=("mode",), z0=[0.0],
+                             params={"Kv": 3.0 * np.eye(2), "Hth": -66.0}, switches=1)
+    ctrl = Controller(prog, sc.bounds, compiled=sc.compiled)
+    return sc, ctrl, compile_closed_loop(ctrl)
+
+
+def test_mode_switch_is_located_and_both_integrators_agree(boost):
+    sc, ctrl, loop = boost
+    tr = loop.run([4.0, -2.0, 0.0], None, 12.0)
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 12.0, method="RK45")
+    for run in (tr, ref):
+        mode = run.z[:, 0]
+        assert set(np.unique(mode)) == {0.0, 1.0} and np.all(np.diff(mode) >= 0)  # one switch, 0 -> 1
+        k = int(np.argmax(mode > 0.5))
+        assert run.Hd[k - 1] >= -66.0 - 1e-9 and run.Hd[k] < -66.0 + 0.05  # it switched where Hd crossed -66
+        assert run.metrics["stop_reason"] == "completed"
+    assert np.array_equal(tr.z[:, 0], ref.z[:, 0])  # the same samples on each side of the switch
+    assert np.max(np.abs(np.c_[tr.q, tr.p] - np.c_[ref.q, ref.p])) < 1e-6
+    plain = compile_closed_loop(IDAPBCController(sc.compiled, sc.bounds)).run([4.0, -2.0, 0.0], None, 12.0)
+    k = int(np.argmax(tr.z[:, 0] > 0.5))
+    assert np.allclose(tr.q[:k], plain.q[:k], atol=1e-7)  # identical to the plain law before the switch
+    assert not np.allclose(tr.q[-1], plain.q[-1], atol=1e-6)  # and not after it
+
+
+def test_switch_margins_and_jump_from_python(boost):
+    _, ctrl, _ = boost
+    x = np.r_[4.0, -2.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    g = ctrl.switch_margins(0.0, x)
+    assert g.shape == (1,) and g[0] == pytest.approx(ctrl.storage(x[:3], x[3:6], x[6:]) + 66.0)
+    assert ctrl.jump(0.0, x, [1.0])[-1] == 1.0 and ctrl.jump(0.0, x, [0.0])[-1] == 0.0

@@ -129,6 +129,23 @@ class Controller:
         module._monitors(float(t), self._state(q, p, z), w, out, py_distribute)
         return {name: float(out[k]) for k, name in enumerate(self.program.monitors)}
 
+    def switch_margins(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Margins of the law's mode switches at the closed-loop state ``x = (q, p, z)`` (a switch fires when its
+        margin goes from >= 0 to < 0)."""
+        module, w = self._work()
+        out = np.zeros(max(1, module.NSW))
+        module._switch(float(t), np.ascontiguousarray(x, dtype=float), w, out)
+        return out[:module.NSW]
+
+    def jump(self, t: float, x: np.ndarray, fired: np.ndarray) -> np.ndarray:
+        """The state after the switches ``fired`` (flags, one per switch): z set by the law, q and p unchanged."""
+        module, w = self._work()
+        y = np.array(x, dtype=float)
+        flags = np.zeros(max(1, module.NSW))
+        flags[:module.NSW] = np.asarray(fired, dtype=float)
+        module._jump(float(t), y, w, flags)
+        return y
+
     def monitor_table(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Monitor signals (rows of ``x = (q, p, z)`` at times ``t``), shape (len(t), number of monitors)."""
         module, w = self._work()

@@ -30,7 +30,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight"]
+__all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch"]
 
 
 class Printer(PythonCodePrinter):
@@ -156,6 +156,16 @@ class Straight:
 
 
 @dataclass
+class Switch:
+    """A discrete mode switch of the controller: when ``margin`` goes from >= 0 to < 0 (located on the step's
+    interpolant), the controller state entries ``jump`` (index -> new value, both evaluated just before the
+    switch) are set and the integration restarts there."""
+
+    margin: sp.Expr
+    jump: dict[int, sp.Expr]
+
+
+@dataclass
 class LawOutput:
     """What a law returns: ``u`` (m) before saturation, or ``force`` (n) when the loop distributes it over m > n
     inputs; ``zdot`` (one per controller state); ``monitors`` (name: value); ``shared``: values of the model
@@ -167,6 +177,7 @@ class LawOutput:
     zdot: list[sp.Expr] = field(default_factory=list)
     monitors: dict[str, sp.Expr] = field(default_factory=dict)
     shared: dict[str, Any] = field(default_factory=dict)
+    switches: list[Switch] = field(default_factory=list)
 
 
 class LawContext:
@@ -333,6 +344,7 @@ class ControllerProgram:
         Run-time law parameters (gains, matrices).  Entries that are zero are structural zeros of the
         generated code (a change of the zero pattern is a new module; of the values, not).
     monitors : names of the law's monitor signals
+    switches : number of the law's mode switches (:class:`Switch`, returned by ``emit``)
     options : mapping
         Structural choices of the law (part of the cache key, not run-time inputs).
     dense : names of parameters whose zero entries are values, not structural zeros (e.g. a target)
@@ -349,6 +361,7 @@ class ControllerProgram:
     z_box: np.ndarray | None = None
     params: Mapping[str, Any] = field(default_factory=dict)
     monitors: tuple[str, ...] = ()
+    switches: int = 0
     description: str = ""
     options: Mapping[str, Any] = field(default_factory=dict)
     dense: tuple[str, ...] = ()
@@ -390,5 +403,5 @@ class ControllerProgram:
                  for k, v in self.params.items()]
         box = None if self.z_box is None else [[float(a) if np.isfinite(a) else str(a) for a in row] for row in self.z_box]
         return [self.law, src, self.emit.__qualname__, getattr(self.storage, "__qualname__", "default"),
-                repr(self.z_names), repr(box), repr(zeros), repr(self.monitors), repr(sorted(self.options.items())),
+                repr(self.z_names), repr(box), repr(zeros), repr(self.monitors), repr(sorted(self.options.items())), str(self.switches),
                 str(None if self.design is None else bool(self.design.Md_equals_M))]

@@ -44,7 +44,7 @@ from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
 
-__all__ = ["DIST_T", "LEN_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "SW_SIG", "SW_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
 
 _F = nt.float64
 _I = nt.int64
@@ -58,6 +58,8 @@ DIST_T = nt.FunctionType(DIST_SIG)
 RHS_SIG = nt.void(_F, _A, _A, _A, DIST_T)
 OBS_SIG = _F(_A, _A, DIST_T)
 LEN_SIG = nt.void(_A, _A, _A)
+SW_SIG = nt.void(_F, _A, _A, _A)  # switch(t, x, w, out): margins of the mode switches; jump(t, x, w, flags)
+SW_T = nt.FunctionType(SW_SIG)
 RHS_T = nt.FunctionType(RHS_SIG)
 OBS_T = nt.FunctionType(OBS_SIG)
 LEN_T = nt.FunctionType(LEN_SIG)
@@ -558,20 +560,23 @@ def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
-_RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
+_RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
                               _B, _A, _A, _F,
                               _A, _A2, _A2, _A2, _A, _A2)
 
 
 @nb.njit(_RUN_SIG, cache=True, error_model="numpy")
-def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period,
-            noise, t_eval, rtol, atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
+def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi,
+            use_box, period, noise, t_eval, rtol, atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
     """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps).
 
     ``method`` 0 is Dormand-Prince 5(4) with SciPy RK45's step control, 1 is Dormand-Prince 8(5,3) with SciPy
     DOP853's (error exponent -1/8, the blended 5th/3rd-order error norm, initial step for error order 7); the
     three extra stages of DOP853's dense output are computed only for steps that hold an output sample or an
-    event, as SciPy does.  ``w`` is the run's work vector (modified: held input, law outputs).  With ``stream``
+    event, as SciPy does.  ``nsw`` mode switches of the controller (``switch`` writes their margins): a margin that
+    goes from >= 0 to < 0 over a step is located by bisection on the interpolant, the step is cut there, ``jump``
+    sets the new controller state and the integration restarts from it (not terminal).
+    ``w`` is the run's work vector (modified: held input, law outputs).  With ``stream``
     the metrics are accumulated into ``macc`` at the start, at every accepted step and at a stop point
     (:func:`accumulate`), so only the ``t_eval`` samples themselves need the dense output.
     """
@@ -587,6 +592,11 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
     xm = np.zeros(NX)
     f = np.zeros(NX)
     dxs = np.zeros(NX)
+    nsa = max(nsw, 1)
+    sw_old = np.zeros(nsa)
+    sw_new = np.zeros(nsa)
+    sw_mid = np.zeros(nsa)
+    sw_flags = np.zeros(nsa)
     t_final = t_eval[t_eval.shape[0] - 1]
     t = t_eval[0]
     held = period > 0.0
@@ -610,6 +620,8 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
     g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
     if status == 0 and g_old < 0.0:
         status = which
+    if nsw > 0:
+        switch(t, y, w, sw_old)
     if stream:
         if held:
             law_at(rhs, dist, y, w, dxs)  # the law at the true state, for the unsaturated-input metric
@@ -745,7 +757,47 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
                     a_s = mid
             t_stop = t + b_s * h
             status = which
-        if stream and status == 0:  # the last stage was at (t_new, y_new): the law there is in w
+        # mode switches of the controller: located like the events; the first one cuts the step
+        switched = False
+        s_sw = 1.0
+        if nsw > 0:
+            switch(t_new, y_new, w, sw_new)
+            crossed = False
+            for k in range(nsw):
+                if sw_new[k] < 0.0 <= sw_old[k]:
+                    crossed = True
+            if crossed:
+                if not have_dense:
+                    prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
+                    nfev += D8_NSE - D8_NS - 1
+                    have_dense = True
+                a_s = 0.0
+                b_s = 1.0
+                for _ in range(60):
+                    mid = 0.5 * (a_s + b_s)
+                    interpolate(method, y, K, F, h, mid, ytmp)
+                    switch(t + mid * h, ytmp, w, sw_mid)
+                    hit = False
+                    for k in range(nsw):
+                        if sw_mid[k] < 0.0 <= sw_old[k]:
+                            hit = True
+                    if hit:
+                        b_s = mid
+                    else:
+                        a_s = mid
+                if t + b_s * h < t_stop:  # before any terminal event (which is found again after the jump)
+                    switched = True
+                    s_sw = b_s
+                    t_stop = t + b_s * h
+                    status = 0
+                    interpolate(method, y, K, F, h, b_s, ytmp)
+                    switch(t_stop, ytmp, w, sw_mid)
+                    for k in range(nsw):
+                        sw_flags[k] = 1.0 if sw_mid[k] < 0.0 <= sw_old[k] else 0.0
+        if stream and switched:
+            interpolate(method, y, K, F, h, s_sw, ytmp)
+            accumulate_point(rhs, observe, dist, nm, t_stop, ytmp, w, dxs, macc, target, band)
+        if stream and status == 0 and not switched:  # the last stage was at (t_new, y_new): the law there is in w
             if held:
                 law_at(rhs, dist, y_new, w, dxs)
             accumulate(macc, t_new, y_new, w, nm, target, band, observe(y_new, w, dist))
@@ -767,11 +819,29 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
                 interpolate(method, y, K, F, h, (t_stop - t) / h, ytmp)
                 accumulate_point(rhs, observe, dist, nm, t_stop, ytmp, w, dxs, macc, target, band)
             break
+        if switched:  # the state at the switch, the controller's jump, and a restart of the stages there
+            interpolate(method, y, K, F, h, s_sw, ytmp)
+            for i in range(NX):
+                y[i] = ytmp[i]
+            jump(t_stop, y, w, sw_flags)
+            t = t_stop
+            rhs(t, y, w, f, dist)
+            nfev += 1
+            g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+            if g_old < 0.0:
+                status = which
+                break
+            switch(t, y, w, sw_old)
+            t_bound = min(t_final, next_sample)
+            continue
         g_old = g_new
         t = t_new
         for i in range(NX):
             y[i] = y_new[i]
             f[i] = K[D8_NS if dop853 else 6, i]
+        if nsw > 0:
+            for k in range(nsw):
+                sw_old[k] = sw_new[k]
         if held and t >= next_sample:
             # zero-order hold: a new (noisy) measurement and a new input; the stages restart
             k_sample += 1
@@ -794,9 +864,9 @@ def run_one(method, rhs, observe, lengths, dist, nm, x0, w, lo_slack, check_slac
     return status, n_out, nfev, nsteps
 
 
-@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
-def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
+def run_batch(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
               NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
     """Runs with ``method`` (0 DOPRI5, 1 DOP853) in parallel (prange over the batch), each on its own copy of the
     work vector ``w0`` with the plant parameters ``THP[b]`` at ``othp``; metrics (accumulated over the accepted
@@ -820,7 +890,7 @@ def run_batch(method, rhs, observe, lengths, dist, nm, nl, X0, THP, w0, othp, lo
         L = np.zeros((S, max(nl, 1)))
         noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
         acc = np.zeros(NACC)
-        status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, nm, X0[b], w, lo_slack, check_slack,
+        status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0[b], w, lo_slack, check_slack,
                                               box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
                                               True, acc, target, band, T, Y, U, UU, HD, L)
         finish(acc, status, nfev, MET[b])

@@ -75,6 +75,8 @@ _LLVM_FUNCTIONS = {
     "_observe": ("idapbc_observe", {"x": "array", "w": "array", "dist": "function"}, "double"),
     "_lengths": ("idapbc_lengths", {"x": "array", "w": "array", "out": "array"}, "void"),
     "_rhs_full": ("idapbc_rhs_full", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
+    "_switch": ("idapbc_switch", {"t": "double", "x": "array", "w": "array", "out": "array"}, "void"),
+    "_jump": ("idapbc_jump", {"t": "double", "x": "array", "w": "array", "flags": "array"}, "void"),
 }
 
 
@@ -89,13 +91,14 @@ def native_backend() -> str:
 
 def _numba_functions(module: ModuleType) -> tuple[Any, ...]:
     k = _kernel
-    rhs, observe, lengths = module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG)
+    rhs, observe, lengths, switch, jump = module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG, k.SW_SIG)
     return (k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG),
-            None)  # the general rhs: numba compiles it at its first use (module.rhs_full(RHS_SIG))
+            None,  # the general rhs: numba compiles it at its first use (module.rhs_full(RHS_SIG))
+            k.function_value(switch, k.SW_SIG), k.function_value(jump, k.SW_SIG))
 
 
 def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
-    """``(backend, note, (rhs, observe, lengths, general rhs or None))`` of a generated module.
+    """``(backend, note, (rhs, observe, lengths, general rhs or None, switch, jump))`` of a generated module.
 
     llvmlite translates the module's straight-line functions to LLVM IR (:mod:`idapbc.sim._llvm`); the object
     code is cached beside the module, named by the host (CPU, features, llvmlite version).  A construct the
@@ -118,7 +121,8 @@ def _llvm_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any
     from idapbc.sim import _llvm
 
     k = _kernel
-    sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG, "_rhs_full": k.RHS_SIG}
+    sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG, "_rhs_full": k.RHS_SIG, "_switch": k.SW_SIG,
+            "_jump": k.SW_SIG}
     host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
     obj_path = path.with_name(f"{path.stem}.{host}.o")
     try:
@@ -177,7 +181,8 @@ class NativeLoop:
         return self.controller.layout
 
     def _functions(self, general: bool = False) -> tuple[Any, ...]:
-        """rhs, observe, lengths, distribute as first-class function values for the kernel (made once each).
+        """rhs, observe, lengths, distribute, switch, jump as function values for the kernel (made once each), and the
+        number of mode switches.
 
         ``general``: the right-hand side for a held input or plant parameters that differ from the controller's
         (``module.rhs_full(RHS_SIG)``, compiled at its first use); else the lean one (``module.rhs``).
@@ -188,10 +193,11 @@ class NativeLoop:
             if self.functions is None:  # built by hand, not by compile_closed_loop: numba
                 object.__setattr__(self, "functions", _numba_functions(self.module))
             assert self.functions is not None
-            rhs, observe, lengths, full = self.functions
+            rhs, observe, lengths, full, switch, jump = self.functions
             if general:
                 rhs = full if full is not None else k.function_value(self.module.rhs_full(k.RHS_SIG), k.RHS_SIG)
-            cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG))
+            cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG), switch, jump,
+                              int(self.module.NSW))
         return cache[general]
 
     def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
@@ -241,7 +247,7 @@ class NativeLoop:
         opts = self._options(1.0, 2, None, None, None, None, saturate, 1e-8, 1e-10)
         w = self.work(opts, self.model.param_values())
         x = np.ascontiguousarray(self._x0(q, p, z))
-        rhs, observe, _, dist = self._functions()
+        rhs, observe, _, dist, _, _, _ = self._functions()
         _kernel.law_at(rhs, dist, x, w, np.zeros(x.size))
         hd = _kernel.observe_at(observe, dist, x, w)
         off, m = self.module.LAYOUT, self.model.m

@@ -181,7 +181,8 @@ def simulate(
     x0 = np.concatenate([q0, p0, z0])
     start = time.perf_counter()
     with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
-        run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options)
+        run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options,
+                         controller if controller.program.switches else None)
     elapsed = time.perf_counter() - start
     t, X, held, reason = run
     q, p, z = X[:, :n], X[:, n:2 * n], controller.program.project(X[:, 2 * n:])
@@ -240,8 +241,11 @@ def _first_stop(slack: float, box: float) -> str | None:
 
 def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray], realism: Realism, x0: np.ndarray,
                t_eval: np.ndarray, n: int, method: str, rtol: float, atol: float,
-               options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], str]:
-    """Integrate sample interval by sample interval (one interval without a hold); returns (t, x, held inputs, reason)."""
+               options: Mapping[str, Any], modes: Any = None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], str]:
+    """Integrate sample interval by sample interval (one interval without a hold); returns (t, x, held inputs, reason).
+
+    ``modes``: the controller, when its law has mode switches: a switch is a terminal ``solve_ivp`` event; the
+    state jumps (:meth:`Controller.jump`) and the interval goes on from the switch."""
     t_final = float(t_eval[-1])
     noise = realism.noise_table()
     T: list[float] = []
@@ -269,12 +273,17 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
         t_next = min(t_final, (k + 1) * realism.period) if realism.held else t_final
         j_end = j + int(np.searchsorted(t_eval[j:], t_next, side="right"))
         outs = t_eval[j:j_end]
-        seg = _segment(dynamics, law, realism, held_u, t, t_next, x, outs, n, method, rtol, atol, options)
+        seg = _segment(dynamics, law, realism, held_u, t, t_next, x, outs, n, method, rtol, atol, options, modes)
         ts, xs, x_end, stop = seg
         T += ts
         X += xs
         H += [held_u] * len(ts)
         j += len(ts)
+        if stop is not None and stop[0] == "switch":  # the controller's mode jumps; the interval goes on
+            _, t_stop, x_stop, fired = stop
+            assert modes is not None
+            t, x = t_stop, modes.jump(t_stop, x_stop, fired)
+            continue
         if stop is not None:
             reason, t_stop, x_stop = stop
             if not T or T[-1] < t_stop:  # the stop point (for non_finite, the last accepted step), as natively
@@ -302,7 +311,8 @@ def _piecewise(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarra
 
 def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray], realism: Realism,
              held_u: np.ndarray | None, t0: float, t1: float, x0: np.ndarray, outs: np.ndarray, n: int, method: str,
-             rtol: float, atol: float, options: Mapping[str, Any]) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
+             rtol: float, atol: float, options: Mapping[str, Any],
+             modes: Any = None) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
     """One interval ``(t0, t1]`` with terminal events; returns (output t, output x, x(t1), stop or None)."""
 
     def fun(t: float, x: np.ndarray) -> np.ndarray:
@@ -316,6 +326,8 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
     if realism.check_slack and held_u is None:  # a held input is constant: checked at the sample instants
         events.append(lambda t, x: realism.slack_margin(law(x, t)))
         names.append("cable_slack")
+    if modes is not None:
+        return _segment_modes(fun, events, names, modes, t0, t1, x0, outs, method, rtol, atol, options)
     for ev in events:
         ev.terminal = True  # type: ignore[attr-defined]
         ev.direction = -1  # type: ignore[attr-defined]
@@ -336,6 +348,67 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
         i = min(fired, key=lambda f: sol.t_events[f][0])
         return ts, xs, sol.y_events[i][0], (names[i], float(sol.t_events[i][0]), sol.y_events[i][0].copy())
     return ts, xs, sol.y[:, -1].copy(), None
+
+
+def _segment_modes(fun: Callable[[float, np.ndarray], np.ndarray], events: Sequence[Callable[..., float]],
+                   names: Sequence[str], modes: Any, t0: float, t1: float, x0: np.ndarray, outs: np.ndarray,
+                   method: str, rtol: float, atol: float,
+                   options: Mapping[str, Any]) -> tuple[list[float], list[np.ndarray], np.ndarray, Any]:
+    """:func:`_segment` for a law with mode switches, stepped like the native loop: after each step the margins
+    of the terminal events and of the switches are checked; a margin that went from >= 0 to < 0 is located by
+    bisection on the step's dense output, taking the end where it is negative (so a switch does not fire twice)."""
+
+    def margins(t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([ev(t, x) for ev in events]), np.asarray(modes.switch_margins(t, x), dtype=float)
+
+    ts: list[float] = []
+    xs: list[np.ndarray] = []
+    try:
+        solver = _SOLVERS[method](fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
+        g_old, s_old = margins(t0, x0)
+    except _NonFinite:
+        return ts, xs, x0, ("non_finite", t0, x0)
+    j = 0
+    while solver.status == "running":
+        t_prev, y_prev = solver.t, solver.y.copy()
+        try:
+            solver.step()
+        except _NonFinite:
+            return ts, xs, y_prev, ("non_finite", t_prev, y_prev)
+        if solver.status == "failed":
+            return ts, xs, y_prev, ("step_too_small", t_prev, y_prev)
+        dense = solver.dense_output()
+        g_new, s_new = margins(solver.t, solver.y)
+        fired_ev = (g_new < 0.0) & (g_old >= 0.0)
+        fired_sw = (s_new < 0.0) & (s_old >= 0.0)
+        stop = None
+        if fired_ev.any() or fired_sw.any():
+            a, b = t_prev, solver.t
+            for _ in range(60):
+                mid = 0.5 * (a + b)
+                g_m, s_m = margins(mid, dense(mid))
+                if (((g_m < 0.0) & (g_old >= 0.0)).any()) or (((s_m < 0.0) & (s_old >= 0.0)).any()):
+                    b = mid
+                else:
+                    a = mid
+            x_b = np.asarray(dense(b), dtype=float)
+            g_b, s_b = margins(b, x_b)
+            hit_ev = (g_b < 0.0) & (g_old >= 0.0)
+            hit_sw = (s_b < 0.0) & (s_old >= 0.0)
+            if hit_ev.any():  # a terminal event (the box wins over the slack only if its margin is smaller)
+                k = int(np.argmin(np.where(hit_ev, g_b, np.inf)))
+                stop = (names[k], float(b), x_b)
+            else:
+                stop = ("switch", float(b), x_b, hit_sw.astype(float))
+        t_end = stop[1] if stop is not None else solver.t
+        while j < outs.size and outs[j] <= t_end:
+            ts.append(float(outs[j]))
+            xs.append(np.asarray(dense(outs[j]), dtype=float))
+            j += 1
+        if stop is not None:
+            return ts, xs, stop[2], stop
+        g_old, s_old = g_new, s_new
+    return ts, xs, solver.y.copy(), None
 
 
 def _replay(fun: Callable[[float, np.ndarray], np.ndarray], t0: float, t1: float, x0: np.ndarray, outs: np.ndarray,
