@@ -131,7 +131,9 @@ def test_an_untranslatable_construct_falls_back_to_numba(monkeypatch, tmp_path):
     loop = compile_closed_loop(_planar_controller(), matched=saw, directory=tmp_path)  # the same module, translated
     assert loop.backend == "llvm" and loop.module is fallback.module
     a, b = loop.run([4.0, -2.0, 0.0], None, 2.0), fallback.run([4.0, -2.0, 0.0], None, 2.0)
-    assert a.metrics["stop_reason"] == b.metrics["stop_reason"] == "completed" and np.max(np.abs(a.q - b.q)) < 1e-12
+    # the same straight-line code; powers are computed differently (llvm: repeated squaring / sqrt, numba: pow),
+    # a last-bit difference that 2 s of closed loop carries to ~1e-11
+    assert a.metrics["stop_reason"] == b.metrics["stop_reason"] == "completed" and np.max(np.abs(a.q - b.q)) < 1e-9
 
 
 def test_second_process_loads_the_object_code_from_the_cache(tmp_path):

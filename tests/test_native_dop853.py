@@ -216,7 +216,8 @@ def test_kernel_is_called_without_per_call_function_resolution(planar):
     assert _kernel.entry(_kernel.run_one) is not _kernel.run_one  # the compiled entry point (no argument typing)
     fns = loop._functions()
     assert loop.backend == "llvm" and loop._functions() is fns  # rhs, observe, lengths: sim/_llvm.py
-    assert [type(f).__name__ for f in fns] == ["Address"] * 3 + ["FunctionValue"]
+    # rhs, observe, lengths (llvm), distribute (the kernel's), switch, jump (llvm), the number of mode switches
+    assert [type(f).__name__ for f in fns] == ["Address"] * 3 + ["FunctionValue"] + ["Address"] * 2 + ["int"]
     again = pickle.loads(pickle.dumps(fns[3]))  # re-resolved, not a copied address
     assert again.__wrapper_address__() == fns[3].__wrapper_address__()
     rhs = pickle.loads(pickle.dumps(fns[0]))  # reloaded from the cached object code

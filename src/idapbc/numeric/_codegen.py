@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
+import marshal
 import os
 import re
 import sys
@@ -34,7 +35,16 @@ import numpy as np
 import sympy as sp
 
 from idapbc._io import atomic_write_bytes
-from idapbc.numeric._program import ControllerProgram, LawContext, LawOutput, Printer, Straight, rename, tanh_rewrite
+from idapbc.numeric._program import (
+    ControllerProgram,
+    LawContext,
+    LawOutput,
+    Printer,
+    Straight,
+    _matrix_gradient,
+    rename,
+    tanh_rewrite,
+)
 
 __all__ = ["StateLayout", "cache_dir", "controller_vector", "default_storage", "generate_source", "layout", "load_program_module", "py_distribute",
            "work_vector"]
@@ -239,7 +249,7 @@ class _Gen:
         model = self.model
         q = model.coordinates
         M = sp.Matrix(model.M)
-        ex: list[Any] = list(M) + [sp.diff(M[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
+        ex: list[Any] = list(M) + _matrix_gradient(M, q)
         ex += list(model.grad_V) + list(sp.Matrix(model.G)) + list(sp.Matrix(model.R))
         vals = iter(pp.exprs([tanh_rewrite(rename(e, self.sub_p)) for e in ex], "p"))
         P = {"M": sp.Matrix(n, n, [next(vals) for _ in range(n * n)]),
@@ -381,18 +391,57 @@ def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | Non
 _GENERATOR_SOURCE = Path(__file__).read_text() + Path(__file__).with_name("_program.py").read_text()
 
 
+def _fingerprint(obj: Any) -> str:
+    """A stable digest of a SymPy object (or tuple/None): its tree, with symbols by name and given assumptions and
+    numbers exactly, hashed node by node (shared subtrees once).  About 50 times faster than ``srepr`` on large
+    models and independent of the process's history (a pickle is not: a symbol pickles its cache of derived
+    assumptions)."""
+    memo: dict[int, bytes] = {}
+
+    def digest(e: Any) -> bytes:
+        key = id(e)
+        if key in memo:
+            return memo[key]
+        if e is None or isinstance(e, (bool, int, str)):
+            text = repr(e).encode()
+        elif isinstance(e, float):
+            text = float.hex(e).encode()
+        elif isinstance(e, (tuple, list)):
+            text = b"(" + b",".join(digest(a) for a in e) + b")"
+        elif isinstance(e, sp.MatrixBase):
+            text = f"M{e.shape}".encode() + b"".join(digest(a) for a in e)
+        elif isinstance(e, sp.Symbol):
+            text = f"S{type(e).__name__}:{e.name}:{sorted(e.assumptions0.items())}".encode()
+        elif isinstance(e, sp.Float):
+            text = f"F{e._mpf_}".encode()
+        elif isinstance(e, sp.Rational):
+            text = f"Q{e.p}/{e.q}".encode()
+        elif isinstance(e, sp.Basic) and not e.args:
+            text = f"A{type(e).__name__}:{sp.srepr(e)}".encode()
+        elif isinstance(e, sp.Basic):
+            text = f"N{type(e).__name__}(".encode() + b",".join(digest(a) for a in e.args) + b")"
+        else:
+            text = f"O{type(e).__name__}:{e!r}".encode()
+        out = hashlib.sha256(text).digest()
+        memo[key] = out
+        return out
+
+    return digest(obj).hex()
+
+
 def _common_parts(program: ControllerProgram, matched: Sequence[sp.Expr] | None,
                   unmatched: Sequence[sp.Expr] | None) -> list[str]:
     mdl = program.model
-    return [sys.version, _GENERATOR_SOURCE, *program.key_parts(),
-            sp.srepr(tuple(mdl.coordinates)), sp.srepr(tuple(mdl.parameter_symbols)), sp.srepr(mdl.M), sp.srepr(mdl.V),
-            sp.srepr(mdl.G), sp.srepr(mdl.R), sp.srepr(mdl.outputs.get("cable_lengths")),
-            sp.srepr(None if matched is None else tuple(matched)), sp.srepr(None if unmatched is None else tuple(unmatched))]
+    return [sys.version, sp.__version__, _GENERATOR_SOURCE, *program.key_parts(),
+            *(_fingerprint(e) for e in (tuple(mdl.coordinates), tuple(mdl.parameter_symbols), mdl.M, mdl.V, mdl.G, mdl.R,
+                                         mdl.outputs.get("cable_lengths"))),
+            _fingerprint(None if matched is None else tuple(matched)),
+            _fingerprint(None if unmatched is None else tuple(unmatched))]
 
 
 def _key(program: ControllerProgram, common: Sequence[str]) -> str:
     d = program.lifted_design
-    parts = list(common) + ([] if d is None else [sp.srepr(d.Md), sp.srepr(d.Vd), sp.srepr(d.J2)])
+    parts = list(common) + ([] if d is None else [_fingerprint(d.Md), _fingerprint(d.Vd), _fingerprint(d.J2)])
     return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
 
 
@@ -408,7 +457,7 @@ def _resolve(program: ControllerProgram, matched: Sequence[sp.Expr] | None, unma
     common = _common_parts(program, matched, unmatched)
     if design is None:
         return _key(program, common), np.zeros(0)
-    parts = [*common, sp.srepr(design.Md), sp.srepr(design.Vd), sp.srepr(design.J2)]
+    parts = [*common, _fingerprint(design.Md), _fingerprint(design.Vd), _fingerprint(design.J2)]
     raw = hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:20]
     index = directory / f"idapbc_index_{raw}.json"
     try:
@@ -454,8 +503,29 @@ def load_program_module(program: ControllerProgram, matched: Sequence[sp.Expr] |
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
-    spec.loader.exec_module(module)
+    exec(_code(path), module.__dict__)  # noqa: S102  (our own generated file, compiled once and cached)
     return module, path, values
+
+
+def _code(path: Path) -> Any:
+    """The compiled code of a generated module, cached beside it (marshal, checked against the source's digest):
+    Python's own bytecode cache is off under ``PYTHONDONTWRITEBYTECODE``, and compiling a large model's module
+    costs tens of milliseconds."""
+    source = path.read_bytes()
+    digest = hashlib.sha256(source).digest()
+    cached = path.with_name(f"{path.stem}.{sys.implementation.cache_tag}.code")
+    try:
+        blob = cached.read_bytes()
+        if blob[:32] == digest:
+            return marshal.loads(blob[32:])
+    except (OSError, ValueError, EOFError, TypeError):
+        pass
+    code = compile(source, str(path), "exec")
+    try:
+        atomic_write_bytes(cached, lambda fh: fh.write(digest + marshal.dumps(code)))
+    except OSError:
+        pass  # a read-only cache: compiled again next time
+    return code
 
 
 def controller_vector(program: ControllerProgram, lifted_values: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch"]
+__all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch", "gradient"]
 
 
 class Printer(PythonCodePrinter):
@@ -41,6 +41,16 @@ class Printer(PythonCodePrinter):
 
     def __init__(self) -> None:
         super().__init__({"fully_qualified_modules": True, "standard": "python3"})
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        # every bit of the double (SymPy's printer keeps 15 significant digits: 1/1.5 came out 1.5 ulp off)
+        return repr(float(expr))
+
+    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
+        if expr.exp == 2:  # x*x, as llvm and C compute it (libm pow(x, 2) differs in the last bit now and then)
+            base = self.parenthesize(expr.base, sp.printing.precedence.PRECEDENCE["Mul"], strict=False)
+            return f"{base}*{base}"
+        return super()._print_Pow(expr, rational=rational)
 
     def _print_tanh(self, expr: sp.Expr) -> str:
         arg = self._print(expr.args[0])
@@ -79,6 +89,62 @@ def tanh_rewrite(expr: sp.Expr) -> sp.Expr:
         return expr.replace(lambda e: e.is_Mul, fix)
 
 
+def gradient(expr: Any, variables: Sequence[sp.Symbol]) -> list[sp.Expr]:
+    """``[d expr / d v for v in variables]``, differentiated by symengine (three orders of magnitude faster than
+    SymPy on a large Vd: 0.6 s -> under 1 ms for the spidercam) and returned as SymPy expressions; SymPy itself
+    for an expression symengine does not represent."""
+    try:
+        import symengine as se
+
+        expr = sp.sympify(expr)
+        own = {s.name: s for s in (*expr.free_symbols, *variables)}
+        if len(own) != len(set(expr.free_symbols) | set(variables)):
+            raise TypeError("two symbols share a name")  # symengine keys symbols by name only
+        e = se.sympify(expr)
+        out = [e.diff(se.sympify(v))._sympy_() for v in variables]
+        if any(o.has(sp.Derivative, sp.Subs) for o in out):  # an unevaluated derivative: not symengine's business
+            raise TypeError("unevaluated derivative")
+        # symengine's symbols carry no assumptions: back to the caller's (real, positive, ...) symbols
+        with sp.evaluate(False):  # renaming leaves the (evaluated) result evaluated
+            return [o.xreplace({s: own[s.name] for s in o.free_symbols if s.name in own}) for o in out]
+    except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError):
+        return [sp.diff(expr, v) for v in variables]
+
+
+def _cse(exprs: list[sp.Expr], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """Common-subexpression elimination: symengine's (its CSE and the conversions take about half of SymPy's
+    ``cse`` on a large model), SymPy's for expressions symengine does not represent.  Temporaries are
+    ``<prefix><i>``; the input's own symbols come back unchanged (with their assumptions)."""
+    try:
+        import symengine as se
+
+        own: dict[str, sp.Symbol] = {}
+        for e in exprs:
+            for sym in e.free_symbols:
+                if own.setdefault(sym.name, sym) != sym or re.fullmatch(r"x\d+", sym.name):
+                    raise TypeError("symbol names clash")  # symengine keys symbols by name; its temporaries are x<i>
+        repl, red = se.cse([se.sympify(e) for e in exprs])
+        temps: dict[str, sp.Symbol] = {}
+        for k, (a, _) in enumerate(repl):
+            temps[str(a)] = sp.Symbol(f"{prefix}{k}", real=True)
+        names = own | temps
+
+        def back(e: Any) -> sp.Expr:
+            with sp.evaluate(False):
+                x = e._sympy_()
+                return x.xreplace({s: names[s.name] for s in x.free_symbols if s.name in names})
+
+        out_repl = [(temps[str(a)], back(b)) for a, b in repl]
+        out_red = [back(b) for b in red]
+        if any(e.has(sp.Derivative, sp.Subs) for e in out_red):
+            raise TypeError("unevaluated derivative")
+        return out_repl, out_red
+    except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError):
+        with sp.evaluate(False):
+            r, d = sp.cse(exprs, symbols=sp.numbered_symbols(prefix))
+        return list(r), list(d)
+
+
 class Straight:
     """A straight-line program: named scalar temporaries ``(symbol, expression)``, constants folded, zeros dropped.
 
@@ -109,8 +175,7 @@ class Straight:
         idx = [k for k, e in enumerate(exprs) if not (e.is_Number or e.is_Symbol)]
         out = list(exprs)
         if idx:
-            with sp.evaluate(False):
-                repl, red = sp.cse([exprs[k] for k in idx], symbols=sp.numbered_symbols(f"{self.prefix}c{hint}_"))
+            repl, red = _cse([exprs[k] for k in idx], f"{self.prefix}c{hint}_")
             self.statements += [(a, b) for a, b in repl]
             for k, e in zip(idx, red, strict=True):
                 out[k] = self.let(e, hint)
@@ -180,6 +245,14 @@ class LawOutput:
     switches: list[Switch] = field(default_factory=list)
 
 
+def _matrix_gradient(A: sp.Matrix, q: Sequence[sp.Symbol]) -> list[sp.Expr]:
+    """``dA/dq_k`` entries, k-major then row-major (constant entries skip the differentiation)."""
+    n = A.shape[0]
+    grads = [[sp.Integer(0)] * len(q) if not (A[i, j].free_symbols & set(q)) else gradient(A[i, j], q)
+             for i in range(n) for j in range(n)]
+    return [grads[i * n + j][k] for k in range(len(q)) for i in range(n) for j in range(n)]
+
+
 class LawContext:
     """The symbols and cached terms a law writes its statements over.
 
@@ -222,12 +295,12 @@ class LawContext:
         model, design, n, m = self.model, self.design, self.n, self.m
         q = model.coordinates
         M = sp.Matrix(model.M)
-        ex: list[Any] = list(M) + [sp.diff(M[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
+        ex: list[Any] = list(M) + _matrix_gradient(M, q)
         ex += list(model.grad_V) + list(sp.Matrix(model.G)) + list(sp.Matrix(model.R))
         use_design = with_design and design is not None
         if use_design:
             Md = sp.Matrix(design.Md)
-            ex += list(Md) + [sp.diff(Md[i, j], q[k]) for k in range(n) for i in range(n) for j in range(n)]
+            ex += list(Md) + _matrix_gradient(Md, q)
             ex += list(design.grad_Vd) + list(sp.Matrix(design.J2))
         vals = self.prog.exprs([self.sub(e) for e in ex], "k")
         it = iter(vals)
@@ -309,7 +382,7 @@ class Lifted:
     def grad_Vd(self) -> sp.ImmutableMatrix:
         # differentiated with the constants symbolic (not lifted from the design's grad Vd): differentiation can
         # merge constants into new value-dependent ones, and the key (of Md, Vd, J2) must fix the generated code
-        return sp.ImmutableMatrix([sp.diff(self.Vd, c) for c in self.model.coordinates])
+        return sp.ImmutableMatrix(gradient(self.Vd, self.model.coordinates))
 
 
 @lru_cache(maxsize=64)
