@@ -167,6 +167,20 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0 if cert.ok else 1
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    """``idapbc export NAME|FILE --lang c --out DIR``: the scenario's applied law as idapbc_law.h / idapbc_law.c."""
+    from idapbc.interop import check_writable_dir, export_c
+
+    check_writable_dir(args.out)  # before the design and compile work
+    info = export_c(load_scenario(args.scenario, args.set or None), args.out)
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(f"wrote {', '.join(info['files'])} (law {info['law']}: IDAPBC_NQ = {info['nq']}, "
+              f"IDAPBC_NU = {info['nu']}, IDAPBC_NZ = {info['nz']})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -213,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
     p_des.set_defaults(func=_cmd_design)
+    p_exp = sub.add_parser("export", help="write a scenario's controller as C99 (idapbc_law.h, idapbc_law.c; libm only)")
+    p_exp.add_argument("scenario", help="built-in scenario name (see 'idapbc list') or path to a .toml file")
+    p_exp.add_argument("--lang", choices=["c"], required=True, help="target language (c: C99)")
+    p_exp.add_argument("--out", metavar="DIR", required=True, help="directory for idapbc_law.h and idapbc_law.c")
+    p_exp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry first (repeatable)")
+    p_exp.add_argument("--json", action="store_true", help="print the file names and IDAPBC_NQ/NU/NZ as JSON")
+    p_exp.set_defaults(func=_cmd_export)
     return parser
 
 

@@ -1,0 +1,403 @@
+"""C export of a controller program: the law's statements printed as a self-contained C99 pair.
+
+:func:`generate_c` prints the same straight-line statements as the Python and
+native backends (:mod:`idapbc.numeric._codegen`: one source per law) with
+SymPy's ``C99CodePrinter``, and after them what the loop applies after a law:
+the tension distribution for more inputs than coordinates (the algorithm of
+:func:`idapbc.model.distribute_tensions` and of the compiled kernel, ported to
+C inside the file), the saturation (5.48), the projection of the controller
+state onto its box.  Every run-time value (the model's parameters, the design's
+lifted constants, the law's parameters, the bounds and the reference margin)
+is baked in as a ``static const double`` array, so the pair needs only libm::
+
+    void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot);
+
+``u`` (``IDAPBC_NU`` entries) is the applied input; ``z``/``zdot`` (``IDAPBC_NZ``)
+may be NULL when the law has no state.  Statements the outputs do not need are
+dropped (the code compiles with ``-std=c99 -Wall -Wextra -Werror -pedantic``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from idapbc.numeric._codegen import _Gen, controller_vector
+from idapbc.numeric._program import ControllerProgram, Printer
+
+__all__ = ["C_FILES", "CPrinter", "generate_c"]
+
+C_FILES = ("idapbc_law.h", "idapbc_law.c")
+
+
+def _c_double(value: float) -> str:
+    """A C double literal that reads back to exactly ``value`` (17 significant digits)."""
+    v = float(value)
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    text = repr(v)
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+class CPrinter(C99CodePrinter):
+    """SymPy's C99 printer, printing what the Python backend prints the same way: ``tanh`` as
+    ``1 - 2/(exp(2a) + 1)`` when :class:`~idapbc.numeric._program.Printer` does, ``x**-1/2`` as ``1.0/sqrt(x)``,
+    pi and E as numbers (``M_PI`` is not C99).  A function C has no counterpart for raises ``ValueError``."""
+
+    def __init__(self) -> None:
+        super().__init__({"strict": True, "math_macros": {}})  # M_SQRT2 etc. are not C99
+
+    def _print_tanh(self, expr: sp.Expr) -> str:
+        arg = self._print(expr.args[0])
+        if not Printer.fast_tanh:
+            return f"tanh({arg})"
+        return f"(1.0 - 2.0/(exp(2.0*({arg})) + 1.0))"
+
+    def _print_Pow(self, expr: sp.Expr) -> str:
+        if expr.exp == sp.Rational(-1, 2):
+            return f"(1.0/sqrt({self._print(expr.base)}))"
+        return super()._print_Pow(expr)
+
+    def _print_NumberSymbol(self, expr: sp.Expr) -> str:
+        return _c_double(float(expr))
+
+    _print_Pi = _print_NumberSymbol
+    _print_Exp1 = _print_NumberSymbol
+    _print_GoldenRatio = _print_NumberSymbol
+    _print_EulerGamma = _print_NumberSymbol
+    _print_Catalan = _print_NumberSymbol
+
+    def text(self, expr: Any) -> str:
+        try:
+            return self.doprint(sp.sympify(expr))
+        except Exception as exc:  # SymPy's PrintMethodNotImplementedError and friends, with its message
+            raise ValueError(f"cannot export to C: {exc}") from exc
+
+
+def _live(statements: Sequence[tuple[sp.Symbol, sp.Expr]], roots: Sequence[Any]) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """The statements the ``roots`` need, in program order (dead ones would be unused variables in C)."""
+    need: set[sp.Basic] = set()
+    for e in roots:
+        need |= sp.sympify(e).free_symbols
+    keep = []
+    for sym, expr in reversed(statements):
+        if sym in need:
+            keep.append((sym, expr))
+            need |= expr.free_symbols
+    keep.reverse()
+    return keep
+
+
+def _array(name: str, values: Sequence[float], labels: Sequence[str]) -> list[str]:
+    rows = [f"    {_c_double(v)},  /* {lab} */" for v, lab in zip(values, labels, strict=True)]
+    return [f"static const double {name}[{len(values)}] = {{", *rows, "};"]
+
+
+def _ref(names: Sequence[str]) -> str:
+    return ", ".join(names) if names else "(none)"
+
+
+def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequence[float], *, saturate: bool = True,
+               margin: float = 1.0, lifted_values: Sequence[float] | None = None,
+               title: str = "", labels: Mapping[str, Sequence[str]] | None = None) -> dict[str, str]:
+    """The C99 pair ``{"idapbc_law.h": ..., "idapbc_law.c": ...}`` of a program with its bounds (module docstring).
+
+    Parameters
+    ----------
+    program : ControllerProgram
+        The law (its model's parameter values are the controller's).
+    lower, upper : m bounds of the inputs (``-inf``/``inf`` for none)
+    saturate : bool
+        Apply the saturation (5.48) with the bounds (as ``Controller.evaluate`` does).
+    margin : float
+        The reference tension's distance from a one-sided bound (tension distribution, m > n).
+    lifted_values : the design's lifted constants (default: the program's lifted design's)
+    title : a line for the files' head comment (e.g. the scenario)
+    labels : optional signal names ``{"q": ..., "u": ..., "z": ...}`` for the comments (default: the model's)
+    """
+    g = _Gen(program, None, None)
+    model = program.model
+    n, m, nz = g.n, g.m, g.nz
+    pr = CPrinter()
+    lo = np.asarray(lower, dtype=float).reshape(-1)
+    hi = np.asarray(upper, dtype=float).reshape(-1)
+    if lo.shape != (m,) or hi.shape != (m,):
+        raise ValueError(f"the bounds must have {m} entries (one per input), got {lo.size} and {hi.size}")
+    if lifted_values is None:
+        design = program.lifted_design
+        lifted_values = np.zeros(0) if design is None else design.values
+    thc = controller_vector(program, np.asarray(lifted_values, dtype=float))
+    law_values = program.param_vector()
+    prog, out, ctx = g.law("k_")
+
+    body: list[str] = []  # after the statements: the applied input and z'
+    roots: list[Any] = []
+    distributed = out.force is not None
+    if distributed:  # f = G u distributed over the m > n inputs (as _Gen.apply: G shared by the law, else the model's)
+        G = out.shared.get("G")
+        if G is None:
+            G = ctx.terms()["G"]
+        assert out.force is not None
+        body.append(f"    double dist_G[{n * m}];")
+        body.append(f"    double dist_f[{n}];")
+        body.append(f"    double dist_u[{m}];")
+        for i in range(n):
+            for a in range(m):
+                body.append(f"    dist_G[{i * m + a}] = {pr.text(G[i, a])};")
+                roots.append(G[i, a])
+            body.append(f"    dist_f[{i}] = {pr.text(out.force[i])};")
+            roots.append(out.force[i])
+        body.append("    idapbc_distribute(dist_G, dist_f, dist_u);")
+        uu = [f"dist_u[{a}]" for a in range(m)]
+    else:
+        assert out.u is not None
+        uu = [pr.text(e) for e in out.u]
+        roots += list(out.u)
+    sat = bool(saturate) and bool(np.any(np.isfinite(lo)) or np.any(np.isfinite(hi)))
+    uses_lo = uses_hi = distributed
+    for a in range(m):
+        body.append(f"    double ua_{a} = {uu[a]};")
+        if sat and np.isfinite(lo[a]):  # Python's min(max(ua, lo), hi), NaN included
+            body.append(f"    ua_{a} = (idapbc_lower[{a}] > ua_{a}) ? idapbc_lower[{a}] : ua_{a};")
+            uses_lo = True
+        if sat and np.isfinite(hi[a]):
+            body.append(f"    ua_{a} = (idapbc_upper[{a}] < ua_{a}) ? idapbc_upper[{a}] : ua_{a};")
+            uses_hi = True
+        body.append(f"    u[{a}] = ua_{a};")
+    box = program.z_box
+    for j in range(nz):
+        body.append(f"    double zd_{j} = {pr.text(out.zdot[j])};")
+        roots.append(out.zdot[j])
+        if box is not None:  # projection: at the boundary, a rate pointing outward is zeroed
+            if np.isfinite(box[j, 0]):
+                body.append(f"    if (z[{j}] <= {_c_double(box[j, 0])} && zd_{j} < 0.0) zd_{j} = 0.0;")
+            if np.isfinite(box[j, 1]):
+                body.append(f"    if (z[{j}] >= {_c_double(box[j, 1])} && zd_{j} > 0.0) zd_{j} = 0.0;")
+        body.append(f"    zdot[{j}] = zd_{j};")
+
+    live = _live(prog.statements, roots)
+    used: set[sp.Basic] = set()
+    for e in roots:
+        used |= sp.sympify(e).free_symbols
+    for _, e in live:
+        used |= e.free_symbols
+    defined = {s for s, _ in live}
+
+    # loads of the inputs and of the baked values, only those used
+    loads: list[str] = []
+    known: set[sp.Basic] = {g.tsym}
+    for i, s in enumerate(g.qs):
+        known.add(s)
+        if s in used:
+            loads.append(f"    const double {pr.text(s)} = q[{i}];")
+    for i, s in enumerate(g.ps):
+        known.add(s)
+        if s in used:
+            loads.append(f"    const double {pr.text(s)} = p[{i}];")
+    for j, s in enumerate(g.zs):
+        known.add(s)
+        if s in used:
+            src = f"z[{j}]"
+            if box is not None and np.isfinite(box[j, 0]):
+                src = f"(({_c_double(box[j, 0])} > {src}) ? {_c_double(box[j, 0])} : {src})"
+            if box is not None and np.isfinite(box[j, 1]):
+                src = f"(({_c_double(box[j, 1])} < {src}) ? {_c_double(box[j, 1])} : {src})"
+            loads.append(f"    const double {pr.text(s)} = {src};")
+    thc_syms = [sp.Symbol(f"thc_{i}", real=True) for i in range(thc.size)]
+    known |= set(thc_syms)
+    uses_thc = False
+    for i, s in enumerate(thc_syms):
+        if s in used:
+            loads.append(f"    const double {pr.text(s)} = idapbc_theta[{i}];")
+            uses_thc = True
+    law_labels: list[str] = []
+    uses_law = False
+    for name, value in program.params.items():
+        arr = np.asarray(value, dtype=float)
+        for k, idx in enumerate(np.ndindex(arr.shape if arr.ndim else (1,))):
+            s = sp.Symbol(f"lp_{name}_{k}", real=True)  # as _Gen loads them
+            known.add(s)
+            if s in used:
+                loads.append(f"    const double {pr.text(s)} = idapbc_law_params[{len(law_labels)}];")
+                uses_law = True
+            law_labels.append(f"{name}[{']['.join(str(i) for i in idx)}]")
+    missing = sorted(str(s) for s in used - defined - known)
+    if missing:
+        raise ValueError(f"law {program.law!r}: the program uses symbols with no value in C: {missing}")
+
+    statements = [f"    const double {pr.text(s)} = {pr.text(e)};" for s, e in live]
+    names = labels or {}
+    q_names = list(names.get("q", model.coordinate_names))
+    u_names = list(names.get("u", model.input_names))
+    z_names = list(names.get("z", program.z_names))
+    guard = "IDAPBC_LAW_H"
+    head = ["/* generated by idapbc (idapbc export --lang c): do not edit.",
+            *([f" * {title}"] if title else []),
+            f" * law {program.law!r}: {program.description}" if program.description else f" * law {program.law!r}",
+            " */"]
+    header = [
+        *head,
+        f"#ifndef {guard}", f"#define {guard}", "",
+        f"#define IDAPBC_NQ {n}  /* q: {_ref(q_names)}; p: the conjugate momenta */",
+        f"#define IDAPBC_NU {m}  /* u: {_ref(u_names)} */",
+        f"#define IDAPBC_NZ {nz}  /* z: {_ref(z_names)} */",
+    ]
+    if nz:
+        header.append(f"#define IDAPBC_Z0 {{ {', '.join(_c_double(v) for v in program.z0)} }}  /* initial z */")
+    header += [
+        "", "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
+        "/* The applied input u (IDAPBC_NU entries: saturated to the bounds"
+        + (", tensions distributed over the cables" if distributed else "") + ") and the controller state's rate",
+        " * zdot (IDAPBC_NZ entries) at time t, configuration q and momentum p (IDAPBC_NQ entries each) and controller",
+        " * state z.  z and zdot may be NULL when IDAPBC_NZ is 0. */",
+        "void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot);",
+        "", "#ifdef __cplusplus", "}", "#endif", "", f"#endif  /* {guard} */", ""]
+
+    src = [*head, '#include "idapbc_law.h"', "", "#include <math.h>", ""]
+    if uses_thc:
+        pnames = [str(s) for s in model.parameter_symbols]
+        nl = thc.size - len(pnames)
+        src += [f"/* the controller's model parameters, then the design's {nl} lifted constants */",
+                *_array("idapbc_theta", thc, pnames + [f"kc_{i}" for i in range(nl)]), ""]
+    if uses_law:
+        src += ["/* the law's parameters */", *_array("idapbc_law_params", law_values, law_labels), ""]
+    if uses_lo:
+        src += ["/* lower input bounds */", *_array("idapbc_lower", lo, u_names), ""]
+    if uses_hi:
+        src += ["/* upper input bounds */", *_array("idapbc_upper", hi, u_names), ""]
+    if distributed:
+        src += [f"static const double idapbc_margin = {_c_double(margin)};  /* reference above a one-sided bound */",
+                "", _DISTRIBUTE, ""]
+    src += ["void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot)",
+            "{", "    (void)t;", "    (void)q;", "    (void)p;", "    (void)z;", "    (void)zdot;",
+            *loads, *statements, *body, "}", ""]
+    return {C_FILES[0]: "\n".join(header), C_FILES[1]: "\n".join(src)}
+
+
+# The tension distribution of idapbc.model._distribution / idapbc.sim._kernel.distribute: u with G u = f nearest the
+# reference tensions, the most violated tension fixed at its bound and the rest recomputed, at most m - n times.
+_DISTRIBUTE = r"""/* u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries into out; 0 (out untouched) if rank lost */
+static int idapbc_solve_free(const double *G, const double *f, const double *base, const int *is_free, double *out)
+{
+    double A[IDAPBC_NQ * IDAPBC_NQ];
+    double y[IDAPBC_NQ];
+    double x[IDAPBC_NQ];
+    double scale = 0.0;
+    int i, j, k, a;
+    for (i = 0; i < IDAPBC_NQ; ++i) {
+        double acc = f[i];
+        for (a = 0; a < IDAPBC_NU; ++a)
+            acc -= G[i * IDAPBC_NU + a] * base[a];
+        y[i] = acc;
+    }
+    for (i = 0; i < IDAPBC_NQ; ++i) {
+        for (j = 0; j <= i; ++j) {
+            double acc = 0.0;
+            for (a = 0; a < IDAPBC_NU; ++a)
+                if (is_free[a])
+                    acc += G[i * IDAPBC_NU + a] * G[j * IDAPBC_NU + a];
+            A[i * IDAPBC_NQ + j] = acc;
+        }
+        if (A[i * IDAPBC_NQ + i] > scale)
+            scale = A[i * IDAPBC_NQ + i];
+    }
+    if (!(scale > 1e-300))
+        scale = 1e-300;
+    /* L D L^T in place (L strictly below the diagonal, D on it) */
+    for (j = 0; j < IDAPBC_NQ; ++j) {
+        double d = A[j * IDAPBC_NQ + j];
+        for (k = 0; k < j; ++k)
+            d -= A[j * IDAPBC_NQ + k] * A[j * IDAPBC_NQ + k] * A[k * IDAPBC_NQ + k];
+        if (!(d > 1e-12 * scale))
+            return 0;
+        A[j * IDAPBC_NQ + j] = d;
+        for (i = j + 1; i < IDAPBC_NQ; ++i) {
+            double acc = A[i * IDAPBC_NQ + j];
+            for (k = 0; k < j; ++k)
+                acc -= A[i * IDAPBC_NQ + k] * A[j * IDAPBC_NQ + k] * A[k * IDAPBC_NQ + k];
+            A[i * IDAPBC_NQ + j] = acc / d;
+        }
+    }
+    for (i = 0; i < IDAPBC_NQ; ++i) {
+        double acc = y[i];
+        for (k = 0; k < i; ++k)
+            acc -= A[i * IDAPBC_NQ + k] * y[k];
+        y[i] = acc;
+    }
+    for (i = IDAPBC_NQ - 1; i >= 0; --i) {
+        double acc = y[i] / A[i * IDAPBC_NQ + i];
+        for (k = i + 1; k < IDAPBC_NQ; ++k)
+            acc -= A[k * IDAPBC_NQ + i] * x[k];
+        x[i] = acc;
+    }
+    for (a = 0; a < IDAPBC_NU; ++a) {
+        double v = base[a];
+        if (is_free[a])
+            for (i = 0; i < IDAPBC_NQ; ++i)
+                v += G[i * IDAPBC_NU + a] * x[i];
+        out[a] = v;
+    }
+    return 1;
+}
+
+/* tensions u with G u = f nearest the reference (mid-range, or a one-sided bound +- margin, or 0), the most
+ * violated one fixed at its bound and the rest recomputed while one leaves its bounds (at most NU - NQ times);
+ * NaN where G loses rank */
+static void idapbc_distribute(const double *G, const double *f, double *u)
+{
+    double base[IDAPBC_NU];
+    double best[IDAPBC_NU];
+    int is_free[IDAPBC_NU];
+    int a, it;
+    for (a = 0; a < IDAPBC_NU; ++a) {
+        const double lo = idapbc_lower[a];
+        const double hi = idapbc_upper[a];
+        if (isfinite(lo) && isfinite(hi))
+            base[a] = 0.5 * (lo + hi);
+        else if (isfinite(lo))
+            base[a] = lo + idapbc_margin;
+        else if (isfinite(hi))
+            base[a] = hi - idapbc_margin;
+        else
+            base[a] = 0.0;
+        is_free[a] = 1;
+    }
+    if (!idapbc_solve_free(G, f, base, is_free, best)) {
+        for (a = 0; a < IDAPBC_NU; ++a)
+            u[a] = NAN;
+        return;
+    }
+    for (it = 0; it < IDAPBC_NU - IDAPBC_NQ; ++it) {
+        double worst = 0.0;
+        int which = -1;
+        for (a = 0; a < IDAPBC_NU; ++a) {
+            if (is_free[a]) {
+                const double below = idapbc_lower[a] - best[a];
+                const double above = best[a] - idapbc_upper[a];
+                const double v = (above > below) ? above : below;
+                if (v > worst) {
+                    worst = v;
+                    which = a;
+                }
+            }
+        }
+        if (which < 0)
+            break;
+        if (idapbc_lower[which] - best[which] > best[which] - idapbc_upper[which])
+            base[which] = idapbc_lower[which];
+        else
+            base[which] = idapbc_upper[which];
+        is_free[which] = 0;
+        if (!idapbc_solve_free(G, f, base, is_free, best))
+            break;
+    }
+    for (a = 0; a < IDAPBC_NU; ++a)
+        u[a] = best[a];
+}"""
