@@ -66,21 +66,23 @@ def call(fn, t, q, p, z, m, nz):
 
 
 def sample_points(controller, q0, seed, q_spread, p_scale, z_scale=1.0, count=POINTS):
-    """Seeded (t, q, p, z): q in a box around q* reaching q0 (times q_spread), p and z normal."""
+    """Seeded (t, q, p, z): q in a box around q* reaching q0 (times q_spread), p and z normal, their scale
+    1/3, 1 or 3 times p_scale, z_scale (both sides of the saturation and the law's interior)."""
     rng = np.random.default_rng(seed)
     n, nz = controller.model.n, controller.program.nz
     target = controller.target
     half = q_spread * (np.abs(np.asarray(q0, dtype=float) - target) + 0.05)
     for _ in range(count):
-        yield (rng.uniform(0.0, 20.0), target + rng.uniform(-1.0, 1.0, n) * half, rng.normal(0.0, p_scale, n),
-               rng.normal(0.0, z_scale, nz))
+        k = rng.choice([1.0 / 3.0, 1.0, 3.0])
+        yield (rng.uniform(0.0, 20.0), target + rng.uniform(-1.0, 1.0, n) * half, rng.normal(0.0, k * p_scale, n),
+               rng.normal(0.0, k * z_scale, nz))
 
 
 def compare(controller, fn, points):
-    """Max scaled error, and the number of points with an input at a bound / all inputs inside."""
+    """Max scaled error, the numbers of points with an input at its lower / upper bound, all inputs inside."""
     m, nz = controller.model.m, controller.program.nz
     lo, hi = controller.bounds.lower, controller.bounds.upper
-    worst, at_bound, inside = 0.0, 0, 0
+    worst, at_lo, at_hi, inside = 0.0, 0, 0, 0
     for t, q, p, z in points:
         u, zd = controller.evaluate(t, q, p, z if nz else None)
         uc, zc = call(fn, t, q, p, z, m, nz)
@@ -90,10 +92,10 @@ def compare(controller, fn, points):
         assert np.all(err <= RTOL), f"C differs from evaluate at t={t}, q={q.tolist()}, p={p.tolist()}, z={z.tolist()}: " \
                                     f"{got.tolist()} vs {ref.tolist()}"
         worst = max(worst, float(err.max()))
-        hit = np.any((u == lo) | (u == hi))
-        at_bound += bool(hit)
+        at_lo += bool(np.any(u == lo))
+        at_hi += bool(np.any(u == hi))
         inside += bool(np.all((u > lo) & (u < hi)))
-    return worst, at_bound, inside
+    return worst, at_lo, at_hi, inside
 
 
 # (scenario, q spread, momentum scale, z scale): points where the saturation acts and where it does not (the
@@ -121,10 +123,10 @@ def test_c_matches_evaluate(name, q_spread, p_scale, z_scale, tmp_path, capsys):
     assert "#include <math.h>" in source and "#include <stdio.h>" not in source and "static const double" in source
     fn, _ = build_library(out)
     points = list(sample_points(controller, scenario.config["simulation"]["q0"], 10, q_spread, p_scale, z_scale))
-    worst, at_bound, inside = compare(controller, fn, points)
+    worst, at_lo, at_hi, inside = compare(controller, fn, points)
     assert worst <= RTOL
-    # both branches of the saturation are exercised
-    assert at_bound >= POINTS // 50 and inside >= POINTS // 50, (at_bound, inside)
+    # every branch of the saturation is exercised
+    assert min(at_lo, at_hi, inside) >= POINTS // 100, (at_lo, at_hi, inside)
     if model.m > model.n:  # the distribution fixed a tension at its bound and recomputed the others somewhere
         lo, hi = controller.bounds.lower, controller.bounds.upper
         clamped = 0
@@ -204,9 +206,9 @@ def test_projection_and_a_law_that_is_not_ida_pbc(tmp_path):
         export_c(controller, out)
         fn, _ = build_library(out)
         points = list(sample_points(controller, scenario.config["simulation"]["q0"], 3, 1.0, 3.0, 3.0, count=300))
-        worst, at_bound, inside = compare(controller, fn, points)
+        worst, at_lo, at_hi, inside = compare(controller, fn, points)
         assert worst <= RTOL and inside > 0
-        assert label == "boxed" or at_bound > 0  # (the clamped nu keeps the observer inside the bounds)
+        assert label == "boxed" or at_lo + at_hi > 0  # (the clamped nu keeps the observer inside the bounds)
         if label == "boxed":  # the projection acted: z clamped, and outward rates at the boundary zeroed
             box = boxed.z_box
             zeroed = 0
@@ -216,6 +218,23 @@ def test_projection_and_a_law_that_is_not_ida_pbc(tmp_path):
                 np.testing.assert_array_equal(controller.evaluate(t, q, p, z)[1], np.where(outward, 0.0, raw))
                 zeroed += int(outward.sum())
             assert zeroed >= 10, zeroed
+
+def test_unsaturated_scenario(tmp_path):
+    """simulation.saturate = false: the loop applies the law unsaturated, and so does the export."""
+    scenario = load_scenario("planar-ucdr", ["simulation.saturate=false"])
+    controller = scenario.controller
+    out = tmp_path / "c"
+    export_c(scenario, out)
+    assert "idapbc_lower" not in (out / "idapbc_law.c").read_text()
+    fn, _ = build_library(out)
+    outside = 0
+    for t, q, p, _z in sample_points(controller, scenario.config["simulation"]["q0"], 5, 1.0, 1.0, count=200):
+        u = controller.evaluate(t, q, p, saturate=False)[0]
+        uc, _ = call(fn, t, q, p, None, 2, 0)
+        assert np.all(np.abs(uc - u) <= RTOL * np.maximum(np.abs(u), 1.0))
+        outside += bool(np.any((u < controller.bounds.lower) | (u > controller.bounds.upper)))
+    assert outside > 0
+
 
 def test_export_is_deterministic(tmp_path):
     scenario = load_scenario("planar-point-3")

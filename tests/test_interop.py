@@ -13,10 +13,11 @@ from idapbc.scenarios import load_scenario
 TIGHT = ["simulation.t_final=20.0", "simulation.rtol=1e-11", "simulation.atol=1e-13"]
 
 
-@pytest.mark.parametrize("name", ["planar-ucdr", "planar-ucdr-observer"])
+@pytest.mark.parametrize("name", ["planar-ucdr", "planar-ucdr-observer", "planar-point-3"])
 def test_closed_loop_ends_where_run_ends(name):
     """python-control's own simulation of the interconnected loop (input_output_response, DOP853) and the scenario's
-    run (the compiled loop) end at the same state to 1e-6 (both integrated at rtol 1e-11)."""
+    run (the compiled loop) end at the same state to 1e-6 (both integrated at rtol 1e-11; measured here: 2e-13,
+    2e-12, 9e-14); the stateful observer and the tension distribution (3 cables, 2 DOF) included."""
     scenario = load_scenario(name, TIGHT)
     traj = scenario.run()
     assert traj.metrics["stop_reason"] == "completed"
@@ -30,8 +31,9 @@ def test_closed_loop_ends_where_run_ends(name):
     # the loop has moved: the comparison is not of the initial state with itself
     assert np.max(np.abs(end - systems.x0)) > 0.5
     # the closed loop's u output is the applied input of the end state
+    n = scenario.model.n
     u_end = res.outputs[-scenario.model.m:, -1]
-    np.testing.assert_allclose(u_end, scenario.controller(20.0, end[:3], end[3:6], end[6:] if end.size > 6 else None),
+    np.testing.assert_allclose(u_end, scenario.controller(20.0, end[:n], end[n:2 * n], end[2 * n:] if end.size > 2 * n else None),
                                rtol=1e-12)
 
 
