@@ -42,7 +42,8 @@ def _controller(source: Any) -> tuple[Controller, bool, str]:
         raise ScenarioError(f"scenario {source.name!r} has simulation.legs (one controller per leg): export one leg, "
                             "e.g. with --set design.target=[...]")
     saturate = bool(source.config.get("simulation", {}).get("saturate", True))
-    return source.controller, saturate, f"scenario {source.name} ({source.source})"
+    origin = source.source if source.source.startswith("built-in") else f"scenario {source.name} from {source.source}"
+    return source.controller, saturate, origin
 
 
 def export_c(source: Any, out: str | os.PathLike[str]) -> dict[str, Any]:
