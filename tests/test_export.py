@@ -236,12 +236,25 @@ def test_unsaturated_scenario(tmp_path):
     assert outside > 0
 
 
-def test_export_is_deterministic(tmp_path):
+def test_export_is_deterministic_and_takes_a_file(tmp_path, capsys):
     scenario = load_scenario("planar-point-3")
     a, b = export_c(scenario, tmp_path / "a"), export_c(scenario, tmp_path / "b")
     for fa, fb in zip(a["files"], b["files"], strict=True):
         with open(fa, "rb") as ha, open(fb, "rb") as hb:
             assert ha.read() == hb.read()
+    # a scenario file (its robot file beside it): the same law, only the head comment names the file
+    from importlib import resources
+
+    data = resources.files("idapbc.scenarios.data")
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "planar-point-3.toml").write_text((data / "robots" / "planar-point-3.toml").read_text())
+    path = tmp_path / "mine.toml"
+    path.write_text((data / "planar-point-3.toml").read_text())
+    assert main(["export", str(path), "--lang", "c", "--out", str(tmp_path / "f")]) == 0
+    assert "IDAPBC_NQ = 2, IDAPBC_NU = 3, IDAPBC_NZ = 0" in capsys.readouterr().out
+    mine = (tmp_path / "f" / "idapbc_law.c").read_text().splitlines()
+    builtin = (tmp_path / "a" / "idapbc_law.c").read_text().splitlines()
+    assert str(path) in mine[1] and mine[2:] == builtin[2:]
 
 
 def test_cli_errors(tmp_path, capsys):
