@@ -18,10 +18,12 @@ import time
 
 import numpy as np
 import pytest
+import sympy as sp
 
 from idapbc.cli import main
 from idapbc.control import Controller, IDAPBCController
 from idapbc.interop import export_c
+from idapbc.numeric import ControllerProgram, Switch, default_storage
 from idapbc.scenarios import load_scenario
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -234,6 +236,54 @@ def test_unsaturated_scenario(tmp_path):
         assert np.all(np.abs(uc - u) <= RTOL * np.maximum(np.abs(u), 1.0))
         outside += bool(np.any((u < controller.bounds.lower) | (u > controller.bounds.upper)))
     assert outside > 0
+
+
+def boost_law(ctx):
+    """IDA-PBC with the damping tripled in mode z = 1, entered when Hd drops below params['Hth'] (a test law)."""
+    from idapbc.control._laws import _damping, _es_force, _shaped
+
+    r, w, _, shared = _es_force(ctx)
+    damp = _damping(ctx, ctx.param("Kv"), w)
+    out = _shaped(ctx, r, [(1 + 2 * ctx.z[0]) * d for d in damp])
+    out.zdot = [sp.Integer(0)]
+    out.shared = shared
+    out.switches = [Switch(default_storage(ctx) - ctx.param("Hth")[0, 0], {0: sp.Integer(1)})]
+    return out
+
+
+def test_mode_switches(tmp_path):
+    """A law with a discrete mode: idapbc_switch_margins and idapbc_jump are Controller.switch_margins and jump."""
+    scenario = load_scenario("planar-ucdr")
+    d = scenario.design
+    prog = ControllerProgram("boost", d.model, scenario.compiled.target, boost_law, design=d, z_names=("mode",),
+                             z0=[0.0], params={"Kv": 3.0 * np.eye(2), "Hth": -66.0}, switches=1)
+    ctrl = Controller(prog, scenario.bounds, compiled=scenario.compiled)
+    out = tmp_path / "c"
+    export_c(ctrl, out)
+    assert "#define IDAPBC_NSW 1 " in (out / "idapbc_law.h").read_text()
+    fn, _ = build_library(out)
+    dll = ctypes.CDLL(str(out / "libidapbc_law.so"))
+    margins, jump = dll.idapbc_switch_margins, dll.idapbc_jump
+    margins.argtypes, margins.restype = [ctypes.c_double, _P, _P, _P, _P], None
+    jump.argtypes, jump.restype = [ctypes.c_double, _P, _P, _P, ctypes.POINTER(ctypes.c_int)], None
+    signs = set()
+    for t, q, p, _z in sample_points(ctrl, scenario.config["simulation"]["q0"], 7, 1.0, 1.0, count=200):
+        for mode in (0.0, 1.0):
+            z = np.array([mode])
+            x = np.concatenate([q, p, z])
+            g_c = np.zeros(1)
+            margins(t, q.ctypes.data_as(_P), p.ctypes.data_as(_P), z.ctypes.data_as(_P), g_c.ctypes.data_as(_P))
+            g_py = ctrl.switch_margins(t, x)
+            assert abs(g_c[0] - g_py[0]) <= RTOL * max(abs(g_py[0]), 1.0)
+            signs.add(bool(g_py[0] >= 0))
+            for fired in (0, 1):
+                zz = z.copy()
+                flags = (ctypes.c_int * 1)(fired)
+                jump(t, q.ctypes.data_as(_P), p.ctypes.data_as(_P), zz.ctypes.data_as(_P), flags)
+                np.testing.assert_array_equal(zz, ctrl.jump(t, x, [float(fired)])[6:])
+    assert signs == {True, False}  # points on both sides of the switch
+    worst, *_ = compare(ctrl, fn, list(sample_points(ctrl, scenario.config["simulation"]["q0"], 8, 1.0, 1.0, count=200)))
+    assert worst <= RTOL
 
 
 def test_export_is_deterministic_and_takes_a_file(tmp_path, capsys):

@@ -10,7 +10,7 @@ from typing import Any
 from idapbc._io import atomic_write_bytes
 from idapbc.control import Controller
 from idapbc.errors import IdapbcError, ScenarioError
-from idapbc.numeric._export_c import C_FILES, generate_c
+from idapbc.numeric import C_FILES, generate_c
 
 __all__ = ["check_writable_dir", "export_c"]
 

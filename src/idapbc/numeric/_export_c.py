@@ -13,7 +13,8 @@ is baked in as a ``static const double`` array, so the pair needs only libm::
     void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot);
 
 ``u`` (``IDAPBC_NU`` entries) is the applied input; ``z``/``zdot`` (``IDAPBC_NZ``)
-may be NULL when the law has no state.  Statements the outputs do not need are
+may be NULL when the law has no state.  A law with discrete modes (``IDAPBC_NSW`` switches) also gets
+``idapbc_switch_margins`` and ``idapbc_jump``, the counterparts of ``Controller.switch_margins`` / ``jump``.  Statements the outputs do not need are
 dropped (the code compiles with ``-std=c99 -Wall -Wextra -Werror -pedantic``).
 """
 
@@ -109,6 +110,57 @@ def _ref(names: Sequence[str]) -> str:
     return ", ".join(names) if names else "(none)"
 
 
+class _Loader:
+    """The loads of a C function body (inputs, baked values: only those its live statements use) and the
+    statements themselves; records which baked arrays any body used."""
+
+    def __init__(self, g: _Gen, pr: CPrinter, n_theta: int) -> None:
+        self.g, self.pr = g, pr
+        self.theta = [sp.Symbol(f"thc_{i}", real=True) for i in range(n_theta)]
+        self.law: list[tuple[sp.Symbol, int]] = []  # (symbol as _Gen loads it, index in the flat parameter vector)
+        self.law_labels: list[str] = []
+        for name, value in g.program.params.items():
+            arr = np.asarray(value, dtype=float)
+            for k, idx in enumerate(np.ndindex(arr.shape if arr.ndim else (1,))):
+                self.law.append((sp.Symbol(f"lp_{name}_{k}", real=True), len(self.law_labels)))
+                self.law_labels.append(f"{name}[{']['.join(str(i) for i in idx)}]")
+        self.uses_thc = self.uses_law = False
+
+    def body(self, statements: Sequence[tuple[sp.Symbol, sp.Expr]], roots: Sequence[Any]) -> list[str]:
+        g, pr = self.g, self.pr
+        live = _live(statements, roots)
+        used: set[sp.Basic] = set()
+        for e in roots:
+            used |= sp.sympify(e).free_symbols
+        for _, e in live:
+            used |= e.free_symbols
+        box = g.program.z_box
+        loads: list[str] = []
+        known: set[sp.Basic] = {g.tsym, *g.qs, *g.ps, *g.zs, *self.theta, *(s for s, _ in self.law)}
+        loads += [f"    const double {pr.text(s)} = q[{i}];" for i, s in enumerate(g.qs) if s in used]
+        loads += [f"    const double {pr.text(s)} = p[{i}];" for i, s in enumerate(g.ps) if s in used]
+        for j, s in enumerate(g.zs):
+            if s in used:  # the law sees z projected onto its box
+                src = f"z[{j}]"
+                if box is not None and np.isfinite(box[j, 0]):
+                    src = f"(({_c_double(box[j, 0])} > {src}) ? {_c_double(box[j, 0])} : {src})"
+                if box is not None and np.isfinite(box[j, 1]):
+                    src = f"(({_c_double(box[j, 1])} < {src}) ? {_c_double(box[j, 1])} : {src})"
+                loads.append(f"    const double {pr.text(s)} = {src};")
+        for i, s in enumerate(self.theta):
+            if s in used:
+                loads.append(f"    const double {pr.text(s)} = idapbc_theta[{i}];")
+                self.uses_thc = True
+        for s, k in self.law:
+            if s in used:
+                loads.append(f"    const double {pr.text(s)} = idapbc_law_params[{k}];")
+                self.uses_law = True
+        missing = sorted(str(s) for s in used - {s for s, _ in live} - known)
+        if missing:
+            raise ValueError(f"law {g.program.law!r}: the program uses symbols with no value in C: {missing}")
+        return loads + [f"    const double {pr.text(s)} = {pr.text(e)};" for s, e in live]
+
+
 def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequence[float], *, saturate: bool = True,
                margin: float = 1.0, lifted_values: Sequence[float] | None = None,
                title: str = "") -> dict[str, str]:
@@ -186,57 +238,29 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
                 body.append(f"    if (z[{j}] >= {_c_double(box[j, 1])} && zd_{j} > 0.0) zd_{j} = 0.0;")
         body.append(f"    zdot[{j}] = zd_{j};")
 
-    live = _live(prog.statements, roots)
-    used: set[sp.Basic] = set()
-    for e in roots:
-        used |= sp.sympify(e).free_symbols
-    for _, e in live:
-        used |= e.free_symbols
-    defined = {s for s, _ in live}
-
-    # loads of the inputs and of the baked values, only those used
-    loads: list[str] = []
-    known: set[sp.Basic] = {g.tsym}
-    for i, s in enumerate(g.qs):
-        known.add(s)
-        if s in used:
-            loads.append(f"    const double {pr.text(s)} = q[{i}];")
-    for i, s in enumerate(g.ps):
-        known.add(s)
-        if s in used:
-            loads.append(f"    const double {pr.text(s)} = p[{i}];")
-    for j, s in enumerate(g.zs):
-        known.add(s)
-        if s in used:
-            src = f"z[{j}]"
-            if box is not None and np.isfinite(box[j, 0]):
-                src = f"(({_c_double(box[j, 0])} > {src}) ? {_c_double(box[j, 0])} : {src})"
-            if box is not None and np.isfinite(box[j, 1]):
-                src = f"(({_c_double(box[j, 1])} < {src}) ? {_c_double(box[j, 1])} : {src})"
-            loads.append(f"    const double {pr.text(s)} = {src};")
-    thc_syms = [sp.Symbol(f"thc_{i}", real=True) for i in range(thc.size)]
-    known |= set(thc_syms)
-    uses_thc = False
-    for i, s in enumerate(thc_syms):
-        if s in used:
-            loads.append(f"    const double {pr.text(s)} = idapbc_theta[{i}];")
-            uses_thc = True
-    law_labels: list[str] = []
-    uses_law = False
-    for name, value in program.params.items():
-        arr = np.asarray(value, dtype=float)
-        for k, idx in enumerate(np.ndindex(arr.shape if arr.ndim else (1,))):
-            s = sp.Symbol(f"lp_{name}_{k}", real=True)  # as _Gen loads them
-            known.add(s)
-            if s in used:
-                loads.append(f"    const double {pr.text(s)} = idapbc_law_params[{len(law_labels)}];")
-                uses_law = True
-            law_labels.append(f"{name}[{']['.join(str(i) for i in idx)}]")
-    missing = sorted(str(s) for s in used - defined - known)
-    if missing:
-        raise ValueError(f"law {program.law!r}: the program uses symbols with no value in C: {missing}")
-
-    statements = [f"    const double {pr.text(s)} = {pr.text(e)};" for s, e in live]
+    loader = _Loader(g, pr, thc.size)
+    law_body = loader.body(prog.statements, roots)
+    switch_fns: list[str] = []
+    nsw = program.switches
+    if nsw:  # the mode switches: margins, and the jump of z (every new value from the state before the switch)
+        sw_prog, sw_out, _ = g.law("s_")
+        if len(sw_out.switches) != nsw:
+            raise ValueError(f"law {program.law!r} declares {nsw} switches, returned {len(sw_out.switches)}")
+        margins = [sw.margin for sw in sw_out.switches]
+        margin_lines = [f"    margin[{k}] = {pr.text(e)};" for k, e in enumerate(margins)]
+        news = [(k, j, value) for k, sw in enumerate(sw_out.switches) for j, value in sorted(sw.jump.items())]
+        for k, j, _ in news:
+            if not 0 <= j < nz:
+                raise ValueError(f"law {program.law!r}: switch {k} sets z[{j}], the law has {nz} states")
+        jump_lines = [f"    const double zj_{k}_{j} = {pr.text(v)};" for k, j, v in news]
+        jump_lines += [f"    if (fired[{k}]) z[{j}] = zj_{k}_{j};" for k, j, _ in news]
+        switch_fns = [
+            "", "void idapbc_switch_margins(double t, const double *q, const double *p, const double *z, double *margin)",
+            "{", "    (void)t;", "    (void)q;", "    (void)p;", "    (void)z;",
+            *loader.body(sw_prog.statements, margins), *margin_lines, "}", "",
+            "void idapbc_jump(double t, const double *q, const double *p, double *z, const int *fired)",
+            "{", "    (void)t;", "    (void)q;", "    (void)p;", "    (void)fired;",
+            *loader.body(sw_prog.statements, [v for *_, v in news]), *jump_lines, "}"]
     q_names, u_names, z_names = list(model.coordinate_names), list(model.input_names), list(program.z_names)
     guard = "IDAPBC_LAW_H"
     head = ["/* generated by idapbc (idapbc export --lang c): do not edit.",
@@ -250,6 +274,7 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
         f"#define IDAPBC_NU {m}  /* u: {_comment(_ref(u_names))} */",
         f"#define IDAPBC_NZ {nz}  /* z: {_comment(_ref(z_names))} */",
     ]
+    header.append(f"#define IDAPBC_NSW {nsw}  /* mode switches of the law */")
     if nz:
         header.append(f"#define IDAPBC_Z0 {{ {', '.join(_c_double(v) for v in program.z0)} }}  /* initial z */")
     header += [
@@ -259,16 +284,26 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
         " * zdot (IDAPBC_NZ entries) at time t, configuration q and momentum p (IDAPBC_NQ entries each) and controller",
         " * state z.  z and zdot may be NULL when IDAPBC_NZ is 0. */",
         "void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot);",
-        "", "#ifdef __cplusplus", "}", "#endif", "", f"#endif  /* {guard} */", ""]
+    ]
+    if nsw:
+        header += [
+            "",
+            "/* The law's discrete modes live in z.  Switch k fires when margin[k] goes from >= 0 to < 0 (an integrator",
+            " * locates the crossing); idapbc_jump then sets the entries of z the fired switches (fired[k] != 0) assign,",
+            " * every new value computed from the state before the switch, and the integration restarts there. */",
+            "void idapbc_switch_margins(double t, const double *q, const double *p, const double *z, double *margin);",
+            "void idapbc_jump(double t, const double *q, const double *p, double *z, const int *fired);",
+        ]
+    header += ["", "#ifdef __cplusplus", "}", "#endif", "", f"#endif  /* {guard} */", ""]
 
     src = [*head, '#include "idapbc_law.h"', "", "#include <math.h>", ""]
-    if uses_thc:
+    if loader.uses_thc:
         pnames = [str(s) for s in model.parameter_symbols]
         nl = thc.size - len(pnames)
         src += [f"/* the controller's model parameters, then the design's {nl} lifted constants */",
                 *_array("idapbc_theta", thc, pnames + [f"kc_{i}" for i in range(nl)]), ""]
-    if uses_law:
-        src += ["/* the law's parameters */", *_array("idapbc_law_params", law_values, law_labels), ""]
+    if loader.uses_law:
+        src += ["/* the law's parameters */", *_array("idapbc_law_params", law_values, loader.law_labels), ""]
     if uses_lo:
         src += ["/* lower input bounds */", *_array("idapbc_lower", lo, u_names), ""]
     if uses_hi:
@@ -278,7 +313,7 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
                 "", _DISTRIBUTE, ""]
     src += ["void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot)",
             "{", "    (void)t;", "    (void)q;", "    (void)p;", "    (void)z;", "    (void)zdot;",
-            *loads, *statements, *body, "}", ""]
+            *law_body, *body, "}", *switch_fns, ""]
     return {C_FILES[0]: "\n".join(header), C_FILES[1]: "\n".join(src)}
 
 
