@@ -1,11 +1,13 @@
 """``idapbc.interop.to_control``: the plant, the controller and their closed loop as python-control systems."""
 
+import dataclasses
 import sys
 
 import control  # the extra 'control', part of the 'test' extra: missing, these tests fail (not skip)
 import numpy as np
 import pytest
 
+from idapbc.control import Controller
 from idapbc.errors import ScenarioError
 from idapbc.interop import to_control
 from idapbc.scenarios import load_scenario
@@ -85,6 +87,11 @@ def test_unsupported_and_missing_python_control(monkeypatch):
         to_control(load_scenario("planar-ucdr", ["simulation.control_rate=100.0"]))
     with pytest.raises(ScenarioError, match="mechanical scenario"):
         to_control(load_scenario("food-chain"))
+    scenario = load_scenario("planar-ucdr")
+    prog = dataclasses.replace(scenario.controller.program, switches=1)  # a law with a mode switch
+    object.__setattr__(scenario, "controller", Controller(prog, scenario.bounds, compiled=scenario.compiled))
+    with pytest.raises(ScenarioError, match="no events"):
+        to_control(scenario)
     monkeypatch.setitem(sys.modules, "control", None)  # import control -> ImportError
     with pytest.raises(ImportError, match=r"pip install 'idapbc\[control\]'"):
         to_control(load_scenario("planar-ucdr"))

@@ -45,7 +45,8 @@ def to_control(scenario: Any) -> ControlSystems:
     ----------
     scenario : Scenario
         A mechanical scenario (``load_scenario``) without ``simulation.legs``, ``control_rate``, ``noise`` or
-        ``box`` (python-control has no counterpart of idapbc's sampled-data and event features).
+        ``box`` and whose law has no mode switches (python-control has no counterpart of idapbc's sampled-data
+        and event features).
 
     Returns
     -------
@@ -74,6 +75,9 @@ def to_control(scenario: Any) -> ControlSystems:
     controller = scenario.controller
     program = controller.program
     nz = program.nz
+    if program.switches:
+        raise ScenarioError(f"law {program.law!r} switches modes at located events (Controller.switch_margins / jump): "
+                            "python-control's simulation has no events to switch them")
     plant_model, plant_params = scenario.plant
     theta = plant_model.model.param_values(plant_params)
     matched, unmatched = scenario.disturbances
