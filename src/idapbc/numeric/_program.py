@@ -130,8 +130,8 @@ def _cse(exprs: list[sp.Expr], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Ex
         names = own | temps
 
         def back(e: Any) -> sp.Expr:
+            x = e._sympy_()  # evaluated: numbers stay numbers (unevaluated, -1/2 would print as C integer division)
             with sp.evaluate(False):
-                x = e._sympy_()
                 return x.xreplace({s: names[s.name] for s in x.free_symbols if s.name in names})
 
         out_repl = [(temps[str(a)], back(b)) for a, b in repl]
@@ -159,6 +159,7 @@ class Straight:
         self.prefix = prefix
         self.statements: list[tuple[sp.Symbol, sp.Expr]] = []
         self.count = 0
+        self.passes = 0
 
     def let(self, expr: Any, hint: str = "t") -> sp.Expr:
         e = sp.sympify(expr)
@@ -175,7 +176,9 @@ class Straight:
         idx = [k for k, e in enumerate(exprs) if not (e.is_Number or e.is_Symbol)]
         out = list(exprs)
         if idx:
-            repl, red = _cse([exprs[k] for k in idx], f"{self.prefix}c{hint}_")
+            tag = f"{hint}{self.passes}" if self.passes else hint  # two passes with one hint: distinct temporaries
+            self.passes += 1
+            repl, red = _cse([exprs[k] for k in idx], f"{self.prefix}c{tag}_")
             self.statements += [(a, b) for a, b in repl]
             for k, e in zip(idx, red, strict=True):
                 out[k] = self.let(e, hint)
