@@ -38,7 +38,7 @@ def ball_beam() -> MechanicalModel:
     return MechanicalModel(
         "ball-beam", (q1, q2), sp.diag(1, L**2 + q1**2), g * q1 * sp.sin(q2), sp.Matrix([[0], [1]]),
         R=sp.diag(r1, r2), parameters={"L": 2.0, "g": 9.81, "r1": 0.2, "r2": 0.1},
-        input_names=("torque",), domain=((-1.9, 1.9), (-0.6, 0.6)),
+        input_names=("torque",), domain=((-1.9, 1.9), (-0.6, 0.6)), units={"q1": "m", "q2": "rad", "torque": "N·m", "energy": "J"},
         description="ball and beam (Sec. 7.1.4), beam angle actuated, natural damping R = diag(r1, r2)")
 
 
@@ -53,6 +53,7 @@ def cart_pole() -> MechanicalModel:
     M = sp.Matrix([[mc + mp, mp * l * sp.cos(q2)], [mp * l * sp.cos(q2), mp * l**2]])
     return MechanicalModel("cart-pole", (q1, q2), M, mp * g * l * sp.cos(q2), sp.Matrix([[1], [0]]),
                            parameters={"mc": 1.0, "mp": 0.1, "l": 0.5, "g": 9.81}, input_names=("force",),
+                           units={"q1": "m", "q2": "rad", "force": "N", "energy": "J"},
                            domain=((-1.0, 1.0), (-0.5, 0.5)), description="cart-pole, upright pendulum (cart force actuated)")
 
 
@@ -66,6 +67,7 @@ def _double_link(name: str, actuated: int, description: str) -> MechanicalModel:
     return MechanicalModel(name, (q1, q2), M, V, G,
                            parameters={"c1": 4.0, "c2": 1.0, "c3": 1.5, "c4": 3.0, "c5": 1.0, "g": 9.81},
                            input_names=("tau1",) if actuated == 0 else ("tau2",),
+                           units={"q1": "rad", "q2": "rad", "tau1": "N·m", "tau2": "N·m", "energy": "J"},
                            domain=tuple((float(a), float(b)) for a, b in dom), description=description)
 
 
@@ -92,6 +94,7 @@ def inertia_wheel_pendulum() -> MechanicalModel:
     return MechanicalModel("inertia-wheel-pendulum", (q1, q2), sp.Matrix([[I1, I2], [I2, I2]]), m3 * (sp.cos(q1) - 1),
                            sp.Matrix([[-1], [1]]), parameters={"I1": 1.0, "I2": 0.2, "m3": 10.0},
                            input_names=("wheel torque",), domain=((-0.8, 0.8), (-3.0, 3.0)),
+                           units={"q1": "rad", "q2": "rad", "wheel torque": "N·m", "energy": "J"},
                            description="inertia wheel pendulum, upright at q1 = 0 (Sec. 4.3 case 2)")
 
 
@@ -105,6 +108,9 @@ def vtol() -> MechanicalModel:
     G = sp.Matrix([[-sp.sin(th), eps * sp.cos(th)], [sp.cos(th), eps * sp.sin(th)], [0, 1]])
     return MechanicalModel("vtol", (x, y, th), sp.eye(3), g * y, G, parameters={"epsilon": 0.5, "g": 9.81},
                            input_names=("thrust", "rolling moment"), domain=((-2.0, 2.0), (-2.0, 2.0), (-1.2, 1.2)),
+                           # (B.6) is normalised by the mass (M = I): inputs are accelerations, momenta velocities
+                           units={"x": "m", "y": "m", "theta": "rad", "thrust": "m/s²", "rolling moment": "rad/s²",
+                                  "p_x": "m/s", "p_y": "m/s", "p_theta": "rad/s", "energy": "J/kg"},
                            description="planar VTOL aircraft (B.2)")
 
 
@@ -120,6 +126,7 @@ def spidercrane_2d() -> MechanicalModel:
     V = (m1 + m2) * g * y - m2 * g * l3 * sp.cos(th)
     return MechanicalModel("spidercrane-2d", (x, y, th), M, V, sp.Matrix([[1, 0], [0, 1], [0, 0]]),
                            parameters={"m1": 1.0, "m2": 2.0, "l3": 1.0, "g": 9.81}, input_names=("Fx", "Fy"),
+                           units={"x_r": "m", "y_r": "m", "theta": "rad", "Fx": "N", "Fy": "N", "energy": "J"},
                            domain=((-2.0, 2.0), (-1.0, 3.0), (-1.0, 1.0)), description="2D SpiderCrane (B.3)")
 
 

@@ -72,6 +72,11 @@ class MechanicalModel:
         A box of configurations in which the model is meant to be used; sample
         configurations for validation and certificates are drawn from it.
     description : str
+    units : mapping str -> str, optional
+        Physical units of coordinates and inputs by name (``{"x": "m", "theta": "rad", "T1": "N"}``),
+        optionally of momenta (``"p_x"``) and of energy (``"energy"``); used by plots only.
+    geometry : mapping, optional
+        What a picture of the system needs (cable robots: ``kind``, ``anchors``, ``attachments``); used by plots only.
 
     Validation happens at construction and reports every problem at once.
 
@@ -98,6 +103,8 @@ class MechanicalModel:
     input_kind: str = "force"
     domain: Sequence[tuple[float, float]] | None = None
     description: str = ""
+    units: Mapping[str, str] = field(default_factory=dict)
+    geometry: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -194,6 +201,8 @@ class MechanicalModel:
         else:
             dom = tuple((-1.0, 1.0) for _ in range(n))
         set_(self, "domain", dom)
+        set_(self, "units", {str(k): str(v) for k, v in dict(self.units).items()})
+        set_(self, "geometry", dict(self.geometry))
 
         if problems:
             raise ModelError(problems, header=f"model {self.name!r} is invalid ({len(problems)} problems)")
@@ -381,6 +390,8 @@ def _replace(model: MechanicalModel, **changes: Any) -> MechanicalModel:
         "input_kind": model.input_kind,
         "domain": model.domain,
         "description": model.description,
+        "units": model.units,
+        "geometry": model.geometry,
     }
     fields.update(changes)
     return MechanicalModel(**fields)
