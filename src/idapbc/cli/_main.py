@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from idapbc.cli._workspace import add_workspace_parser
-from idapbc.errors import IdapbcError
+from idapbc.errors import IdapbcError, ScenarioError
 from idapbc.model import list_models, list_ph_models
 from idapbc.scenarios import list_scenarios, load_scenario
 from idapbc.sim import Trajectory, atomic_write_bytes, json_safe
@@ -86,10 +86,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set or None)
     traj = scenario.run()
+    written: list[str] = []
     if args.out:
         out = Path(args.out)
         traj.save(out / "trajectory.npz")
-        traj.plot(out)
+        written += ["trajectory.npz", "report.json"]
+        written += [p.name for p in _write_plots(traj, scenario.model, out)]
         text = json.dumps(report(traj), indent=2).encode()
         atomic_write_bytes(out / "report.json", lambda fh: fh.write(text))
     if args.json:
@@ -97,7 +99,56 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         print(summary(traj, scenario.certificate.summary()))
         if args.out:
-            print(f"wrote {Path(args.out) / 'trajectory.npz'}, report.json, q.png, u.png, Hd.png")
+            print(f"wrote {Path(args.out)}/: {', '.join(written)}")
+    return 0
+
+
+def _write_plots(traj: Trajectory, model: Any, out: Path) -> list[Path]:
+    """q, u, Hd, p (and cable lengths) plots with the model's units, and the geometry picture of a robot."""
+    from idapbc.errors import ModelError
+    from idapbc.viz import plot_geometry, plot_trajectory
+
+    paths = list(plot_trajectory(traj, out, model=model).values())
+    try:
+        paths.append(plot_geometry(model, traj, out / "geometry.png"))
+    except ModelError:  # no drawing for this model (a [system] file): the time plots say everything
+        pass
+    return paths
+
+
+def _animation_model(traj: Trajectory) -> Any:
+    """The model of a saved trajectory: the catalog model it names, else its built-in scenario's model."""
+    from idapbc.viz._plots import resolve_model
+
+    model = resolve_model(traj)
+    if model is None and str(traj.meta.get("source", "")).startswith("built-in scenario"):
+        model = load_scenario(traj.meta["scenario"]).model
+    return model
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    """``idapbc animate NAME|trajectory.npz --out FILE.gif``."""
+    from idapbc.viz import animate
+
+    if args.source.endswith(".npz"):
+        if args.set:
+            raise ScenarioError("--set applies to a scenario name, not to a saved trajectory")
+        traj = Trajectory.load(args.source)
+        model = _animation_model(traj)
+    else:
+        scenario = load_scenario(args.source, args.set or None)
+        traj, model = scenario.run(), scenario.model
+    path = animate(traj, args.out, model=model, max_frames=args.frames, fps=args.fps)
+    print(f"wrote {path} ({min(args.frames, len(traj.t))} frames, {path.stat().st_size / 1e3:.0f} kB)")
+    return 0
+
+
+def _cmd_errata(args: argparse.Namespace) -> int:
+    """``idapbc errata [--status S] [--figure 7.N] [--json]``: the thesis's errata as data."""
+    from idapbc import errata
+
+    entries = errata.select(status=args.status, figure=args.figure)
+    print(errata.to_json(entries) if args.json else errata.format_errata(entries))
     return 0
 
 
@@ -136,7 +187,9 @@ def _cmd_roa(args: argparse.Namespace) -> int:
         text = json.dumps(json_safe(summary), indent=2).encode()
         atomic_write_bytes(out / "roa.json", lambda fh: fh.write(text))
         if len(roa.axes) == 2:
-            roa.plot(out / "roa.png")
+            from idapbc.viz import plot_roa
+
+            plot_roa(roa, out / "roa.png", title=scenario.name)
     if args.json:
         print(json.dumps(json_safe(summary), indent=2))
     else:
@@ -208,7 +261,29 @@ def build_parser() -> argparse.ArgumentParser:
                        help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
     p_des.set_defaults(func=_cmd_design)
+    p_an = sub.add_parser("animate", help="animated GIF of a scenario run or a saved trajectory, drawn as its mechanism")
+    p_an.add_argument("source", help="built-in scenario name, scenario .toml file, or trajectory.npz (from 'idapbc run --out')")
+    p_an.add_argument("--out", required=True, metavar="FILE.gif", help="the GIF to write")
+    p_an.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry (repeatable)")
+    p_an.add_argument("--frames", type=_positive_int, default=60, help="frame budget (default 60, evenly spaced in time)")
+    p_an.add_argument("--fps", type=float, default=15.0, help="frames per second of the GIF (default 15)")
+    p_an.set_defaults(func=_cmd_animate)
+    p_er = sub.add_parser("errata", help="the thesis's errata (confirmed and suspected) as data")
+    p_er.add_argument("--status", choices=["confirmed", "suspected"], help="only entries with this status")
+    p_er.add_argument("--figure", metavar="7.N", help="only entries that bear on this thesis figure")
+    p_er.add_argument("--json", action="store_true", help="print a JSON list")
+    p_er.set_defaults(func=_cmd_errata)
     return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"expected at least 2, got {v}")
+    return v
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -266,7 +266,8 @@ class CableRobot:
             units={**{c.name: ("m" if k < dim else "rad") for k, c in enumerate(q)},
                    **{f"T{i + 1}": "N" for i in range(self.n_cables)}, "energy": "J"},
             geometry={"kind": self.kind, "anchors": [[sp.sympify(c) for c in a] for a in self.anchors],
-                      "attachments": [[sp.sympify(c) for c in b] for b in atts]},
+                      "attachments": [[sp.sympify(c) for c in b] for b in atts],
+                      "gravity": [sp.sympify(c) for c in self.gravity]},
         )
 
     def _domain(self, defaults: Mapping[sp.Symbol, float]) -> list[tuple[float, float]]:

@@ -367,6 +367,19 @@ class MechanicalModel:
             raise ModelError(f"model {self.name!r} has no parameter(s) {unknown}; its parameters are {sorted(self.params)}")
         return np.array([float(changes.get(s.name, v)) for s, v in self.parameters.items()])
 
+    def geometry_values(self) -> dict[str, Any]:
+        """``geometry`` with every expression evaluated at the parameter defaults (nested lists of floats)."""
+        subs = dict(self.parameters)
+
+        def num(v: Any) -> Any:
+            if isinstance(v, (list, tuple)):
+                return [num(x) for x in v]
+            if isinstance(v, (sp.Basic, int, float)) and not isinstance(v, bool):
+                return float(sp.sympify(v).subs(subs))
+            return v
+
+        return {k: num(v) for k, v in self.geometry.items()}
+
     def describe(self) -> str:
         """A short human-readable summary."""
         return (

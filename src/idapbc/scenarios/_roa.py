@@ -53,6 +53,8 @@ class RegionOfAttraction:
         return out
 
     coords: tuple[str, ...] = ()
+    target: tuple[float, ...] = ()           # q* (all coordinates), marked on the plot
+    units: tuple[str, ...] = ()              # units of ``names`` (from the model), for the axis labels
 
     def summary(self) -> dict[str, Any]:
         inside = self.estimate
@@ -190,4 +192,5 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
                               points=points, converged=ok.reshape(shape), final_error=res.metrics["final_error"].reshape(shape),
                               bounds_violation=res.metrics["bounds_violation"].reshape(shape),
                               stop_reason=tuple(STATUS[int(s)] for s in res.metrics["status"]), Vd=vd, level=level,
-                              estimate=comp, coords=tuple(model.coordinate_names))
+                              estimate=comp, coords=tuple(model.coordinate_names), target=tuple(float(v) for v in target),
+                              units=tuple(model.units.get(model.coordinate_names[i], "") for i, _ in axes))

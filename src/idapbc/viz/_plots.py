@@ -1,8 +1,15 @@
-"""Plots of trajectories (Matplotlib, Agg backend; files written atomically)."""
+"""Plots of trajectories (Matplotlib, Agg backend; files written atomically).
+
+Every axis carries its unit (from the model, see :mod:`idapbc.viz._units`), one axis per
+physical quantity (positions, angles, tensions...), targets dashed in the colour of
+their signal (one segment per leg), bounds dashed black, legends outside the curves,
+the scenario in the title, and the Hd panel titled by what Hd measurably did.
+"""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -13,14 +20,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from idapbc.sim import atomic_write_bytes  # noqa: E402
+from idapbc.viz._units import SignalUnits, quantity_label, signal_units  # noqa: E402
 
 if TYPE_CHECKING:
     from idapbc.sim import Trajectory
 
-__all__ = ["plot_trajectory", "save_figure"]
+__all__ = ["PANELS", "hd_behaviour", "plot_trajectory", "resolve_model", "save_figure", "target_segments", "trajectory_units"]
+
+PANELS = ("q", "u", "Hd", "p", "lengths")
 
 
-def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 120) -> Path:
+def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
     """Save a figure as PNG atomically and close it."""
     try:
         return atomic_write_bytes(path, lambda fh: fig.savefig(fh, format="png", dpi=dpi))
@@ -28,59 +38,251 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 120) -> Path:
         plt.close(fig)
 
 
-def _panel_q(traj: Trajectory) -> Any:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, name in enumerate(traj.coordinate_names):
-        (line,) = ax.plot(traj.t, traj.q[:, i], label=name)
-        ax.axhline(traj.target[i], color=line.get_color(), ls="--", lw=0.8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("q")
-    ax.set_title("configuration q(t) (dashed: target q*)")
-    ax.legend(loc="best")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
+def resolve_model(traj: Trajectory, model: Any = None) -> Any:
+    """``model`` if given, else the catalog model the trajectory names (with its controller parameters), else None."""
+    if model is not None:
+        return model
+    from idapbc.model import get_model, list_models
+
+    name = traj.meta.get("model")
+    if name in list_models() and traj.meta.get("model_kind") != "port-hamiltonian":
+        params = traj.meta.get("controller_params") or None
+        try:
+            return get_model(name, params)
+        except Exception:  # noqa: BLE001 - parameters of another version of the model: draw with the defaults
+            return get_model(name)
+    return None
 
 
-def _panel_u(traj: Trajectory) -> Any:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, name in enumerate(traj.input_names):
-        (line,) = ax.plot(traj.t, traj.u[:, i], label=name)
-        if not np.allclose(traj.u[:, i], traj.u_unsat[:, i]):
-            ax.plot(traj.t, traj.u_unsat[:, i], color=line.get_color(), ls=":", lw=0.8, label=f"{name} (unsaturated)")
-    bounds = traj.meta.get("bounds") or {}
-    for key in ("lower", "upper"):
-        for val in set(v for v in bounds.get(key, []) or [] if v is not None):
-            ax.axhline(val, color="k", ls="--", lw=0.6)
-    ax.axhline(0.0, color="grey", lw=0.5)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("u")
-    ax.set_title("inputs u(t) (dashed: bounds)")
-    ax.legend(loc="best")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
+def trajectory_units(traj: Trajectory, model: Any = None) -> SignalUnits:
+    """Units of ``traj``'s signals (see :func:`idapbc.viz._units.signal_units`)."""
+    kind = "tension" if "min_tension" in traj.metrics else "force"
+    return signal_units(traj.coordinate_names, traj.input_names, model, input_kind=kind)
 
 
-def _panel_Hd(traj: Trajectory) -> Any:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(traj.t, traj.Hd - traj.Hd.min(), color="C3")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("Hd - min Hd")
-    ax.set_yscale("symlog", linthresh=1e-6)
-    ax.set_title("desired energy Hd(t) (non-increasing along the closed loop)")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
+def target_segments(traj: Trajectory) -> list[tuple[float, float, np.ndarray]]:
+    """``(t_start, t_end, q*)`` per leg (one segment without legs)."""
+    legs = traj.metrics.get("legs") or []
+    if not legs:
+        return [(float(traj.t[0]), float(traj.t[-1]), np.asarray(traj.target, dtype=float))]
+    out = []
+    for i, leg in enumerate(legs):
+        t0 = float(leg["t_start"])
+        t1 = float(legs[i + 1]["t_start"]) if i + 1 < len(legs) else float(traj.t[-1])
+        out.append((t0, t1, np.array([np.nan if v is None else v for v in leg["target"]], dtype=float)))
+    return out
 
 
-def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Plot q(t), u(t) and Hd(t).
+def hd_behaviour(traj: Trajectory, rtol: float = 1e-6) -> dict[str, Any]:
+    """What Hd did: the largest rise between samples within a leg (Hd changes at a leg switch), measured.
 
-    With ``out`` (a directory), write ``q.png``, ``u.png``, ``Hd.png`` there and
-    return their paths; otherwise return the open figures.
+    ``non_increasing`` is True when no rise exceeds ``rtol * max(1, range of Hd)`` (integration error).
     """
-    figs = {"q": _panel_q(traj), "u": _panel_u(traj), "Hd": _panel_Hd(traj)}
+    Hd = np.asarray(traj.Hd, dtype=float)
+    t = np.asarray(traj.t, dtype=float)
+    finite = np.isfinite(Hd)
+    if Hd.size < 2 or not finite.any():
+        return {"non_increasing": None, "max_rise": None, "t_max_rise": None, "tolerance": None, "reason": "no Hd samples"}
+    starts = [seg[0] for seg in target_segments(traj)]
+    leg = np.searchsorted(np.asarray(starts), t, side="right") - 1
+    d = np.diff(Hd)
+    same_leg = leg[1:] == leg[:-1]
+    d = np.where(same_leg & np.isfinite(d), d, -np.inf)
+    k = int(np.argmax(d))
+    rise = float(max(d[k], 0.0))
+    span = float(np.nanmax(Hd) - np.nanmin(Hd))
+    tol = rtol * max(1.0, span)
+    reasons = []
+    if traj.u_unsat.size and not np.allclose(traj.u, traj.u_unsat):
+        reasons.append("saturation active")
+    dist = traj.meta.get("disturbance") or {}
+    if isinstance(dist, dict) and (dist.get("matched") or dist.get("unmatched")):
+        reasons.append("disturbance acting")
+    if traj.meta.get("control_rate"):
+        reasons.append("sampled-data control")
+    pp = traj.meta.get("plant_params") or {}
+    cp = traj.meta.get("controller_params") or {}
+    if any(not np.isclose(float(pp[k_]), float(cp.get(k_, pp[k_]))) for k_ in pp):
+        reasons.append("plant differs from the model")
+    return {"non_increasing": rise <= tol, "max_rise": rise, "t_max_rise": float(t[k + 1]) if rise > 0 else None,
+            "tolerance": tol, "reason": ", ".join(reasons)}
+
+
+def _title(traj: Trajectory, what: str, title: str | None) -> str:
+    name = title or traj.meta.get("scenario") or traj.meta.get("model") or "trajectory"
+    return f"{name}: {what}"
+
+
+def _legend(ax: Any) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8, frameon=False)
+
+
+def _group_figure(n: int, traj: Trajectory, what: str, title: str | None) -> tuple[Any, np.ndarray]:
+    fig, axes = plt.subplots(n, 1, figsize=(8.0, 1.2 + 2.3 * n), sharex=True, squeeze=False, layout="constrained")
+    fig.suptitle(_title(traj, what, title), fontsize=11)
+    axes[-1, 0].set_xlabel("t [s]")
+    for ax in axes[:, 0]:
+        ax.grid(True, alpha=0.3)
+    return fig, axes[:, 0]
+
+
+def _leg_lines(ax: Any, traj: Trajectory) -> None:
+    for t0, _t1, _ in target_segments(traj)[1:]:
+        ax.axvline(t0, color="0.5", ls=":", lw=0.8)
+
+
+def _panel_q(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
+    groups = su.groups("q")
+    fig, axes = _group_figure(len(groups), traj, "configuration q(t) (dashed: target q*)", title)
+    segs = target_segments(traj)
+    for ax, (unit, idx) in zip(axes, groups, strict=True):
+        for i in idx:
+            name = traj.coordinate_names[i]
+            (line,) = ax.plot(traj.t, traj.q[:, i], label=name)
+            for j, (t0, t1, tgt) in enumerate(segs):
+                if np.isfinite(tgt[i]):
+                    ax.plot([t0, t1], [tgt[i], tgt[i]], color=line.get_color(), ls="--", lw=1.0,
+                            label=f"{name}* = {tgt[i]:.4g}" + (f" (leg {j + 1})" if len(segs) > 1 else ""))
+        ax.set_ylabel(quantity_label(unit))
+        _leg_lines(ax, traj)
+        _legend(ax)
+    return fig
+
+
+def _bounds(traj: Trajectory) -> tuple[list[float | None], list[float | None]]:
+    b = traj.meta.get("bounds") or {}
+    m = len(traj.input_names)
+
+    def vec(key: str) -> list[float | None]:
+        v = b.get(key)
+        if v is None:
+            return [None] * m
+        v = list(v) if isinstance(v, (list, tuple)) else [v] * m
+        return [None if x is None or not np.isfinite(float(x)) else float(x) for x in v]
+
+    return vec("lower"), vec("upper")
+
+
+def _panel_u(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
+    groups = su.groups("u")
+    fig, axes = _group_figure(len(groups), traj, "inputs u(t) (dashed: bounds; dotted: before saturation)", title)
+    lower, upper = _bounds(traj)
+    for ax, (unit, idx) in zip(axes, groups, strict=True):
+        drawn: set[tuple[str, float]] = set()
+        for i in idx:
+            name = traj.input_names[i]
+            (line,) = ax.plot(traj.t, traj.u[:, i], label=name)
+            if traj.u_unsat.size and not np.allclose(traj.u[:, i], traj.u_unsat[:, i]):
+                ax.plot(traj.t, traj.u_unsat[:, i], color=line.get_color(), ls=":", lw=0.9, label=f"{name} before saturation")
+            for key, vals in (("lower", lower), ("upper", upper)):
+                v = vals[i]
+                if v is not None and (key, v) not in drawn:
+                    drawn.add((key, v))
+                    ax.axhline(v, color="k", ls="--", lw=0.9, label=f"{key} bound {v:g}")
+        if 0.0 not in {v for _, v in drawn}:
+            ax.axhline(0.0, color="0.6", lw=0.5)
+        ax.set_ylabel(quantity_label(unit, su.input_quantity if unit == "N" and su.input_quantity else ""))
+        _leg_lines(ax, traj)
+        _legend(ax)
+    return fig
+
+
+def _panel_p(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
+    groups = su.groups("p")
+    fig, axes = _group_figure(len(groups), traj, "momenta p(t) (target 0)", title)
+    for ax, (unit, idx) in zip(axes, groups, strict=True):
+        for i in idx:
+            ax.plot(traj.t, traj.p[:, i], label=f"p_{traj.coordinate_names[i]}")
+        ax.axhline(0.0, color="0.4", ls="--", lw=0.8)
+        ax.set_ylabel(quantity_label(unit, "momentum"))
+        _leg_lines(ax, traj)
+        _legend(ax)
+    return fig
+
+
+def _panel_Hd(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
+    beh = hd_behaviour(traj)
+    if beh["non_increasing"] is None:
+        what = "desired energy Hd(t): not available"
+    elif beh["non_increasing"]:
+        what = f"Hd(t) non-increasing (largest rise {beh['max_rise']:.1e} <= tolerance {beh['tolerance']:.0e})"
+    else:
+        why = f"; {beh['reason']}" if beh["reason"] else ""
+        what = f"Hd(t) ROSE: by {beh['max_rise']:.3g} at t = {beh['t_max_rise']:.3g} s{why}"
+    fig, axes = _group_figure(1, traj, what, title)
+    ax = axes[0]
+    segs = target_segments(traj)
+    for j, (t0, t1, _) in enumerate(segs):
+        sel = (traj.t >= t0) & (traj.t <= t1)
+        if sel.any():
+            h = traj.Hd[sel]
+            label = ("Hd - min Hd" + (" (per leg)" if len(segs) > 1 else "")) if j == 0 else None
+            ax.plot(traj.t[sel], h - np.nanmin(h), color="C3", label=label)
+    ax.set_yscale("symlog", linthresh=1e-6)
+    ax.set_ylabel(f"Hd - min Hd [{su.energy}]" if su.energy else "Hd - min Hd (no unit given)")
+    _leg_lines(ax, traj)
+    _legend(ax)
+    return fig
+
+
+def _panel_lengths(traj: Trajectory, su: SignalUnits, title: str | None, model: Any) -> Any:
+    fig, axes = _group_figure(1, traj, "cable lengths l(t) (dashed: l(q*))", title)
+    ax = axes[0]
+    mech = None
+    if model is not None:
+        from idapbc.viz._mechanism import mechanism_for
+
+        try:
+            mech = mechanism_for(model)
+        except Exception:  # noqa: BLE001 - no geometry: lengths without targets
+            mech = None
+    segs = target_segments(traj)
+    for i in range(traj.lengths.shape[1]):
+        (line,) = ax.plot(traj.t, traj.lengths[:, i], label=f"l{i + 1}")
+        if mech is not None and mech.cable_lengths is not None:
+            for j, (t0, t1, tgt) in enumerate(segs):
+                if np.all(np.isfinite(tgt)):
+                    li = float(mech.cable_lengths(tgt)[i])
+                    ax.plot([t0, t1], [li, li], color=line.get_color(), ls="--", lw=1.0,
+                            label=f"l{i + 1}(q*) = {li:.4g}" + (f" (leg {j + 1})" if len(segs) > 1 else ""))
+    ax.set_ylabel(quantity_label("m", "cable length"))
+    _leg_lines(ax, traj)
+    _legend(ax)
+    return fig
+
+
+def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None, *, model: Any = None,
+                    panels: Sequence[str] | None = None, title: str | None = None) -> dict[str, Any]:
+    """Plot q(t), u(t), Hd(t), p(t) and, for cable robots, the cable lengths l(t).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    out : directory, optional
+        Write ``q.png``, ``u.png``, ``Hd.png``, ``p.png`` (and ``lengths.png``) there and return their paths;
+        otherwise return the open figures.
+    model : MechanicalModel, optional
+        Gives the units and the cable geometry (default: the catalog model the trajectory names).
+    panels : subset of ``PANELS``, optional
+    title : str, optional
+        Title prefix (default: the scenario's name).
+    """
+    model = resolve_model(traj, model)
+    su = trajectory_units(traj, model)
+    wanted = list(panels) if panels is not None else [p for p in PANELS if p != "lengths" or traj.lengths.size]
+    unknown = sorted(set(wanted) - set(PANELS))
+    if unknown:
+        raise ValueError(f"unknown panel(s) {unknown}; panels are {list(PANELS)}")
+    figs: dict[str, Any] = {}
+    for name in wanted:
+        if name == "lengths":
+            if not traj.lengths.size:
+                continue
+            figs[name] = _panel_lengths(traj, su, title, model)
+        else:
+            figs[name] = {"q": _panel_q, "u": _panel_u, "Hd": _panel_Hd, "p": _panel_p}[name](traj, su, title)
     if out is None:
         return figs
     out = Path(out)

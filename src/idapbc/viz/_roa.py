@@ -1,4 +1,4 @@
-"""Plot of a region of attraction: simulated outcome per grid point and the Hd level-set estimate (2.7)."""
+"""Plot of a region of attraction: simulated outcome per grid point, the Hd level-set estimate (2.7) and q*."""
 
 from __future__ import annotations
 
@@ -13,12 +13,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from idapbc.viz._plots import save_figure  # noqa: E402
+from idapbc.viz._units import quantity_label, signal_units  # noqa: E402
 
 __all__ = ["plot_roa"]
 
 
-def plot_roa(roa: Any, path: str | os.PathLike[str] | None = None) -> Any:
-    """Two swept coordinates: converged points (filled), others (crosses), the estimate's boundary.
+def plot_roa(roa: Any, path: str | os.PathLike[str] | None = None, title: str | None = None) -> Any:
+    """Two swept coordinates: converged points (filled), others (crosses), the estimate's boundary, the target q*.
 
     Returns the figure, or the written PNG's path when ``path`` is given.
     """
@@ -26,17 +27,24 @@ def plot_roa(roa: Any, path: str | os.PathLike[str] | None = None) -> Any:
         raise ValueError(f"the plot needs a grid over exactly 2 coordinates, got {len(roa.axes)} ({list(roa.names)})")
     ax0, ax1 = roa.axes
     X, Y = np.meshgrid(ax0, ax1, indexing="ij")
-    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fig, ax = plt.subplots(figsize=(7.5, 5), layout="constrained")
     ok = roa.converged
     ax.scatter(X[ok], Y[ok], s=14, c="tab:green", label="converges, inputs in bounds")
     ax.scatter(X[~ok], Y[~ok], s=14, c="tab:red", marker="x", label="does not")
     if roa.estimate.any() and ax0.size > 1 and ax1.size > 1:
         ax.contour(X, Y, roa.estimate.astype(float), levels=[0.5], colors="tab:blue")
         ax.plot([], [], color="tab:blue", label=f"estimate (2.7): Hd < c = {roa.level:.4g}")
-    ax.set_xlabel(roa.names[0])
-    ax.set_ylabel(roa.names[1])
-    ax.set_title("region of attraction (p0 = 0)")
-    ax.legend(loc="best", fontsize=8)
+    target = tuple(getattr(roa, "target", ()) or ())
+    coords = tuple(getattr(roa, "coords", ()) or ())
+    if target and coords:
+        tx, ty = (target[coords.index(n)] for n in roa.names)
+        ax.plot([tx], [ty], marker="*", ms=16, color="gold", mec="k", ls="none", label=f"q*: {roa.names[0]} = {tx:.4g}, "
+                f"{roa.names[1]} = {ty:.4g}")
+    units = tuple(getattr(roa, "units", ()) or ()) or signal_units(roa.names, []).q
+    ax.set_xlabel(f"{roa.names[0]}(0): " + quantity_label(units[0]))
+    ax.set_ylabel(f"{roa.names[1]}(0): " + quantity_label(units[1]))
+    ax.set_title(f"{title + ': ' if title else ''}region of attraction (p0 = 0, other coordinates at q0)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     ax.grid(True, alpha=0.3)
     if path is None:
         return fig

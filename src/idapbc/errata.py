@@ -1,0 +1,220 @@
+"""Errata of the thesis as data: what is printed, what is correct, how sure we are.
+
+Each entry is a fact the tool can print (``idapbc errata [--json]``) and cite (the
+Chapter 7 report links a study whose measurement differs from the thesis to the
+entry that explains it).  Status:
+
+* ``confirmed`` -- checked with SymPy (exact residuals) and, where a number is
+  involved, by an independent numeric computation; the code uses the correct form.
+* ``suspected`` -- found by a review of Chapters 5-7, with the reviewer's
+  confidence; not yet verified by this package (do not rely on it blindly).
+
+Equation and line numbers refer to the thesis (Harandi, *Passivity Based Control of
+3-DOF Underactuated Suspended Cable-Driven Robot*).
+
+Examples
+--------
+>>> from idapbc import errata
+>>> errata.get("eq-7.11").correct
+'a = -m^2 g/(2 k1 k2 k4 y*) (needs |a| < 1: with the thesis gains |y*| > 1.8394)'
+>>> all(e.status in ("confirmed", "suspected") for e in errata.ERRATA)
+True
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+__all__ = ["ERRATA", "Erratum", "for_figure", "format_errata", "get", "select", "to_json"]
+
+
+@dataclass(frozen=True)
+class Erratum:
+    """One erratum: ``id``, ``where`` (equation, section), ``printed``, ``correct``, ``status``
+    (``confirmed`` / ``suspected``), ``kind`` (``typo``, ``finding``, ``wrong-result``),
+    ``confidence`` (for suspected entries), ``figures`` it explains (``"7.9"``, ...)."""
+
+    id: str
+    where: str
+    printed: str
+    correct: str
+    status: str = "confirmed"
+    kind: str = "typo"
+    confidence: str = ""
+    figures: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.status not in ("confirmed", "suspected"):
+            raise ValueError(f"erratum {self.id}: status must be 'confirmed' or 'suspected', got {self.status!r}")
+        if self.kind not in ("typo", "finding", "wrong-result"):
+            raise ValueError(f"erratum {self.id}: kind must be 'typo', 'finding' or 'wrong-result', got {self.kind!r}")
+        object.__setattr__(self, "figures", tuple(self.figures))
+
+    def line(self) -> str:
+        """One line of text: where, printed -> correct, status."""
+        tag = self.status if not self.confidence else f"{self.status}, {self.confidence}"
+        return f"[{self.id}] {self.where}: printed {self.printed!r}; correct: {self.correct} ({tag})"
+
+
+_C, _S = "confirmed", "suspected"
+
+ERRATA: tuple[Erratum, ...] = (
+    # ---- corrections (typos), checked with SymPy
+    Erratum("eq-3.8", "(3.8) theta column, and (7.5) which copies it",
+            "(-cos th (y - a sin th) + sin th (x - a cos th))/l1, likewise row 2",
+            "multiply by a: dl1/dth = a[sin th (x - a cos th) - cos th (y - a sin th)]/l1, "
+            "dl2/dth = a[cos th (y + a sin th) - sin th (x - b + a cos th)]/l2", figures=("7.3",)),
+    Erratum("eq-3.13", "(3.13)", "annihilates only the mistyped (3.8)",
+            "for the true G = -(dl/dq)^T: G_perp = [a G1, a G2, G3] with G1..G3 as printed "
+            "(= l1 l2 times the cross product of G's columns); (4.5) already uses this form and holds",
+            figures=("3.2", "7.3")),
+    Erratum("eq-3.27", "(3.27)", "- P_A^T R P_B", "- 2 P_A^T R P_B, i.e. l_i = |P - A_i + R B_i|", figures=("7.13", "7.14")),
+    Erratum("eq-3.30", "(3.30)/(3.31) spidercam", "Jacobian used with q = Euler angles; constant M; V = m g y",
+            "(3.30) maps (P', omega), not q': dl/dq = Ja(3.30) blockdiag(I, T(Theta)) with omega = T(Theta) Theta'; "
+            "exact rotational kinetic energy; gravity along z: V = m g z", figures=("7.13", "7.14")),
+    Erratum("eq-4.13-pde", "PDE just before (4.13)", "copy of the Md = M case",
+            "-m g z = -z dVd/dy + (mbar/m) y dVd/dz (from (2.17); only this form gives (4.13))", figures=("7.7", "7.8")),
+    Erratum("sec-4.2-spatial", "Sec. 4.2, spatial robot", "y^2+z^2 = (l1^2+l2^2-2x^2+bx-b^2)/2", "... + 2 b x ...",
+            figures=("7.6",)),
+    Erratum("eq-4.14", "formula just before (4.14)", "sum gamma_i dMd^-1/dq_i",
+            "sum gamma_i dMd/dq_i, with J2 built on p~ = Md^-1 p", figures=("7.9",)),
+    Erratum("eq-4.16", "(4.16), entry (2,1)", "-z 2alpha1 + y(2alpha2 + 3alpha1)", "m(-z 1alpha2 + y(2alpha2 + 3alpha1))",
+            figures=("7.9",)),
+    Erratum("eq-4.18", "line after (4.18)", "denominator k2 y^2 - k1 z^2", "(k2 y^2 - k1 z^2)/2, giving Md23 = y z / 2 as in (4.19)",
+            figures=("7.9",)),
+    Erratum("eq-7.11", "(7.11)", "a = -m^2 g/(2 k1 k4 y*)",
+            "a = -m^2 g/(2 k1 k2 k4 y*) (needs |a| < 1: with the thesis gains |y*| > 1.8394)", figures=("7.9",)),
+    Erratum("eq-5.7", "(5.7)", "sqrt(Hd(t0)/lambda_min)",
+            "sqrt(2 Hd(t0)/lambda_min) (so for ball and beam c_p = 2.83, c_p~ = 0.63, not 2 and 0.44)", figures=("7.16",)),
+    Erratum("eq-5.36", "(5.36)", "strict '> 0'",
+            "'>= 0' (when y_d^T b = 0 the optimum is 0); when y_d = 0 any J is optimal and sigma* = |b|_inf",
+            figures=("7.20", "7.30")),
+    Erratum("eq-A.22", "(A.22) pendubot", "Vd = +(c5 g/kappa) sin(q1+q2) sin q2",
+            "Vd = -(c5 g/kappa) sin(q1+q2) sin q2 + phi(q1+q2)", figures=("7.21",)),
+    Erratum("eq-A.1", "maglev particular H_a (A.1)", "last term -c3 x1/(c2^2 k)", "+c3 x1/(c2^2 k)"),
+    Erratum("eq-A.13", "MEMS (A.13), (A.15)", "phi(..., x2); -beta x1^2/(2c0c1) - beta x1/c1",
+            "phi(beta x1 + beta c0 ln x1 + x3) (no x2); -beta^2 x1^2/(2 c0 c1) - beta^2 x1/c1 (as printed it holds only for beta = 1)"),
+    Erratum("eq-A.3", "food chain (A.3), row 2", "-x2 - x1x2 + x2 + x3", "-x1 x2 - x2 + x2 x3"),
+    Erratum("eq-B.2", "VTOL (B.2) Vd", "constants 0.1 and 1.1055; last term -(g - 2 eps ln(0.9 eps))/(g eps) ln(...)",
+            "exact constants 1/(3 sqrt 11) and sqrt(11/9); last term -(g + 2 eps ln(0.9 eps))/eps * ln(eps cos th - 0.1 eps); "
+            "(4.26) here also needs kappa' < 1", figures=("7.17", "7.18")),
+    Erratum("eq-4.26-B.3", "(4.26) for 2D SpiderCrane (B.3)", "b1 m3 l3 + a2 (m1+m2) > 0", "a2 (a1 (m1+m2) + b1 m2 l3) > 0",
+            figures=("7.19", "7.20")),
+    Erratum("cross-refs", "cross-references",
+            "Theorem 4 cites 'Theorem 1'; Sec. 5.2 '(2.18)', '(2.16) does not change'; (4.6)-(4.8) '(2.13)', '(2.12)'",
+            "Theorem 3; (5.28); (2.17); (4.6); (4.4)"),
+    # ---- found while building (each fixed in code and tested)
+    Erratum("eq-2.19-damping", "natural damping (2.19)-(2.21)", "(2.19) as printed",
+            "leaves a p-linear matching term G_perp (R M^-1 - Md M^-1 R Md^-1) p = 0, zero when Md = M only; "
+            "cancel it with J2_R = -1/2 (R M^-1 Md - Md M^-1 R)", kind="finding", figures=("7.16",)),
+    Erratum("eq-3.32", "(3.32) ARAS theta", "l1 and l2 as printed",
+            "l1 and l2 swapped; its fixed root signs are wrong in 22 % of the workspace", kind="finding",
+            figures=("7.22", "7.24", "7.26", "7.28")),
+    Erratum("eq-6.30", "(6.30)", "Vn exists", "on the spidercam Vn does not exist (K is not symmetric): "
+            "test eig(K) > 0 with a Hurwitz linearised (6.31)", kind="finding", figures=("7.13",)),
+    Erratum("sec-7.2.1-start", "Sec. 7.2.1 start point", "q(0) = (0.73, -1.04, 0) on the manifold; theta* = -0.392",
+            "q(0) is not an equilibrium: there theta = -0.0414; the ARAS target theta* solved from (3.14) is -0.39405",
+            kind="finding", figures=("7.22", "7.23")),
+    Erratum("eq-B.4", "(B.4)", "as printed", "sign error", kind="finding"),
+    Erratum("eq-4.50", "(4.50)", "undefined 'a'", "2a = k_a k_u k_k / (m l^3)", kind="finding"),
+    Erratum("sec-7.1.2-z", "Sec. 7.1.2 spatial UCDR",
+            "total energy shaping makes z converge at a suitable rate ((7.9)-(7.11) best)",
+            "every equilibrium of the 2-cable spatial point has z* = 0, where the out-of-plane swing is uncontrollable at "
+            "first order (PBH): every smooth feedback leaves eigenvalues 0 +- 1.98i (total energy) or 0 +- 1.28i "
+            "(potential shaping). z decays only nonlinearly; (7.9)-(7.11) decays it ~25x slower than (7.8) with mbar = 0.1, "
+            "contrary to the text", kind="finding", figures=("7.6", "7.7", "7.8", "7.9")),
+    Erratum("acrobot-c", "acrobot with c = (4, 1, 1.5, 3, 1)", "stabilisable by the constant-lambda family",
+            "no constant-lambda design exists (needs c5 > c4) and constant Md has no particular solution of (2.17)",
+            kind="finding"),
+    # ---- results that are wrong in substance
+    Erratum("A.4-pendubot", "Pendubot, A.4 (k = -1)", "a working total energy shaping design",
+            "the kinetic PDE holds, but (4.26) is identically 0 and det Hess Vd(pi, 0) = -c5^2 g^2 / kappa^2 < 0 for every phi: "
+            "this Vd never has a minimum (the pendubot scenario uses the constant-lambda design instead)",
+            kind="wrong-result", figures=("7.21",)),
+    Erratum("A.17-food-chain", "Food chain, (A.17)", "a solution of the matching equations",
+            "fails the matching equations; with Rd = I, J1 = 0, f = -1, g = 0 no H_a exists", kind="wrong-result"),
+    Erratum("B.2-vtol", "VTOL (B.2) as printed", "a solution of (2.17)",
+            "fails (2.17) (use the corrected form of eq-B.2; the Chapter 7 ln cosh version is correct)", kind="wrong-result",
+            figures=("7.17", "7.18")),
+    # ---- suspected (review of Chapters 5-7, section 4), not yet verified here
+    Erratum("vtol-G-pinv", "7.1.4 VTOL, G^+ and G^+ Md M^-1", "denominators 1+eps", "1+eps^2 (G^T G = diag(1, 1+eps^2))",
+            status=_S, confidence="certain (algebra)", figures=("7.17", "7.18")),
+    Erratum("vtol-damping", "7.1.4 VTOL damping", "Kv S(G^T p')", "Kv S(G^T p~), p~ = Md^-1 p", status=_S, confidence="high",
+            figures=("7.17", "7.18")),
+    Erratum("eq-5.11", "(5.11), (5.8a/b)", "-(grad Vd)^T Md^-1 p; no |M^-1 Md|",
+            "-(grad Vd)^T M^-1 p; (5.8a) lambda_max{M^-1}, (5.8b) x max|M^-1 Md|", status=_S,
+            confidence="high (q' = M^-1 p); no effect when Md = M"),
+    Erratum("eq-5.11-text", "(5.11) text", "'R2 is negative definite'", "positive definite", status=_S, confidence="certain"),
+    Erratum("eq-6.14-sign", "(6.14) mu sign vs (6.16)", "m^' = gamma mu", "m^' = -gamma mu (for m~ = m - m^)", status=_S,
+            confidence="high (Lyapunov algebra + physical direction)", figures=("7.24", "7.25")),
+    Erratum("eq-6.15", "(6.15) first entry", "(1 + tanh^2 f_i*), no c_i, '/m_up' outside sqrt",
+            "(1 - tanh^2 f_i*), weighted by c_i: kappa^2 < sum c_i[(1 - tanh^2)(d_y f)^2 + tanh d_y^2 f]", status=_S,
+            confidence="high (second derivative of ln cosh)", figures=("7.24", "7.25")),
+    Erratum("eq-6.19", "(6.19) law", "grad V^ - grad Vd^ with grad Vd^ = grad phi^", "-G^+ Md M^-1 grad phi^ (else 2 m^ g at q*)",
+            status=_S, confidence="medium-high", figures=("7.12",)),
+    Erratum("eq-6.21", "(6.21) mu", "-(y', beta z').(..., 2ck2 beta z T)", "opposite sign, 2ck2 z T (beta, not beta^2)",
+            status=_S, confidence="medium (depends on the (6.19) fix)", figures=("7.12",)),
+    Erratum("eq-7.12-nu", "(7.12)", "nu = Gamma(X - X*)", "nu = -Gamma(X - X*) (as in (7.5))", status=_S,
+            confidence="high (stability of s = 0)", figures=("7.10",)),
+    Erratum("eq-7.5-sign", "(7.5), (7.12) sign convention", "u = Ja^{-T}(...)", "tensions u = -(printed) for F = -Ja^T u (3.9)",
+            status=_S, confidence="high (static tensions come out negative otherwise)", figures=("7.3", "7.10")),
+    Erratum("eq-7.5-kappa", "(7.5) kappa", "G1/G3", "a G1/G3 (follows from the G_perp correction eq-3.13)", status=_S,
+            confidence="high", figures=("7.3",)),
+    Erratum("eq-7.5-s", "(7.5) s", "X'' + Gamma X'", "X'' + Gamma X~'", status=_S, confidence="high", figures=("7.3",)),
+    Erratum("sec-7.1.1-refs", "Sec. 7.1.1 text", "'Fig. 6.4', 'gains of (7.4)', 'Fig. 7.4 shows Prop. 6', 'Proposition 7.5'",
+            "Fig. 7.3, (7.5), Fig. 7.4 = Prop. 3, Prop. 6; Fig. 7.5 caption '(7.3)' should be (7.6)", status=_S,
+            confidence="certain", figures=("7.3", "7.4", "7.5")),
+    Erratum("B.1", "B.1", "phi1 = b1, phi2 = -b1^2; (B.5) a sum of three powers",
+            "det Md^-1 = a1 a - b1^2 -> phi1 = a1; (4.40) gives a product of powers of cos q2, (cos q2 -+ 4/3)", status=_S,
+            confidence="high"),
+    Erratum("prop4-beta", "Prop. 4, beta (L1938)", "'beta := m/m_ = m^/m^'", "beta = m/mbar (known constant ratio)", status=_S,
+            confidence="medium (reading of a garbled line)", figures=("7.12",)),
+    Erratum("eq-6.23-kappa", "(6.23) / (6.15) vs the study's kappa = 0.05", "kappa = 0.05 satisfies the conditions",
+            "the printed conditions are violated by kappa = 0.05 with sigma = 0.005 (entry ~ sigma/m_up ~ 2.3e-3); "
+            "sufficient conditions only", status=_S, confidence="certain (arithmetic)", figures=("7.12",)),
+    Erratum("spidercrane-md", "SpiderCrane (7.1.4) Md22 / Vd", "k1 l3 cos^2 th + k3; (1 - cos th) in the x argument",
+            "unverified; the pair fails (2.17) for every model variant tried (the package substitutes its B.3 design)",
+            status=_S, confidence="low (needs [131])", figures=("7.19", "7.20")),
+)
+
+_BY_ID = {e.id: e for e in ERRATA}
+if len(_BY_ID) != len(ERRATA):  # pragma: no cover - a data error, caught at import
+    raise ValueError("duplicate erratum ids")
+
+
+def get(erratum_id: str) -> Erratum:
+    """The erratum with id ``erratum_id`` (``KeyError`` naming the known ids otherwise)."""
+    try:
+        return _BY_ID[erratum_id]
+    except KeyError:
+        raise KeyError(f"no erratum {erratum_id!r}; known: {sorted(_BY_ID)}") from None
+
+
+def select(status: str | None = None, figure: str | None = None) -> list[Erratum]:
+    """Errata with the given ``status`` and/or explaining the Chapter 7 ``figure`` (e.g. ``"7.9"``)."""
+    return [e for e in ERRATA if (status is None or e.status == status) and (figure is None or figure in e.figures)]
+
+
+def for_figure(figure: str) -> list[Erratum]:
+    """Errata that bear on the thesis figure ``figure`` (``"7.9"``, ``"3.2"``)."""
+    return select(figure=figure)
+
+
+def to_json(entries: Sequence[Erratum] | None = None) -> str:
+    """``entries`` (default: all) as a JSON list of objects."""
+    return json.dumps([asdict(e) for e in (ERRATA if entries is None else entries)], indent=2)
+
+
+def format_errata(entries: Sequence[Erratum] | None = None) -> str:
+    """``entries`` (default: all) as text, grouped by status."""
+    entries = list(ERRATA if entries is None else entries)
+    out: list[str] = []
+    for status, title in (("confirmed", "confirmed (checked with SymPy / numerically; the code uses the correct form)"),
+                          ("suspected", "suspected (review of Chapters 5-7; not yet verified by this package)")):
+        group = [e for e in entries if e.status == status]
+        if group:
+            out.append(f"{title}: {len(group)}")
+            out.extend("  " + e.line() for e in group)
+    return "\n".join(out)

@@ -1,0 +1,206 @@
+"""The geometry picture of a robot (anchors, cables, body, workspace) and animations of trajectories.
+
+Animations are rendered frame by frame with Matplotlib (Agg) and written as GIF by
+Pillow, within a frame budget (default 60 frames) so that a long run stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from PIL import Image
+
+from idapbc.sim import atomic_write_bytes
+from idapbc.viz._mechanism import Mechanism, mechanism_for
+from idapbc.viz._plots import _bounds, plt, resolve_model, save_figure, target_segments
+
+if TYPE_CHECKING:
+    from idapbc.sim import Trajectory
+
+__all__ = ["animate", "plot_geometry"]
+
+
+def _axes(mech: Mechanism, fig: Any) -> Any:
+    if mech.dim == 3:
+        ax = fig.add_subplot(111, projection="3d")
+        ax.set_xlabel(mech.axis_names[0])
+        ax.set_ylabel(mech.axis_names[1])
+        ax.set_zlabel(mech.axis_names[2])
+    else:
+        ax = fig.add_subplot(111)
+        ax.set_xlabel(mech.axis_names[0])
+        ax.set_ylabel(mech.axis_names[1])
+        ax.set_aspect("equal", adjustable="box")
+        ax.grid(True, alpha=0.3)
+    return ax
+
+
+def _plot(ax: Any, pts: np.ndarray, style: dict[str, Any], **extra: Any) -> Any:
+    st = dict(style, **extra)
+    if pts.shape[1] == 3:
+        return ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], **st)[0]
+    return ax.plot(pts[:, 0], pts[:, 1], **st)[0]
+
+
+def _limits(ax: Any, mech: Mechanism, ext: np.ndarray) -> None:
+    if mech.dim == 3:
+        c = ext.mean(axis=1)
+        r = float(np.max(ext[:, 1] - ext[:, 0])) / 2
+        ax.set_xlim(c[0] - r, c[0] + r)
+        ax.set_ylim(c[1] - r, c[1] + r)
+        ax.set_zlim(c[2] - r, c[2] + r)
+    else:
+        ax.set_xlim(*ext[0])
+        ax.set_ylim(*ext[1])
+
+
+def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    edges = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.sum(corners[i] != corners[j]) == 1:
+                edges.append(corners[[i, j]])
+    return edges
+
+
+def _workspace(ax: Any, model: Any, mech: Mechanism, bounds: tuple[Any, Any], ext: np.ndarray) -> str:
+    """Shade the static workspace (planar cable robots) or outline the model's domain box (spatial); say which."""
+    if mech.anchors is None:
+        return ""
+    names = list(model.coordinate_names)
+    if mech.dim == 2:
+        from idapbc.model import statics
+
+        lo = [0.0 if v is None else v for v in bounds[0]]
+        hi = [np.inf if v is None else v for v in bounds[1]]
+        try:
+            wm = statics(model).workspace(names[:2], ranges=[tuple(ext[0]), tuple(ext[1])], resolution=41, lower=lo, upper=hi)
+        except Exception as exc:  # noqa: BLE001 - the picture stays useful without the workspace
+            return f"static workspace not computed ({exc})"
+        g0, g1 = wm.grid
+        ax.contourf(g0, g1, wm.feasible.T.astype(float), levels=[0.5, 1.5], colors=["tab:green"], alpha=0.18)
+        ax.plot([], [], color="tab:green", alpha=0.4, lw=8, label="static workspace (tensions in bounds)")
+        return "green: static workspace, equilibria with tensions in the bounds"
+    dom = np.array(model.domain[:3], dtype=float)[list(mech.perm or (0, 1, 2))]
+    for k, e in enumerate(_box_edges(dom[:, 0], dom[:, 1])):
+        ax.plot(e[:, 0], e[:, 1], e[:, 2], color="tab:green", ls="--", lw=0.8, label="workspace box (model domain)" if k == 0 else None)
+    return "green box: the model's workspace domain"
+
+
+def plot_geometry(model: Any, traj: Trajectory | None = None, path: str | os.PathLike[str] | None = None, *,
+                  q0: Sequence[float] | None = None, target: Sequence[float] | None = None, title: str | None = None,
+                  bounds: tuple[Any, Any] | None = None) -> Any:
+    """Picture of the robot: anchors, cables and body at the start (faded) and at the target, the path, the workspace.
+
+    Parameters
+    ----------
+    model : MechanicalModel (cable robot or benchmark system)
+    traj : Trajectory, optional
+        Gives q0, the target(s), the path and the tension bounds.
+    path : PNG file, optional
+        Write there (atomically) and return the path; otherwise return the figure.
+    q0, target : configurations, optional
+        Used when there is no trajectory.
+    title : str, optional
+    bounds : (lower, upper) tension bounds, optional (default: the trajectory's)
+    """
+    mech = mechanism_for(model)
+    if traj is not None:
+        q0 = traj.q[0] if q0 is None else q0
+        targets = [seg[2] for seg in target_segments(traj)]
+        bounds = bounds or _bounds(traj)
+    else:
+        targets = [np.asarray(target, dtype=float)] if target is not None else []
+        bounds = bounds or ([None] * model.m, [None] * model.m)
+    q0 = np.asarray(q0 if q0 is not None else (targets[0] if targets else np.zeros(model.n)), dtype=float)
+    shown = [q0] + [t for t in targets if np.all(np.isfinite(t))]
+    ext = mech.extent(np.vstack(shown + ([traj.q] if traj is not None else [])) if traj is not None else np.vstack(shown))
+    fig = plt.figure(figsize=(8.0, 5.6), layout="constrained")
+    ax = _axes(mech, fig)
+    note = _workspace(ax, model, mech, bounds, ext)
+    for name, pts, style in mech.fixed:
+        _plot(ax, pts, style, label=name)
+    for k, (_, pts, style) in enumerate(mech.draw(q0)):
+        _plot(ax, pts, style, alpha=0.35, ls="--" if style.get("ls") != "none" else "none", label="start q0" if k == 0 else None)
+    for j, tgt in enumerate(shown[1:]):
+        for k, (_, pts, style) in enumerate(mech.draw(tgt)):
+            _plot(ax, pts, style, label=(f"target q* (leg {j + 1})" if len(shown) > 2 else "target q*") if k == 0 else None)
+    if traj is not None:
+        ref = np.array([mech.reference(q) for q in traj.q])
+        _plot(ax, ref, {"color": "0.35", "lw": 0.8}, label="path")
+    _limits(ax, mech, ext)
+    name = title or (traj.meta.get("scenario") if traj is not None else None) or model.name
+    fig.suptitle(f"{name}: geometry" + (f"\n{note}" if note else "") + (f"\n{mech.note}" if mech.note else ""), fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    if path is None:
+        return fig
+    return save_figure(fig, path)
+
+
+def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None, max_frames: int = 60, fps: float = 15.0,
+            dpi: int = 72, title: str | None = None) -> Path:
+    """Write an animated GIF of ``traj`` drawn as its mechanism (cable robot or benchmark system).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    path : GIF file (written atomically)
+    model : MechanicalModel, optional (default: the catalog model the trajectory names)
+    max_frames : frame budget; frames are evenly spaced in time (the GIF plays in ``frames / fps`` seconds)
+    fps : frames per second of the GIF
+    dpi : resolution of the frames
+    title : str, optional (default: the scenario's name)
+    """
+    if max_frames < 2:
+        raise ValueError(f"max_frames must be at least 2, got {max_frames}")
+    model = resolve_model(traj, model)
+    mech = mechanism_for(model)
+    t = np.asarray(traj.t, dtype=float)
+    times = np.linspace(t[0], t[-1], min(max_frames, len(t)))
+    qs = np.stack([np.interp(times, t, traj.q[:, i]) for i in range(traj.q.shape[1])], axis=1)
+    ext = mech.extent(np.vstack([traj.q[:: max(1, len(t) // 200)], traj.q[-1:]]))
+    fig = plt.figure(figsize=(5.0, 4.0), dpi=dpi)
+    ax = _axes(mech, fig)
+    fig.subplots_adjust(left=0.14, right=0.96, bottom=0.12, top=0.9)
+    for _, pts, style in mech.fixed:
+        _plot(ax, pts, style)
+    segs = target_segments(traj)
+    ghost = {}
+    for tgt in [s[2] for s in segs]:
+        if np.all(np.isfinite(tgt)):
+            for name, pts, style in mech.draw(tgt):
+                ghost[name] = _plot(ax, pts, style, alpha=0.18)
+    lines = {name: _plot(ax, pts, style) for name, pts, style in mech.draw(qs[0])}
+    ref = np.array([mech.reference(q) for q in qs])
+    (trace,) = ax.plot(*([ref[:1, k] for k in range(mech.dim)]), color="0.4", lw=0.8)
+    _limits(ax, mech, ext)
+    name = title or traj.meta.get("scenario") or model.name
+    stamp = fig.suptitle("", fontsize=9)
+    frames: list[Image.Image] = []
+    for k, (tk, q) in enumerate(zip(times, qs, strict=True)):
+        for lname, pts, _ in mech.draw(q):
+            ln = lines[lname]
+            if mech.dim == 3:
+                ln.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+            else:
+                ln.set_data(pts[:, 0], pts[:, 1])
+        if mech.dim == 3:
+            trace.set_data_3d(ref[: k + 1, 0], ref[: k + 1, 1], ref[: k + 1, 2])
+        else:
+            trace.set_data(ref[: k + 1, 0], ref[: k + 1, 1])
+        stamp.set_text(f"{name}   t = {tk:6.2f} s   (faded: target)")
+        fig.canvas.draw()
+        rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        frames.append(Image.fromarray(rgb).convert("P", palette=Image.Palette.ADAPTIVE, colors=48))
+    plt.close(fig)
+    duration = int(round(1000.0 / fps))
+
+    def write(fh: Any) -> None:
+        frames[0].save(fh, format="GIF", save_all=True, append_images=frames[1:], duration=duration, loop=0, optimize=True)
+
+    return atomic_write_bytes(path, write)
