@@ -143,6 +143,27 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    """``idapbc reproduce [--only 7.2,7.30] --out DIR [--json]``: every study of Chapter 7, report.html."""
+    import time
+
+    from idapbc.reproduce import run_studies, select_studies, write_report
+
+    only = [f for part in (args.only or []) for f in part.split(",")] or None
+    studies = select_studies(only)
+    start = time.perf_counter()
+    results = run_studies(studies, args.out, animations=not args.no_animations, progress=not args.no_progress)
+    total = time.perf_counter() - start
+    page = write_report(results, Path(args.out) / "report.html", total_seconds=total)
+    if args.json:
+        print(json.dumps([r.to_dict() for r in results], indent=2))
+    else:
+        for r in results:
+            print(f"Fig. {r.study.figure:5s} {r.verdict:15s} {r.seconds:6.2f} s  {r.reason}")
+        print(f"wrote {page} ({page.stat().st_size / 1e6:.1f} MB) in {total:.1f} s")
+    return 1 if any(r.verdict == "failed" for r in results) else 0
+
+
 def _cmd_errata(args: argparse.Namespace) -> int:
     """``idapbc errata [--status S] [--figure 7.N] [--json]``: the thesis's errata as data."""
     from idapbc import errata
@@ -268,6 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_an.add_argument("--frames", type=_positive_int, default=60, help="frame budget (default 60, evenly spaced in time)")
     p_an.add_argument("--fps", type=float, default=15.0, help="frames per second of the GIF (default 15)")
     p_an.set_defaults(func=_cmd_animate)
+    p_rep = sub.add_parser("reproduce", help="re-run every study of Chapter 7 (and Fig. 3.2): figures, verdicts, report.html")
+    p_rep.add_argument("--only", action="append", metavar="7.2,7.30", help="only these figures (comma-separated, repeatable)")
+    p_rep.add_argument("--out", required=True, metavar="DIR", help="write report.html, report.json and fig-*/ there")
+    p_rep.add_argument("--json", action="store_true", help="print the studies as JSON (figure, scenario, verdict, metrics)")
+    p_rep.add_argument("--no-animations", action="store_true", help="no animations of the cable-robot studies")
+    p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_rep.set_defaults(func=_cmd_reproduce)
     p_er = sub.add_parser("errata", help="the thesis's errata (confirmed and suspected) as data")
     p_er.add_argument("--status", choices=["confirmed", "suspected"], help="only entries with this status")
     p_er.add_argument("--figure", metavar="7.N", help="only entries that bear on this thesis figure")

@@ -1,0 +1,153 @@
+"""The self-contained HTML report of a reproduction: images inline (base64), no network, printable."""
+
+from __future__ import annotations
+
+import base64
+import html
+import platform
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from idapbc.reproduce._run import VERDICTS, StudyResult, _errata_of, _fmt
+from idapbc.sim import atomic_write_bytes
+
+__all__ = ["write_report"]
+
+_CSS = """
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.4; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; padding-bottom: .2em; margin-top: 2em; }
+table { border-collapse: collapse; margin: .6em 0; font-size: .9em; }
+th, td { border: 1px solid #ccc; padding: .25em .5em; text-align: left; vertical-align: top; }
+th { background: #f2f2f2; }
+.v-reproduced { background: #e3f4e1; } .v-differs { background: #fff1cc; } .v-not-reproduced { background: #eee; }
+.v-failed { background: #f8d3d3; } .ok { color: #1a7f37; } .bad { color: #b3261e; font-weight: bold; }
+.chosen { color: #8a5a00; } figure { display: inline-block; margin: .4em; } figure img { max-width: 100%; }
+figcaption { font-size: .8em; color: #555; } pre { background: #f7f7f7; padding: .5em; font-size: .8em; overflow-x: auto; }
+.claim { background: #f7f7fb; border-left: 4px solid #88a; padding: .4em .8em; }
+@media print { body { max-width: none; margin: 0; } section { page-break-inside: avoid; } a { color: inherit; }
+               figure img { max-width: 48%; } }
+"""
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text))
+
+
+def _img(path: Path, alt: str) -> str:
+    mime = "image/gif" if path.suffix == ".gif" else "image/png"
+    data = base64.b64encode(path.read_bytes()).decode()
+    return f'<figure><img src="data:{mime};base64,{data}" alt="{_e(alt)}"><figcaption>{_e(alt)}</figcaption></figure>'
+
+
+def _vclass(verdict: str) -> str:
+    return "v-" + verdict.replace(" ", "-")
+
+
+def _verdict_text(r: StudyResult) -> str:
+    return r.verdict + (f" ({r.reason})" if r.reason and r.verdict != "reproduced" else "")
+
+
+def _section(r: StudyResult) -> str:
+    s = r.study
+    out = [f'<section id="{s.anchor}" class="{_vclass(r.verdict)}-border">',
+           f"<h2>Fig. {_e(s.figure)} &mdash; {_e(s.caption)}</h2>",
+           f"<p>Sec. {_e(s.section)}; scenario <code>{_e(s.scenario or '-')}</code>"
+           + (f" with <code>{_e(' '.join('--set ' + o for o in s.overrides()))}</code>" if s.overrides() else "")
+           + f"; law <code>{_e(s.law)}</code>{' (' + _e(s.law_ref) + ')' if s.law_ref else ''}; "
+           f"{r.seconds:.2f} s.</p>",
+           f'<p class="claim"><b>Thesis:</b> {_e(s.claim)}</p>',
+           f'<p><b>Verdict:</b> <span class="{_vclass(r.verdict)}">{_e(_verdict_text(r))}</span></p>']
+    if s.notes:
+        out.append(f"<p><b>Note:</b> {_e(s.notes)}</p>")
+    if r.checks:
+        out.append("<table><tr><th>thesis states</th><th>check</th><th>measured</th><th>verdict</th></tr>")
+        for c in r.checks:
+            cls = "ok" if c["ok"] else "bad" if c["ok"] is False else ""
+            extra = ""
+            if c.get("why"):
+                extra += f"<br><small>{_e(c['why'])}</small>"
+            if c.get("erratum"):
+                extra += f'<br><small>erratum <a href="#erratum-{_e(c["erratum"])}">{_e(c["erratum"])}</a></small>'
+            ref = f" (Fig. reference: {_fmt(c.get('reference'))})" if "reference" in c else ""
+            out.append(f"<tr><td>{_e(c['text'])}</td><td><code>{_e(c['thesis'])}</code></td>"
+                       f"<td>{_e(_fmt(c['measured']))}{_e(ref)}</td><td class=\"{cls}\">{_e(c['verdict'])}{extra}</td></tr>")
+        out.append("</table>")
+    elif s.checks:
+        out.append("<p>Checks (not run): " + "; ".join(_e(f"{c.text} [{c.metric} {c.op} {c.value if c.ref is None else 'Fig. ' + c.ref}]")
+                                                       for c in s.checks) + "</p>")
+    if r.expectations:
+        exp = ", ".join(f"{k} {v.get('limit')}: {'ok' if v.get('ok') else 'NOT MET'}" for k, v in r.expectations.items())
+        out.append(f"<p><small>Scenario expectations ([expected]): {_e(exp)}</small></p>")
+    if r.parameters:
+        out.append("<details open><summary>Parameters used (<span class=\"chosen\">orange: not given by the thesis, "
+                   "chosen here</span>)</summary><table><tr><th>key</th><th>value</th><th>source</th></tr>")
+        for p in r.parameters:
+            cls = "" if p["given"] else ' class="chosen"'
+            out.append(f"<tr{cls}><td><code>{_e(p['key'])}</code></td><td><code>{_e(p['value'])}</code></td>"
+                       f"<td>{'thesis / scenario' if p['given'] else 'not in the thesis'}</td></tr>")
+        out.append("</table></details>")
+    free = [g for g in s.not_given if " " in g or "(" in g]
+    if free:
+        out.append("<p><small>Also not given by the thesis: " + _e("; ".join(free)) + "</small></p>")
+    if r.images:
+        out.append("<div>" + "".join(_img(p, f"Fig. {s.figure}: {name}") for name, p in r.images.items()) + "</div>")
+    errs = _errata_of(s)
+    if errs:
+        out.append("<p><b>Errata bearing on this figure:</b></p><ul>")
+        for e in errs:
+            out.append(f'<li><a href="#erratum-{_e(e.id)}">{_e(e.id)}</a> ({_e(e.status)}): {_e(e.where)} &mdash; {_e(e.correct)}</li>')
+        out.append("</ul>")
+    if r.certificate:
+        out.append(f"<details><summary>Certificate of the design</summary><pre>{_e(r.certificate)}</pre></details>")
+    if r.verdict == "failed" and r.metrics.get("traceback"):
+        out.append(f"<details><summary>Traceback</summary><pre>{_e(r.metrics['traceback'])}</pre></details>")
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def write_report(results: Sequence[StudyResult], path: str | Path, *, total_seconds: float | None = None) -> Path:
+    """Write the report (summary table, one section per figure with id ``fig-7-N``, closing note, errata)."""
+    from idapbc import errata
+
+    counts = Counter(r.verdict for r in results)
+    head = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">',
+            "<title>idapbc: reproduction of Chapter 7</title>", f"<style>{_CSS}</style></head><body>",
+            "<h1>Reproduction of Chapter 7 (and Fig. 3.2) of Harandi's thesis with idapbc</h1>",
+            f"<p>Generated {_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))} on {_e(platform.node() or 'this machine')}, "
+            f"Python {_e(platform.python_version())}; {len(results)} studies"
+            + (f", {total_seconds:.1f} s in total" if total_seconds is not None else "") + ". "
+            + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS) + ".</p>",
+            "<p>Every number below was measured by this run; the thesis's statements are quoted from its text, with the "
+            "corrections of the errata applied where they change a number.</p>",
+            "<h2 id=\"summary\">Summary</h2><table><tr><th>figure</th><th>caption</th><th>scenario</th><th>verdict</th>"
+            "<th>time [s]</th></tr>"]
+    for r in results:
+        s = r.study
+        head.append(f'<tr class="{_vclass(r.verdict)}"><td><a href="#{s.anchor}">Fig. {_e(s.figure)}</a></td>'
+                    f"<td>{_e(s.caption)}</td><td><code>{_e(s.scenario or '-')}</code></td><td>{_e(_verdict_text(r))}</td>"
+                    f"<td>{r.seconds:.2f}</td></tr>")
+    head.append("</table>")
+    body = [_section(r) for r in results]
+    close = ['<h2 id="closing">Closing note</h2><p>Verdicts: ' + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS) + ".</p>"]
+    for verdict, title in (("differs", "Figures that differ from the thesis, and why"), ("failed", "Studies that failed"),
+                           ("not reproduced", "Figures not reproduced, and why")):
+        group = [r for r in results if r.verdict == verdict]
+        if group:
+            close.append(f"<p><b>{_e(title)}:</b></p><ul>")
+            close.extend(f'<li><a href="#{r.study.anchor}">Fig. {_e(r.study.figure)}</a>: {_e(r.reason)}</li>' for r in group)
+            close.append("</ul>")
+    cited = {e.id for r in results for e in _errata_of(r.study)}
+    close.append('<h2 id="errata">Errata cited</h2><table><tr><th>id</th><th>where</th><th>printed</th><th>correct</th>'
+                 "<th>status</th></tr>")
+    for e in errata.ERRATA:
+        if e.id in cited:
+            close.append(f'<tr id="erratum-{_e(e.id)}"><td>{_e(e.id)}</td><td>{_e(e.where)}</td><td>{_e(e.printed)}</td>'
+                         f"<td>{_e(e.correct)}</td><td>{_e(e.status)}{', ' + _e(e.confidence) if e.confidence else ''}</td></tr>")
+    close.append("</table><p><small>All errata: <code>idapbc errata</code>.</small></p></body></html>")
+    text = "\n".join(head + body + close).encode()
+    return atomic_write_bytes(path, lambda fh: fh.write(text))

@@ -1,0 +1,277 @@
+"""Run the registry's studies: measure, compare with the thesis, give a verdict per study.
+
+Verdicts: ``reproduced`` (every check holds), ``differs`` (a check fails; the entry says why
+and which erratum explains it), ``not reproduced`` (the law or design is not built: the
+reason), ``failed`` (the run raised, or an unmodified scenario missed its own
+``[expected]`` values; the other studies still run, the exit status is 1).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from idapbc import errata
+from idapbc.errors import IdapbcError, ModelError
+from idapbc.reproduce._metrics import measure
+from idapbc.reproduce._registry import Check, Study, law_available
+from idapbc.scenarios import load_scenario
+from idapbc.sim import atomic_write_bytes, json_safe
+
+__all__ = ["StudyResult", "run_studies"]
+
+VERDICTS = ("reproduced", "differs", "not reproduced", "failed")
+
+
+@dataclass
+class StudyResult:
+    """What one study measured and concluded."""
+
+    study: Study
+    verdict: str
+    reason: str = ""
+    metrics: dict[str, Any] = field(default_factory=dict)
+    checks: list[dict[str, Any]] = field(default_factory=list)
+    images: dict[str, Path] = field(default_factory=dict)
+    parameters: list[dict[str, Any]] = field(default_factory=list)
+    certificate: str = ""
+    expectations: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (``figure``, ``scenario``, ``verdict``, ``metrics``, ...)."""
+        s = self.study
+        return json_safe({"figure": s.figure, "section": s.section, "caption": s.caption, "scenario": s.scenario or None,
+                          "set": list(s.overrides()), "law": s.law, "verdict": self.verdict, "reason": self.reason,
+                          "metrics": self.metrics, "checks": self.checks, "expectations": self.expectations,
+                          "errata": [e.id for e in _errata_of(s)], "seconds": round(self.seconds, 3),
+                          "files": {k: str(v) for k, v in self.images.items()}})
+
+
+def _errata_of(study: Study) -> list[errata.Erratum]:
+    ids = list(dict.fromkeys([*study.errata, *(c.erratum for c in study.checks if c.erratum)]))
+    return [errata.get(i) for i in ids]
+
+
+def _thesis_text(c: Check) -> str:
+    if c.ref:
+        return f"{c.metric} {c.op} that of Fig. {c.ref}"
+    if c.op == "between":
+        return f"{c.metric} in [{c.value[0]:g}, {c.value[1]:g}]"
+    return f"{c.metric} {c.op} {c.value:g}"
+
+
+def _compare(op: str, x: float, value: Any) -> bool:
+    if op == "between":
+        return bool(value[0] <= x <= value[1])
+    return bool({"<=": x <= value, ">=": x >= value, "<": x < value, ">": x > value}[op])
+
+
+def _evaluate(study: Study, values: Mapping[str, float | None], done: Mapping[str, StudyResult]) -> list[dict[str, Any]]:
+    rows = []
+    for c in study.checks:
+        x = values.get(c.metric)
+        row: dict[str, Any] = {"text": c.text, "thesis": _thesis_text(c), "metric": c.metric, "measured": x}
+        target = c.value
+        if c.ref:
+            ref = done.get(c.ref)
+            target = None if ref is None else ref.metrics.get(c.metric)
+            row["reference"] = target
+        if x is None:
+            row.update(ok=None, verdict="not measured")
+        elif target is None:
+            row.update(ok=None, verdict=f"not checked (Fig. {c.ref} not run)")
+        else:
+            ok = _compare(c.op, float(x), target)
+            row.update(ok=ok, verdict="holds" if ok else "differs")
+            if not ok:
+                row.update(why=c.why, erratum=c.erratum)
+        rows.append(row)
+    return rows
+
+
+def _flatten(prefix: str, obj: Any, out: dict[str, Any]) -> None:
+    if isinstance(obj, dict) and obj:
+        for k, v in obj.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif not isinstance(obj, dict):
+        out[prefix] = obj
+
+
+def _parameters(config: Mapping[str, Any], study: Study) -> list[dict[str, Any]]:
+    flat: dict[str, Any] = {}
+    for sec in ("model", "design", "bounds", "plant", "disturbance", "simulation"):
+        if sec in config:
+            _flatten(sec, config[sec], flat)
+    chosen = [g.split(" ")[0] for g in study.not_given]
+    rows = []
+    for key, value in flat.items():
+        if key.endswith((".rtol", ".atol", ".method", ".native_method", ".description")):
+            continue
+        given = not any(key == c or key.startswith(c + ".") or key.startswith(c + "[") for c in chosen)
+        rows.append({"key": key, "value": json.dumps(value), "given": given})
+    return rows
+
+
+class _Runs:
+    """Scenario runs shared by studies with the same scenario and overrides (7.13/7.14, 7.22/7.23)."""
+
+    def __init__(self) -> None:
+        self.cache: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
+
+    def get(self, study: Study) -> tuple[Any, Any]:
+        key = (study.scenario, tuple(study.overrides()))
+        if key not in self.cache:
+            scenario = load_scenario(study.scenario, list(key[1]) or None)
+            self.cache[key] = (scenario, scenario.run())
+        return self.cache[key]
+
+
+def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res: StudyResult,
+                    done: Mapping[str, StudyResult]) -> None:
+    from idapbc.viz import animate, plot_geometry, plot_trajectory
+
+    scenario, traj = runs.get(study)
+    res.parameters = _parameters(scenario.config, study)
+    res.certificate = scenario.certificate.summary()
+    values = {c.metric: measure(c.metric, traj, scenario.config) for c in study.checks}
+    for name in ("final_error", "settling_time", "min_input", "max_input"):
+        values.setdefault(name, measure(name, traj, scenario.config))
+    res.metrics = {k: v for k, v in values.items()}
+    res.metrics["stop_reason"] = traj.metrics.get("stop_reason")
+    res.expectations = dict(traj.metrics.get("expectations", {}))
+    d = out / study.anchor
+    title = f"Fig. {study.figure} ({scenario.name})"
+    for name, path in plot_trajectory(traj, d, model=scenario.model, panels=list(study.panels), title=title).items():
+        res.images[name] = path
+    if scenario.model.input_kind == "tension":
+        try:
+            res.images["geometry"] = plot_geometry(scenario.model, traj, d / "geometry.png", title=title)
+        except ModelError:
+            pass
+        if animations:
+            res.images["animation"] = animate(traj, d / "animation.gif", model=scenario.model, max_frames=48, dpi=64,
+                                              title=f"Fig. {study.figure}")
+    res.checks = _evaluate(study, values, done)
+    failed_expect = [k for k, e in res.expectations.items() if not e.get("ok")]
+    if failed_expect and not study.set:
+        res.verdict = "failed"
+        res.reason = f"the scenario {scenario.name!r} missed its own expectations {failed_expect}"
+        return
+    _verdict(res)
+
+
+def _verdict(res: StudyResult) -> None:
+    bad = [r for r in res.checks if r["ok"] is False]
+    if bad:
+        res.verdict = "differs"
+        res.reason = "; ".join(f"{r['text']}: measured {_fmt(r['measured'])}" + (f" ({r['why']})" if r.get("why") else "")
+                               for r in bad)
+    else:
+        res.verdict = "reproduced"
+        unchecked = [r["text"] for r in res.checks if r["ok"] is None]
+        res.reason = f"not checked: {unchecked}" if unchecked else ""
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def _run_workspace(study: Study, out: Path, res: StudyResult) -> None:
+    from idapbc.model import statics
+    from idapbc.viz import plot_equilibrium_manifold
+
+    scenario = load_scenario(study.scenario, list(study.set) or None)
+    model = scenario.model
+    res.parameters = _parameters({"model": scenario.config.get("model", {})}, study)
+    b = float(model.params.get("b", 8.0))
+    wm = statics(model).workspace(["x", "y"], ranges=[(0.05, b - 0.05), (-6.0, -0.05)], resolution=41)
+    theta = wm.solved[..., 0]
+    ok = wm.feasible & np.isfinite(theta)
+    xs = wm.grid[0]
+    mid = int(np.argmin(np.abs(xs - b / 2)))
+    col = np.abs(theta[mid][ok[mid]])
+    near = np.abs(theta[[0, -1]][ok[[0, -1]]])
+    values = {"theta_abs_max": float(np.max(np.abs(theta[ok]))) if ok.any() else None,
+              "theta_abs_mid": float(np.max(col)) if col.size else None,
+              "theta_abs_near_anchor": float(np.max(near)) if near.size else None,
+              "feasible_points": int(ok.sum())}
+    res.metrics = values
+    path = out / study.anchor / "manifold.png"
+    plot_equilibrium_manifold(wm, path, title=f"Fig. {study.figure}: theta* on the manifold (3.14), a = {model.params['a']:g}, b = {b:g}")
+    res.images["manifold"] = path
+    res.checks = _evaluate(study, values, {})
+    _verdict(res)
+
+
+def _run_schematic(study: Study, out: Path, res: StudyResult) -> None:
+    from idapbc.viz import plot_geometry
+
+    scenario = load_scenario(study.scenario, list(study.set) or None)
+    sim = scenario.config.get("simulation", {})
+    target = [0.0 if v is None else v for v in scenario.config.get("design", {}).get("target", sim["q0"])]
+    res.images["schematic"] = plot_geometry(scenario.model, q0=sim["q0"], target=target, path=out / study.anchor / "schematic.png",
+                                            title=f"Fig. {study.figure}: {scenario.model.name} (start faded, target solid)")
+    res.verdict = "reproduced"
+    res.reason = "a drawing of the model (no numeric claim)"
+
+
+def run_studies(studies: Sequence[Study], out: str | Path, *, animations: bool = True, progress: bool = True,
+                on_result: Callable[[StudyResult], None] | None = None) -> list[StudyResult]:
+    """Run ``studies`` in order; each study's failure is recorded and the others still run.
+
+    Parameters
+    ----------
+    studies : from :func:`idapbc.reproduce.select_studies`
+    out : directory for the figures (``fig-7-N/*.png``, ``animation.gif``)
+    animations : write (and embed) an animation for cable-robot studies
+    progress : show a progress bar (tqdm, on stderr)
+    on_result : called after each study
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    runs = _Runs()
+    done: dict[str, StudyResult] = {}
+    results = []
+    bar = tqdm(list(studies), desc="reproduce", unit="study", disable=not progress, leave=False)
+    for study in bar:
+        bar.set_postfix_str(f"Fig. {study.figure}")
+        start = time.perf_counter()
+        res = StudyResult(study=study, verdict="failed")
+        law_ok, why = law_available(study.law)
+        try:
+            if study.missing:
+                res.verdict = "not reproduced"
+                res.reason = f"not built yet: {study.missing}" + (
+                    "" if law_ok else f"; law `{study.law}` ({study.law_ref}) not built yet")
+            elif not law_ok:
+                res.verdict = "not reproduced"
+                res.reason = f"law `{study.law}` ({study.law_ref}) not built yet (the scenario loader: {why})"
+            elif study.kind == "workspace":
+                _run_workspace(study, out, res)
+            elif study.kind == "schematic":
+                _run_schematic(study, out, res)
+            else:
+                _run_simulation(study, runs, out, animations, res, done)
+        except (IdapbcError, ArithmeticError, ValueError, RuntimeError, OSError) as exc:
+            res.verdict = "failed"
+            res.reason = f"{type(exc).__name__}: {exc}"
+            res.metrics.setdefault("traceback", traceback.format_exc(limit=6))
+        res.seconds = time.perf_counter() - start
+        done[study.figure] = res
+        results.append(res)
+        if on_result is not None:
+            on_result(res)
+    bar.close()
+    text = json.dumps([r.to_dict() for r in results], indent=2).encode()
+    atomic_write_bytes(out / "report.json", lambda fh: fh.write(text))
+    return results
+
