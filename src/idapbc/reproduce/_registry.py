@@ -56,6 +56,7 @@ class Study:
     panels: tuple[str, ...] = ("q", "u")
     errata: tuple[str, ...] = ()
     notes: str = ""
+    show_bounds: tuple[tuple[float, ...], ...] = ()   # (lower, upper) drawn on the input plot (limits of the thesis)
     checks: tuple[Check, ...] = field(default_factory=tuple)
 
     @property
@@ -110,6 +111,8 @@ def _study(raw: dict[str, Any], where: str) -> Study:
     if problems:
         raise ScenarioError(problems, header="the study registry (idapbc/reproduce/studies.toml) is invalid")
     body = {k: (tuple(v) if isinstance(v, list) else v) for k, v in raw.items() if k != "check"}
+    if "show_bounds" in body:
+        body["show_bounds"] = tuple(tuple(float(x) for x in row) for row in body["show_bounds"])
     return Study(**body, checks=tuple(checks))
 
 

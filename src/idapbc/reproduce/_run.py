@@ -125,6 +125,7 @@ class _Runs:
 
     def __init__(self) -> None:
         self.cache: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
+        self.pictures: dict[tuple[str, tuple[str, ...]], dict[str, Path]] = {}  # geometry and animation, drawn once per run
 
     def get(self, study: Study) -> tuple[Any, Any]:
         key = (study.scenario, tuple(study.overrides()))
@@ -149,16 +150,22 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
     res.expectations = dict(traj.metrics.get("expectations", {}))
     d = out / study.anchor
     title = f"Fig. {study.figure} ({scenario.name})"
-    for name, path in plot_trajectory(traj, d, model=scenario.model, panels=list(study.panels), title=title).items():
+    bounds = study.show_bounds or None
+    for name, path in plot_trajectory(traj, d, model=scenario.model, panels=list(study.panels), title=title,
+                                      bounds=bounds).items():
         res.images[name] = path
     if scenario.model.input_kind == "tension":
-        try:
-            res.images["geometry"] = plot_geometry(scenario.model, traj, d / "geometry.png", title=title)
-        except ModelError:
-            pass
-        if animations:
-            res.images["animation"] = animate(traj, d / "animation.gif", model=scenario.model, max_frames=48, dpi=64,
-                                              title=f"Fig. {study.figure}")
+        key = (study.scenario, tuple(study.overrides()))
+        pics = runs.pictures.setdefault(key, {})
+        if "geometry" not in pics:
+            try:
+                pics["geometry"] = plot_geometry(scenario.model, traj, d / "geometry.png", title=title)
+            except ModelError:
+                pass
+        if animations and "animation" not in pics:
+            pics["animation"] = animate(traj, d / "animation.gif", model=scenario.model, max_frames=48, dpi=64,
+                                        title=f"Fig. {study.figure}")
+        res.images.update(pics)
     res.checks = _evaluate(study, values, done)
     failed_expect = [k for k, e in res.expectations.items() if not e.get("ok")]
     if failed_expect and not study.set:

@@ -165,10 +165,11 @@ def _bounds(traj: Trajectory) -> tuple[list[float | None], list[float | None]]:
     return vec("lower"), vec("upper")
 
 
-def _panel_u(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
+def _panel_u(traj: Trajectory, su: SignalUnits, title: str | None, bounds: Any = None) -> Any:
     groups = su.groups("u")
     fig, axes = _group_figure(len(groups), traj, "inputs u(t) (dashed: bounds; dotted: before saturation)", title)
-    lower, upper = _bounds(traj)
+    lower, upper = _bounds(traj) if bounds is None else ([None if v is None else float(v) for v in bounds[0]],
+                                                          [None if v is None else float(v) for v in bounds[1]])
     for ax, (unit, idx) in zip(axes, groups, strict=True):
         drawn: set[tuple[str, float]] = set()
         for i in idx:
@@ -254,7 +255,8 @@ def _panel_lengths(traj: Trajectory, su: SignalUnits, title: str | None, model: 
 
 
 def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None, *, model: Any = None,
-                    panels: Sequence[str] | None = None, title: str | None = None) -> dict[str, Any]:
+                    panels: Sequence[str] | None = None, title: str | None = None,
+                    bounds: tuple[Sequence[float | None], Sequence[float | None]] | None = None) -> dict[str, Any]:
     """Plot q(t), u(t), Hd(t), p(t) and, for cable robots, the cable lengths l(t).
 
     Parameters
@@ -268,6 +270,8 @@ def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None,
     panels : subset of ``PANELS``, optional
     title : str, optional
         Title prefix (default: the scenario's name).
+    bounds : (lower, upper), optional
+        Input bounds to draw instead of the run's (e.g. a study's limits that the law does not enforce).
     """
     model = resolve_model(traj, model)
     su = trajectory_units(traj, model)
@@ -281,8 +285,10 @@ def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None,
             if not traj.lengths.size:
                 continue
             figs[name] = _panel_lengths(traj, su, title, model)
+        elif name == "u":
+            figs[name] = _panel_u(traj, su, title, bounds)
         else:
-            figs[name] = {"q": _panel_q, "u": _panel_u, "Hd": _panel_Hd, "p": _panel_p}[name](traj, su, title)
+            figs[name] = {"q": _panel_q, "Hd": _panel_Hd, "p": _panel_p}[name](traj, su, title)
     if out is None:
         return figs
     out = Path(out)

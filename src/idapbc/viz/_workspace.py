@@ -9,8 +9,13 @@ import numpy as np
 
 from idapbc.model import WorkspaceMap
 from idapbc.viz._plots import plt, save_figure
+from idapbc.viz._units import quantity_label, signal_units
 
 __all__ = ["plot_equilibrium_manifold", "plot_workspace"]
+
+
+def _label(name: str) -> str:
+    return f"{name}: " + quantity_label(signal_units([name], []).q[0])
 
 
 def _extent(wm: WorkspaceMap) -> list[float]:
@@ -25,8 +30,8 @@ def plot_workspace(wm: WorkspaceMap, path: str | os.PathLike[str] | None = None,
     ax.imshow(status.T, origin="lower", extent=_extent(wm), aspect="auto", cmap="RdYlGn", vmin=0, vmax=2,
               interpolation="nearest")
     lo, hi = wm.bounds
-    ax.set_xlabel(wm.axes[0])
-    ax.set_ylabel(wm.axes[1])
+    ax.set_xlabel(_label(wm.axes[0]))
+    ax.set_ylabel(_label(wm.axes[1]))
     ax.set_title(title or f"static workspace: green = equilibrium with tensions in [{lo.min():g}, {hi.max():g}]\n"
                  "yellow = equilibrium outside the bounds, red = no equilibrium")
     fig.tight_layout()
@@ -44,12 +49,12 @@ def plot_equilibrium_manifold(wm: WorkspaceMap, path: str | os.PathLike[str] | N
         if wm.solved_names:
             data = np.where(wm.feasible | ~np.isnan(wm.tensions[..., 0]), wm.solved[..., j], np.nan)
             im = ax.imshow(data.T, origin="lower", extent=_extent(wm), aspect="auto", cmap="viridis")
-            fig.colorbar(im, ax=ax, label=wm.solved_names[j])
+            fig.colorbar(im, ax=ax, label=_label(wm.solved_names[j]))
             ax.set_title(title or f"equilibrium manifold (3.12): {wm.solved_names[j]}({wm.axes[0]}, {wm.axes[1]})")
         else:
             ax.set_title("fully actuated: every pose is an equilibrium")
-        ax.set_xlabel(wm.axes[0])
-        ax.set_ylabel(wm.axes[1])
+        ax.set_xlabel(_label(wm.axes[0]))
+        ax.set_ylabel(_label(wm.axes[1]))
     fig.tight_layout()
     if path is not None:
         save_figure(fig, path)

@@ -1,0 +1,102 @@
+"""idapbc reproduce: the registry of Chapter 7, verdicts, the self-contained report; idapbc errata (issue 13)."""
+
+import json
+import re
+
+import pytest
+
+import idapbc.reproduce as rep
+from idapbc import errata
+from idapbc.cli import main
+from idapbc.errors import ScenarioError
+from idapbc.reproduce import Study, law_available, load_studies, run_studies, select_studies
+
+
+def test_registry_covers_fig_3_2_and_every_figure_of_chapter_7_once():
+    figs = [s.figure for s in load_studies()]
+    assert figs == ["3.2"] + [f"7.{i}" for i in range(1, 31)]
+    assert {s.anchor for s in load_studies()} >= {"fig-3-2", "fig-7-1", "fig-7-30"}
+    for s in load_studies():  # every check names its source of truth: a value, or an earlier study
+        for c in s.checks:
+            assert c.ref is None or figs.index(c.ref) < figs.index(s.figure)
+    with pytest.raises(ScenarioError, match="not in the registry"):
+        select_studies(["7.99"])
+
+
+def test_law_availability_follows_the_scenario_loader():
+    assert law_available("ida-pbc") == (True, "")
+    ok, why = law_available("no-such-law-xyz")
+    assert not ok and why
+
+
+def test_studies_whose_law_is_not_built_are_listed_with_the_reason(tmp_path):
+    pending = [s for s in load_studies() if s.missing or not law_available(s.law)[0]]
+    assert pending, "every law built: then this test should check they run"
+    results = run_studies(pending, tmp_path, progress=False)
+    for r in results:
+        assert r.verdict == "not reproduced"
+        assert (r.study.law in r.reason and "not built yet" in r.reason) or r.study.missing in r.reason
+
+
+def test_a_failed_study_is_reported_and_the_others_still_run(tmp_path, capsys, monkeypatch):
+    bad = Study(figure="9.9", section="x", caption="broken", claim="c", scenario="ball-beam", set=("simulation.q0=[1.0]",))
+    good = select_studies(["7.15"])[0]
+    monkeypatch.setattr(rep, "select_studies", lambda only: [bad, good])
+    code = main(["reproduce", "--out", str(tmp_path), "--json", "--no-progress"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 1
+    assert [r["verdict"] for r in out] == ["failed", "reproduced"]
+    assert "simulation.q0" in out[0]["reason"]
+    page = (tmp_path / "report.html").read_text()
+    assert 'id="fig-9-9"' in page and "failed" in page and 'id="fig-7-15"' in page
+
+
+def test_reproduce_two_studies_writes_a_self_contained_report(tmp_path, capsys):
+    code = main(["reproduce", "--only", "7.16,7.17", "--out", str(tmp_path), "--json", "--no-progress"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert [r["figure"] for r in out] == ["7.16", "7.17"]
+    for r in out:
+        assert set(r) >= {"figure", "scenario", "verdict", "metrics"}
+    bb, vtol = out
+    assert vtol["verdict"] == "not reproduced"
+    # Ball and beam (REFERENCE.md): max |u| = 9.86 < 15 and max |p| = 1.637 hold; the printed c_p = 2 does not,
+    # because (5.7) lacks the factor 2 (c_p = 2.83): the verdict says so and cites the erratum.
+    assert bb["verdict"] == "differs"
+    rows = {c["metric"]: c for c in bb["checks"]}
+    assert rows["max_abs_input"]["ok"] and 9.8 < rows["max_abs_input"]["measured"] < 9.9
+    assert rows["max_p_norm"]["ok"] and rows["c_p_margin_at_0.06"]["ok"]
+    assert rows["c_p_at_0.06"]["ok"] is False and rows["c_p_at_0.06"]["erratum"] == "eq-5.7"
+    assert 2.8 < rows["c_p_at_0.06"]["measured"] < 2.87
+    page = (tmp_path / "report.html").read_text()
+    assert 'id="fig-7-16"' in page and 'id="fig-7-17"' in page and 'id="summary"' in page and 'id="closing"' in page
+    assert page.count("data:image/png;base64,") >= 4
+    assert not re.search(r"(src|href)=\"(https?:)?//", page)  # nothing fetched from the network
+    assert 'id="erratum-eq-5.7"' in page and "certificate (all ok" in page
+    assert (tmp_path / "fig-7-16" / "q.png").is_file()
+    assert json.loads((tmp_path / "report.json").read_text())[0]["figure"] == "7.16"
+
+
+def test_cross_study_check_without_its_reference_is_not_checked(tmp_path):
+    (r,) = run_studies(select_studies(["7.2"]), tmp_path, progress=False, animations=False)
+    row = next(c for c in r.checks if c["metric"] == "settling_time")
+    assert row["ok"] is None and "Fig. 7.1 not run" in row["verdict"]
+    assert r.verdict == "reproduced" and "not checked" in r.reason
+    assert (tmp_path / "fig-7-2" / "geometry.png").is_file()
+
+
+def test_errata_are_data_and_printable(capsys):
+    ids = [e.id for e in errata.ERRATA]
+    assert len(ids) == len(set(ids))
+    assert {e.status for e in errata.ERRATA} == {"confirmed", "suspected"}
+    assert errata.get("eq-5.7").status == "confirmed" and "2 Hd(t0)" in errata.get("eq-5.7").correct
+    assert errata.get("eq-7.12-nu").status == "suspected" and errata.get("eq-7.12-nu").confidence
+    with pytest.raises(KeyError, match="no erratum"):
+        errata.get("nope")
+    figures = {s.figure for s in load_studies()}
+    assert all(f in figures for e in errata.ERRATA for f in e.figures)
+    assert main(["errata", "--json", "--status", "suspected"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert listed and all(e["status"] == "suspected" for e in listed)
+    assert main(["errata", "--figure", "7.9"]) == 0
+    assert "eq-7.11" in capsys.readouterr().out
