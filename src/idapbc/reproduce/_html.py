@@ -48,7 +48,7 @@ def _vclass(verdict: str) -> str:
 
 
 def _verdict_text(r: StudyResult) -> str:
-    return r.verdict + (f" ({r.reason})" if r.reason and r.verdict != "reproduced" else "")
+    return r.verdict + (f" ({r.reason})" if r.reason else "")
 
 
 def _section(r: StudyResult) -> str:

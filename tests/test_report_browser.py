@@ -1,0 +1,77 @@
+"""The reproduction report in a real browser (headless Chromium driven by Selenium), issue 13.
+
+Checks that every image loads, there are no console errors, every ``fig-*`` section is present and the page
+prints; keeps a screenshot (``test-artifacts/report-screenshot.png``, or ``$IDAPBC_TEST_ARTIFACTS``).
+``.ci/run`` installs Debian's ``chromium`` and ``chromium-driver`` before the test suite.
+"""
+
+import base64
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+if CHROMIUM is None or DRIVER is None:
+    pytest.skip("headless Chromium is not installed (Debian: apt-get install chromium chromium-driver; .ci/run does it)",
+                allow_module_level=True)
+webdriver = pytest.importorskip("selenium.webdriver", reason="the Selenium client is not installed (pip install '.[test]')")
+
+from idapbc.reproduce import run_studies, select_studies, write_report  # noqa: E402
+
+FIGURES = ["7.4", "7.7", "7.15", "7.16"]  # not reproduced; a cable robot (geometry, animation); a schematic; a benchmark
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    results = run_studies(select_studies(FIGURES), out, progress=False)
+    return write_report(results, out / "report.html")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,1600"):
+        opts.add_argument(arg)
+    opts.binary_location = CHROMIUM
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(executable_path=DRIVER), options=opts)
+    yield driver
+    driver.quit()
+
+
+def test_report_loads_every_image_without_console_errors(report, browser):
+    browser.get(report.as_uri())
+    assert browser.execute_script("return document.readyState") == "complete"
+    html = report.read_text()
+    embedded = len(re.findall(r'<img src="data:image/(png|gif);base64,', html))
+    assert embedded >= 6
+    images = browser.execute_script(
+        "return Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight, i.src.slice(0, 15)])")
+    assert len(images) == embedded
+    broken = [im for im in images if not (im[0] and im[1] > 0 and im[2] > 0)]
+    assert not broken, f"images that did not load: {broken}"
+    assert any(src.startswith("data:image/gif") for *_, src in images)  # the animation of the cable-robot study
+    sections = browser.execute_script("return Array.from(document.querySelectorAll('section[id^=fig-]')).map(s => s.id)")
+    assert sections == ["fig-" + f.replace(".", "-") for f in FIGURES]
+    errors = [e for e in browser.get_log("browser") if e["level"] in ("SEVERE", "ERROR")]
+    assert not errors, errors
+    links = browser.execute_script("return Array.from(document.querySelectorAll('a[href^=\"#\"]')).map(a => a.getAttribute('href'))")
+    ids = set(browser.execute_script("return Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
+    assert {h[1:] for h in links} <= ids  # every in-page link lands
+    artifacts = Path(os.environ.get("IDAPBC_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))
+    artifacts.mkdir(parents=True, exist_ok=True)
+    shot = artifacts / "report-screenshot.png"
+    assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
+
+
+def test_report_prints(report, browser):
+    browser.get(report.as_uri())
+    pdf = base64.b64decode(browser.print_page())
+    assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") >= 3
