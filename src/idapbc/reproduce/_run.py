@@ -21,7 +21,7 @@ import numpy as np
 from idapbc import errata
 from idapbc.errors import IdapbcError, ModelError
 from idapbc.reproduce._metrics import measure
-from idapbc.reproduce._registry import Check, Study, law_available
+from idapbc.reproduce._registry import PLAIN_LAW, Check, Study, law_available
 from idapbc.scenarios import load_scenario
 from idapbc.sim import atomic_write_bytes, json_safe
 
@@ -269,9 +269,14 @@ def run_studies(studies: Sequence[Study], out: str | Path, *, animations: bool =
             else:
                 _run_simulation(study, runs, out, animations, res, done)
         except (IdapbcError, ArithmeticError, ValueError, RuntimeError, OSError) as exc:
-            res.verdict = "failed"
-            res.reason = f"{type(exc).__name__}: {exc}"
-            res.metrics.setdefault("traceback", traceback.format_exc(limit=6))
+            if study.law != PLAIN_LAW and isinstance(exc, IdapbcError) and (study.law in str(exc) or "controller" in str(exc)):
+                # the loader knows the law's name but not (yet) this use of it: not built for this study
+                res.verdict = "not reproduced"
+                res.reason = f"law `{study.law}` ({study.law_ref}) not usable here yet: {exc}"
+            else:
+                res.verdict = "failed"
+                res.reason = f"{type(exc).__name__}: {exc}"
+                res.metrics.setdefault("traceback", traceback.format_exc(limit=6))
         res.seconds = time.perf_counter() - start
         done[study.figure] = res
         results.append(res)

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 __all__ = ["PANELS", "hd_behaviour", "plot_trajectory", "resolve_model", "save_figure", "target_segments", "trajectory_units"]
 
-PANELS = ("q", "u", "Hd", "p", "lengths")
+PANELS = ("q", "u", "Hd", "p", "lengths", "z")
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
@@ -135,7 +135,9 @@ def _leg_lines(ax: Any, traj: Trajectory) -> None:
 
 def _panel_q(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
     groups = su.groups("q")
-    fig, axes = _group_figure(len(groups), traj, "configuration q(t) (dashed: target q*)", title)
+    ph = traj.meta.get("model_kind") == "port-hamiltonian"
+    what = "state x(t) (dashed: target x*)" if ph else "configuration q(t) (dashed: target q*)"
+    fig, axes = _group_figure(len(groups), traj, what, title)
     segs = target_segments(traj)
     for ax, (unit, idx) in zip(axes, groups, strict=True):
         for i in idx:
@@ -254,16 +256,40 @@ def _panel_lengths(traj: Trajectory, su: SignalUnits, title: str | None, model: 
     return fig
 
 
+def _available(traj: Trajectory, panel: str) -> bool:
+    if panel == "lengths":
+        return bool(traj.lengths.size)
+    if panel == "p":
+        return bool(np.asarray(traj.p).size)
+    if panel == "z":
+        z = getattr(traj, "z", None)
+        return z is not None and bool(np.asarray(z).size)
+    return True
+
+
+def _panel_z(traj: Trajectory, title: str | None) -> Any:
+    """The controller's own state z(t) (observer, estimates...), one axis, named as the law names it."""
+    z = np.asarray(traj.z, dtype=float).reshape(len(traj.t), -1)
+    names = list(getattr(traj, "z_names", None) or [f"z{i + 1}" for i in range(z.shape[1])])
+    fig, axes = _group_figure(1, traj, "controller state z(t)", title)
+    for i in range(z.shape[1]):
+        axes[0].plot(traj.t, z[:, i], label=names[i] if i < len(names) else f"z{i + 1}")
+    axes[0].set_ylabel("controller state (units of the law)")
+    _leg_lines(axes[0], traj)
+    _legend(axes[0])
+    return fig
+
+
 def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None, *, model: Any = None,
                     panels: Sequence[str] | None = None, title: str | None = None,
                     bounds: tuple[Sequence[float | None], Sequence[float | None]] | None = None) -> dict[str, Any]:
-    """Plot q(t), u(t), Hd(t), p(t) and, for cable robots, the cable lengths l(t).
+    """Plot q(t), u(t), Hd(t), p(t) and, where they exist, the cable lengths l(t) and the controller state z(t).
 
     Parameters
     ----------
     traj : Trajectory
     out : directory, optional
-        Write ``q.png``, ``u.png``, ``Hd.png``, ``p.png`` (and ``lengths.png``) there and return their paths;
+        Write ``q.png``, ``u.png``, ``Hd.png``, ``p.png`` (and ``lengths.png``, ``z.png``) there and return their paths;
         otherwise return the open figures.
     model : MechanicalModel, optional
         Gives the units and the cable geometry (default: the catalog model the trajectory names).
@@ -275,16 +301,18 @@ def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None,
     """
     model = resolve_model(traj, model)
     su = trajectory_units(traj, model)
-    wanted = list(panels) if panels is not None else [p for p in PANELS if p != "lengths" or traj.lengths.size]
+    wanted = list(panels) if panels is not None else [p for p in PANELS if _available(traj, p)]
     unknown = sorted(set(wanted) - set(PANELS))
     if unknown:
         raise ValueError(f"unknown panel(s) {unknown}; panels are {list(PANELS)}")
     figs: dict[str, Any] = {}
     for name in wanted:
+        if not _available(traj, name):
+            continue
         if name == "lengths":
-            if not traj.lengths.size:
-                continue
             figs[name] = _panel_lengths(traj, su, title, model)
+        elif name == "z":
+            figs[name] = _panel_z(traj, title)
         elif name == "u":
             figs[name] = _panel_u(traj, su, title, bounds)
         else:
