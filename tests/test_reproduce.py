@@ -100,3 +100,30 @@ def test_errata_are_data_and_printable(capsys):
     assert listed and all(e["status"] == "suspected" for e in listed)
     assert main(["errata", "--figure", "7.9"]) == 0
     assert "eq-7.11" in capsys.readouterr().out
+
+
+def test_metrics_on_a_known_trajectory():
+    import numpy as np
+
+    from idapbc.reproduce._metrics import measure
+    from idapbc.sim import Trajectory
+
+    t = np.linspace(0.0, 10.0, 101)
+    x = np.where(t < 5.0, 1.0 + np.exp(-t), 3.0 + 0.5 * np.cos(t))
+    q = np.c_[x, np.zeros_like(t)]
+    legs = [{"target": [1.0, 0.0], "t_start": 0.0, "settling_time": 2.0}, {"target": [3.0, 0.0], "t_start": 5.0, "settling_time": None}]
+    tr = Trajectory(t=t, q=q, p=np.zeros_like(q), u=np.c_[t - 1.0, 25.0 + 0 * t], u_unsat=np.c_[t - 1.0, 25.0 + 0 * t],
+                    Hd=np.exp(-t), lengths=np.zeros((101, 0)), target=[3.0, 0.0], coordinate_names=("x", "y"),
+                    input_names=("Fx", "Fy"), metrics={"legs": legs, "settling_time": None})
+    assert measure("leg1_final_error", tr, {}) == pytest.approx(np.exp(-5.0))
+    assert measure("leg1_settling_time", tr, {}) == 2.0 and measure("leg2_settling_time", tr, {}) is None
+    tail = (t >= 9.0)
+    assert measure("tail_amplitude_x", tr, {}) == pytest.approx(np.max(np.abs(0.5 * np.cos(t[tail]))))
+    assert measure("min_input", tr, {}) == -1.0 and measure("min_input_first_1s", tr, {}) == -1.0
+    assert measure("bounds_exceeded:-3,22:3,28", tr, {}) == 1.0  # Fx reaches 9 > 3
+    assert measure("bounds_exceeded:-3,22:10,28", tr, {}) == 0.0
+    assert measure("c_p_at_0.5", tr, {}) == pytest.approx(np.sqrt(2 * (1 - np.exp(-10.0)) / 0.5))
+    with pytest.raises(ScenarioError, match="unknown metric"):
+        measure("nonsense", tr, {})
+    with pytest.raises(ScenarioError, match="leg 3"):
+        measure("leg3_final_error", tr, {})

@@ -7,7 +7,7 @@ Names (``C`` a coordinate name, ``legK_`` a prefix restricting to leg K of a mul
 * ``tail_amplitude_C``: ``max |C - C*|`` over the last 20 % of the run (or leg)
 * ``tail_mean_abs_error_C``: ``|mean(C - C*)|`` over the last 20 %
 * ``tail_ratio_C``: ``tail_amplitude_C / |C(0) - C*|`` (how far the swing has decayed)
-* ``max_p_norm``: ``max_t |p(t)|``; ``Hd_drop``: ``Hd(0) - Hd(T)``
+* ``max_p_norm``: ``max_t |p(t)|``; ``max_ptilde_norm``: ``max_t |Md^-1 p|``; ``Hd_drop``: ``Hd(0) - Hd(T)``
 * ``c_p_at_L``: the bound (5.7) on |p|, ``sqrt(2 Hd_drop / L)`` with ``L = lambda_min{Md^-1}`` (corrected form: the
   thesis prints it without the 2)
 * ``c_p_margin_at_L``: ``c_p_at_L - max_p_norm`` (positive: the bound holds)
@@ -50,8 +50,9 @@ def _coord(traj: Any, name: str) -> int:
     return list(traj.coordinate_names).index(name)
 
 
-def measure(name: str, traj: Any, config: Mapping[str, Any]) -> float | None:
-    """The metric ``name`` of ``traj`` (``config``: the scenario's validated configuration); None if undefined."""
+def measure(name: str, traj: Any, config: Mapping[str, Any], compiled: Any = None) -> float | None:
+    """The metric ``name`` of ``traj`` (``config``: the scenario's validated configuration, ``compiled``: its
+    compiled design, for metrics in ``Md``); None if undefined."""
     leg = None
     m = re.fullmatch(r"leg(\d+)_(.+)", name)
     if m:
@@ -74,6 +75,10 @@ def measure(name: str, traj: Any, config: Mapping[str, Any]) -> float | None:
         return float(np.max(np.abs(u)))
     if name == "max_p_norm":
         return float(np.max(np.linalg.norm(traj.p, axis=1)))
+    if name == "max_ptilde_norm":  # max_t |Md(q)^-1 p|
+        if compiled is None or not np.asarray(traj.p).size:
+            return None
+        return float(max(np.linalg.norm(np.linalg.solve(compiled.terms(qk, pk)[0], pk)) for qk, pk in zip(traj.q, traj.p, strict=True)))
     if name == "Hd_drop":
         return float(traj.Hd[0] - traj.Hd[-1])
     if name == "hd_non_increasing":

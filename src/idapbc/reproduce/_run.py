@@ -142,7 +142,8 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
     scenario, traj = runs.get(study)
     res.parameters = _parameters(scenario.config, study)
     res.certificate = scenario.certificate.summary()
-    values = {c.metric: measure(c.metric, traj, scenario.config) for c in study.checks}
+    compiled = scenario.compiled if hasattr(scenario, "compiled") else None
+    values = {c.metric: measure(c.metric, traj, scenario.config, compiled) for c in study.checks}
     for name in ("final_error", "settling_time", "min_input", "max_input"):
         values.setdefault(name, measure(name, traj, scenario.config))
     res.metrics = {k: v for k, v in values.items()}
