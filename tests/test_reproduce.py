@@ -109,7 +109,7 @@ def test_metrics_on_a_known_trajectory():
     from idapbc.sim import Trajectory
 
     t = np.linspace(0.0, 10.0, 101)
-    x = np.where(t < 5.0, 1.0 + np.exp(-t), 3.0 + 0.5 * np.cos(t))
+    x = np.where(t <= 5.0, 1.0 + np.exp(-t), 3.0 + 0.5 * np.cos(t))  # leg 1 ends where leg 2 starts
     q = np.c_[x, np.zeros_like(t)]
     legs = [{"target": [1.0, 0.0], "t_start": 0.0, "settling_time": 2.0}, {"target": [3.0, 0.0], "t_start": 5.0, "settling_time": None}]
     tr = Trajectory(t=t, q=q, p=np.zeros_like(q), u=np.c_[t - 1.0, 25.0 + 0 * t], u_unsat=np.c_[t - 1.0, 25.0 + 0 * t],
