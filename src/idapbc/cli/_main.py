@@ -31,6 +31,11 @@ def report(traj: Trajectory) -> dict[str, Any]:
     out["constants"] = traj.meta.get("constants", {})
     out["coordinates"] = list(traj.coordinate_names)
     out["inputs"] = list(traj.input_names)
+    out["law"] = traj.meta.get("law", "ida-pbc")
+    out["z_final"] = {nm: float(traj.z[-1, k]) for k, nm in enumerate(traj.z_names)} if len(traj.t) else {}
+    out["monitors"] = {nm: {"min": float(traj.monitors[:, k].min()), "max": float(traj.monitors[:, k].max()),
+                            "final": float(traj.monitors[-1, k])}
+                       for k, nm in enumerate(traj.monitor_names)} if len(traj.t) else {}
     return json_safe(out)
 
 
@@ -118,7 +123,7 @@ def _write_plots(traj: Trajectory, model: Any, out: Path) -> list[Path]:
 
 def _animation_model(traj: Trajectory) -> Any:
     """The model of a saved trajectory: the catalog model it names, else its built-in scenario's model."""
-    from idapbc.viz._plots import resolve_model
+    from idapbc.viz import resolve_model
 
     model = resolve_model(traj)
     if model is None and str(traj.meta.get("source", "")).startswith("built-in scenario"):
@@ -194,8 +199,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_roa(args: argparse.Namespace) -> int:
-    from idapbc.scenarios._roa import region_of_attraction
-    from idapbc.scenarios._sweep import _encode, default_format
+    from idapbc.scenarios import default_format, region_of_attraction
+    from idapbc.scenarios import encode_table as _encode
 
     scenario = load_scenario(args.scenario, args.set or None)
     roa = region_of_attraction(scenario, args.grid or [], tol=args.tol)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from idapbc.reproduce._run import VERDICTS, StudyResult, _errata_of, _fmt
-from idapbc.sim import atomic_write_bytes
+from idapbc._io import atomic_write_bytes
 
 __all__ = ["write_report"]
 

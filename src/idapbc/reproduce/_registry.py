@@ -16,7 +16,6 @@ from typing import Any
 
 from idapbc import errata
 from idapbc.errors import ScenarioError
-from idapbc.scenarios import validate_config
 
 __all__ = ["Check", "Study", "law_available", "load_studies", "select_studies"]
 
@@ -146,6 +145,8 @@ def law_available(law: str) -> tuple[bool, str]:
     """Whether the scenario loader accepts ``[controller] law = law`` (plain IDA-PBC always), and why not."""
     if law == PLAIN_LAW:
         return True, ""
+    from idapbc.scenarios import validate_config  # reproduce shares the scenarios tier (tests/test_layers.py)
+
     try:
         validate_config({"controller": {"law": law}}, "reproduce")
     except ScenarioError as exc:

@@ -1,5 +1,8 @@
 """Run the registry's studies: measure, compare with the thesis, give a verdict per study.
 
+``idapbc.scenarios`` is imported where it is used: reproduce and scenarios share a tier of the layering
+(tests/test_layers.py), and reproduce is the one that runs scenarios.
+
 Verdicts: ``reproduced`` (every check holds), ``differs`` (a check fails; the entry says why
 and which erratum explains it), ``not reproduced`` (the law or design is not built: the
 reason), ``failed`` (the run raised, or an unmodified scenario missed its own
@@ -22,8 +25,7 @@ from idapbc import errata
 from idapbc.errors import IdapbcError, ModelError
 from idapbc.reproduce._metrics import measure
 from idapbc.reproduce._registry import PLAIN_LAW, Check, Study, law_available
-from idapbc.scenarios import load_scenario
-from idapbc.sim import atomic_write_bytes, json_safe
+from idapbc._io import atomic_write_bytes, json_safe
 
 __all__ = ["StudyResult", "run_studies"]
 
@@ -128,6 +130,8 @@ class _Runs:
         self.pictures: dict[tuple[str, tuple[str, ...]], dict[str, Path]] = {}  # geometry and animation, drawn once per run
 
     def get(self, study: Study) -> tuple[Any, Any]:
+        from idapbc.scenarios import load_scenario
+
         key = (study.scenario, tuple(study.overrides()))
         if key not in self.cache:
             scenario = load_scenario(study.scenario, list(key[1]) or None)
@@ -194,6 +198,7 @@ def _fmt(x: Any) -> str:
 
 def _run_workspace(study: Study, out: Path, res: StudyResult) -> None:
     from idapbc.model import statics
+    from idapbc.scenarios import load_scenario
     from idapbc.viz import plot_equilibrium_manifold
 
     scenario = load_scenario(study.scenario, list(study.set) or None)
@@ -220,6 +225,7 @@ def _run_workspace(study: Study, out: Path, res: StudyResult) -> None:
 
 
 def _run_schematic(study: Study, out: Path, res: StudyResult) -> None:
+    from idapbc.scenarios import load_scenario
     from idapbc.viz import plot_geometry
 
     scenario = load_scenario(study.scenario, list(study.set) or None)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from PIL import Image
 
-from idapbc.sim import atomic_write_bytes
+from idapbc._io import atomic_write_bytes
 from idapbc.viz._mechanism import Mechanism, mechanism_for
 from idapbc.viz._plots import _bounds, plt, resolve_model, save_figure, target_segments
 

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from idapbc.sim import atomic_write_bytes  # noqa: E402
+from idapbc._io import atomic_write_bytes  # noqa: E402
 from idapbc.viz._units import SignalUnits, quantity_label, signal_units  # noqa: E402
 
 if TYPE_CHECKING:
