@@ -127,3 +127,13 @@ def test_metrics_on_a_known_trajectory():
         measure("nonsense", tr, {})
     with pytest.raises(ScenarioError, match="leg 3"):
         measure("leg3_final_error", tr, {})
+
+
+def test_a_law_the_runner_does_not_apply_is_not_reported_as_its_run(tmp_path):
+    (study,) = select_studies(["7.27"])
+    assert law_available(study.law)[0]  # the loader accepts pd-gravity ...
+    (r,) = run_studies([study], tmp_path, progress=False, animations=False)
+    if r.verdict == "not reproduced":  # ... but multi-leg runs do not apply it yet: say so, never show IDA-PBC's run
+        assert "applied `ida-pbc`" in r.reason and not r.checks
+    else:  # once legs take the law, the run is the law's
+        assert r.verdict in ("reproduced", "differs") and r.checks

@@ -162,3 +162,16 @@ def test_port_hamiltonian_trajectory_has_no_momentum_panel():
     figs = plot_trajectory(tr)
     assert set(figs) == {"q", "u", "Hd"}
     assert "state x(t)" in figs["q"].get_suptitle() and figs["q"].axes[0].get_ylabel() == "value (no unit given)"
+
+
+def test_controller_state_and_monitor_panels_when_the_law_has_them():
+    tr = _traj()
+    tr = Trajectory(**{**{k: getattr(tr, k) for k in ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target",
+                                                      "coordinate_names", "input_names", "metrics", "meta")},
+                       "z": np.c_[np.exp(-tr.t), -np.exp(-tr.t)], "z_names": ("nu_x", "nu_y"),
+                       "monitors": np.c_[np.ones_like(tr.t)], "monitor_names": ("kbar",)})
+    figs = plot_trajectory(tr)
+    assert {"z", "monitors"} <= set(figs)
+    assert [line.get_label() for line in figs["z"].axes[0].lines] == ["nu_x", "nu_y"]
+    assert figs["monitors"].axes[0].get_ylabel() == "kbar"
+    assert "z" not in plot_trajectory(_traj())  # a stateless law: no empty panel

@@ -11,8 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from idapbc.reproduce._run import VERDICTS, StudyResult, _errata_of, _fmt
 from idapbc._io import atomic_write_bytes
+from idapbc.reproduce._run import VERDICTS, StudyResult, _errata_of, _fmt
 
 __all__ = ["write_report"]
 

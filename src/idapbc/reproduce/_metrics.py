@@ -2,7 +2,8 @@
 
 Names (``C`` a coordinate name, ``legK_`` a prefix restricting to leg K of a multi-leg run):
 
-* ``final_error``, ``settling_time``, ``min_input``, ``max_input``, ``max_abs_input`` (over all inputs and times)
+* ``final_error``, ``settling_time``, ``min_input``, ``max_input``, ``max_abs_input`` (over all inputs and times),
+  ``min_requested_input`` (the law's input before saturation)
 * ``final_abs_error_C``: ``|C(T) - C*|``
 * ``tail_amplitude_C``: ``max |C - C*|`` over the last 20 % of the run (or leg)
 * ``tail_mean_abs_error_C``: ``|mean(C - C*)|`` over the last 20 %
@@ -71,6 +72,9 @@ def measure(name: str, traj: Any, config: Mapping[str, Any], compiled: Any = Non
         return float(np.min(u))
     if name == "max_input":
         return float(np.max(u))
+    if name == "min_requested_input":  # the law's input before saturation
+        sel = slice(None) if leg is None else np.isin(traj.t, t)
+        return float(np.min(np.asarray(traj.u_unsat)[sel]))
     if name == "max_abs_input":
         return float(np.max(np.abs(u)))
     if name == "max_p_norm":

@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from idapbc import errata
+from idapbc._io import atomic_write_bytes, json_safe
 from idapbc.errors import IdapbcError, ModelError
 from idapbc.reproduce._metrics import measure
 from idapbc.reproduce._registry import PLAIN_LAW, Check, Study, law_available
-from idapbc._io import atomic_write_bytes, json_safe
 
 __all__ = ["StudyResult", "run_studies"]
 
@@ -144,6 +144,13 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
     from idapbc.viz import animate, plot_geometry, plot_trajectory
 
     scenario, traj = runs.get(study)
+    applied = traj.meta.get("law", PLAIN_LAW)
+    if applied != study.law:  # never report one law's run as another's
+        res.verdict = "not reproduced"
+        res.reason = (f"law `{study.law}` ({study.law_ref}) is accepted by the scenario loader but this run applied "
+                      f"`{applied}`" + (" (simulation.legs runs do not take [controller] law yet)"
+                                        if "legs" in scenario.config.get("simulation", {}) else ""))
+        return
     res.parameters = _parameters(scenario.config, study)
     res.certificate = scenario.certificate.summary()
     compiled = scenario.compiled if hasattr(scenario, "compiled") else None

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 __all__ = ["PANELS", "hd_behaviour", "plot_trajectory", "resolve_model", "save_figure", "target_segments", "trajectory_units"]
 
-PANELS = ("q", "u", "Hd", "p", "lengths", "z")
+PANELS = ("q", "u", "Hd", "p", "lengths", "z", "monitors")
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
@@ -261,10 +261,23 @@ def _available(traj: Trajectory, panel: str) -> bool:
         return bool(traj.lengths.size)
     if panel == "p":
         return bool(np.asarray(traj.p).size)
-    if panel == "z":
-        z = getattr(traj, "z", None)
+    if panel in ("z", "monitors"):
+        z = getattr(traj, panel, None)
         return z is not None and bool(np.asarray(z).size)
     return True
+
+
+def _panel_monitors(traj: Trajectory, title: str | None) -> Any:
+    """The law's monitor signals (k-bar, sigma*, ...), one axis each (their scales differ)."""
+    mon = np.asarray(traj.monitors, dtype=float).reshape(len(traj.t), -1)
+    names = list(getattr(traj, "monitor_names", None) or [f"monitor {i + 1}" for i in range(mon.shape[1])])
+    fig, axes = _group_figure(mon.shape[1], traj, "monitor signals of the law", title)
+    for i, ax in enumerate(axes):
+        ax.plot(traj.t, mon[:, i], color=f"C{i % 10}", label=names[i] if i < len(names) else f"monitor {i + 1}")
+        ax.set_ylabel(names[i] if i < len(names) else f"monitor {i + 1}")
+        _leg_lines(ax, traj)
+        _legend(ax)
+    return fig
 
 
 def _panel_z(traj: Trajectory, title: str | None) -> Any:
@@ -283,13 +296,14 @@ def _panel_z(traj: Trajectory, title: str | None) -> Any:
 def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None, *, model: Any = None,
                     panels: Sequence[str] | None = None, title: str | None = None,
                     bounds: tuple[Sequence[float | None], Sequence[float | None]] | None = None) -> dict[str, Any]:
-    """Plot q(t), u(t), Hd(t), p(t) and, where they exist, the cable lengths l(t) and the controller state z(t).
+    """Plot q(t), u(t), Hd(t), p(t) and, where they exist, cable lengths l(t), controller state z(t) and monitors.
 
     Parameters
     ----------
     traj : Trajectory
     out : directory, optional
-        Write ``q.png``, ``u.png``, ``Hd.png``, ``p.png`` (and ``lengths.png``, ``z.png``) there and return their paths;
+        Write ``q.png``, ``u.png``, ``Hd.png``, ``p.png`` (and ``lengths.png``, ``z.png``, ``monitors.png``) there and
+        return their paths;
         otherwise return the open figures.
     model : MechanicalModel, optional
         Gives the units and the cable geometry (default: the catalog model the trajectory names).
@@ -313,6 +327,8 @@ def plot_trajectory(traj: Trajectory, out: str | os.PathLike[str] | None = None,
             figs[name] = _panel_lengths(traj, su, title, model)
         elif name == "z":
             figs[name] = _panel_z(traj, title)
+        elif name == "monitors":
+            figs[name] = _panel_monitors(traj, title)
         elif name == "u":
             figs[name] = _panel_u(traj, su, title, bounds)
         else:
