@@ -78,11 +78,11 @@ def test_reproduce_two_studies_writes_a_self_contained_report(tmp_path, capsys):
 
 
 def test_cross_study_check_without_its_reference_is_not_checked(tmp_path):
-    (r,) = run_studies(select_studies(["7.2"]), tmp_path, progress=False, animations=False)
-    row = next(c for c in r.checks if c["metric"] == "settling_time")
-    assert row["ok"] is None and "Fig. 7.1 not run" in row["verdict"]
+    (r,) = run_studies(select_studies(["7.8"]), tmp_path, progress=False, animations=False)
+    rows = [c for c in r.checks if c["metric"] == "tail_ratio_z"]
+    assert rows and all(c["ok"] is None and "not run" in c["verdict"] for c in rows)
     assert r.verdict == "reproduced" and "not checked" in r.reason
-    assert (tmp_path / "fig-7-2" / "geometry.png").is_file()
+    assert (tmp_path / "fig-7-8" / "geometry.png").is_file() and not (tmp_path / "fig-7-8" / "animation.gif").exists()
 
 
 def test_errata_are_data_and_printable(capsys):
