@@ -111,7 +111,7 @@ def test_geometry_picture_of_cable_robots(tmp_path):
     assert np.allclose(np.c_[anchors.get_xdata(), anchors.get_ydata()], [[0, 0], [8, 0]])
     assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
     labels = [line.get_label() for line in ax.lines]
-    assert "target q*" in labels and "start q0" in labels and "static workspace (tensions in bounds)" in labels
+    assert "target q*" in labels and "start q0 (faded)" in labels and "static workspace (tensions in bounds)" in labels
     path = plot_geometry(get_model("spidercam"), q0=[0] * 6, target=[0.1] * 6, path=tmp_path / "g.png")
     assert path.stat().st_size > 10_000
 

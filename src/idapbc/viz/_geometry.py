@@ -125,11 +125,15 @@ def plot_geometry(model: Any, traj: Trajectory | None = None, path: str | os.Pat
     note = _workspace(ax, model, mech, bounds, ext)
     for name, pts, style in mech.fixed:
         _plot(ax, pts, style, label=name)
-    for k, (_, pts, style) in enumerate(mech.draw(q0)):
-        _plot(ax, pts, style, alpha=0.35, ls="--" if style.get("ls") != "none" else "none", label="start q0" if k == 0 else None)
-    for j, tgt in enumerate(shown[1:]):
-        for k, (_, pts, style) in enumerate(mech.draw(tgt)):
-            _plot(ax, pts, style, label=(f"target q* (leg {j + 1})" if len(shown) > 2 else "target q*") if k == 0 else None)
+    for _, pts, style in mech.draw(q0):
+        _plot(ax, pts, style, alpha=0.35, ls="--" if style.get("ls") != "none" else "none")
+    for tgt in shown[1:]:
+        for _, pts, style in mech.draw(tgt):
+            _plot(ax, pts, style)
+    # legend entries by role (the drawn lines carry the colours of their cables or links)
+    proxy = np.full((1, mech.dim), np.nan)
+    _plot(ax, proxy, {"color": "0.3", "lw": 1.6, "alpha": 0.35, "ls": "--"}, label="start q0 (faded)")
+    _plot(ax, proxy, {"color": "0.3", "lw": 1.6}, label="target q*" + (f" ({len(shown) - 1} legs)" if len(shown) > 2 else ""))
     if traj is not None:
         ref = np.array([mech.reference(q) for q in traj.q])
         _plot(ax, ref, {"color": "0.35", "lw": 0.8}, label="path")
