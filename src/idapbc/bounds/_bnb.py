@@ -1,0 +1,307 @@
+"""Interval branch and bound: rigorous suprema over a box intersected with a sublevel set.
+
+``Region(symbols, box, constraint, level)`` is ``{x in box : constraint(x) <= level}``
+(``constraint`` a SymPy expression, e.g. ``Vd - Vd(q*)``; points where it is
+undefined are not in the region).  :func:`maximize` returns an
+:class:`Enclosure`: ``bound`` is an upper bound of the supremum **by
+construction** (the maximum of interval upper bounds over boxes that cover
+the region), ``estimate`` the largest value found at a point of the region
+(a lower bound of the supremum, up to floating point), so ``bound -
+estimate`` shows how tight the bound is.  When the budget runs out before the
+gap closes, ``bound`` is still valid, only looser (``converged`` False); if it
+is infinite the supremum is *unproved*.
+
+Examples
+--------
+>>> import sympy as sp
+>>> x, y = sp.symbols("x y", real=True)
+>>> reg = Region((x, y), [(-2, 2), (-2, 2)], x**2 + y**2, 1.0)       # the unit disc
+>>> enc = maximize(ScalarQuantity(x + y, (x, y)), reg)
+>>> bool(enc.estimate <= 2**0.5 <= enc.bound <= 2**0.5 + 1e-3), enc.converged
+(True, True)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from idapbc.bounds._interval import IntervalProgram, symmetric_eigen_enclosure
+from idapbc.errors import IdapbcError
+
+__all__ = ["Budget", "EigenQuantity", "Enclosure", "Quantity", "Region", "RegionError", "ScalarQuantity", "maximize", "minimize"]
+
+
+class RegionError(IdapbcError):
+    """The stated region is empty or malformed."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Limits of one branch-and-bound run: relative/absolute gap, boxes split per round, rounds, seconds."""
+
+    rel_tol: float = 1e-3
+    abs_tol: float = 1e-9
+    batch: int = 1024
+    max_rounds: int = 200
+    max_pool: int = 200_000
+    seconds: float = 10.0
+
+
+class Quantity:
+    """A function of the box coordinates with an interval extension (``interval``) and point values (``point``)."""
+
+    symbols: tuple[sp.Symbol, ...]
+    label: str = ""
+
+    def interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def point(self, x: np.ndarray) -> np.ndarray:
+        lo, hi = self.interval(x, x)
+        return 0.5 * lo + 0.5 * hi
+
+
+class ScalarQuantity(Quantity):
+    """A scalar SymPy expression."""
+
+    def __init__(self, expr: sp.Expr, symbols: Sequence[sp.Symbol], label: str = "") -> None:
+        self.expr = sp.sympify(expr)
+        self.symbols = tuple(symbols)
+        self.label = label
+        self._prog = IntervalProgram([self.expr], self.symbols)
+
+    def interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = self._prog(lo, hi)
+        return a[:, 0], b[:, 0]
+
+
+class EigenQuantity(Quantity):
+    """An eigenvalue functional of a symmetric matrix expression ``A(x)``.
+
+    ``which``: ``"max"`` (lambda_max), ``"min"`` (lambda_min), ``"radius"`` (spectral radius
+    ``max |lambda|``), ``"sqrt_max"`` (``sqrt(lambda_max)``: the spectral norm of ``B`` when ``A = B^T B``).
+    """
+
+    def __init__(self, matrix: sp.MatrixBase, symbols: Sequence[sp.Symbol], which: str, label: str = "") -> None:
+        A = sp.Matrix(matrix)
+        if A.shape[0] != A.shape[1]:
+            raise ValueError(f"EigenQuantity needs a square matrix, got {A.shape}")
+        if which not in ("max", "min", "radius", "sqrt_max"):
+            raise ValueError(f"unknown eigenvalue functional {which!r}")
+        self.n = A.shape[0]
+        self.which = which
+        self.symbols = tuple(symbols)
+        self.label = label
+        self._prog = IntervalProgram(list(A), self.symbols)
+
+    def _entries(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = self._prog(lo, hi)
+        n = self.n
+        return a.reshape(-1, n, n), b.reshape(-1, n, n)
+
+    def interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = self._entries(lo, hi)
+        (mn_lo, mn_hi), (mx_lo, mx_hi), _ = symmetric_eigen_enclosure(a, b)
+        if self.which == "max":
+            return mx_lo, mx_hi
+        if self.which == "min":
+            return mn_lo, mn_hi
+        with np.errstate(invalid="ignore"):
+            if self.which == "radius":
+                hi_r = np.maximum(np.abs(mn_lo), np.abs(mx_hi))
+                lo_r = np.maximum(np.maximum(mx_lo, -mn_hi), 0.0)
+                return lo_r, hi_r
+            return np.sqrt(np.maximum(mx_lo, 0.0)), np.nextafter(np.sqrt(np.maximum(mx_hi, 0.0)), np.inf)
+
+    def point(self, x: np.ndarray) -> np.ndarray:
+        a, b = self._entries(x, x)
+        with np.errstate(invalid="ignore"):
+            c = 0.5 * a + 0.5 * b
+            ok = np.all(np.isfinite(c), axis=(1, 2))
+            eig = np.linalg.eigvalsh(np.where(ok[:, None, None], 0.5 * (c + np.swapaxes(c, 1, 2)), 0.0))
+            val = {"max": eig[:, -1], "min": eig[:, 0], "radius": np.max(np.abs(eig), axis=1),
+                   "sqrt_max": np.sqrt(np.maximum(eig[:, -1], 0.0))}[self.which]
+        return np.where(ok, val, np.nan)
+
+
+@dataclass(frozen=True)
+class Region:
+    """``{x in box : constraint(x) <= level}`` (no constraint: the box)."""
+
+    symbols: tuple[sp.Symbol, ...]
+    box: Sequence[tuple[float, float]]
+    constraint: sp.Expr | None = None
+    level: float = np.inf
+    _prog: IntervalProgram | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        box = np.asarray(self.box, dtype=float)
+        problems = []
+        if box.shape != (len(self.symbols), 2):
+            problems.append(f"the box has shape {box.shape}, expected {len(self.symbols)} (lo, hi) pairs")
+        elif not np.all(np.isfinite(box)):
+            problems.append(f"the box must be finite, got {box.tolist()}")
+        elif np.any(box[:, 0] > box[:, 1]):
+            bad = [str(s) for s, (a, b) in zip(self.symbols, box, strict=True) if a > b]
+            problems.append(f"the box has lo > hi for {bad}")
+        if problems:
+            raise RegionError(problems)
+        object.__setattr__(self, "symbols", tuple(self.symbols))
+        object.__setattr__(self, "box", tuple((float(a), float(b)) for a, b in box))
+        if self.constraint is not None:
+            object.__setattr__(self, "_prog", IntervalProgram([self.constraint], self.symbols))
+
+    def constraint_interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._prog is None:
+            z = np.full(lo.shape[0], -np.inf)
+            return z, z
+        a, b = self._prog(lo, hi)
+        return a[:, 0], b[:, 0]
+
+    def contains(self, x: np.ndarray) -> np.ndarray:
+        a, b = self.constraint_interval(x, x)
+        return (0.5 * a + 0.5 * b) <= self.level
+
+    def paving(self, budget: Budget | None = None, depth: int = 10) -> tuple[np.ndarray, np.ndarray]:
+        """Boxes covering the region: the box bisected ``depth`` times, boxes proved outside dropped."""
+        budget = budget or Budget()
+        box = np.asarray(self.box)
+        lo, hi = box[None, :, 0].copy(), box[None, :, 1].copy()
+        width0 = np.where(box[:, 1] > box[:, 0], box[:, 1] - box[:, 0], 1.0)
+        for _ in range(depth):
+            lo, hi = self._feasible(lo, hi)
+            if lo.shape[0] == 0 or 2 * lo.shape[0] > budget.max_pool:
+                break
+            lo, hi = _bisect(lo, hi, width0)
+        lo, hi = self._feasible(lo, hi)
+        if lo.shape[0] == 0:
+            raise RegionError(f"the region is empty: no point of the box {list(self.box)} has constraint <= {self.level:g}")
+        return lo, hi
+
+    def _feasible(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        clo, _ = self.constraint_interval(lo, hi)
+        keep = clo <= self.level  # NaN (undefined on the whole box) and > level are dropped
+        return lo[keep], hi[keep]
+
+
+def _bisect(lo: np.ndarray, hi: np.ndarray, width0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rel = (hi - lo) / width0
+    k = np.argmax(rel, axis=1)
+    rows = np.arange(lo.shape[0])
+    mid = 0.5 * (lo[rows, k] + hi[rows, k])
+    lo2, hi2 = lo.copy(), hi.copy()
+    hi1 = hi.copy()
+    hi1[rows, k] = mid
+    lo2[rows, k] = mid
+    return np.concatenate([lo, lo2]), np.concatenate([hi1, hi2])
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """``bound``: guaranteed ``>= sup f`` (``sense = "sup"``) or ``<= inf f`` (``"inf"``) over the region.
+
+    ``estimate`` is a value of ``f`` at a point of the region (``argbest``), so the true extremum lies
+    between ``estimate`` and ``bound``.  ``proved`` is False when the bound is infinite.
+    """
+
+    bound: float
+    estimate: float
+    argbest: tuple[float, ...] | None
+    converged: bool
+    sense: str
+    boxes: int
+    evaluations: int
+    seconds: float
+    label: str = ""
+
+    @property
+    def proved(self) -> bool:
+        return bool(np.isfinite(self.bound))
+
+    @property
+    def gap(self) -> float:
+        return abs(self.bound - self.estimate)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bound": self.bound if self.proved else None, "estimate": self.estimate, "sense": self.sense,
+                "proved": self.proved, "converged": self.converged, "gap": self.gap if self.proved else None,
+                "argbest": list(self.argbest) if self.argbest is not None else None, "boxes": self.boxes,
+                "evaluations": self.evaluations, "seconds": self.seconds}
+
+
+def maximize(quantity: Quantity, region: Region, budget: Budget | None = None,
+             paving: tuple[np.ndarray, np.ndarray] | None = None) -> Enclosure:
+    """Guaranteed upper bound (and an attained estimate) of ``sup quantity`` over ``region``."""
+    return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label)
+
+
+def minimize(quantity: Quantity, region: Region, budget: Budget | None = None,
+             paving: tuple[np.ndarray, np.ndarray] | None = None) -> Enclosure:
+    """Guaranteed lower bound (and an attained estimate) of ``inf quantity`` over ``region``."""
+
+    def neg_interval(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = quantity.interval(lo, hi)
+        return -b, -a
+
+    enc = _search(neg_interval, lambda x: -quantity.point(x), region, budget or Budget(), paving, "inf", quantity.label)
+    return Enclosure(-enc.bound, -enc.estimate, enc.argbest, enc.converged, "inf", enc.boxes, enc.evaluations, enc.seconds,
+                     enc.label)
+
+
+def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]], point: Callable[[np.ndarray], np.ndarray],
+            region: Region, budget: Budget, paving: tuple[np.ndarray, np.ndarray] | None, sense: str, label: str) -> Enclosure:
+    start = time.perf_counter()
+    box = np.asarray(region.box)
+    width0 = np.where(box[:, 1] > box[:, 0], box[:, 1] - box[:, 0], 1.0)
+    lo, hi = paving if paving is not None else region.paving(budget, depth=4)
+    evaluations = 0
+    best, arg = -np.inf, None
+
+    def evaluate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        nonlocal best, arg, evaluations
+        clo, _ = region.constraint_interval(lo, hi)
+        keep = clo <= region.level
+        lo, hi = lo[keep], hi[keep]
+        _, fhi = interval(lo, hi)
+        fhi = np.where(np.isnan(fhi), np.inf, fhi)
+        c = 0.5 * lo + 0.5 * hi
+        inside = region.contains(c) if region.constraint is not None else np.ones(c.shape[0], bool)
+        vals = point(c)
+        vals = np.where(inside & np.isfinite(vals), vals, -np.inf)
+        evaluations += 2 * lo.shape[0]
+        if vals.size and vals.max() > best:
+            j = int(np.argmax(vals))
+            best, arg = float(vals[j]), tuple(float(v) for v in c[j])
+        return lo, hi, fhi, vals
+
+    lo, hi, fhi, _ = evaluate(lo, hi)
+    if lo.shape[0] == 0:
+        raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
+    converged = False
+    for _ in range(budget.max_rounds):
+        keep = fhi >= best
+        lo, hi, fhi = lo[keep], hi[keep], fhi[keep]
+        upper = float(fhi.max())
+        scale = max([abs(v) for v in (best, upper) if np.isfinite(v)], default=0.0)
+        tol = max(budget.abs_tol, budget.rel_tol * scale)
+        if np.isfinite(best) and np.isfinite(upper) and upper - best <= tol:
+            converged = True
+            break
+        if time.perf_counter() - start > budget.seconds or lo.shape[0] > budget.max_pool:
+            break
+        cand = np.flatnonzero(fhi > best + tol)
+        if cand.size > budget.batch:
+            cand = cand[np.argpartition(-fhi[cand], budget.batch)[: budget.batch]]
+        rest = np.ones(lo.shape[0], bool)
+        rest[cand] = False
+        nlo, nhi = _bisect(lo[cand], hi[cand], width0)
+        nlo, nhi, nf, _ = evaluate(nlo, nhi)
+        lo, hi, fhi = np.concatenate([lo[rest], nlo]), np.concatenate([hi[rest], nhi]), np.concatenate([fhi[rest], nf])
+    upper = float(fhi.max()) if fhi.size else best
+    return Enclosure(upper, best, arg, converged, sense, int(lo.shape[0]), evaluations, time.perf_counter() - start, label)
