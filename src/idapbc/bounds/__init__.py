@@ -2,8 +2,10 @@
 
 from idapbc.bounds._bnb import Budget, EigenQuantity, Enclosure, Quantity, Region, RegionError, ScalarQuantity, maximize, minimize
 from idapbc.bounds._interval import IntervalProgram, UnsupportedExpression, symmetric_eigen_enclosure
+from idapbc.bounds._theorem2 import Theorem2Bounds, design_region, excursions, theorem2_bounds
 
 __all__ = [
     "Budget", "EigenQuantity", "Enclosure", "IntervalProgram", "Quantity", "Region", "RegionError", "ScalarQuantity",
-    "UnsupportedExpression", "maximize", "minimize", "symmetric_eigen_enclosure",
+    "Theorem2Bounds", "UnsupportedExpression", "design_region", "excursions", "maximize", "minimize",
+    "symmetric_eigen_enclosure", "theorem2_bounds",
 ]

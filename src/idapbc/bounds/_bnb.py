@@ -50,7 +50,7 @@ class Budget:
     batch: int = 1024
     max_rounds: int = 200
     max_pool: int = 200_000
-    seconds: float = 10.0
+    seconds: float = 3.0
 
 
 class Quantity:

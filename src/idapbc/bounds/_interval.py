@@ -15,7 +15,8 @@ gives NaN.  An expression using a function outside the supported set raises
 
 :func:`symmetric_eigen_enclosure` encloses the extreme eigenvalues of a
 symmetric interval matrix by Weyl's inequality:
-``|lambda_k(A) - lambda_k(A_c)| <= ||A - A_c||_2 <= min(||Delta||_F, ||Delta||_inf)``.
+``|lambda_k(A) - lambda_k(A_c)| <= ||A - A_c||_2 <= min(||Delta||_F, ||Delta||_inf)``, intersected with
+the Gershgorin discs of the interval matrix (exact for diagonal matrices).
 
 Examples
 --------
@@ -300,4 +301,14 @@ def symmetric_eigen_enclosure(lo: np.ndarray, hi: np.ndarray) -> tuple[Interval,
         r = np.nextafter(np.minimum(fro, row) * (1 + 4 * np.finfo(float).eps) + fp, np.inf)
         r = np.where(finite, r, np.inf)
         emin, emax = eig[:, 0], eig[:, -1]
-        return ((emin - r, emin + r), (emax - r, emax + r), np.where(finite[:, None], eig, np.nan))
+        # Gershgorin discs of the interval matrix: a second valid enclosure, exact for diagonal matrices
+        n_idx = np.arange(n)
+        off = np.maximum(np.abs(lo), np.abs(hi))
+        off[:, n_idx, n_idx] = 0.0
+        radius = np.nextafter(np.sum(off, axis=2) * (1 + 4 * n * np.finfo(float).eps), np.inf)
+        g_lo = np.min(np.nextafter(lo[:, n_idx, n_idx] - radius, -np.inf), axis=1)
+        g_hi = np.max(np.nextafter(hi[:, n_idx, n_idx] + radius, np.inf), axis=1)
+        g_lo = np.where(np.isnan(g_lo), -np.inf, g_lo)
+        g_hi = np.where(np.isnan(g_hi), np.inf, g_hi)
+        min_lo, max_hi = np.maximum(emin - r, g_lo), np.minimum(emax + r, g_hi)
+        return ((min_lo, emin + r), (emax - r, max_hi), np.where(finite[:, None], eig, np.nan))
