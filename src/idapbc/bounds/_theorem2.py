@@ -326,7 +326,7 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
     sup("G_M", eig(Gp * Gp.T, "sqrt_max", "||G^+||"))
     sup("G_m", eig(G.T * G, "sqrt_max", "||G||"))
     sup("c_V", scalar(_norm(list(gradV)), "||grad V||"))
-    for i, row in enumerate(rows_velocity):
+    for row in rows_velocity:
         vel = ((row["c_M"] + row["c_Lambda"] * c_Md) * c_p**2 + row["G_plus_row"] * c_J * c_pt**2 + row["c_J0"] * c_pt
                + row["c_R1"] * c_p + row["c_R2"] * c_pt + row["c_Kv"] * c_pt)
         upper.append(_up(row["c_V"] + row["c_Lambda"] * c_Vd.bound + vel))
