@@ -93,7 +93,7 @@ def optimal_ju(y_d: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarra
     Examples
     --------
     >>> r = optimal_ju([2.0, 1.0], [1.0, 3.0])     # REFERENCE.md: sigma* = 5/3, J* = -2/3
-    >>> round(r.sigma, 12), [round(v, 12) for v in r.u_J], round(r.J_u[0, 1], 12)
+    >>> round(r.sigma, 12), r.u_J.round(12).tolist(), float(r.J_u[0, 1].round(12))
     (1.666666666667, [-0.666666666667, 1.333333333333], -0.666666666667)
     """
     y = _vec(y_d, "y_d")
