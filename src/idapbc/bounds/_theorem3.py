@@ -106,12 +106,15 @@ def optimal_ju(y_d: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarra
         Ju = np.zeros((m, m))
         return OptimalJu(float(np.max(np.abs(bb))), Ju, np.zeros(m), -np.sign(bb) * (np.abs(bb) == np.max(np.abs(bb))),
                          np.zeros(m * (m - 1) // 2), "y_d = 0: sigma* = ||b||_inf, every J_u is optimal (J_u = 0 returned)")
+    scale = float(np.max(np.abs(y)))
+    yh = y / scale  # sigma, v, u_J depend on the direction of y_d only; J_u scales with 1/|y_d|
     s = float(y @ bb)
-    sigma = abs(s) / l1
-    v = -np.sign(s) * np.sign(y)
+    sigma = min(abs(s) / l1, float(np.max(np.abs(bb))))
+    v = -np.sign(s) * np.sign(yh)
     u_J = bb + sigma * v
-    u_J = u_J - y * (float(y @ u_J) / float(y @ y))  # remove the rounding residue along y_d: u_J in range(Y) = y_d^perp
-    Ju = (np.outer(u_J, y) - np.outer(y, u_J)) / float(y @ y)
+    u_J = u_J - yh * (float(yh @ u_J) / float(yh @ yh))  # remove the rounding residue along y_d: u_J in y_d^perp
+    with np.errstate(over="ignore"):
+        Ju = (np.outer(u_J, yh) - np.outer(yh, u_J)) / float(yh @ yh) / scale
     case = "y_d^T b = 0: sigma* = 0, u_J = b" if s == 0.0 else "sigma* = |y_d^T b| / ||y_d||_1"
     return OptimalJu(sigma, Ju, u_J, v, Ju[np.triu_indices(m, 1)].copy(), case)
 
