@@ -174,7 +174,7 @@ def excursions(region: Region, target: Sequence[float], budget: Budget | None = 
         a, b = region.box[i]
         out[str(s)] = {"min": lo.bound, "max": hi.bound, "min_estimate": lo.estimate, "max_estimate": hi.estimate,
                        "box": [a, b], "inside": bool(lo.bound > a and hi.bound < b),
-                       "max_abs_deviation": max(hi.bound - target[i], target[i] - lo.bound)}
+                       "max_abs_deviation": float(max(hi.bound - target[i], target[i] - lo.bound))}
     return out
 
 

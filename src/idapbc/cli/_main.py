@@ -162,6 +162,33 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0 if cert.ok else 1
 
 
+def _cmd_bounds(args: argparse.Namespace) -> int:
+    """``idapbc bounds NAME|FILE``: guaranteed Theorem 2 / Remark 5-6 bounds beside a simulated run; ``--tune KEY``."""
+    from idapbc.scenarios import bounds_study, format_bounds, scenario_toml, tune_gain
+
+    if args.tune:
+        res = tune_gain(args.scenario, args.tune, args.set or None, args.box or [])
+        if args.out and res["config"] is not None:
+            text = scenario_toml(res["config"], f"tuned by idapbc bounds --tune {args.tune}: factor {res['factor']:g}").encode()
+            atomic_write_bytes(Path(args.out), lambda fh: fh.write(text))
+        out = {k: v for k, v in res.items() if k != "config"}
+        if args.json:
+            print(json.dumps(json_safe(out), indent=2, allow_nan=False))
+        else:
+            print(f"tune {res['path']} of {res['scenario']}: " + (f"largest factor {res['factor']:g} (value {res['value']})"
+                  if res["fits"] else "no value fits the limits") + f", {res['evaluations']} bound computations, {res['seconds']:.1f} s")
+            if args.out and res["config"] is not None:
+                print(f"wrote {args.out}")
+        return 0 if res["fits"] else 1
+    if args.out:
+        print("idapbc: error: --out is only used with --tune (the tuned scenario file)", file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.scenario, args.set or None)
+    res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate)
+    print(json.dumps(json_safe(res), indent=2, allow_nan=False) if args.json else format_bounds(res))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -208,6 +235,16 @@ def build_parser() -> argparse.ArgumentParser:
                        help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
     p_des.set_defaults(func=_cmd_design)
+    p_bd = sub.add_parser("bounds", help="guaranteed input and velocity bounds (Theorem 2, Remarks 5-6) beside a simulated run")
+    p_bd.add_argument("scenario", help="built-in scenario name or path to a .toml file")
+    p_bd.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry (repeatable)")
+    p_bd.add_argument("--box", action="append", metavar="COORD=LO:HI",
+                      help="region box for one coordinate (repeatable; default [bounds] region, else the workspace)")
+    p_bd.add_argument("--tune", metavar="KEY", help="largest gain (e.g. k3, design.Kv, or 'scale' for all gains) whose bounds fit the limits")
+    p_bd.add_argument("--out", metavar="FILE", help="with --tune: write the tuned scenario TOML")
+    p_bd.add_argument("--no-simulate", action="store_true", help="bounds only, no simulated comparison")
+    p_bd.add_argument("--json", action="store_true", help="print one JSON object")
+    p_bd.set_defaults(func=_cmd_bounds)
     return parser
 
 

@@ -5,6 +5,7 @@ from idapbc.scenarios import (
     _pde_method,  # noqa: F401  (registers design method "pde")
 )
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
+from idapbc.scenarios._bounds_study import bounds_study, format_bounds, scenario_toml, tune_gain
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
@@ -16,7 +17,9 @@ __all__ = [
     "PHScenario",
     "Scenario",
     "apply_overrides",
+    "bounds_study",
     "build_design",
+    "format_bounds",
     "list_scenarios",
     "load_scenario",
     "parse_override",
@@ -25,6 +28,8 @@ __all__ = [
     "register_keys",
     "register_scenario_kind",
     "resolve_gains",
+    "scenario_toml",
     "sweep",
+    "tune_gain",
     "validate_config",
 ]
