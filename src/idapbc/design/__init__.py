@@ -11,6 +11,7 @@ from idapbc.design._ph_design import PHDesign, certify_ph, ph_ida_design, ph_mat
 from idapbc.design._potential import SHAPES, potential_shaping, resolve_target
 from idapbc.design._report import design_report, format_design_report, matching_equations
 from idapbc.design._sida import SidaEquivalent, sida_to_J2
+from idapbc.design._vtol_nonsmooth import vtol_nonsmooth_design
 
 __all__ = [
     "SHAPES",
@@ -36,5 +37,5 @@ __all__ = [
     "J2Solution", "J2_from_alphas", "KineticResult", "Proposition1", "SidaEquivalent", "benchmark_design",
     "benchmark_variants", "check_proposition1", "constant_Md_possible", "damping_J2", "design_report",
     "format_design_report", "kinetic_procedure", "matching_equations", "pendubot_A4", "pendubot_A4_defects",
-    "proposition1", "sida_to_J2", "skew_basis", "solve_J2",
+    "proposition1", "sida_to_J2", "skew_basis", "solve_J2", "vtol_nonsmooth_design",
 ]
