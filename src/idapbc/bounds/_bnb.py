@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.bounds._interval import IntervalProgram, symmetric_eigen_enclosure
+from idapbc.bounds._interval import IntervalProgram, MeanValueProgram, symmetric_eigen_enclosure
 from idapbc.errors import IdapbcError
 
 __all__ = ["Budget", "EigenQuantity", "Enclosure", "Quantity", "Region", "RegionError", "ScalarQuantity", "maximize", "minimize"]
@@ -51,6 +51,7 @@ class Budget:
     max_rounds: int = 200
     max_pool: int = 200_000
     seconds: float = 3.0
+    mean_value: bool = False  # intersect with the mean-value form: tighter per box, slower per box
 
 
 class Quantity:
@@ -68,13 +69,13 @@ class Quantity:
 
 
 class ScalarQuantity(Quantity):
-    """A scalar SymPy expression."""
+    """A scalar SymPy expression (``mean_value``: intersect with the mean-value form, :class:`MeanValueProgram`)."""
 
-    def __init__(self, expr: sp.Expr, symbols: Sequence[sp.Symbol], label: str = "") -> None:
+    def __init__(self, expr: sp.Expr, symbols: Sequence[sp.Symbol], label: str = "", mean_value: bool = False) -> None:
         self.expr = sp.sympify(expr)
         self.symbols = tuple(symbols)
         self.label = label
-        self._prog = IntervalProgram([self.expr], self.symbols)
+        self._prog = (MeanValueProgram if mean_value else IntervalProgram)([self.expr], self.symbols)
 
     def interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = self._prog(lo, hi)
@@ -82,13 +83,14 @@ class ScalarQuantity(Quantity):
 
 
 class EigenQuantity(Quantity):
-    """An eigenvalue functional of a symmetric matrix expression ``A(x)``.
+    """An eigenvalue functional of a symmetric matrix expression ``A(x)`` (entries: natural or mean-value extension).
 
     ``which``: ``"max"`` (lambda_max), ``"min"`` (lambda_min), ``"radius"`` (spectral radius
     ``max |lambda|``), ``"sqrt_max"`` (``sqrt(lambda_max)``: the spectral norm of ``B`` when ``A = B^T B``).
     """
 
-    def __init__(self, matrix: sp.MatrixBase, symbols: Sequence[sp.Symbol], which: str, label: str = "") -> None:
+    def __init__(self, matrix: sp.MatrixBase, symbols: Sequence[sp.Symbol], which: str, label: str = "",
+                 mean_value: bool = False) -> None:
         A = sp.Matrix(matrix)
         if A.shape[0] != A.shape[1]:
             raise ValueError(f"EigenQuantity needs a square matrix, got {A.shape}")
@@ -98,7 +100,7 @@ class EigenQuantity(Quantity):
         self.which = which
         self.symbols = tuple(symbols)
         self.label = label
-        self._prog = IntervalProgram(list(A), self.symbols)
+        self._prog = (MeanValueProgram if mean_value else IntervalProgram)(list(A), self.symbols)
 
     def _entries(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = self._prog(lo, hi)
@@ -138,7 +140,8 @@ class Region:
     box: Sequence[tuple[float, float]]
     constraint: sp.Expr | None = None
     level: float = np.inf
-    _prog: IntervalProgram | None = field(default=None, repr=False, compare=False)
+    mean_value: bool = False
+    _prog: IntervalProgram | MeanValueProgram | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         box = np.asarray(self.box, dtype=float)
@@ -155,7 +158,7 @@ class Region:
         object.__setattr__(self, "symbols", tuple(self.symbols))
         object.__setattr__(self, "box", tuple((float(a), float(b)) for a, b in box))
         if self.constraint is not None:
-            object.__setattr__(self, "_prog", IntervalProgram([self.constraint], self.symbols))
+            object.__setattr__(self, "_prog", (MeanValueProgram if self.mean_value else IntervalProgram)([self.constraint], self.symbols))
 
     def constraint_interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._prog is None:

@@ -37,7 +37,7 @@ import sympy as sp
 
 from idapbc.errors import IdapbcError
 
-__all__ = ["IntervalProgram", "UnsupportedExpression", "symmetric_eigen_enclosure"]
+__all__ = ["IntervalProgram", "MeanValueProgram", "UnsupportedExpression", "symmetric_eigen_enclosure"]
 
 _TWO_PI = 2.0 * np.pi
 _HALF_PI = 0.5 * np.pi
@@ -201,6 +201,7 @@ _FUNCTIONS: dict[type, Callable[[Interval], Interval]] = {
     sp.atanh: _monotone(np.arctanh, dom_lo=-1.0, dom_hi=1.0),
     sp.atan: _monotone(np.arctan, low_value=-_HALF_PI, high_value=_HALF_PI),
     sp.Abs: _abs,
+    sp.sign: lambda a: (np.sign(a[0]), np.sign(a[1])),  # non-decreasing
 }
 
 
@@ -277,6 +278,60 @@ class IntervalProgram:
             raise UnsupportedExpression(f"interval evaluation does not support {type(node).__name__}: {sp.sstr(node)[:80]}")
         env[node] = res
         return res
+
+
+class MeanValueProgram:
+    """The natural interval extension intersected with the mean-value form ``f(c) + grad f(X) (X - c)``.
+
+    Same call interface as :class:`IntervalProgram`.  The mean-value form is second-order accurate in the box
+    width, so it removes most of the dependency overestimation of the natural extension on small boxes
+    (e.g. ``(G^T G)^-1 G^T`` of a cable robot).  It is valid for locally Lipschitz expressions (``Abs`` and
+    ``sign`` included: the gradient enclosure covers the generalized gradient); an expression whose
+    derivative cannot be evaluated uses the natural extension alone.  Where ``f`` is undefined on part of a
+    box the derivative enclosure is unbounded and the natural extension decides.
+    """
+
+    def __init__(self, exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> None:
+        self.symbols = tuple(symbols)
+        exprs = [sp.sympify(e) for e in exprs]
+        self.size = len(exprs)
+        d = len(self.symbols)
+        derivs: list[sp.Expr] = []
+        self.smooth = np.ones(self.size, bool)
+        for j, e in enumerate(exprs):
+            row = [sp.diff(e, s) for s in self.symbols]
+            try:
+                IntervalProgram(row, self.symbols)
+            except UnsupportedExpression:
+                row = [sp.Integer(0)] * d
+                self.smooth[j] = False
+            derivs.extend(row)
+        self._full = IntervalProgram(exprs + derivs, self.symbols)
+        self._values = IntervalProgram(exprs, self.symbols)
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
+        lo, hi = np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float))
+        N, E, d = lo.shape[0], self.size, len(self.symbols)
+        flo, fhi = self._full(lo, hi)
+        nlo, nhi = flo[:, :E], fhi[:, :E]
+        if E == 0 or not self.smooth.any():
+            return nlo, nhi
+        with np.errstate(all="ignore"):
+            c = 0.5 * lo + 0.5 * hi
+            c = np.minimum(np.maximum(c, lo), hi)
+            clo, chi = self._values(c, c)
+            Dlo = flo[:, E:].reshape(N, E, d)
+            Dhi = fhi[:, E:].reshape(N, E, d)
+            wlo, whi = _out(lo - c, hi - c)
+            acc = (clo, chi)
+            for k in range(d):
+                term = _mul((Dlo[:, :, k], Dhi[:, :, k]), (np.repeat(wlo[:, k:k + 1], E, 1), np.repeat(whi[:, k:k + 1], E, 1)))
+                acc = _add(acc, term)
+            mlo, mhi = acc
+            ok = self.smooth[None, :] & ~np.isnan(mlo) & ~np.isnan(mhi) & ~np.isnan(nlo) & ~np.isnan(nhi)
+            rlo = np.where(ok, np.maximum(nlo, mlo), nlo)
+            rhi = np.where(ok, np.minimum(nhi, mhi), nhi)
+        return rlo, rhi
 
 
 def symmetric_eigen_enclosure(lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval, np.ndarray]:

@@ -230,10 +230,10 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
         return consts[name]
 
     def scalar(expr: sp.Expr, label: str) -> ScalarQuantity:
-        return ScalarQuantity(expr, qs, label)
+        return ScalarQuantity(expr, qs, label, budget.mean_value)
 
     def eig(mat: sp.MatrixBase, which: str, label: str) -> EigenQuantity:
-        return EigenQuantity(mat, qs, which, label)
+        return EigenQuantity(mat, qs, which, label, budget.mean_value)
 
     lmax_Md = sup("lambda_max_Md", eig(Md, "max", "lambda_max(Md)"))
     lmin_Md = inf("lambda_min_Md", eig(Md, "min", "lambda_min(Md)"))
