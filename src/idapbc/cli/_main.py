@@ -167,7 +167,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from idapbc.scenarios import bounds_study, format_bounds, scenario_toml, tune_gain
 
     if args.tune:
-        res = tune_gain(args.scenario, args.tune, args.set or None, args.box or [])
+        res = tune_gain(args.scenario, args.tune, args.set or None, args.box or [], rel_tol=args.tune_tol)
         if args.out and res["config"] is not None:
             text = scenario_toml(res["config"], f"tuned by idapbc bounds --tune {args.tune}: factor {res['factor']:g}").encode()
             atomic_write_bytes(Path(args.out), lambda fh: fh.write(text))
@@ -241,6 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_bd.add_argument("--box", action="append", metavar="COORD=LO:HI",
                       help="region box for one coordinate (repeatable; default [bounds] region, else the workspace)")
     p_bd.add_argument("--tune", metavar="KEY", help="largest gain (e.g. k3, design.Kv, or 'scale' for all gains) whose bounds fit the limits")
+    p_bd.add_argument("--tune-tol", type=float, default=0.02, metavar="REL", help="relative tolerance of the --tune search (default 0.02)")
     p_bd.add_argument("--out", metavar="FILE", help="with --tune: write the tuned scenario TOML")
     p_bd.add_argument("--no-simulate", action="store_true", help="bounds only, no simulated comparison")
     p_bd.add_argument("--json", action="store_true", help="print one JSON object")
