@@ -9,7 +9,8 @@ controller -> simulate -> trajectory -> report.
 True
 """
 
-from idapbc import pde
+from idapbc import bounds, pde
+from idapbc.bounds import kbar_scaling, optimal_ju, theorem2_bounds
 from idapbc.control import IDAPBCController, InputBounds, PHController
 from idapbc.design import (
     Certificate,
@@ -76,6 +77,7 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "Trajectory",
+    "bounds",
     "certify",
     "certify_ph",
     "compile_closed_loop",
@@ -83,12 +85,14 @@ __all__ = [
     "compile_model",
     "equilibrium_tools",
     "get_model",
+    "kbar_scaling",
     "get_ph_model",
     "left_annihilator",
     "list_models",
     "list_ph_models",
     "list_scenarios",
     "load_scenario",
+    "optimal_ju",
     "pde",
     "pde_potential_design",
     "ph_ida_design",
@@ -98,4 +102,5 @@ __all__ = [
     "simulate",
     "simulate_ph",
     "simulate_batch",
+    "theorem2_bounds",
 ]

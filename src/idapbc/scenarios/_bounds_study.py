@@ -279,6 +279,8 @@ def tune_gain(name_or_path: str | Path, key: str, overrides: Sequence[str] | Non
             else:
                 hi = mid
     tuned = None if lo is None else _with_value(base.config, kind, path, original, lo)
+    if tuned is not None and box_specs:  # the region the bounds were computed on travels with the tuned file
+        tuned.setdefault("bounds", {})["region"] = [list(b) for b in _box_of(base, box_specs)]
     return {"scenario": base.name, "key": key, "path": ".".join(path), "original": original,
             "factor": lo, "value": None if tuned is None else _get(tuned, path),
             "limited_by_search": lo is not None and hi is None,
