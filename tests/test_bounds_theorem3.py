@@ -150,3 +150,31 @@ def test_kbar_keeps_inputs_in_bounds_and_is_one_when_it_fits() -> None:
             assert np.max(np.abs(k.u - 0.5 * (lo + hi))) == pytest.approx(k.rho, rel=1e-9) or k.kbar < 1
     infeasible = kbar_scaling([61.0, 30.0], [1.0, 1.0], [0.0, 0.0], [0.5, 0.5], [60.0, 60.0])
     assert not infeasible.feasible and infeasible.kbar == 0.0
+
+
+def test_symbolic_forms_equal_the_numeric_functions() -> None:
+    import sympy as sp
+
+    from idapbc.bounds import kbar_expressions, optimal_ju_expressions
+
+    m = 3
+    ys, bs, ua = sp.symbols("y1:4", real=True), sp.symbols("b1:4", real=True), sp.symbols("a1:4", real=True)
+    opt = optimal_ju_expressions(ys, bs)
+    f_opt = sp.lambdify([*ys, *bs], [opt["sigma"], *opt["u_J"]], modules="math")
+    kb = kbar_expressions(ua, bs, ys, [0.5] * m, [60.0] * m)
+    f_kb = sp.lambdify([*ua, *bs, *ys], [kb["kbar"], kb["sigma"], *kb["u"]], modules="math")
+    rng = np.random.default_rng(5)
+    for k in range(500):
+        y = rng.normal(size=m) * (k % 5 != 0)
+        if k % 7 == 0:
+            y[rng.integers(m)] = 0.0
+        b = rng.normal(0, 100, m)
+        r = optimal_ju(y, b)
+        vals = f_opt(*y, *b)
+        assert vals[0] == pytest.approx(r.sigma, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(vals[1:], r.u_J, rtol=1e-9, atol=1e-9)
+        a = rng.uniform(5, 55, m)
+        ref = kbar_scaling(a, b, y, [0.5] * m, [60.0] * m)
+        got = f_kb(*a, *b, *y)
+        assert got[0] == pytest.approx(ref.kbar, rel=1e-12, abs=1e-15) and got[1] == pytest.approx(ref.sigma, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(got[2:], ref.u, rtol=1e-9, atol=1e-9)

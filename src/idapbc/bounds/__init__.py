@@ -4,10 +4,19 @@ from idapbc.bounds._bnb import Budget, EigenQuantity, Enclosure, Quantity, Regio
 from idapbc.bounds._excursion import axis_excursions
 from idapbc.bounds._interval import IntervalProgram, MeanValueProgram, UnsupportedExpression, symmetric_eigen_enclosure
 from idapbc.bounds._theorem2 import Theorem2Bounds, design_region, excursions, theorem2_bounds
-from idapbc.bounds._theorem3 import KBar, OptimalJu, kbar_scaling, optimal_ju, script_Y, skew_from_vector
+from idapbc.bounds._theorem3 import (
+    KBar,
+    OptimalJu,
+    kbar_expressions,
+    kbar_scaling,
+    optimal_ju,
+    optimal_ju_expressions,
+    script_Y,
+    skew_from_vector,
+)
 
 __all__ = [
-    "Budget", "EigenQuantity", "axis_excursions", "KBar", "OptimalJu", "kbar_scaling", "optimal_ju", "script_Y", "skew_from_vector", "Enclosure", "IntervalProgram", "MeanValueProgram", "Quantity", "Region", "RegionError", "ScalarQuantity",
+    "Budget", "EigenQuantity", "axis_excursions", "KBar", "OptimalJu", "kbar_expressions", "kbar_scaling", "optimal_ju", "optimal_ju_expressions", "script_Y", "skew_from_vector", "Enclosure", "IntervalProgram", "MeanValueProgram", "Quantity", "Region", "RegionError", "ScalarQuantity",
     "Theorem2Bounds", "UnsupportedExpression", "design_region", "excursions", "maximize", "minimize",
     "symmetric_eigen_enclosure", "theorem2_bounds",
 ]

@@ -20,12 +20,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import sympy as sp
 
 from idapbc.errors import BoundsError
 
-__all__ = ["KBar", "OptimalJu", "kbar_scaling", "optimal_ju", "script_Y", "skew_from_vector"]
+__all__ = ["KBar", "OptimalJu", "kbar_expressions", "kbar_scaling", "optimal_ju", "optimal_ju_expressions", "script_Y", "skew_from_vector"]
 
 
 def _vec(x: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
@@ -178,3 +180,46 @@ def kbar_scaling(u_A: Sequence[float] | np.ndarray, u_B: Sequence[float] | np.nd
         k = rho_p / opt.sigma
     u = uA + k * (uB + opt.u_J)
     return KBar(k, opt.sigma, rho, rho_p, u, k * opt.u_J, k * opt.J_u, rho_p > 0)
+
+
+def optimal_ju_expressions(y_d: Sequence[sp.Expr], b: Sequence[sp.Expr]) -> dict[str, Any]:
+    """Theorem 3's closed form as SymPy expressions (for symbolic controller programs).
+
+    Returns ``{"sigma": expr, "u_J": [m exprs], "v": [m exprs]}`` with ``Piecewise`` for ``y_d = 0``
+    (``sigma = max |b_i|``, ``u_J = 0``); ``sign(0) = 0`` handles zero entries and ``y_d^T b = 0``.
+    Equal to :func:`optimal_ju` at every point (tests/test_bounds_theorem3.py).
+    """
+    y = [sp.sympify(e) for e in y_d]
+    bb = [sp.sympify(e) for e in b]
+    if len(y) != len(bb) or not y:
+        raise BoundsError(f"y_d and b need the same number (>= 1) of entries, got {len(y)} and {len(bb)}")
+    l1 = sp.Add(*[sp.Abs(e) for e in y])
+    s = sp.Add(*[a * c for a, c in zip(y, bb, strict=True)])
+    zero = sp.Eq(l1, 0)
+    sigma = sp.Piecewise((sp.Max(*[sp.Abs(e) for e in bb]), zero), (sp.Abs(s) / sp.Piecewise((1, zero), (l1, True)), True))
+    v = [-sp.sign(s) * sp.sign(e) for e in y]
+    u_J = [sp.Piecewise((0, zero), (c + sigma * vk, True)) for c, vk in zip(bb, v, strict=True)]
+    return {"sigma": sigma, "u_J": u_J, "v": v}
+
+
+def kbar_expressions(u_A: Sequence[sp.Expr], u_B: Sequence[sp.Expr], y_d: Sequence[sp.Expr], lower: Sequence[float],
+                     upper: Sequence[float]) -> dict[str, Any]:
+    """Theorem 4 (5.45)-(5.46) as SymPy expressions: ``kbar``, ``sigma``, ``rho_prime`` and the applied ``u``.
+
+    Same meaning and arguments as :func:`kbar_scaling` (``lower``, ``upper`` numbers); ``kbar = 0`` where
+    ``rho' <= 0``.  ``u = u_A + kbar (u_B + u_J*)`` with Theorem 3's ``u_J*`` for ``b = -u_B``.
+    """
+    uA, uB = [sp.sympify(e) for e in u_A], [sp.sympify(e) for e in u_B]
+    lo, hi = [float(v) for v in lower], [float(v) for v in upper]
+    if not (len(uA) == len(uB) == len(y_d) == len(lo) == len(hi)):
+        raise BoundsError("u_A, u_B, y_d, lower, upper need one entry per input")
+    if any(a > c for a, c in zip(lo, hi, strict=True)):
+        raise BoundsError(f"lower bound exceeds upper bound: lower = {lo}, upper = {hi}")
+    mid = [sp.Float(0.5 * (a + c)) for a, c in zip(lo, hi, strict=True)]
+    rho = sp.Float(min(0.5 * (c - a) for a, c in zip(lo, hi, strict=True)))
+    rho_p = rho - sp.Max(*[sp.Abs(a - c) for a, c in zip(uA, mid, strict=True)])
+    opt = optimal_ju_expressions(y_d, [-e for e in uB])
+    sigma = opt["sigma"]
+    kbar = sp.Piecewise((0, rho_p <= 0), (1, sigma <= rho_p), (rho_p / sigma, True))
+    u = [a + kbar * (c + j) for a, c, j in zip(uA, uB, opt["u_J"], strict=True)]
+    return {"kbar": kbar, "sigma": sigma, "rho": rho, "rho_prime": rho_p, "u": u, "u_J": [kbar * j for j in opt["u_J"]]}
