@@ -1,4 +1,9 @@
-"""Guaranteed input bounds (Chapter 5): interval enclosures, Theorem 2, Remarks 5-6, Theorems 3-4."""
+"""Guaranteed input bounds (Chapter 5): interval enclosures, Theorem 2, Remarks 5-6, Theorems 3-4.
+
+Layer: ``control > bounds > numeric`` (imports design, model, errors; the control laws of Theorems 3-4 call
+:func:`optimal_ju` / :func:`kbar_scaling` or their SymPy forms).  Scenario-level studies (a simulated run beside
+the bounds, gain selection) are in :mod:`idapbc.scenarios` (``bounds_study``, ``tune_gain``).
+"""
 
 from idapbc.bounds._bnb import Budget, EigenQuantity, Enclosure, Quantity, Region, RegionError, ScalarQuantity, maximize, minimize
 from idapbc.bounds._excursion import axis_excursions

@@ -92,7 +92,9 @@ class Theorem2Bounds:
 
     @property
     def proved(self) -> bool:
-        return all(e.proved for e in self.constants.values())
+        """Every enclosure finite and every reported bound (c_p, c_p~, inputs) finite."""
+        finite = [self.c_p, self.c_p_tilde, *self.input_upper, *self.input_lower]
+        return all(e.proved for e in self.constants.values()) and all(np.isfinite(v) for v in finite)
 
     def to_dict(self) -> dict[str, Any]:
         def num(x: float | None) -> float | None:
@@ -290,8 +292,10 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
     c_pt1 = _up(float(np.sqrt(2 * region.level / lmin_Md.bound))) if lmin_Md.bound > 0 else np.inf
     est = {"c_p1": float(np.sqrt(2 * h0 * lmax_Md.estimate)), "c_p_tilde1": float(np.sqrt(2 * h0 / lmin_Md.estimate)),
            "lambda_min_Md_inv": 1.0 / lmax_Md.estimate, "lambda_max_Md_inv": 1.0 / lmin_Md.estimate}
-    if lmin_Md.bound <= 0:
-        notes.append("Md > 0 is not proved on the region (lambda_min(Md) enclosure <= 0): c_p, c_p~ unproved")
+    if lmin_Md.bound <= 0:  # Hd is not proved positive definite in p on the region: Theorem 2 a) has no basis
+        c_p1 = c_pt1 = np.inf
+        notes.append(f"Md > 0 is not proved on the region (lambda_min(Md) enclosure {lmin_Md.bound:.3g} <= 0, attained "
+                     f"minimum {lmin_Md.estimate:.3g}): c_p, c_p~ and the input bounds are unproved")
     # Theorem 2 b): (5.8) (corrected), when R2 > 0 on the region
     c_p2 = c_pt2 = None
     if model.has_damping:

@@ -186,7 +186,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set or None)
     res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate)
     print(json.dumps(json_safe(res), indent=2, allow_nan=False) if args.json else format_bounds(res))
-    return 0
+    held = res.get("simulated", {}).get("holds", True)
+    return 0 if res["proved"] and held else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -235,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
     p_des.set_defaults(func=_cmd_design)
-    p_bd = sub.add_parser("bounds", help="guaranteed input and velocity bounds (Theorem 2, Remarks 5-6) beside a simulated run")
+    p_bd = sub.add_parser("bounds", help="guaranteed input and velocity bounds (Theorem 2, Remarks 5-6) beside a simulated run "
+                          "(exit 1 when a bound is unproved or a simulated value leaves its bound)")
     p_bd.add_argument("scenario", help="built-in scenario name or path to a .toml file")
     p_bd.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry (repeatable)")
     p_bd.add_argument("--box", action="append", metavar="COORD=LO:HI",

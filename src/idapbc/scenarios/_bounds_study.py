@@ -91,10 +91,13 @@ def _guaranteed_range(res: Mapping[str, Any]) -> tuple[list[float], list[float]]
     """Per input: ``[max(lower (5.16), -upper), min(upper (5.9), sup sigma + velocity terms)]``."""
     lo, hi = [], []
     for U, L, row in zip(res["input_upper"], res["input_lower"], res["estimates"]["derived"]["inputs"], strict=True):
-        U = math.inf if U is None else U
-        L = -math.inf if L is None else L
+        vel = row["velocity_terms"]
+        if U is None or L is None or vel is None or not math.isfinite(vel):  # unproved: no guaranteed range
+            lo.append(-math.inf)
+            hi.append(math.inf)
+            continue
         lo.append(max(L, -U))
-        hi.append(min(U, row["sigma_max"] + row["velocity_terms"]))
+        hi.append(min(U, row["sigma_max"] + vel))
     return lo, hi
 
 
