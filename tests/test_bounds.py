@@ -246,3 +246,29 @@ def test_unproved_bounds_are_reported_never_replaced_by_samples() -> None:
     d = b.to_dict()
     assert d["c_p"] is None and d["input_upper"] == [None] and d["proved"] is False
     assert any("unproved" in n for n in b.notes)
+
+
+@pytest.mark.slow
+def test_guaranteed_bounds_hold_from_random_starts_in_the_invariant_region(ball_beam) -> None:
+    """Starts the thesis did not use: every state with Hd <= Hd(t0) of the study, workspace box (proved invariant)."""
+    from idapbc.control import IDAPBCController
+    from idapbc.sim import simulate
+
+    b = theorem2_bounds(ball_beam, [0.5, -0.1], [0.1, 0.0])
+    assert b.region["invariant"] and b.proved
+    cd = compile_design(ball_beam)
+    ctrl = IDAPBCController(cd)
+    rng = np.random.default_rng(2026)
+    starts = []
+    while len(starts) < 6:
+        q, p = rng.uniform([-1.2, -0.25], [1.2, 0.25]), rng.normal(0, 0.4, 2)
+        if cd.Hd(q, p) - cd.Hd(np.zeros(2), np.zeros(2)) <= b.Hd0:
+            starts.append((q, p))
+    for q0, p0 in starts:
+        traj = simulate(ctrl, q0, p0, 15.0, rtol=1e-9, atol=1e-11, samples=1500)
+        pt = np.array([np.linalg.solve(cd.terms(q, p)[0], p) for q, p in zip(traj.q, traj.p, strict=True)])
+        assert np.max(np.linalg.norm(traj.p, axis=1)) <= b.c_p
+        assert np.max(np.linalg.norm(pt, axis=1)) <= b.c_p_tilde
+        assert np.max(np.abs(traj.u)) <= b.input_upper[0] and np.min(traj.u) >= b.input_lower[0]
+        ext = b.region["extent"]
+        assert np.all(np.abs(traj.q[:, 0]) <= ext["q1"]["max"]) and np.all(np.abs(traj.q[:, 1]) <= ext["q2"]["max"])
