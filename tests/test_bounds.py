@@ -272,3 +272,8 @@ def test_guaranteed_bounds_hold_from_random_starts_in_the_invariant_region(ball_
         assert np.max(np.abs(traj.u)) <= b.input_upper[0] and np.min(traj.u) >= b.input_lower[0]
         ext = b.region["extent"]
         assert np.all(np.abs(traj.q[:, 0]) <= ext["q1"]["max"]) and np.all(np.abs(traj.q[:, 1]) <= ext["q2"]["max"])
+
+
+def test_cli_bounds_rejects_port_hamiltonian_scenarios(capsys) -> None:
+    code, out = _cli_json(capsys, ["bounds", "maglev", "--no-simulate"])
+    assert code == 2 and "mechanical models" in out.err

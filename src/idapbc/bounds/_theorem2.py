@@ -146,7 +146,8 @@ def design_region(design: Design, q0: Sequence[float], p0: Sequence[float], box:
     outside += [f"{c}(0) = {v:g} not in [{a:g}, {b:g}]" for c, v, (a, b) in zip(model.coordinate_names, q0, box, strict=True)
                 if not a <= v <= b]
     if outside:
-        raise RegionError(outside, header="the region must contain the target q* and the initial configuration q0")
+        raise RegionError(outside, header="the region must contain the target q* and the initial configuration q0 "
+                                          "(give a box that does: --box COORD=LO:HI or [bounds] region)")
     Hd = num(design.Hd)
     state = {**{s: sp.Float(v, 30) for s, v in zip(q, q0, strict=True)}, **{s: sp.Float(v, 30) for s, v in zip(p, p0, strict=True)}}
     hstar = {**{s: sp.Float(v, 30) for s, v in star.items()}, **{s: 0 for s in p}}

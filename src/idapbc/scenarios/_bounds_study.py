@@ -20,6 +20,7 @@ import numpy as np
 
 from idapbc.bounds import Budget, axis_excursions, theorem2_bounds
 from idapbc.errors import IdapbcError, ScenarioError
+from idapbc.model import MechanicalModel
 from idapbc.scenarios._config import register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
 
@@ -109,6 +110,9 @@ def bounds_study(scenario: Scenario, box_specs: Sequence[str] = (), *, simulate:
     ``input_lower`` (5.16), ``input_range`` (the guaranteed interval of each input), ``excursion`` (Remark 6),
     ``method``, ``region``, ``simulated`` (with ``holds``), ``seconds``.
     """
+    if not isinstance(getattr(scenario, "model", None), MechanicalModel):
+        raise ScenarioError(f"{scenario.source}: Theorem 2 bounds apply to mechanical models (2.18); "
+                            f"{scenario.name!r} is a {type(scenario).__name__} (port-Hamiltonian scenarios have no p, Md, Kv)")
     design = scenario.design
     _ = scenario.certificate  # bounds of certified designs only (raises CertificateError otherwise)
     q0, p0 = _initial_state(scenario)
@@ -230,6 +234,8 @@ def tune_gain(name_or_path: str | Path, key: str, overrides: Sequence[str] | Non
     certificate fails counts as not fitting, with the reason in ``history``).
     """
     base = load_scenario(name_or_path, overrides)
+    if not isinstance(base, Scenario) or not isinstance(base.model, MechanicalModel):
+        raise ScenarioError(f"{base.source}: --tune needs a mechanical scenario (Theorem 2 bounds)")
     kind, path = _resolve_key(base.config, key)
     original = copy.deepcopy(_get(base.config, path))
     limits = base.config.get("bounds", {})
