@@ -205,6 +205,8 @@ def test_cli_bounds_json_strict_and_holds(capsys) -> None:
     (["--tune", "nope", "--set", "bounds.upper=[40.0]"], "no such key"),
     (["--tune", "kp"], "needs actuator limits"),
     (["--out", "x.toml"], "only used with --tune"),
+    (["--set", "bounds.region=[[-0.9, 0.9]]"], "expected 2"),
+    (["--set", "bounds.region=[[-0.9, 0.9], [0.1, 0.6]]"], "must contain the target"),
 ])
 def test_cli_bounds_bad_input_exits_2(capsys, argv, message) -> None:
     code, out = _cli_json(capsys, ["bounds", "ball-beam", "--no-simulate", *argv])
