@@ -217,3 +217,22 @@ def test_switch_margins_and_jump_from_python(boost):
     g = ctrl.switch_margins(0.0, x)
     assert g.shape == (1,) and g[0] == pytest.approx(ctrl.storage(x[:3], x[3:6], x[6:]) + 66.0)
     assert ctrl.jump(0.0, x, [1.0])[-1] == 1.0 and ctrl.jump(0.0, x, [0.0])[-1] == 0.0
+
+
+# ---------------------------------------------------------------- the printer every backend starts from
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(-3, 3), min_size=6, max_size=6), st.floats(0.3, 2.0), st.floats(0.3, 2.0))
+def test_printed_python_computes_the_expression(k, a, b):
+    """Squares printed as products, floats with every bit: the printed code evaluates to the expression, also
+    where a power sits in a denominator (x/y**2 must not become x/y*y)."""
+    import math
+
+    from idapbc.numeric._program import Printer
+
+    x, y = sp.symbols("x y", real=True)
+    e = (x ** k[0] * y ** k[1] + sp.Rational(k[2], 3) * sp.cos(x) ** k[3] / (x + y) ** k[4]
+         + sp.Float(1 / 1.5) * (x - y) ** 2 / y ** k[5])
+    text = Printer().doprint(e)
+    value = eval(text, {"math": math, "x": a, "y": b})  # noqa: S307  (our own printed code)
+    assert value == pytest.approx(float(e.subs({x: a, y: b})), rel=1e-12, abs=1e-12)

@@ -49,7 +49,7 @@ class Printer(PythonCodePrinter):
     def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
         if expr.exp == 2:  # x*x, as llvm and C compute it (libm pow(x, 2) differs in the last bit now and then)
             base = self.parenthesize(expr.base, sp.printing.precedence.PRECEDENCE["Mul"], strict=False)
-            return f"{base}*{base}"
+            return f"({base}*{base})"  # parenthesized: the printer also prints denominators through here (x/(y*y))
         return super()._print_Pow(expr, rational=rational)
 
     def _print_tanh(self, expr: sp.Expr) -> str:
