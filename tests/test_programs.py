@@ -236,3 +236,15 @@ def test_printed_python_computes_the_expression(k, a, b):
     text = Printer().doprint(e)
     value = eval(text, {"math": math, "x": a, "y": b})  # noqa: S307  (our own printed code)
     assert value == pytest.approx(float(e.subs({x: a, y: b})), rel=1e-12, abs=1e-12)
+
+
+def test_legs_run_the_scenarios_law_and_carry_its_state():
+    sc = load_scenario("aras-ucdr", ['controller.law="observer"', "controller.A=10.0"])
+    legs = sc.config["simulation"]["legs"]
+    short = [dict(leg, t_final=3.0) for leg in legs]
+    tr = load_scenario("aras-ucdr", ['controller.law="observer"', "controller.A=10.0",
+                                     f"simulation.legs={__import__('json').dumps(short)}"]).run()
+    assert tr.meta["law"] == "observer" and tr.z_names == ("nu_x", "nu_y", "nu_theta")
+    assert len(tr.metrics["legs"]) == len(legs)
+    k = int(np.searchsorted(tr.t, 3.0))
+    assert np.max(np.abs(tr.z[k + 1] - tr.z[k])) < 0.05 < np.max(np.abs(tr.z))  # no reset of nu at the junction
