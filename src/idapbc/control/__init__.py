@@ -1,5 +1,6 @@
 """Controllers: laws as programs (IDA-PBC (2.15), the observer of Prop. 3, PD with gravity compensation), bounds."""
 
+from idapbc.control import _laws_ch5  # noqa: F401,E402  (registers theorem3, theorem4, ida-pbc-tanh, two-phase)
 from idapbc.control._bounds import InputBounds
 from idapbc.control._idapbc import Controller, IDAPBCController
 from idapbc.control._laws import LAWS, law_names, make_program

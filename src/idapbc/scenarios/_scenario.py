@@ -258,14 +258,18 @@ class Scenario:
         metrics["certificate"] = self.certificate.to_dict()
         metrics["target"] = [float(v) for v in traj.target]  # the last leg's target when there are legs
         metrics["timings"] = timings
-        metrics["expectations"] = self._expectations(metrics)
+        metrics["expectations"] = self._expectations(metrics, traj)
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
                     constants=self.design.constants)
         return traj.replace(metrics=metrics, meta=meta)
 
-    def _expectations(self, metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    def _expectations(self, metrics: Mapping[str, Any], traj: Any = None) -> dict[str, dict[str, Any]]:
         exp = self._section("expected")
         out: dict[str, dict[str, Any]] = {}
+        if traj is not None:  # input extremes per input, monitors (scenarios/_ch5.py)
+            from idapbc.scenarios._ch5 import check_expectations
+
+            out.update(check_expectations(exp, metrics, traj))
         if "final_error_max" in exp:
             out["final_error_max"] = {"limit": exp["final_error_max"], "ok": metrics["final_error"] <= exp["final_error_max"]}
         if "min_input_min" in exp:
