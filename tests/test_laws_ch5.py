@@ -1,0 +1,161 @@
+"""Chapter 5 laws: theorem3 (5.41), theorem4 (5.43)-(5.46), ida-pbc-tanh and two-phase (Remark 7), and their studies."""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from idapbc.bounds import kbar_scaling, optimal_ju
+from idapbc.control import IDAPBCController
+from idapbc.control._laws_ch5 import minimal_lambda, smoothed_uj
+from idapbc.errors import IdapbcError
+from idapbc.scenarios import load_scenario
+
+
+def _ok(tr):
+    exp = tr.metrics["expectations"]
+    return all(v["ok"] for v in exp.values()), exp
+
+
+@pytest.fixture(scope="module")
+def aras_exact():
+    return load_scenario("aras-cam-theorem4", ['controller.ju="optimal"', "controller.delta=0.0"])
+
+
+def test_theorem4_check_values_at_t0(aras_exact):
+    """CHAPTERS-5-7 section 5: k-bar(0) = 0.02918, sigma* = 398.88, rho' = 11.641, plain u(0) = (-366.46, -301.86, 309.71)."""
+    mon = aras_exact.controller.monitors(0.0, [1.23, -0.6, 1.41], np.zeros(3))
+    assert mon["kbar"] == pytest.approx(0.029183, abs=1e-5)
+    assert mon["sigma"] == pytest.approx(398.878, abs=1e-2)
+    assert mon["rho_prime"] == pytest.approx(11.6406, abs=1e-3)
+    assert [mon[f"u_plain_{a}"] for a in (1, 2, 3)] == pytest.approx([-366.464, -301.857, 309.707], abs=1e-2)
+    u = aras_exact.controller.unsaturated([1.23, -0.6, 1.41], np.zeros(3))
+    assert np.all(u >= 0.5 - 1e-9) and np.all(u <= 60 + 1e-9)
+    uA = _u_A(aras_exact, [1.23, -0.6, 1.41])
+    assert uA == pytest.approx([32.414, 27.485, 12.141], abs=1e-3)  # static tensions (section 5)
+    uB = np.array([mon[f"u_plain_{a}"] for a in (1, 2, 3)]) - uA
+    assert np.allclose(u, uA + mon["kbar"] * uB, atol=1e-9)  # y_d = 0: u = u_A + kbar u_B
+
+
+def test_theorem4_program_equals_kbar_scaling_at_random_states(aras_exact):
+    ctrl = aras_exact.controller
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        q = np.array([1.11, -0.72, 1.28]) + rng.uniform(-0.3, 0.3, 3)
+        p = rng.normal(0, 1.0, 3) * rng.integers(0, 2)
+        mon = ctrl.monitors(0.0, q, p)
+        uA = np.array([mon[f"u_plain_{a}"] for a in (1, 2, 3)])
+        plain = IDAPBCController(aras_exact.compiled, law="ida-pbc").unsaturated(q, p)
+        assert np.allclose(uA, plain, atol=1e-8)  # u_A + u_B(1) is (2.15)
+        grav = ctrl.monitors(0.0, q, np.zeros(3))
+        k = kbar_scaling(_u_A(aras_exact, q), uA - _u_A(aras_exact, q), _y_d(aras_exact, q, p), [0.5] * 3, [60.0] * 3)
+        assert mon["kbar"] == pytest.approx(k.kbar, abs=1e-9) and mon["sigma"] == pytest.approx(k.sigma, rel=1e-9, abs=1e-9)
+        assert np.allclose(ctrl.unsaturated(q, p), k.u, atol=1e-7)
+        assert grav["sigma"] >= 0
+
+
+def _u_A(sc, q):
+    """G^-1 (0, 0, m g) of the aras-cam at q."""
+    from idapbc.model import statics
+
+    G = statics(sc.model).G(np.asarray(q))
+    return np.linalg.solve(G, np.array([0.0, 0.0, 4.5 * 9.81]))
+
+
+def _y_d(sc, q, p):
+    from idapbc.model import statics
+
+    return statics(sc.model).G(np.asarray(q)).T @ (np.asarray(p) / 4.5)
+
+
+def test_aras_cam_study_and_plain_law_goes_slack():
+    tr = load_scenario("aras-cam-theorem4").run()
+    ok, exp = _ok(tr)
+    assert ok, exp
+    kb = tr.monitor("kbar")
+    assert kb[0] == pytest.approx(0.02918, abs=1e-4) and kb[-1] == 1.0
+    sc = load_scenario("aras-cam-theorem4", ["simulation.t_final=2.0"])
+    pl = sc.compiled  # the same design under the plain law
+    from idapbc.sim import compile_closed_loop
+
+    loop = compile_closed_loop(IDAPBCController(pl, sc.bounds))
+    run = loop.run([1.23, -0.6, 1.41], None, 2.0, saturate=False)
+    assert run.metrics["stop_reason"] == "cable_slack"  # the same gains with (5.43), k-bar = 1, J_u = 0
+
+
+def test_printed_optimal_ju_stalls_away_from_the_target():
+    """Finding: Theorem 3's u_J* in full cancels u_B whenever y_d is small (sigma* -> 0): the robot stops short."""
+    tr = load_scenario("aras-cam-theorem4", ['controller.ju="optimal"', "simulation.t_final=6.0"]).run()
+    assert tr.metrics["final_error"] > 0.05
+    assert np.all(tr.u >= 0.5 - 1e-9) and np.all(tr.u <= 60 + 1e-9)
+
+
+def test_another_aras_cam_start_and_target():
+    tr = load_scenario("aras-cam-theorem4", ["design.target=[0.6, -1.0, 1.5]", "simulation.q0=[1.0, -0.3, 1.1]", "expected.settling_time_max=12.0",
+                                             "expected.monitor_first_time_max={\"kbar\": [1.0, 10.0]}",
+                                             "simulation.t_final=15.0"]).run()
+    ok, exp = _ok(tr)
+    assert ok, exp
+
+
+def test_theorem4_rejects_a_design_against_assumption5():
+    with pytest.raises(IdapbcError, match="Assumption 5"):
+        _ = load_scenario("spidercrane-theorem3", ['controller.law="theorem4"']).controller
+
+
+def test_theorem3_program_equals_optimal_ju():
+    sc = load_scenario("spidercrane-theorem3", ['controller.ju="optimal"', "controller.delta=0.0"])
+    ctrl = sc.controller
+    plain = IDAPBCController(sc.compiled, law="ida-pbc")
+    rng = np.random.default_rng(5)
+    mid = np.array([0.0, 25.0])
+    for _ in range(25):
+        q = np.array([0.5, 1.0, 0.0]) + rng.uniform(-0.5, 0.5, 3)
+        p = rng.normal(0, 0.5, 3)
+        uI = plain.unsaturated(q, p)
+        mon = ctrl.monitors(0.0, q, p)
+        assert np.allclose([mon["u_I_1"], mon["u_I_2"]], uI, atol=1e-9)
+        yd = _spidercrane_yd(sc, q, p)
+        opt = optimal_ju(yd, mid - uI)
+        assert mon["sigma"] == pytest.approx(opt.sigma, rel=1e-8, abs=1e-9)
+        assert np.allclose(ctrl.unsaturated(q, p), uI + opt.u_J, atol=1e-7)
+
+
+def _spidercrane_yd(sc, q, p):
+    d = sc.design
+    args = list(d.model.coordinates) + list(d.model.parameters)
+    Md = np.asarray(sp.lambdify(args, d.Md)(*q, *d.model.param_values()), dtype=float)
+    return (np.linalg.solve(Md, p))[:2]  # G = [I2; 0]
+
+
+def test_spidercrane_study():
+    tr = load_scenario("spidercrane-theorem3").run()
+    ok, exp = _ok(tr)
+    assert ok, exp
+
+
+def test_smoothed_uj_is_workless_and_tends_to_the_optimum():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        m = int(rng.integers(2, 6))
+        y, b = rng.normal(size=m), rng.normal(size=m) * 3
+        uj, sig = smoothed_uj(list(y), list(b), 1e-7)
+        uj = np.array([float(e) for e in uj])
+        assert abs(y @ uj) < 1e-9 * max(1.0, np.abs(b).max())
+        assert float(sig) == pytest.approx(optimal_ju(y, b).sigma, rel=1e-5)
+        lam = float(minimal_lambda(list(-b), list(uj), 10.0, float(sig)))
+        assert 0 <= lam <= 1 and np.max(np.abs(-b + lam * uj)) <= 10.0 + 1e-9
+
+
+def test_vtol_two_phase_and_nonsmooth():
+    tp = load_scenario("vtol-two-phase").run()
+    ok, exp = _ok(tp)
+    assert ok, exp
+    ts = tp.monitor("t_switch")[-1]
+    assert 0 < ts < 10 and np.all(tp.monitor("phase")[tp.t < ts] == 0.0) and np.all(tp.monitor("phase")[tp.t > ts] == 1.0)
+    k = int(np.searchsorted(tp.t, ts))
+    th, y = tp.q[k, 2], tp.q[k, 1]
+    assert (th / 0.05) ** 2 + (y / 0.5) ** 2 <= 1.0 + 1e-6
+    ns = load_scenario("vtol-nonsmooth").run()
+    ok, exp = _ok(ns)
+    assert ok, exp
+    assert np.max(np.abs(ns.u[:, 0] - 9.81)) > 10 and np.max(np.abs(ns.u[:, 1])) > 10  # the limits of the two-phase run
