@@ -159,3 +159,35 @@ def test_vtol_two_phase_and_nonsmooth():
     ok, exp = _ok(ns)
     assert ok, exp
     assert np.max(np.abs(ns.u[:, 0] - 9.81)) > 10 and np.max(np.abs(ns.u[:, 1])) > 10  # the limits of the two-phase run
+
+
+def test_printed_optimal_ju_stalls_on_the_spidercrane_too():
+    tr = load_scenario("spidercrane-theorem3", ['controller.ju="optimal"']).run()
+    assert tr.metrics["final_error"] > 0.1  # stops short (max_steps near 26 s, about 0.7 from q*)
+    assert tr.metrics["Hd_max_increase"] < 1e-9  # J_n is workless all the same
+
+
+def test_two_phase_switch_agrees_between_integrators():
+    from idapbc.sim import simulate
+
+    sc = load_scenario("vtol-two-phase", ["simulation.t_final=8.0", "simulation.samples=801"])
+    nat = sc.run()
+    ref = simulate(sc.controller, [20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="DOP853", rtol=1e-9, atol=1e-11,
+                   samples=801)
+    assert ref.metrics["stop_reason"] == "completed"
+    assert nat.monitor("t_switch")[-1] == pytest.approx(ref.monitor("t_switch")[-1], abs=1e-6)
+    assert np.max(np.abs(np.c_[nat.q, nat.p] - np.c_[ref.q, ref.p])) < 1e-5
+
+
+def test_vtol_pseudo_inverse_has_1_plus_eps_squared():
+    """Erratum of section 4: G^+ = diag(1, 1/(1 + eps^2)) G^T, not 1/(1 + eps) (the law uses (G^T G)^-1 G^T)."""
+    from idapbc.model import get_model
+
+    m = get_model("vtol")
+    th, eps = m.coordinates[2], [s for s in m.parameters if s.name == "epsilon"][0]
+    G = sp.Matrix(m.G)
+    Gp = sp.simplify((G.T * G).inv() * G.T)
+    printed_fixed = sp.Matrix([[-sp.sin(th), sp.cos(th), 0],
+                               [eps * sp.cos(th) / (1 + eps**2), eps * sp.sin(th) / (1 + eps**2), 1 / (1 + eps**2)]])
+    assert sp.simplify(Gp - printed_fixed) == sp.zeros(2, 3)
+    assert sp.simplify(Gp - printed_fixed.subs(1 + eps**2, 1 + eps)) != sp.zeros(2, 3)

@@ -93,6 +93,12 @@ def _delta(params: Mapping[str, Any]) -> float:
     return d
 
 
+def _tanh(a: Any) -> sp.Expr:
+    """``tanh`` of an argument clipped to [-20, 20]: the same double (tanh(20) rounds to 1), and the printed Python
+    form ``1 - 2/(exp(2a) + 1)`` of :class:`idapbc.numeric._program.Printer` raises OverflowError for a > 354."""
+    return sp.tanh(sp.Max(-20, sp.Min(20, a)))
+
+
 def _y_d(ctx: LawContext, w: Sequence[sp.Expr]) -> list[sp.Expr]:
     """``y_d = G^T w``, ``w = Md^-1 p``."""
     G = ctx.terms()["G"]
@@ -312,7 +318,7 @@ def _tanh_phase2(ctx: LawContext) -> tuple[list[sp.Expr], dict[str, Any]]:
     ues = _least_squares(ctx, r)
     y = _y_d(ctx, w)
     Kv = ctx.param("Kv")
-    th = [ctx.prog.let(sp.tanh(e), "th") for e in y]
+    th = [ctx.prog.let(_tanh(e), "th") for e in y]
     damp = _times(ctx, Kv, th)
     return [ctx.prog.let(ues[a] - damp[a], "u2p") for a in range(ctx.m)], shared
 
@@ -345,7 +351,7 @@ def two_phase_law(ctx: LawContext) -> LawOutput:
     v = ctx.velocity()
     qs, u0 = ctx.param("qstar"), ctx.param("u0")
     th, kp, kd = ctx.param("theta"), ctx.param("kp"), ctx.param("kd")
-    u1 = [prog.let(u0[a, 0] - th[a, 0] * sp.tanh(kp[a, 0] * (ctx.q[i] - qs[i, 0]) + kd[a, 0] * v[i]), "ph1")
+    u1 = [prog.let(u0[a, 0] - th[a, 0] * _tanh(kp[a, 0] * (ctx.q[i] - qs[i, 0]) + kd[a, 0] * v[i]), "ph1")
           for a, i in enumerate(sel)]
     u2, shared = _tanh_phase2(ctx)
     u = [prog.let(u1[a] + phase * (u2[a] - u1[a]), "u") for a in range(m)]
