@@ -191,3 +191,61 @@ def test_vtol_pseudo_inverse_has_1_plus_eps_squared():
                                [eps * sp.cos(th) / (1 + eps**2), eps * sp.sin(th) / (1 + eps**2), 1 / (1 + eps**2)]])
     assert sp.simplify(Gp - printed_fixed) == sp.zeros(2, 3)
     assert sp.simplify(Gp - printed_fixed.subs(1 + eps**2, 1 + eps)) != sp.zeros(2, 3)
+
+
+@pytest.fixture(scope="module")
+def vtol_split():
+    """The Sec. 7.1.4 VTOL design (constant Md, M = I: Assumption 5 (2)) with the split of (5.44):
+    Vdn = -(g/eps) ln(eps cos th - 0.1 eps) solves the matching (2.17) alone, Vdh = Vd - Vdn is a function of the
+    first integrals z1, z2 (plus y and the same ln), so G_perp Md grad Vdh = 0."""
+    from dataclasses import replace
+
+    from idapbc.numeric import compile_design
+
+    sc = load_scenario("vtol-nonsmooth")
+    d = sc.design
+    x, y, th = d.model.coordinates
+    eps = [s for s in d.model.parameters if s.name == "epsilon"][0]
+    g = [s for s in d.model.parameters if s.name == "g"][0]
+    Vdn = -(g / eps) * sp.log(eps * sp.cos(th) - sp.Rational(1, 10) * eps)
+    return sc, replace(d, structure={"theorem4": {"Vdn": Vdn}}), compile_design, Vdn
+
+
+def test_theorem4_underactuated_form_544(vtol_split):
+    from dataclasses import replace
+
+    sc, d, compile_design, Vdn = vtol_split
+    cd = compile_design(d)
+    lims = {"u_min": [-0.19, -10.0], "u_max": [19.81, 10.0]}
+    ctrl = IDAPBCController(cd, law="theorem4", params=lims)
+    m = d.model
+    args = list(m.coordinates) + list(m.parameters)
+    pv = m.param_values()
+    G = sp.Matrix(m.G)
+    Gp = (G.T * G).inv() * G.T
+    Md = sp.Matrix(d.Md)
+    gVn = sp.Matrix([sp.diff(Vdn, s) for s in m.coordinates])
+    gVh = sp.Matrix([sp.diff(d.Vd, s) for s in m.coordinates]) - gVn
+    fA = sp.lambdify(args, Gp * (sp.Matrix(m.grad_V) - Md * gVn), modules="numpy")
+    fB = sp.lambdify(args, Gp * Md * gVh, modules="numpy")
+    fG = sp.lambdify(args, G, modules="numpy")
+    Mdn = np.asarray(sp.lambdify(args, Md)(0, 0, 0, *pv), dtype=float)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.uniform([-3, -3, -0.8], [3, 3, 0.8])
+        p = rng.normal(0, 1, 3) * rng.integers(0, 2)
+        Gq = np.asarray(fG(*q, *pv), dtype=float)
+        yd = Gq.T @ np.linalg.solve(Mdn, p)
+        uA = np.asarray(fA(*q, *pv), dtype=float).reshape(-1)
+        uB = -np.asarray(fB(*q, *pv), dtype=float).reshape(-1) - yd  # Kv = I
+        k = kbar_scaling(uA, uB, yd, lims["u_min"], lims["u_max"])
+        mon = ctrl.monitors(0.0, q, p)
+        assert mon["kbar"] == pytest.approx(k.kbar, abs=1e-9)
+        assert np.allclose(ctrl.unsaturated(q, p), k.u, atol=1e-7)
+        plain = IDAPBCController(cd, law="ida-pbc").unsaturated(q, p)
+        assert np.allclose(uA + uB, plain, atol=1e-8)  # the split adds up to (2.15)
+    bad = replace(d, structure={"theorem4": {"Vdn": 0}})
+    with pytest.raises(IdapbcError, match="Vdn does not match"):
+        IDAPBCController(compile_design(bad), law="theorem4", params=lims)
+    with pytest.raises(IdapbcError, match="split"):
+        IDAPBCController(sc.compiled, law="theorem4", params=lims)
