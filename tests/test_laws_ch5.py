@@ -249,3 +249,12 @@ def test_theorem4_underactuated_form_544(vtol_split):
         IDAPBCController(compile_design(bad), law="theorem4", params=lims)
     with pytest.raises(IdapbcError, match="split"):
         IDAPBCController(sc.compiled, law="theorem4", params=lims)
+
+
+def test_reproduce_chapter5_studies(tmp_path):
+    from idapbc.reproduce import run_studies, select_studies
+
+    res = {r.study.figure: r for r in run_studies(select_studies(["7.17", "7.18", "7.20", "7.30"]), tmp_path, progress=False)}
+    assert res["7.17"].verdict == "reproduced" and res["7.30"].verdict == "reproduced"
+    assert res["7.18"].verdict == "differs" and "57.2" in res["7.18"].reason  # |u| 57 at t = 0, not about 200
+    assert res["7.20"].verdict == "differs" and "sigma*" in res["7.20"].reason  # sigma* > rho on this design
