@@ -258,3 +258,29 @@ def test_reproduce_chapter5_studies(tmp_path):
     assert res["7.17"].verdict == "reproduced" and res["7.30"].verdict == "reproduced"
     assert res["7.18"].verdict == "differs" and "57.2" in res["7.18"].reason  # |u| 57 at t = 0, not about 200
     assert res["7.20"].verdict == "differs" and "sigma*" in res["7.20"].reason  # sigma* > rho on this design
+
+
+@pytest.mark.parametrize("name,sets", [("aras-cam-theorem4", ['controller.ju="optimal"', "controller.delta=0.0"]),
+                                       ("spidercrane-theorem3", []), ("vtol-two-phase", [])])
+def test_c_export_of_the_chapter5_laws(tmp_path, name, sets):
+    """Piecewise / Max / Abs / sign of Theorems 3-4 and the two-phase mode print in C and compute what evaluate does."""
+    import importlib.util
+    from pathlib import Path
+
+    from idapbc.interop import export_c
+
+    spec = importlib.util.spec_from_file_location("_export_helpers", Path(__file__).with_name("test_export.py"))
+    helpers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(helpers)  # the C build / comparison helpers of tests/test_export.py
+    build_library, compare, sample_points = helpers.build_library, helpers.compare, helpers.sample_points
+
+    sc = load_scenario(name, sets)
+    ctrl = sc.controller
+    export_c(ctrl, tmp_path)
+    fn, _ = build_library(tmp_path)
+    z = 1.0 if name == "vtol-two-phase" else 0.0
+    points = list(sample_points(ctrl, sc.config["simulation"]["q0"], 3, 0.3, 1.0, z, count=200))
+    if name == "vtol-two-phase":  # both phases
+        points = [(t, q, p, np.array([float(k % 2), 1.0])) for k, (t, q, p, _) in enumerate(points)]
+    worst, _, _, inside = compare(ctrl, fn, points)
+    assert worst <= 1e-12 and inside == len(points)

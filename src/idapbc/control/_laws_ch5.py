@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.bounds import kbar_expressions, optimal_ju_expressions
 from idapbc.control._laws import LAWS, _es_force, _least_squares, _matrix
 from idapbc.errors import DesignError
 from idapbc.numeric import ControllerProgram, LawContext, LawOutput, Switch, default_storage
@@ -136,6 +135,8 @@ def smoothed_uj(y_d: Sequence[Any], b: Sequence[Any], delta: float,
 def _optimum(ctx: LawContext, y: Sequence[sp.Expr], b: Sequence[sp.Expr], delta: float) -> tuple[list[sp.Expr], sp.Expr]:
     """``(u_J*, sigma*)`` of Theorem 3 (exact for ``delta = 0``), as program values."""
     if delta == 0.0:
+        from idapbc.bounds import optimal_ju_expressions  # lazy: bounds sits above control (DESIGN.md layering)
+
         opt = optimal_ju_expressions(y, b)
         return [ctx.prog.let(e, "uj") for e in opt["u_J"]], ctx.prog.let(opt["sigma"], "sg")
     u_J, sigma = smoothed_uj(y, b, delta, ctx.prog.let)
@@ -235,6 +236,8 @@ def theorem4_law(ctx: LawContext) -> LawOutput:
     lo, hi = ctx.program.options["lower"], ctx.program.options["upper"]
     delta = float(ctx.program.options["delta"])
     if delta == 0.0 and ctx.program.options["ju"] == "optimal":
+        from idapbc.bounds import kbar_expressions  # lazy: bounds sits above control (DESIGN.md layering)
+
         k = kbar_expressions(u_A, u_B, y, lo, hi)
         kbar, sigma, rho_p = prog.let(k["kbar"], "kb"), prog.let(k["sigma"], "sg"), prog.let(k["rho_prime"], "rp")
         u = [prog.let(e, "u") for e in k["u"]]
