@@ -248,3 +248,15 @@ def test_legs_run_the_scenarios_law_and_carry_its_state():
     assert len(tr.metrics["legs"]) == len(legs)
     k = int(np.searchsorted(tr.t, 3.0))
     assert np.max(np.abs(tr.z[k + 1] - tr.z[k])) < 0.05 < np.max(np.abs(tr.z))  # no reset of nu at the junction
+
+
+def test_simulate_batch_takes_and_keeps_the_controller_state(observer):
+    from idapbc.sim import simulate_batch
+
+    _, loop = observer
+    q0 = np.array([[4.0, -2.0, 0.0], [3.5, -3.0, 0.1]])
+    res = simulate_batch(loop, q0, t_final=2.0, keep=2, z0=[[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    assert res.layout.z_names == ("nu_x", "nu_y", "nu_theta") and res.trajectories.shape == (2, 2, 9)
+    assert res.trajectories[1, 0, 6] == pytest.approx(0.2) and res.trajectories[0, 0, 6] == 0.0
+    with pytest.raises(Exception, match="z0 has shape"):
+        simulate_batch(loop, q0, t_final=1.0, z0=[0.0])

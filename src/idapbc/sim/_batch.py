@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from idapbc.errors import SimulationError
+from idapbc.numeric import StateLayout
 from idapbc.sim._native import METRICS, STATUS, NativeLoop, plant_theta
 from idapbc.sim._options import BATCH_METHOD
 
@@ -19,13 +20,14 @@ __all__ = ["BatchResult", "simulate_batch"]
 @dataclass(frozen=True, eq=False)
 class BatchResult:
     """Per-run metrics (arrays of length B, named as :data:`METRICS`), ``converged`` and
-    optional downsampled trajectories ``(B, keep, 2n)`` (q then p)."""
+    optional downsampled trajectories ``(B, keep, 2n + nz)`` (q, p, then the controller state z: ``layout``)."""
 
     metrics: Mapping[str, np.ndarray]
     converged: np.ndarray
     trajectories: np.ndarray | None
     sample_times: np.ndarray | None
     wall_s: float
+    layout: StateLayout | None = None
 
     @property
     def runs(self) -> int:
@@ -63,7 +65,7 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
                    rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None, noise: Any = None,
                    seed: int = 0, run_ids: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
                    on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None,
-                   method: str = BATCH_METHOD) -> BatchResult:
+                   method: str = BATCH_METHOD, z0: Any = None) -> BatchResult:
     """Run the compiled loop from many initial states and plant parameter sets, in parallel.
 
     Parameters
@@ -72,6 +74,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
         From :func:`idapbc.sim.compile_closed_loop` (or ``Scenario.native``).
     q0 : (B, n) array
     p0 : (B, n) array, optional (zeros)
+    z0 : (B, nz) array, optional
+        Initial controller states (default: the program's ``z0`` for every run).
     t_final : float
     plant_params : mapping name -> (B,) values, or B mappings, optional
         Plant parameter values per run (the controller keeps its own).
@@ -127,7 +131,11 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
         raise SimulationError(problems, header=f"cannot simulate the batch ({len(problems)} problems)")
     theta = _param_matrix(loop, B, plant_params)
     samples = samples or max(101, int(round(10 * t_final)) + 1)
-    x0 = np.concatenate([q0, p0], axis=1)
+    nz = loop.layout.nz
+    z0 = np.tile(loop.controller.program.z0, (B, 1)) if z0 is None else np.atleast_2d(np.asarray(z0, dtype=float))
+    if z0.shape != (B, nz):
+        raise SimulationError(f"z0 has shape {z0.shape}, expected ({B}, {nz}) ({list(loop.layout.z_names)})")
+    x0 = np.concatenate([q0, p0, z0], axis=1)
     ids = np.arange(B) if run_ids is None else np.asarray(run_ids, dtype=np.int64)
     if ids.shape != (B,):
         raise SimulationError(f"run_ids has {ids.size} entries, expected {B}")
@@ -153,4 +161,4 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
         count = samples
         t_eval = np.linspace(0.0, float(t_final), count)
         times = t_eval[np.linspace(0, count - 1, keep).round().astype(int)]
-    return BatchResult(columns, converged, np.concatenate(trajs) if trajs else None, times, wall)
+    return BatchResult(columns, converged, np.concatenate(trajs) if trajs else None, times, wall, loop.layout)
