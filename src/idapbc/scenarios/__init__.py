@@ -4,6 +4,7 @@ from idapbc.scenarios import (
     _cable_methods,  # noqa: F401,E402  (theorem1, prop6, simulation.legs)
     _pde_method,  # noqa: F401  (registers design method "pde")
 )
+from idapbc.scenarios import _ch6 as _ch6  # noqa: F401  (controller.law choices and keys of the Chapter 6/7 laws)
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
