@@ -257,7 +257,7 @@ def _robust(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     eps = _number(params, "eps", law, positive=True)
     Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
     return ControllerProgram(law, d.model, compiled.target, robust_law, design=d,
-                             params={"Kv": Kv, "K": K, "eps": eps}, monitors=("yd_sq",),
+                             params={"Kv": Kv, "K": K, "eps": eps}, monitors=("yd_sq",), dense=("K",),
                              description=f"robust IDA-PBC (Prop. 5), sign smoothed as tanh(./{eps})")
 
 
@@ -557,10 +557,31 @@ def adaptive_mb_law(ctx: LawContext) -> LawOutput:
     return LawOutput(u=u, zdot=[*nud, mhd, bhd], monitors={"m_hat": mh, "b_hat": bh})
 
 
+def adaptive_mb_storage(ctx: LawContext) -> sp.Expr:
+    """(6.25) with the plant's m, b (analysis-only parameters ``m_plant``, ``b_plant``):
+    ``1/2 p^T Md^-1 p + Vd + kappa tanh(y - y*) p_y + sum ln cosh nu_i + (m - m^)^2/(2 gamma1) + (b - b^)^2/(2 gamma2)``,
+    ``Md = diag(m, m, m/beta)``, ``Vd = m g y + phi`` (4.13); a term whose gain is 0 (no adaptation) is left out."""
+    k1, k2, c = ctx.param("k1")[0, 0], ctx.param("k2")[0, 0], ctx.param("c")[0, 0]
+    beta, kappa, qs = ctx.param("beta")[0, 0], ctx.param("kappa")[0, 0], ctx.param("qstar")
+    mp, bp = ctx.param("m_plant")[0, 0], ctx.param("b_plant")[0, 0]
+    gsym = [s for s in ctx.model.parameter_symbols if s.name == "g"][0]
+    g = ctx.sub(gsym)
+    x, y, z = ctx.q
+    px, py, pz = ctx.p
+    H = ((px ** 2 + py ** 2 + beta * pz ** 2) / (2 * mp) + mp * g * y + k1 * sp.log(sp.cosh(x - qs[0, 0]))
+         + mp * c * sp.log(sp.cosh(k2 * (y ** 2 + beta * z ** 2))) + kappa * _tanh(y - qs[1, 0]) * py
+         + sum(sp.log(sp.cosh(nu)) for nu in ctx.z[:3]))
+    if ctx.program.options["adapt_m"]:
+        H += (mp - ctx.z[3]) ** 2 / (2 * ctx.param("gamma1")[0, 0])
+    if ctx.program.options["adapt_b"]:
+        H += (bp - ctx.z[4]) ** 2 / (2 * ctx.param("gamma2")[0, 0])
+    return H
+
+
 def _adaptive_mb(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "adaptive-mb"
     keys = ("Kv", "A", "k1", "k2", "mbar", "kappa", "gamma1", "gamma2", "m_low", "m_up", "b_low", "b_up", "m_hat0",
-            "b_hat0")
+            "b_hat0", "m_plant", "b_plant")
     _check_params(law, params, keys)
     model = compiled.design.model
     if not model.name.startswith("spatial-ucdr") or model.n != 3 or model.m != 2:
@@ -583,13 +604,18 @@ def _adaptive_mb(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     Kv = _matrix(params.get("Kv", compiled.Kv), 2, "Kv")
     inf = np.inf
     return ControllerProgram(
-        law, model, qs, adaptive_mb_law, design=None, z_names=("nu1", "nu2", "nu3", "m_hat", "b_hat"),
+        law, model, qs, adaptive_mb_law, adaptive_mb_storage, design=None,
+        z_names=("nu1", "nu2", "nu3", "m_hat", "b_hat"),
         z0=[0.0, 0.0, 0.0, mh0, bh0],
         z_box=[[-inf, inf]] * 3 + [[lims["m_low"], lims["m_up"]], [lims["b_low"], lims["b_up"]]],
         params={"Kv": Kv, "A": A, "k1": k1, "k2": k2, "c": c, "beta": m0 / mbar,
                 "kappa": _number(params, "kappa", law, nonneg=True), "gamma1": _number(params, "gamma1", law, nonneg=True),
-                "gamma2": _number(params, "gamma2", law, nonneg=True), "qstar": qs},
+                "gamma2": _number(params, "gamma2", law, nonneg=True), "qstar": qs,
+                "m_plant": _number(params, "m_plant", law, m0, positive=True),
+                "b_plant": _number(params, "b_plant", law, b0, positive=True)},
         dense=("qstar", "gamma1", "gamma2", "kappa"), monitors=("m_hat", "b_hat"),
+        options={"adapt_m": _number(params, "gamma1", law, nonneg=True) > 0,
+                 "adapt_b": _number(params, "gamma2", law, nonneg=True) > 0},
         description="Prop. 4 adaptive m and b (spatial UCDR)")
 
 

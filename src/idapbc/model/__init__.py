@@ -1,7 +1,9 @@
 """Models: mechanical port-Hamiltonian systems and the cable-robot builder."""
 
-from idapbc.model import _cable_presets  # noqa: F401  (registers spidercam, aras-ucdr, aras-cam)
-from idapbc.model import _damped_presets  # noqa: F401  (registers aras-ucdr-damped, spatial-ucdr-damped)
+from idapbc.model import (
+    _cable_presets,  # noqa: F401  (registers spidercam, aras-ucdr, aras-cam)
+    _damped_presets,  # noqa: F401  (registers aras-ucdr-damped, spatial-ucdr-damped)
+)
 from idapbc.model._annihilator import clear_row_denominators, left_annihilator
 from idapbc.model._cable import KINDS, CableRobot, rotation_matrix
 from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, register_model
