@@ -341,3 +341,25 @@ def test_pd_gravity_on_x_y_leaves_theta_swinging():
     assert np.max(np.abs(tr.q[late, :2] - tr.target[:2])) < 1e-4
     th = tr.q[late, 2] - tr.target[2]
     assert np.max(th) - np.min(th) > 0.2  # still swinging after 20 s
+
+
+# ----------------------------------------------------------------------------- side-by-side comparison
+
+def test_compare_runs_the_planar_comparison(capsys):
+    """``idapbc compare``: one row per run, same plant and start, the laws' metrics side by side (Sec. 7.1.1)."""
+    import json
+
+    from idapbc.cli import main
+
+    assert main(["compare", "planar-ucdr", "planar-ucdr-observer", "planar-ucdr-smc", "--set", "simulation.t_final=8",
+                 "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["law"] for r in rows] == ["ida-pbc", "observer", "smc-planar"]
+    assert all(r["same_plant_and_start"] and r["t_final"] == 8.0 for r in rows)
+    ida, obs, smc = rows
+    assert set(ida["error"]) == {"x", "y", "theta"} and set(ida["u_min"]) == {"T1", "T2"}
+    # IDA-PBC settles first (4.96 s, section 5); the comparators are slower at 8 s
+    assert ida["final_error"] < obs["final_error"] and ida["final_error"] < smc["final_error"]
+    assert ida["energy"] > 0 and smc["chattering"] > 0 and ida["bound_active_s"] == 0.0
+    assert main(["compare", "planar-ucdr", "aras-ucdr-joint", "--set", "simulation.t_final=1"]) == 0
+    assert "differ in plant or start" in capsys.readouterr().out

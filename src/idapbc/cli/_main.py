@@ -167,6 +167,35 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0 if cert.ok else 1
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from idapbc.scenarios import compare
+
+    rows, trajs = compare(args.scenarios, args.set or None)
+    if args.out:
+        out = Path(args.out)
+        for k, tr in enumerate(trajs):
+            tr.save(out / f"run{k}.npz")
+        text = json.dumps(json_safe(rows), indent=2).encode()
+        atomic_write_bytes(out / "compare.json", lambda fh: fh.write(text))
+    if args.json:
+        print(json.dumps(json_safe(rows), indent=2))
+        return 0
+    fmt = lambda v: "-" if v is None else f"{v:.4g}"  # noqa: E731
+    head = ["run", "law", "final error", "error per coordinate", "settling [s]", "u min", "u max", "min T",
+            "bound [s]", "int |u|^2", "TV(u)", "Hd incr"]
+    table = [[r["run"], r["law"], fmt(r["final_error"]), " ".join(f"{k}={v:.2e}" for k, v in r["error"].items()),
+              fmt(r["settling_time"]), " ".join(fmt(v) for v in r["u_min"].values()),
+              " ".join(fmt(v) for v in r["u_max"].values()), fmt(r["min_tension"]), fmt(r["bound_active_s"]),
+              fmt(r["energy"]), fmt(r["chattering"]), fmt(r["Hd_increase"])] for r in rows]
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *table, strict=True)]
+    for line in [head, *table]:
+        print("  ".join(str(x).ljust(w) for x, w in zip(line, widths, strict=True)))
+    if rows and not rows[0]["same_plant_and_start"]:
+        print("note: the runs differ in plant or start q0: " + "; ".join(
+            f"{r['run']}: {r['model']} {r['plant']} q0 = {r['q0']}" for r in rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -207,6 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_roa.add_argument("--format", choices=["parquet", "csv"])
     p_roa.add_argument("--json", action="store_true")
     p_roa.set_defaults(func=_cmd_roa)
+    p_cmp = sub.add_parser("compare", help="run several scenarios (or one under several controller.law=...) side by side")
+    p_cmp.add_argument("scenarios", nargs="+", help="built-in scenario names or .toml files")
+    p_cmp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override for every run; controller.law=... given more than once makes one run per law")
+    p_cmp.add_argument("--json", action="store_true", help="print the table as a list of rows")
+    p_cmp.add_argument("--out", metavar="DIR", help="write run<k>.npz and compare.json to DIR")
+    p_cmp.set_defaults(func=_cmd_compare)
     p_des = sub.add_parser("design", help="design and certify IDA-PBC for a catalog model or a model file")
     p_des.add_argument("model", help="catalog model name (see 'idapbc list') or path to a model TOML file")
     p_des.add_argument("--set", action="append", metavar="KEY=VALUE",

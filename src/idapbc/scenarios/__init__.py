@@ -6,6 +6,7 @@ from idapbc.scenarios import (
 )
 from idapbc.scenarios import _ch6 as _ch6  # noqa: F401  (controller.law choices and keys of the Chapter 6/7 laws)
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
+from idapbc.scenarios._compare import compare, comparison_row
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
@@ -19,6 +20,8 @@ __all__ = [
     "Scenario",
     "apply_overrides",
     "build_design",
+    "compare",
+    "comparison_row",
     "list_scenarios",
     "load_scenario",
     "parse_override",
