@@ -29,23 +29,34 @@ def _run(ctrl, q0, t_final, plant_params=None, **kw):
 
 @pytest.fixture(scope="module")
 def aras_adaptive():
-    sc = load_scenario("aras-ucdr-adaptive")
+    sc = load_scenario("aras-ucdr-adaptive", ["simulation.noise=0.0"])  # noise-free; the 100 Hz hold stays
     return sc, sc.run()
 
 
-def test_adaptive_mass_removes_the_y_offset_and_finds_the_plant_mass(aras_adaptive):
-    """Fig. 7.24/7.25 in simulation: plant 1.76 kg, controller 1.6 kg.  The plain law sags in y; Theorem 5 (with
-    the corrected sign) drives q -> q* and m^ -> 1.76, inside its box, with (6.17) non-increasing."""
+def _plain_variant(name, tmp_path, overrides=()):
+    """The built-in scenario ``name`` with its [controller] table replaced by the plain law (same plant, route)."""
+    from importlib import resources
+
+    text = (resources.files("idapbc.scenarios.data") / f"{name}.toml").read_text()
+    head, rest = text.split("[controller]", 1)
+    rest = rest[rest.index("\n["):]  # drop the table up to the next one
+    path = tmp_path / f"{name}-plain.toml"
+    path.write_text(head + '[controller]\nlaw = "ida-pbc"\n' + rest)
+    return load_scenario(path, list(overrides))
+
+
+def test_adaptive_mass_removes_the_y_offset_and_finds_the_plant_mass(aras_adaptive, tmp_path):
+    """Figs. 7.24/7.25 in simulation, both legs of 7.2.1: plant 1.76 kg, controller 1.6 kg.  The plain law sags in
+    y; Theorem 5 (with the corrected sign) brings y to y*, m^ to 1.76 inside its box, (6.17) non-increasing."""
     sc, tr = aras_adaptive
     m = tr.metrics
     assert all(e["ok"] for e in m["expectations"].values()), m["expectations"]
-    assert tr.z_names == ("m_hat",)
+    assert tr.z_names == ("m_hat",) and len(m["legs"]) == 2
     m_hat = tr.z[:, 0]
     assert abs(m_hat[-1] - 1.76) < 0.02 * 1.76
     assert np.all(m_hat >= 1.2 - 1e-9) and np.all(m_hat <= 2.4 + 1e-9)
-    assert m["Hd_max_increase"] <= 1e-6  # the storage is (6.17) with the plant's mass
-    plain = IDAPBCController(sc.compiled, sc.bounds)
-    tp = _run(plain, sc.config["simulation"]["q0"], 30.0, {"m": 1.76})
+    assert m["Hd_max_increase"] <= 1e-6  # the storage is (6.17) with the plant's mass, per leg
+    tp = _plain_variant("aras-ucdr-adaptive", tmp_path, ["simulation.noise=0.0"]).run()
     y_plain = abs(tp.q[-1, 1] - tp.target[1])
     y_adapt = abs(tr.q[-1, 1] - tr.target[1])
     assert y_plain > 0.01 and y_adapt < y_plain / 5
@@ -53,10 +64,13 @@ def test_adaptive_mass_removes_the_y_offset_and_finds_the_plant_mass(aras_adapti
 
 
 def test_printed_adaptation_sign_moves_the_estimate_away(aras_adaptive):
-    """Erratum (6.14): m^' = gamma mu with the printed mu is the negative of the law that cancels the m~ terms of
+    """(single leg, continuous time)
+    Erratum (6.14): m^' = gamma mu with the printed mu is the negative of the law that cancels the m~ terms of
     (6.17); run with it, m^ ends on a bound of its box (m_up = 2.4: once above m the body rises above y*, and the
     printed law raises m^ further), farther from the plant's 1.76 than it started, and y never reaches y*."""
-    sc, tr = aras_adaptive
+    sc, _ = aras_adaptive
+    tr = _run(sc.controller, sc.config["simulation"]["q0"], 30.0, {"m": 1.76})
+    assert abs(tr.z[-1, 0] - 1.76) < 1e-3
     printed = _with_params(sc.controller, gamma=np.array(-2.0))
     tw = _run(printed, sc.config["simulation"]["q0"], 30.0, {"m": 1.76})
     assert tw.z[-1, 0] == pytest.approx(2.4, abs=1e-6)
@@ -317,9 +331,11 @@ def test_spatial_sliding_mode_printed_surface_is_unstable(spatial_smc):
 
 def test_joint_space_pd_is_theorem1_and_its_storage_decreases():
     sc = load_scenario("aras-ucdr-joint")
-    tr = sc.run()
-    assert all(e["ok"] for e in tr.metrics["expectations"].values()), tr.metrics["expectations"]
+    full = sc.run()
+    assert all(e["ok"] for e in full.metrics["expectations"].values()), full.metrics["expectations"]
+    tr = _run(sc.controller, sc.config["simulation"]["q0"], 25.0)  # leg 1 in continuous time, no noise
     assert tr.metrics["Hd_max_increase"] <= 1e-9 and tr.Hd[-1] < tr.Hd[0]
+    assert 1e-3 < tr.metrics["final_error"] < 0.02  # slow (IDA-PBC, aras-ucdr: 3.1e-4 at 25 s)
     q = sc.compiled.target
     u = sc.controller.unsaturated(q, np.zeros(3))
     assert np.allclose(u, IDAPBCController(sc.compiled).unsaturated(q, np.zeros(3)), atol=1e-8)
@@ -333,10 +349,13 @@ def test_joint_space_pd_is_theorem1_and_its_storage_decreases():
 
 
 def test_pd_gravity_on_x_y_leaves_theta_swinging():
-    """Figs. 7.26/7.27: x, y converge, theta is an undamped pendulum (the thesis: oscillatory in simulation)."""
+    """Figs. 7.26/7.27: x, y converge, theta is an undamped pendulum in continuous time (the thesis: oscillatory in
+    simulation); with the 100 Hz hold of the scenario its swing grows and the bar turns over."""
     sc = load_scenario("aras-ucdr-pdgc")
-    tr = sc.run()
-    assert all(e["ok"] for e in tr.metrics["expectations"].values()), tr.metrics["expectations"]
+    full = sc.run()
+    assert all(e["ok"] for e in full.metrics["expectations"].values()), full.metrics["expectations"]
+    assert np.max(np.abs(full.q[-1, :2] - full.target[:2])) < 1e-2 and np.max(np.abs(full.q[:, 2])) > np.pi
+    tr = _run(sc.controller, sc.config["simulation"]["q0"], 25.0)
     late = tr.t > 20.0
     assert np.max(np.abs(tr.q[late, :2] - tr.target[:2])) < 1e-4
     th = tr.q[late, 2] - tr.target[2]

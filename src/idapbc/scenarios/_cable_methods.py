@@ -131,6 +131,7 @@ def run_legs(scenario: Any) -> Trajectory:
     parts: list[Trajectory] = []
     legs_info = []
     t0 = 0.0
+    z = None
     for i, leg in enumerate(sim["legs"]):
         section = dict(base, **{k: v for k, v in leg.items() if k != "t_final"})
         try:
@@ -138,7 +139,9 @@ def run_legs(scenario: Any) -> Trajectory:
             cert = certify(design)
         except IdapbcError as exc:
             raise ScenarioError([f"simulation.legs[{i}]: {p_}" for p_ in exc.problems]) from exc
-        ctrl = IDAPBCController(compile_design(design, plant if plant.model is model else None), scenario.bounds)
+        law_sec = dict(scenario.config.get("controller", {}))  # the scenario's law, built on each leg's design
+        ctrl = IDAPBCController(compile_design(design, plant if plant.model is model else None), scenario.bounds,
+                                law=law_sec.pop("law", "ida-pbc"), params=law_sec)
         shift = t0
         # each leg restarts the zero-order hold at its start; its noise draws are seeded with seed + leg index
         opts = dict(realism, seed=None if realism["seed"] is None else int(realism["seed"]) + i)
@@ -146,19 +149,20 @@ def run_legs(scenario: Any) -> Trajectory:
             d_m, d_u = ([e.xreplace({tsym: tsym + shift}) for e in ex] if ex is not None and shift else ex for ex in exprs)
             traj = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u).run(
                 q, p, leg["t_final"], plant_params=plant_params, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
-                atol=sim.get("atol", 1e-10), method=native_method(sim), **opts)
+                atol=sim.get("atol", 1e-10), method=native_method(sim), z0=z, **opts)
         else:
             traj = simulate(ctrl, q, p, leg["t_final"], plant=plant, plant_params=plant_params,
                             method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
                             samples=sim.get("samples"),
                             matched=(lambda t, s=shift: matched(t + s)) if matched else None,
-                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, **opts)
+                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, z0=z, **opts)
         legs_info.append({"target": list(design.target), "t_start": t0, "t_final": leg["t_final"],
                           "final_error": traj.metrics["final_error"], "settling_time": traj.metrics["settling_time"],
                           "min_tension": traj.metrics.get("min_tension"), "certified": cert.ok,
                           "constants": dict(design.constants), "stop_reason": traj.metrics["stop_reason"]})
         parts.append(traj)
         q, p = traj.q[-1], traj.p[-1]
+        z = traj.z[-1] if traj.z is not None and traj.z.size else None  # the controller state runs on (m^, nu, ...)
         t0 += float(traj.t[-1])
         if traj.metrics["stop_reason"] != "completed":  # an event ended the run: later legs do not start
             break
@@ -178,4 +182,5 @@ def run_legs(scenario: Any) -> Trajectory:
     metrics["settling_time"] = None if st is None else st + legs_info[-1]["t_start"]
     meta = dict(parts[0].meta, legs=len(parts))
     return Trajectory(t=t, q=qs, p=cat("p"), u=us, u_unsat=cat("u_unsat"), Hd=Hd, lengths=lengths, target=last.target,
-                      coordinate_names=last.coordinate_names, input_names=last.input_names, metrics=metrics, meta=meta)
+                      coordinate_names=last.coordinate_names, input_names=last.input_names, metrics=metrics, meta=meta,
+                      z=cat("z"), z_names=last.z_names, monitors=cat("monitors"), monitor_names=last.monitor_names)
