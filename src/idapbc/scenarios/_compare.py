@@ -19,18 +19,23 @@ from idapbc.sim import Trajectory
 __all__ = ["compare", "comparison_row"]
 
 
-def comparison_row(traj: Trajectory, label: str = "") -> dict[str, Any]:
+def comparison_row(traj: Trajectory, label: str = "", bounds: Any = None) -> dict[str, Any]:
     """The metrics of one run for a comparison table.
 
     ``error``: final ``q - q*`` per coordinate; ``settling_time``: 2 % band (None: not settled); ``u_min``,
-    ``u_max`` per input; ``min_tension``; ``bound_active_s``: time with some input saturated (``u != u_unsat``);
+    ``u_max`` per input; ``min_tension``; ``bound_active_s``: time with some input held at a bound (the law's
+    value ``u_unsat`` outside ``[bounds.lower, bounds.upper]``; without bounds, ``u != u_unsat``);
     ``energy``: integral of ``|u|^2``; ``chattering``: total variation of u (sum over inputs of ``sum |du|``);
     ``Hd_increase``: the largest increase of the law's storage between samples.
     """
     t, u = traj.t, traj.u
     m = traj.metrics
     dt = np.diff(t)
-    active = np.any(np.abs(traj.u - traj.u_unsat) > 1e-12, axis=1)
+    if bounds is not None:
+        lo, hi = np.asarray(bounds.lower, dtype=float), np.asarray(bounds.upper, dtype=float)
+        active = np.any((traj.u_unsat < lo - 1e-12) | (traj.u_unsat > hi + 1e-12), axis=1)
+    else:
+        active = np.any(np.abs(traj.u - traj.u_unsat) > 1e-12, axis=1)
     row: dict[str, Any] = {
         "run": label or traj.meta.get("scenario", ""),
         "law": traj.meta.get("law", "ida-pbc"),
@@ -76,7 +81,7 @@ def compare(sources: Sequence[str], overrides: Sequence[str] | None = None) -> t
             starts.append((name, tuple(sorted(plant.items())), tuple(q0)))
             tr = sc.run()
             label = src if len(variants) == 1 else f"{src} [{parse_override(over[-1])[1]}]"
-            row = comparison_row(tr, label)
+            row = comparison_row(tr, label, sc.bounds)
             row.update(model=name, plant=plant, q0=q0)
             rows.append(row)
             trajs.append(tr)
