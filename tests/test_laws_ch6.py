@@ -203,6 +203,16 @@ def test_l2_gain_check_6_29_on_the_plain_and_the_robust_law(spidercam_runs):
     assert res["rhs"] - res["lhs"] > 0.0
 
 
+def test_robust_law_without_disturbance_keeps_hd_non_increasing():
+    """Without d, Hd' = -y^T Kv y - y^T K tanh(y/eps) <= 0 (y = G^T Md^-1 p): the smoothed sign term only dissipates
+    (planar UCDR, Fig. 7.2 design, unsaturated)."""
+    sc = load_scenario("planar-ucdr", ['controller.law="robust"', "controller.K=2.0", "controller.eps=0.1"])
+    ctrl = Controller(sc.controller.program)
+    tr = _run(ctrl, sc.config["simulation"]["q0"], 10.0)
+    assert tr.metrics["Hd_max_increase"] <= 1e-10 and tr.Hd[-1] < tr.Hd[0]
+    assert tr.metrics["final_error"] < 1e-2
+
+
 def test_robust_law_with_a_disturbance_it_was_not_tuned_for():
     """d = 0.8 + 0.6 sin(2t) on every cable (|d| up to 2.8 > lambda_min K = 1.5, and not square integrable):
     (6.28) does not apply; the loop stays bounded near q* (ultimate bound), and the sign term shrinks the offset
