@@ -392,3 +392,24 @@ def test_compare_runs_the_planar_comparison(capsys):
     assert ida["energy"] > 0 and smc["chattering"] > 0 and ida["bound_active_s"] == 0.0
     assert main(["compare", "planar-ucdr", "aras-ucdr-joint", "--set", "simulation.t_final=1"]) == 0
     assert "differ in plant or start" in capsys.readouterr().out
+
+
+def test_planar_sliding_surface_needs_the_error(planar_smc):
+    """(7.5) prints s = X' + Gamma X' (no error): with X* = 0 the surface drives (y, theta) to (0, 0), the anchors'
+    height, away from q*; with X - X* (as implemented) it converges (test above)."""
+    sc, _ = planar_smc
+    printed = _with_params(sc.controller, qstar=np.zeros(3))
+    tr = _run(printed, sc.config["simulation"]["q0"], 2.0)
+    e0, e1 = (np.linalg.norm(tr.q[k, 1:] - tr.target[1:]) for k in (0, -1))
+    assert e1 > e0
+
+
+def test_second_derivative_of_ln_cosh_in_6_15():
+    """(6.15) prints (1 + tanh^2 f*) where d^2/dy^2 ln cosh f = (1 - tanh^2 f) f_y^2 + tanh(f) f_yy (sech^2)."""
+    y = sp.Symbol("y", real=True)
+    f = sp.Function("f")(y)
+    lhs = sp.diff(sp.log(sp.cosh(f)), y, 2)
+    rhs = (1 - sp.tanh(f) ** 2) * sp.diff(f, y) ** 2 + sp.tanh(f) * sp.diff(f, y, 2)
+    assert sp.simplify((lhs - rhs).rewrite(sp.exp)) == 0
+    wrong = (1 + sp.tanh(f) ** 2) * sp.diff(f, y) ** 2 + sp.tanh(f) * sp.diff(f, y, 2)
+    assert sp.simplify((lhs - wrong).rewrite(sp.exp)) != 0
