@@ -413,3 +413,20 @@ def test_second_derivative_of_ln_cosh_in_6_15():
     assert sp.simplify((lhs - rhs).rewrite(sp.exp)) == 0
     wrong = (1 + sp.tanh(f) ** 2) * sp.diff(f, y) ** 2 + sp.tanh(f) * sp.diff(f, y, 2)
     assert sp.simplify((lhs - wrong).rewrite(sp.exp)) != 0
+
+
+def test_adaptive_mb_compensates_gravity_once_and_the_printed_sign_diverges():
+    """(6.19) as printed (grad V^ - grad Vd^ with grad Vd^ = grad phi^) would hold 2 m^ g at q*; the implemented
+    -G^+ diag(1, 1, 1/beta) grad phi^ holds m g.  The printed sign of mu in (6.21) drives m^ to its upper bound and
+    the mass far above y*."""
+    sc = load_scenario("spatial-ucdr-adaptive")
+    q = sc.compiled.target
+    model = sc.model
+    u = sc.controller.unsaturated(q, np.zeros(3), [0.0, 0.0, 0.0, 2.0, 3.0])
+    G = np.array(sp.Matrix(model.G).subs({**dict(zip(model.coordinates, q, strict=True)),
+                                          **dict(zip(model.parameter_symbols, model.param_values(), strict=True))}),
+                 dtype=float)
+    assert G @ u == pytest.approx([0.0, 2.0 * 9.81, 0.0], abs=1e-9)
+    printed = _with_params(sc.controller, gamma1=np.array(-0.1))
+    tr = _run(printed, sc.config["simulation"]["q0"], 300.0, {"m": 2.2, "b": 3.03})
+    assert tr.z[-1, 3] == pytest.approx(4.0) and tr.q[-1, 1] - q[1] > 0.3
