@@ -206,7 +206,7 @@ def _adaptive_mass(compiled: Any, params: Mapping[str, Any]) -> ControllerProgra
     _check_params(law, params, ("Kv", "gamma", "kappa", "m_low", "m_up", "m_hat0", "m_plant"))
     d, funcs, shape, c, k, fstar = _design_split(compiled, law)
     model = d.model
-    msym = _mass_symbol(model, law)
+    _mass_symbol(model, law)  # V must be proportional to the mass parameter m
     m0 = float(model.params["m"])
     gamma = _number(params, "gamma", law, positive=True)
     kappa = _number(params, "kappa", law, nonneg=True)
@@ -215,7 +215,6 @@ def _adaptive_mass(compiled: Any, params: Mapping[str, Any]) -> ControllerProgra
     if not lo <= mh0 <= hi:
         raise DesignError(f"law {law!r}: m_hat0 = {mh0} must lie in [m_low, m_up] = [{lo}, {hi}]")
     Kv = _matrix(params.get("Kv", compiled.Kv), model.m, "Kv")
-    del msym
     return ControllerProgram(
         law, model, compiled.target, adaptive_mass_law, adaptive_mass_storage, design=None, z_names=("m_hat",),
         z0=[mh0], z_box=[[lo, hi]],
