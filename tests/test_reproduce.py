@@ -31,8 +31,11 @@ def test_law_availability_follows_the_scenario_loader():
 
 def test_studies_whose_law_is_not_built_are_listed_with_the_reason(tmp_path):
     pending = [s for s in load_studies() if s.missing or not law_available(s.law)[0]]
-    assert pending, "every law built: then this test should check they run"
-    results = run_studies(pending, tmp_path, progress=False)
+    # every registered law is built (Chapters 5-7); a study of an unknown law or a missing design still says why
+    unbuilt = Study(figure="9.8", section="x", caption="c", claim="c", law="no-such-law-xyz", law_ref="(9.9)",
+                    scenario="ball-beam")
+    missing = Study(figure="9.7", section="x", caption="c", claim="c", missing="a design of [999]", scenario="ball-beam")
+    results = run_studies([*pending, unbuilt, missing], tmp_path, progress=False)
     for r in results:
         assert r.verdict == "not reproduced"
         assert (r.study.law in r.reason and "not built yet" in r.reason) or r.study.missing in r.reason
@@ -59,7 +62,7 @@ def test_reproduce_two_studies_writes_a_self_contained_report(tmp_path, capsys):
     for r in out:
         assert set(r) >= {"figure", "scenario", "verdict", "metrics"}
     bb, vtol = out
-    assert vtol["verdict"] == "not reproduced"
+    assert vtol["verdict"] == "reproduced" and vtol["scenario"] == "vtol-two-phase"  # Remark 7 (Chapter 5 laws)
     # Ball and beam (REFERENCE.md): max |u| = 9.86 < 15 and max |p| = 1.637 hold; the printed c_p = 2 does not,
     # because (5.7) lacks the factor 2 (c_p = 2.83): the verdict says so and cites the erratum.
     assert bb["verdict"] == "differs"
