@@ -260,3 +260,14 @@ def test_simulate_batch_takes_and_keeps_the_controller_state(observer):
     assert res.trajectories[1, 0, 6] == pytest.approx(0.2) and res.trajectories[0, 0, 6] == 0.0
     with pytest.raises(Exception, match="z0 has shape"):
         simulate_batch(loop, q0, t_final=1.0, z0=[0.0])
+
+
+def test_printed_tanh_does_not_overflow():
+    import math
+
+    from idapbc.numeric._program import Printer
+
+    x = sp.Symbol("x", real=True)
+    text = Printer().doprint(sp.tanh(x))
+    for v in (-1e6, -400.0, -1.0, 0.0, 0.3, 400.0, 1e6):
+        assert eval(text, {"math": math, "x": v}) == pytest.approx(math.tanh(v), abs=3e-16)  # noqa: S307

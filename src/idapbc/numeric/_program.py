@@ -34,8 +34,8 @@ __all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch",
 
 
 class Printer(PythonCodePrinter):
-    """SymPy's Python printer; ``tanh(a)`` is printed as ``1 - 2/(exp(2a) + 1)`` (one ``exp``, about three times
-    cheaper than libm's ``tanh``; absolute error below 3e-16, exact limits +-1 for large |a|)."""
+    """SymPy's Python printer; ``tanh(a)`` is printed as ``1 - 2/(exp(min(2a, 700)) + 1)`` (one ``exp``, about three
+    times cheaper than libm's ``tanh``; absolute error below 3e-16, exact limits +-1 for large |a|, no overflow)."""
 
     fast_tanh = True
 
@@ -56,7 +56,9 @@ class Printer(PythonCodePrinter):
         arg = self._print(expr.args[0])
         if not self.fast_tanh:
             return f"math.tanh({arg})"
-        return f"(1.0 - 2.0/(math.exp(2.0*({arg})) + 1.0))"
+        # the exponent is capped: Python's math.exp raises OverflowError beyond ~709 (compiled code gives inf, and
+        # 1 - 2/(e^700 + 1) is already 1.0 in double precision)
+        return f"(1.0 - 2.0/(math.exp(min(2.0*({arg}), 700.0)) + 1.0))"
 
 
 def rename(expr: Any, sub: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
