@@ -1,10 +1,24 @@
 """Certificates: the checks that make a design trustworthy.
 
-A check passes only when its condition holds: the matching residuals (2.16),
-(2.17) are proved identically zero (or, past the symbolic time budget, are
-below tolerance at many seeded points in high precision, marked as such) *and*
-evaluate below 1e-9 at seeded random configurations and momenta; Md > 0;
-grad Vd(q*) = 0; Hess Vd(q*) > 0; q* is an equilibrium (3.12); Kv > 0.
+A check is ok only when its condition is *proved*: the matching residuals
+(2.16), (2.17) reduce to zero symbolically (or by a named structural theorem,
+e.g. Theorem 1's ``G_perp grad l_i = 0``) and evaluate below 1e-9 at seeded
+random configurations and momenta; Md > 0; grad Vd(q*) = 0; Hess Vd(q*) > 0;
+q* is an equilibrium (3.12); Kv > 0; for cable robots the static tensions at
+q* are positive and inside the bounds.
+
+A matching residual has one of three outcomes (``Check.status``):
+
+* ``"proved"``: identically zero (the method names the route);
+* ``"failed"``: the symbolic reduction finished without reaching zero, or a
+  point was found where the residual is not zero.  The value reported is the
+  largest one found by maximising ``log |residual|`` from the seeded samples
+  and from the maximisers of every ``exp`` argument (a narrow bump such as
+  ``exp(-1e6 |q - q0|^2)`` is invisible at random points);
+* ``"unproved"``: the symbolic work ran out of its time budget and no nonzero
+  value was found.  ``Certificate.ok`` is then false unless the caller
+  passes ``accept_unproved=True``, and the summary says the check was
+  accepted unproved.
 
 A design whose constants were computed from the model's parameter values
 (``design.structure["exact_parameters"] = True``, e.g. the cart-pole of
@@ -14,6 +28,7 @@ proved with the exact (rational) parameter values substituted.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,34 +47,72 @@ __all__ = ["Certificate", "Check", "certify"]
 TOL = 1e-9
 
 
+STATUSES = ("proved", "failed", "unproved")
+
+
 @dataclass(frozen=True)
 class Check:
-    """One certificate condition: ``ok``, the worst ``residual`` and how it was established."""
+    """One certificate condition: ``ok``, the worst ``residual``, how it was established and its ``status``.
+
+    ``status`` is ``"proved"`` (then ``ok``), ``"failed"`` or ``"unproved"`` (no proof within the time
+    budget and no counterexample found; ``ok`` is false).  Left empty, it follows ``ok``.
+    """
 
     name: str
     ok: bool
     residual: float
     method: str
     detail: str = ""
+    status: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.status:
+            object.__setattr__(self, "status", "proved" if self.ok else "failed")
+        if self.status not in STATUSES:
+            raise ValueError(f"Check.status must be one of {STATUSES}, got {self.status!r}")
+        if self.ok != (self.status == "proved"):
+            raise ValueError(f"Check {self.name!r}: ok = {self.ok} contradicts status {self.status!r}")
 
     def to_dict(self) -> dict[str, Any]:
         res = self.residual if np.isfinite(self.residual) else None
-        return {"ok": bool(self.ok), "residual": res, "method": self.method, "detail": self.detail}
+        return {"ok": bool(self.ok), "status": self.status, "residual": res, "method": self.method, "detail": self.detail}
 
 
 @dataclass(frozen=True)
 class Certificate:
-    """The result of :func:`certify`: every check with its residual and method."""
+    """The result of :func:`certify`: every check with its residual, method and status.
+
+    ``ok`` is true when every check is proved, or, with ``accept_unproved``, when the checks that are
+    not proved are all ``"unproved"`` (none failed).
+    """
 
     design_method: str
     checks: tuple[Check, ...]
     seed: int
     points: int
     seconds: float
+    accept_unproved: bool = False
+
+    @property
+    def failed(self) -> tuple[Check, ...]:
+        return tuple(c for c in self.checks if c.status == "failed")
+
+    @property
+    def unproved(self) -> tuple[Check, ...]:
+        return tuple(c for c in self.checks if c.status == "unproved")
 
     @property
     def ok(self) -> bool:
-        return all(c.ok for c in self.checks)
+        return not self.failed and (self.accept_unproved or not self.unproved)
+
+    @property
+    def status(self) -> str:
+        """``"certified"``, ``"accepted unproved"`` (``accept_unproved`` let unproved checks pass), ``"unproved"`` or ``"failed"``."""
+        if self.failed:
+            return "failed"
+        if self.unproved:
+            return "accepted unproved" if self.accept_unproved else "unproved"
+        return "certified"
 
     def __getitem__(self, name: str) -> Check:
         for c in self.checks:
@@ -70,19 +123,30 @@ class Certificate:
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return {c.name: c.to_dict() for c in self.checks}
 
+    def headline(self) -> str:
+        """``all ok``, ``FAILED``, ``UNPROVED`` or ``ACCEPTED UNPROVED (...)``."""
+        if self.status == "certified":
+            return "all ok"
+        if self.status == "accepted unproved":
+            return f"ACCEPTED UNPROVED (--accept-unproved): {', '.join(c.name for c in self.unproved)} not proved"
+        return "FAILED" if self.status == "failed" else "UNPROVED"
+
     def summary(self) -> str:
-        lines = [f"certificate ({'all ok' if self.ok else 'FAILED'}; {self.points} seeded points, seed {self.seed}, {self.seconds:.2f} s)"]
+        lines = [f"certificate ({self.headline()}; {self.points} seeded points, seed {self.seed}, {self.seconds:.2f} s)"]
+        tag = {"proved": "ok", "failed": "FAIL", "unproved": "UNPROVED"}
         for c in self.checks:
-            lines.append(f"  [{'ok' if c.ok else 'FAIL'}] {c.name}: residual {c.residual:.2e} ({c.method})")
+            lines.append(f"  [{tag[c.status]}] {c.name}: residual {c.residual:.2e} ({c.method})")
+            if c.status != "proved" and c.detail:
+                lines.append(f"      {c.detail}")
         return "\n".join(lines)
 
     def raise_for_failure(self) -> None:
-        bad = [c for c in self.checks if not c.ok]
+        bad = [c for c in self.checks if c.status == "failed" or (c.status == "unproved" and not self.accept_unproved)]
         if bad:
-            raise CertificateError(
-                [f"{c.name} failed: residual {c.residual:.3g}. {c.detail}" for c in bad],
-                header=f"design {self.design_method!r} is not certified ({len(bad)} failed checks)",
-            )
+            problems = [f"{c.name} {'failed' if c.status == 'failed' else 'is unproved'}: residual {c.residual:.3g}. {c.detail}"
+                        for c in bad]
+            kind = "not certified" if self.failed else "unproved"
+            raise CertificateError(problems, header=f"design {self.design_method!r} is {kind} ({len(bad)} checks)")
 
 
 def _short(expr: Any, limit: int = 400) -> str:
@@ -105,17 +169,12 @@ class _Evaluator:
         self.ps = rng.normal(size=(points, model.n))
         self.q_star = design.target
 
-    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, extra: int = 0,
-               with_p: bool = True) -> np.ndarray:
-        """Entries of ``expr`` at the seeded (q, p) points, at ``at`` (with p = 0), or at ``extra`` new points."""
+    def values(self, expr: sp.MatrixBase, at: Sequence[Sequence[float]] | None = None, with_p: bool = True) -> np.ndarray:
+        """Entries of ``expr`` at the seeded (q, p) points, or at the configurations ``at`` (with p = 0)."""
         f = sp.lambdify(self.args, expr, modules="mpmath", cse=True)
         out = []
         with mpmath.workdps(self.dps):
-            if extra:
-                rng = np.random.default_rng(self.seed + 1)
-                qs = self.model.sample_configurations(extra, seed=self.seed + 1)
-                pts = list(zip(qs, rng.normal(size=(extra, self.model.n)), strict=True))
-            elif at is None:
+            if at is None:
                 pts = [(q, p if with_p else np.zeros(self.model.n)) for q, p in zip(self.qs, self.ps, strict=True)]
             else:
                 pts = [(q, np.zeros(self.model.n)) for q in at]
@@ -159,12 +218,124 @@ def _projected_values(ev: _Evaluator, bracket: sp.MatrixBase, at: Sequence[Seque
     return np.array(out, dtype=complex)
 
 
+def _log_abs(values: Any) -> float:
+    """``log max |v|`` over the entries (``-inf`` for all zeros): finite even where floats underflow."""
+    best = -math.inf
+    for v in values:
+        a = abs(v)
+        if a != 0:
+            best = max(best, float(mpmath.log(a)))
+    return best
+
+
+def _exp_arguments(residual: sp.MatrixBase, model: Any) -> list[sp.Expr]:
+    """Arguments of ``exp`` in the residual, with the parameter values substituted (functions of q only)."""
+    coords = set(model.coordinates)
+    subs = dict(model.parameters)
+    out = []
+    for atom in sp.Matrix(residual).atoms(sp.exp):
+        arg = atom.args[0].subs(subs)
+        if arg.free_symbols and arg.free_symbols <= coords:
+            out.append(arg)
+    out.sort(key=sp.default_sort_key)
+    return out[:8]
+
+
+def _search_worst(ev: _Evaluator, residual: sp.MatrixBase, projected: bool, seconds: float = 6.0) -> tuple[float, list[float], int]:
+    """Largest ``|residual|`` found: maximise ``log |r|`` (Nelder-Mead, in the domain) from the worst samples.
+
+    Starts: the three samples with the largest residual, and the maximisers of every ``exp`` argument
+    (found from the samples), so a narrow bump is found where random points miss it.  Returns the value,
+    the configuration (and momenta) where it was found, and the number of evaluations.
+    """
+    from scipy.optimize import minimize
+
+    model = ev.model
+    n = model.n
+    res = sp.Matrix(residual)
+    with_p = bool(res.free_symbols & set(model.momenta))
+    dom = np.array(model.domain, dtype=float)
+    lo = np.concatenate([dom[:, 0], np.full(n, -3.0)]) if with_p else dom[:, 0]
+    hi = np.concatenate([dom[:, 1], np.full(n, 3.0)]) if with_p else dom[:, 1]
+    if projected and model.m < n:
+        f = sp.lambdify(ev.args, sp.Matrix.vstack(res.reshape(n, 1), sp.Matrix(model.G).reshape(n * model.m, 1)),
+                        modules="mpmath", cse=True)
+    else:
+        f = sp.lambdify(ev.args, res, modules="mpmath", cse=True)
+    deadline = time.perf_counter() + seconds
+    count = [0]
+    best: list[Any] = [-math.inf, None]
+
+    def value(z: np.ndarray) -> Any:
+        q = z[:n]
+        p = z[n:] if with_p else np.zeros(n)
+        vals = [mpmath.mpf(float(v)) for v in (*q, *p)] + ev.pvals
+        out = f(*vals)
+        flat = list(out) if isinstance(out, mpmath.matrix) else [v for row in sp.Matrix(out).tolist() for v in row]
+        if projected and model.m < n:
+            x = mpmath.matrix(flat[:n])
+            G = mpmath.matrix(n, model.m)
+            for i in range(n):
+                for j in range(model.m):
+                    G[i, j] = flat[n + i * model.m + j]
+            coef = mpmath.lu_solve(G.T * G, G.T * x)
+            flat = list(x - G * coef)
+        return flat
+
+    def objective(z: np.ndarray) -> float:
+        count[0] += 1
+        if time.perf_counter() > deadline:
+            raise TimeoutError
+        z = np.clip(z, lo, hi)
+        try:
+            with mpmath.workdps(ev.dps):
+                val = _log_abs(value(z))
+        except (ZeroDivisionError, ValueError, TypeError, OverflowError):
+            return 1e300
+        if val > best[0]:
+            best[0], best[1] = val, z.copy()
+        return -val if math.isfinite(val) else 1e300
+
+    samples = [np.concatenate([q, p]) if with_p else np.asarray(q, dtype=float) for q, p in zip(ev.qs, ev.ps, strict=True)]
+    starts: list[np.ndarray] = []
+    try:
+        scored = sorted(samples, key=objective)
+        starts.extend(scored[:3])
+        # maximisers of the exp arguments: where a narrow bump lives
+        for arg in _exp_arguments(res, model):
+            g = sp.lambdify(list(model.coordinates), arg, modules="numpy")
+            with np.errstate(all="ignore"):
+                vals = [float(g(*s[:n])) for s in samples]
+            s0 = samples[int(np.nanargmax(vals))]
+            r = minimize(lambda q: -float(g(*q)), s0[:n], method="Nelder-Mead", bounds=list(zip(dom[:, 0], dom[:, 1], strict=True)),
+                         options={"maxfev": 400 * n, "xatol": 1e-12, "fatol": 1e-12})
+            starts.insert(0, np.concatenate([r.x, s0[n:]]))
+        for z0 in starts:
+            for scale in (0.05, 1e-3, 1e-5):
+                simplex = np.vstack([z0] + [z0 + scale * (hi - lo) * np.eye(len(z0))[i] for i in range(len(z0))])
+                minimize(objective, z0, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
+                         options={"maxfev": 150 * len(z0), "initial_simplex": np.clip(simplex, lo, hi), "xatol": 1e-14, "fatol": 1e-6})
+    except TimeoutError:
+        pass
+    if best[1] is None:
+        return 0.0, [], count[0]
+    return float(mpmath.exp(best[0])) if best[0] < 700 else math.inf, [float(v) for v in best[1]], count[0]
+
+
+def _where(model: Any, z: Sequence[float]) -> str:
+    names = list(model.coordinate_names) + [f"p_{c}" for c in model.coordinate_names]
+    return "(" + ", ".join(f"{nm} = {v:.7g}" for nm, v in zip(names, z, strict=False)) + ")"
+
+
 def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None,
                     projected: bool = False, prefer_structural: bool = False, exact: dict[sp.Symbol, sp.Expr] | None = None) -> Check:
+    """A matching residual: proved zero, failed (with the largest value found) or unproved (out of time)."""
     vals = _projected_values(ev, residual) if projected else ev.values(residual)
     worst = float(np.max(np.abs(vals))) if vals.size else float("inf")
-    numeric_ok = vals.shape[0] > 0 and worst < TOL
-    if vals.shape[0] > 0 and worst > 1e3 * TOL:  # clearly nonzero: no simplification can make it vanish
+    if vals.shape[0] == 0:
+        return Check(name, False, worst, "not evaluable", "the residual could not be evaluated at any seeded point "
+                     "(every point is a singularity of the design): check the model's domain and the design's formulas")
+    if worst > 1e3 * TOL:  # clearly nonzero: no simplification can make it vanish
         proof = ZeroProof("unknown", "numerically nonzero")
         structural = None
     elif projected:  # no symbolic G_perp: only a structural proof can apply
@@ -181,24 +352,75 @@ def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: 
                "direct simplification exceeded its budget" if proof.budget_exceeded else "direct simplification did not reach 0")
         proof, method = structural[1], f"structural: {structural[0]} ({structural[1].method}; {why})"
     if proof.proved:
-        ok = numeric_ok
-        detail = "" if ok else f"the residual simplifies to 0 but evaluates to {worst:.3g} at a sample point: {_short(residual)}"
-    elif numeric_ok:
-        # No proof: rest on many more seeded points, and say so.
-        more = ev.values(residual, extra=4 * len(ev.qs))
-        worst = max(worst, float(np.max(np.abs(more)))) if more.size else float("inf")
-        reason = "symbolic budget exceeded" if proof.budget_exceeded else "symbolic simplification did not reach 0"
-        ok = bool(more.size) and worst < TOL
-        method = f"numeric only ({reason}): {vals.shape[0] + more.shape[0]} seeded points at {ev.dps} digits"
-        detail = "not proved symbolically" if ok else f"residual = {_short(residual)}"
-    else:
-        ok = False
-        detail = f"residual = {_short(residual)}"
-    return Check(name, ok, worst, method, detail)
+        if worst < TOL:
+            return Check(name, True, worst, method)
+        return Check(name, False, worst, method,
+                     f"the residual simplifies to 0 but evaluates to {worst:.3g} at a sample point: {_short(residual)}")
+    # Not proved: look for the largest value (a counterexample), from the samples.
+    found, at, evals = _search_worst(ev, residual, projected)
+    value = max(worst, found)
+    where = f" at {_where(ev.model, at)}" if at and found >= worst else ""
+    search = f"largest |residual| found {value:.3g}{where} ({len(ev.qs)} seeded points + {evals} evaluations maximising log |residual|)"
+    if value >= TOL:
+        return Check(name, False, value, f"nonzero: {search}",
+                     f"the residual is not zero{where}: |residual| = {value:.3g}; residual = {_short(residual)}", status="failed")
+    if proof.budget_exceeded:
+        return Check(name, False, value, f"unproved: no symbolic proof within {budget:g} s; {search}",
+                     f"not proved within {budget:g} s (the residual is small wherever it was evaluated, which proves nothing): "
+                     "raise the budget (--set certificate.budget=SECONDS, certify(budget=...)) or accept it unproved "
+                     "(--accept-unproved, certify(accept_unproved=True))", status="unproved")
+    return Check(name, False, value, f"failed: the symbolic reduction finished without reaching 0 ({proof.method}); {search}",
+                 f"the residual does not reduce to 0 (a small value at the samples does not make it zero): "
+                 f"residual = {_short(residual)}", status="failed")
+
+
+def _tension_check(design: Design, tension_bounds: tuple[Any, Any] | None, lengths: bool) -> Check:
+    """Static feasibility of a cable robot: the tensions holding q* (p = 0) are positive and inside the bounds.
+
+    At q* the law (2.15) gives ``u* = G^+ grad V(q*)`` (``grad Vd(q*) = 0``); with more cables than degrees
+    of freedom, the tensions the controller would use (:func:`idapbc.model.distribute_tensions`).
+    """
+    from idapbc.model import distribute_tensions
+
+    model = design.model
+    m = model.m
+    lo_b, hi_b = tension_bounds if tension_bounds is not None else (None, None)
+    lo = np.broadcast_to(np.asarray(0.0 if lo_b is None else lo_b, dtype=float), (m,)).copy()
+    hi = np.broadcast_to(np.asarray(np.inf if hi_b is None else hi_b, dtype=float), (m,)).copy()
+    args = list(model.coordinates) + list(model.parameters)
+    G = np.asarray(sp.lambdify(args, model.G, modules="numpy")(*design.target, *model.param_values()), dtype=float).reshape(model.n, m)
+    w = np.asarray(sp.lambdify(args, model.grad_V, modules="numpy")(*design.target, *model.param_values()), dtype=float).reshape(-1)
+    with np.errstate(all="ignore"):
+        u = distribute_tensions(G, w, lo, hi)
+    names = list(model.input_names)
+    where = "[" + ", ".join(f"{nm} = {v:.6g}" for nm, v in zip(names, u, strict=True)) + "]"
+    method = f"static tensions at q* (p = 0): {where}; bounds [{', '.join(f'{v:g}' for v in lo)}] .. [{', '.join(f'{v:g}' for v in hi)}]"
+    if not np.all(np.isfinite(u)) or not np.allclose(G @ u, w, rtol=1e-9, atol=1e-9 * (1 + np.max(np.abs(w)))):
+        return Check("static_tensions_feasible", False, math.inf, method,
+                     "no cable tensions hold q*: G(q*) has lost rank or gravity cannot be balanced there; choose another target")
+    problems = []
+    margin = math.inf
+    for i, (nm, ui) in enumerate(zip(names, u, strict=True)):
+        c_note = f" (the Theorem 1 constant c{i + 1} is this tension)" if lengths else ""
+        floor = max(lo[i], 0.0)
+        margin = min(margin, ui - floor, hi[i] - ui)
+        if ui <= 0.0:
+            problems.append(f"cable {i + 1} ({nm}) would have to push: tension {ui:.6g} <= 0{c_note}, short of "
+                            f"{'the lower bound ' + format(lo[i], 'g') + ' by ' + format(lo[i] - ui, '.6g') if lo[i] > 0 else 'positive by ' + format(-ui, '.6g')}")
+        elif ui < lo[i]:
+            problems.append(f"cable {i + 1} ({nm}): tension {ui:.6g} below its lower bound {lo[i]:g} by {lo[i] - ui:.6g}{c_note}")
+        elif ui > hi[i]:
+            problems.append(f"cable {i + 1} ({nm}): tension {ui:.6g} above its upper bound {hi[i]:g} by {ui - hi[i]:.6g}{c_note}")
+    if problems:
+        return Check("static_tensions_feasible", False, float(margin), method,
+                     "; ".join(problems) + ": the target is outside the statically feasible workspace "
+                     "(see 'idapbc workspace'); move it, or change the bounds")
+    return Check("static_tensions_feasible", True, float(margin), method + " (residual: smallest margin to a bound)")
 
 
 def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 20.0, dps: int = 30,
-            raise_on_failure: bool = True) -> Certificate:
+            raise_on_failure: bool = True, accept_unproved: bool = False,
+            tension_bounds: tuple[Any, Any] | None = None) -> Certificate:
     """Check a design; raise :class:`CertificateError` naming each failed condition.
 
     Parameters
@@ -214,6 +436,12 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
         Decimal digits of the numeric cross-check.
     raise_on_failure : bool
         If false, return the failed certificate instead of raising.
+    accept_unproved : bool
+        Let checks whose proof ran out of time (status ``"unproved"``, no counterexample found) pass;
+        the certificate's status and summary say so.  Failed checks still fail.
+    tension_bounds : (lower, upper) or None
+        For cable robots (``input_kind == "tension"``): the tension bounds (numbers or one per cable, None for
+        none) that the static tensions at q* must respect; default: positive tensions.
 
     Examples
     --------
@@ -250,6 +478,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     else:
         pot = design.potential_bracket() if projected else design.potential_residual()
     structural_pot = None
+    lengths_theorem1 = False
     th1 = design.structure.get("theorem1")
     if th1 is not None and design.Md_equals_M:
         funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
@@ -262,6 +491,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
             # Cable lengths: grad l_i is literally -(column i of G), and G_perp G = 0 by construction.
             proof = prove_zero(Jt + sp.Matrix(model.G), budget=max(budget, 5.0)) if Jt.shape == model.G.shape else ZeroProof("unknown", "")
             lengths = proof.proved
+            lengths_theorem1 = lengths
             if not lengths and not projected:
                 proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=max(budget, 5.0))
         structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0"
@@ -326,7 +556,11 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     kv = float(np.linalg.eigvalsh(design.Kv)[0])
     checks.append(Check("Kv_positive_definite", kv > 0, kv, "smallest eigenvalue of Kv"))
 
-    cert = Certificate(design.method, tuple(checks), seed, points, time.perf_counter() - start)
+    # static feasibility of cable robots ----------------------------------------------
+    if model.input_kind == "tension":
+        checks.append(_tension_check(design, tension_bounds, lengths_theorem1))
+
+    cert = Certificate(design.method, tuple(checks), seed, points, time.perf_counter() - start, accept_unproved)
     if raise_on_failure:
         cert.raise_for_failure()
     return cert
