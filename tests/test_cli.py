@@ -8,10 +8,10 @@ from idapbc.scenarios import load_scenario
 from idapbc.sim import Trajectory
 
 
-def run_json(capsys, *args):
+def run_json(capsys, *args, status=0):
     code = main(["run", "planar-ucdr", "--json", *args])
     out, err = capsys.readouterr()
-    assert code == 0, err
+    assert code == status, err
     return json.loads(out)
 
 
@@ -37,15 +37,19 @@ def test_other_targets_on_manifold(capsys, target):
 
 
 def test_plant_mismatch_override(capsys):
-    rep = run_json(capsys, "--set", "plant.params.m=2.2", "--set", "simulation.t_final=5")
-    assert rep["final_error"] > 1e-3  # potential shaping with a wrong mass settles off target
+    # potential shaping with a wrong mass settles off target: the expectation final_error_max fails, exit status 1
+    rep = run_json(capsys, "--set", "plant.params.m=2.2", "--set", "simulation.t_final=5", status=1)
+    assert rep["final_error"] > 1e-3
+    assert rep["expectations"]["final_error_max"]["ok"] is False and rep["ok"] is False
+    assert rep["stop_reason"] == "completed"
 
 
 def test_human_summary_and_out_dir(capsys, tmp_path):
     code = main(["run", "planar-ucdr", "--set", "simulation.t_final=3", "--out", str(tmp_path)])
     out, _ = capsys.readouterr()
-    assert code == 0
+    assert code == 1  # 3 s is too short for final_error_max = 1e-3: an expectation NOT MET is exit status 1
     assert "final error" in out and "certificate (all ok" in out and "min tension" in out
+    assert "stop reason: completed" in out and "result: FAILED (expected final_error_max NOT MET)" in out
     for name in ("trajectory.npz", "report.json", "q.png", "u.png", "Hd.png"):
         assert (tmp_path / name).stat().st_size > 0
     traj = Trajectory.load(tmp_path / "trajectory.npz")

@@ -19,6 +19,9 @@ __all__ = [
     "BoundsError",
     "ScenarioError",
     "SimulationError",
+    "ResourceError",
+    "available_memory",
+    "check_memory",
 ]
 
 
@@ -63,3 +66,36 @@ class ScenarioError(IdapbcError):
 
 class SimulationError(IdapbcError):
     """A simulation could not be set up or run."""
+
+
+class ResourceError(IdapbcError):
+    """A request would need more memory (or time) than the machine has: a budget was exceeded."""
+
+
+def available_memory() -> int:
+    """Bytes of physical memory available now (``sysconf``), or 4 GiB where that is unknown."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return 4 << 30
+
+
+def check_memory(nbytes: float, what: str, fix: str, *, fraction: float = 0.5) -> None:
+    """Raise :class:`ResourceError` before allocating ``nbytes`` if that exceeds ``fraction`` of the free memory.
+
+    ``what`` names the allocation (e.g. ``"200,000 trajectory samples x 6 states"``), ``fix`` how to shrink it.
+    """
+    limit = fraction * available_memory()
+    if not nbytes <= limit:  # also rejects nan
+        raise ResourceError(f"{what} needs about {_size(nbytes)}, more than the {_size(limit)} allowed "
+                            f"({fraction:.0%} of the free memory): {fix}")
+
+
+def _size(nbytes: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(nbytes) < 1024 or unit == "PiB":
+            return f"{nbytes:.3g} {unit}"
+        nbytes /= 1024
+    return f"{nbytes:.3g} PiB"

@@ -4,20 +4,60 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from idapbc.cli._workspace import add_workspace_parser
 from idapbc.errors import IdapbcError
 from idapbc.model import list_models, list_ph_models
 from idapbc.scenarios import list_scenarios, load_scenario
-from idapbc.sim import Trajectory, atomic_write_bytes, json_safe
+from idapbc.sim import Trajectory, atomic_write_bytes
 
-__all__ = ["main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_RUN_FAILED", "dumps", "main"]
+
+EXIT_OK = 0  # completed, every expectation met
+EXIT_RUN_FAILED = 1  # the run stopped early (stop_reason other than "completed") or an expectation was not met
+EXIT_BAD_INPUT = 2  # bad input, a rejected (or unproved) design, or an internal error
+EXIT_INTERRUPTED = 130  # Ctrl-C
 
 
+def _strict(obj: Any) -> Any:
+    """Nested data with NumPy values converted and non-finite floats as ``None`` (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _strict(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
+def dumps(obj: Any) -> str:
+    """Strict JSON text (no NaN or Infinity: null)."""
+    return json.dumps(_strict(obj), indent=2, allow_nan=False)
+
+
+def run_status(traj: Trajectory) -> int:
+    """0 when the run completed and met every expectation, else 1."""
+    m = traj.metrics
+    stopped = m.get("stop_reason", "completed") != "completed"
+    unmet = any(not e["ok"] for e in m.get("expectations", {}).values())
+    return EXIT_RUN_FAILED if stopped or unmet else EXIT_OK
 
 
 def report(traj: Trajectory) -> dict[str, Any]:
@@ -31,7 +71,9 @@ def report(traj: Trajectory) -> dict[str, Any]:
     out["constants"] = traj.meta.get("constants", {})
     out["coordinates"] = list(traj.coordinate_names)
     out["inputs"] = list(traj.input_names)
-    return json_safe(out)
+    out["certificate_status"] = traj.meta.get("certificate_status", "certified")
+    out["ok"] = run_status(traj) == EXIT_OK
+    return _strict(out)
 
 
 def _fmt_vec(names: Sequence[str], values: Sequence[float]) -> str:
@@ -42,6 +84,7 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
     m = traj.metrics
     t = m["timings"]
     st = m["settling_time"]
+    stop = m.get("stop_reason", "completed")
     lines = [
         f"scenario {traj.meta.get('scenario')} ({traj.meta.get('source')})",
         traj.meta.get("design", ""),
@@ -49,6 +92,7 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
         "closed loop:",
         f"  q0 = {_fmt_vec(traj.coordinate_names, traj.meta['q0'])}",
         f"  q* = {_fmt_vec(traj.coordinate_names, m['target'])}",
+        f"  stop reason: {stop}" + ("" if stop == "completed" else f" at t = {traj.t[-1]:.6g} s (the run did not complete)"),
         f"  q(T) = {_fmt_vec(traj.coordinate_names, traj.q[-1])}   (T = {m['t_final']:g} s)",
         f"  final error |q(T) - q*| = {m['final_error']:.3e}",
         f"  2% settling time = {'not settled' if st is None else f'{st:.3f} s'}",
@@ -63,13 +107,17 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
     for name, e in m.get("expectations", {}).items():
         lines.append(f"  expected {name} {e['limit']:g}: {'ok' if e['ok'] else 'NOT MET'}")
     lines.append("timings: " + ", ".join(f"{k} = {v:.3f} s" for k, v in t.items()))
+    lines.append("result: " + ("ok" if run_status(traj) == EXIT_OK else
+                               "FAILED (" + ", ".join([f"stopped: {stop}"] * (stop != "completed")
+                                                      + [f"expected {k} NOT MET" for k, e in m.get("expectations", {}).items()
+                                                         if not e["ok"]]) + ")"))
     return "\n".join(lines)
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
     scen, models, ph_models = list_scenarios(), list_models(), list_ph_models()
     if args.json:
-        print(json.dumps({"scenarios": scen, "models": models, "port_hamiltonian_models": ph_models}, indent=2))
+        print(dumps({"scenarios": scen, "models": models, "port_hamiltonian_models": ph_models}))
         return 0
     print("scenarios (idapbc run NAME):")
     for k, v in scen.items():
@@ -83,83 +131,117 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_out(out: str | None) -> Path | None:
+    """Fail before any computation when ``--out`` cannot be written: an existing file, or a read-only place."""
+    if out is None:
+        return None
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise IdapbcError(f"--out {out}: exists and is not a directory; give a directory (it is created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".idapbc-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise IdapbcError(f"--out {out}: cannot write there ({exc.strerror or exc}); choose a writable directory") from None
+    return path
+
+
+def _scenario_overrides(args: argparse.Namespace) -> list[str] | None:
+    sets = list(args.set or [])
+    if getattr(args, "accept_unproved", False):
+        sets.append("certificate.accept_unproved=true")
+    if getattr(args, "budget", None) is not None:
+        sets.append(f"certificate.budget={args.budget!r}")
+    return sets or None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario, args.set or None)
+    out = _check_out(args.out)
+    scenario = load_scenario(args.scenario, _scenario_overrides(args))
     traj = scenario.run()
-    if args.out:
-        out = Path(args.out)
+    if out is not None:
         traj.save(out / "trajectory.npz")
         traj.plot(out)
-        text = json.dumps(report(traj), indent=2).encode()
+        text = dumps(report(traj)).encode()
         atomic_write_bytes(out / "report.json", lambda fh: fh.write(text))
     if args.json:
-        print(json.dumps(report(traj), indent=2))
+        print(dumps(report(traj)))
     else:
         print(summary(traj, scenario.certificate.summary()))
-        if args.out:
-            print(f"wrote {Path(args.out) / 'trajectory.npz'}, report.json, q.png, u.png, Hd.png")
-    return 0
+        if out is not None:
+            print(f"wrote {out / 'trajectory.npz'}, report.json, q.png, u.png, Hd.png")
+    return run_status(traj)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from idapbc.scenarios import sweep
 
+    out = _check_out(args.out)
     summary = sweep(args.scenario, vary=args.vary or [], sample=args.sample or [], samples=args.samples, seed=args.seed,
-                    overrides=args.set or [], out=args.out, fmt=args.format, chunk_size=args.chunk_size,
-                    scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
+                    overrides=_scenario_overrides(args) or [], out=out, fmt=args.format, chunk_size=args.chunk_size,
+                    scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress,
+                    converged_tol=args.converged_tol)
     if args.json:
-        print(json.dumps(json_safe(summary), indent=2))
+        print(dumps(summary))
     else:
-        print(f"sweep {args.scenario}: {summary['runs']} runs, {summary['converged']} converged, "
+        print(f"sweep {args.scenario}: {summary['runs']} runs, {summary['converged']} converged "
+              f"(|q(T) - q*| <= {summary['converged_tol']:g}), "
               f"{summary['wall_s']:.3f} s ({summary['throughput_per_s'] or 0:.1f} runs/s), "
               f"{summary['resumed_chunks']} of {summary['chunks']} chunks resumed")
+        print("  stop reasons: " + ", ".join(f"{k} {v}" for k, v in summary.get("stop_reasons", {}).items()))
         for name, st in summary["metrics"].items():
             if st["min"] is not None:
                 print(f"  {name:18s} min {st['min']:.4g}  median {st['median']:.4g}  max {st['max']:.4g}")
-        if args.out:
-            print(f"wrote {Path(args.out)}/results.{args.format or 'parquet/csv'}, summary.json")
-    return 0
+        if out is not None:
+            print(f"wrote {out}/results.{summary['table_format']}, summary.json")
+    return EXIT_OK
 
 
 def _cmd_roa(args: argparse.Namespace) -> int:
     from idapbc.scenarios._roa import region_of_attraction
-    from idapbc.scenarios._sweep import _encode, default_format
+    from idapbc.scenarios._sweep import _encode, require_format
 
-    scenario = load_scenario(args.scenario, args.set or None)
+    if args.tol is not None and not (math.isfinite(args.tol) and args.tol > 0):
+        raise IdapbcError(f"--tol {args.tol:g}: the convergence tolerance must be a positive finite number, e.g. --tol 1e-3")
+    out = _check_out(args.out)
+    fmt = require_format(args.format) if out is not None else None
+    scenario = load_scenario(args.scenario, _scenario_overrides(args))
     roa = region_of_attraction(scenario, args.grid or [], tol=args.tol)
     summary = roa.summary()
-    if args.out:
-        out = Path(args.out)
-        fmt = args.format or default_format()
+    if out is not None:
         data = _encode(roa.table(), fmt)
         atomic_write_bytes(out / f"roa.{fmt}", lambda fh: fh.write(data))
-        text = json.dumps(json_safe(summary), indent=2).encode()
+        text = dumps(summary).encode()
         atomic_write_bytes(out / "roa.json", lambda fh: fh.write(text))
         if len(roa.axes) == 2:
             roa.plot(out / "roa.png")
     if args.json:
-        print(json.dumps(json_safe(summary), indent=2))
+        print(dumps(summary))
     else:
         print(f"region of attraction of {args.scenario}: {summary['converged']} of {summary['points']} grid points converge "
               f"with inputs in bounds")
         print(f"  Hd level-set estimate (2.7): c = {summary['level_c']}, {summary['estimate_points']} grid points, "
               f"{summary['estimate_points_converged']} of them converge")
-    return 0
-def _cmd_design(args: argparse.Namespace) -> int:
-    """``idapbc design MODEL-or-FILE``: G_perp, matching equations, solution, route, certificate."""
-    from idapbc.design import benchmark_variants, certify, design_report, format_design_report
-    from idapbc.model import get_model, load_model_file
-    from idapbc.scenarios import apply_overrides, build_design, validate_config
+    return EXIT_OK
 
-    target = args.model
-    model = get_model(target) if target in list_models() else load_model_file(target)
-    method = "catalog" if benchmark_variants(model.name) else "kinetic"
-    config = validate_config(apply_overrides({"design": {"method": method}}, args.set or None), f"idapbc design {target}")
-    design = build_design(model, config["design"], f"idapbc design {target}")
-    cert = certify(design, raise_on_failure=False)
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    """``idapbc design NAME-or-FILE``: G_perp, matching equations, solution, route, certificate."""
+    from idapbc.design import design_report, format_design_report
+    from idapbc.scenarios import design_target
+
+    design, cert = design_target(args.model, _scenario_overrides(args), f"idapbc design {args.model}")
     rep = design_report(design, cert)
-    print(json.dumps(json_safe(rep), indent=2) if args.json else format_design_report(rep))
-    return 0 if cert.ok else 1
+    if not cert.ok:
+        bad = [c for c in cert.checks if c.status == "failed" or c.status == "unproved" and not cert.accept_unproved]
+        rep["error"] = f"design {design.method!r} is {cert.status}: " + "; ".join(f"{c.name}: {c.detail or c.method}" for c in bad)
+        rep["kind"] = "CertificateError"
+    print(dumps(rep) if args.json else format_design_report(rep))
+    if not cert.ok and not args.json:
+        print(f"idapbc: error: {rep['error']}", file=sys.stderr)
+    return EXIT_OK if cert.ok else EXIT_BAD_INPUT
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a scenario entry, e.g. design.target=[3.0,-3.5,null] (repeatable)")
     p_run.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p_run.add_argument("--out", metavar="DIR", help="write trajectory.npz, report.json and PNG plots to DIR")
+    _add_certificate_options(p_run)
     p_run.set_defaults(func=_cmd_run)
     add_workspace_parser(sub)
     p_sw = sub.add_parser("sweep", help="run a grid / Monte Carlo sweep of a scenario (in-process or on Dask)")
@@ -192,6 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_sw.add_argument("--workers", type=int, help="start a local Dask cluster with N worker processes")
     p_sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_sw.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p_sw.add_argument("--converged-tol", type=float, metavar="TOL",
+                      help="a run converged when |q(T) - q*| <= TOL (default: expected.final_error_max, else 1e-3)")
+    _add_certificate_options(p_sw)
     p_sw.set_defaults(func=_cmd_sweep)
     p_roa = sub.add_parser("roa", help="region of attraction on a grid of initial configurations, beside the (2.7) estimate")
     p_roa.add_argument("scenario")
@@ -201,28 +287,59 @@ def build_parser() -> argparse.ArgumentParser:
     p_roa.add_argument("--out", metavar="DIR", help="write roa.<fmt> (table), roa.json and roa.png")
     p_roa.add_argument("--format", choices=["parquet", "csv"])
     p_roa.add_argument("--json", action="store_true")
+    _add_certificate_options(p_roa)
     p_roa.set_defaults(func=_cmd_roa)
     p_des = sub.add_parser("design", help="design and certify IDA-PBC for a catalog model or a model file")
-    p_des.add_argument("model", help="catalog model name (see 'idapbc list') or path to a model TOML file")
+    p_des.add_argument("model", help="scenario or catalog model name (see 'idapbc list'), or a scenario or model TOML file")
     p_des.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="design options, e.g. design.variant=A.4, design.target=[0,0], design.gains.kp=3 (repeatable)")
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_certificate_options(p_des)
     p_des.set_defaults(func=_cmd_design)
     return parser
 
 
+def _add_certificate_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--accept-unproved", action="store_true",
+                   help="let certificate checks whose symbolic proof ran out of time pass (outputs say so)")
+    p.add_argument("--budget", type=float, metavar="SECONDS", help="time budget of each symbolic proof (default 20)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (2 for bad input)."""
+    """Entry point; returns the exit status: 0 ok, 1 run failed or stopped early, 2 bad input or rejected design, 130 Ctrl-C.
+
+    Every exception becomes one line on stderr (and ``{"error": ..., "kind": ...}`` on stdout with ``--json``);
+    ``IDAPBC_DEBUG=1`` prints the traceback of unexpected ones.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
-        return int(exc.code or 0)
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else EXIT_BAD_INPUT
+    want_json = bool(getattr(args, "json", False))
+    debug = os.environ.get("IDAPBC_DEBUG", "") not in ("", "0")
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:
+        print("idapbc: interrupted", file=sys.stderr)
+        if want_json:
+            print(dumps({"error": "interrupted", "kind": "KeyboardInterrupt"}))
+        return EXIT_INTERRUPTED
     except IdapbcError as exc:
-        print(f"idapbc: error: {exc}", file=sys.stderr)
-        return 2
+        message, kind = str(exc), type(exc).__name__
     except OSError as exc:
-        print(f"idapbc: error: {exc}", file=sys.stderr)
-        return 2
+        message, kind = f"{exc.filename + ': ' if exc.filename else ''}{exc.strerror or exc}", type(exc).__name__
+    except MemoryError:
+        message, kind = "out of memory: the request is too large for this machine (reduce t_final, samples, grid sizes)", "MemoryError"
+    except RecursionError:
+        message, kind = "input nested too deeply (a formula or value inside too many brackets)", "RecursionError"
+    except Exception as exc:  # the last line of defence: one line, not a traceback
+        if debug:
+            traceback.print_exc()
+        message = (f"internal error ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no message'}); "
+                   "please report it with the command line" + ("" if debug else " (IDAPBC_DEBUG=1 shows the traceback)"))
+        kind = type(exc).__name__
+    print(f"idapbc: error: {message}", file=sys.stderr)
+    if want_json:
+        print(dumps({"error": message, "kind": kind}))
+    return EXIT_BAD_INPUT

@@ -307,7 +307,7 @@ def _search_worst(ev: _Evaluator, residual: sp.MatrixBase, projected: bool, seco
             with np.errstate(all="ignore"):
                 vals = [float(g(*s[:n])) for s in samples]
             s0 = samples[int(np.nanargmax(vals))]
-            r = minimize(lambda q: -float(g(*q)), s0[:n], method="Nelder-Mead", bounds=list(zip(dom[:, 0], dom[:, 1], strict=True)),
+            r = minimize(lambda q, g=g: -float(g(*q)), s0[:n], method="Nelder-Mead", bounds=list(zip(dom[:, 0], dom[:, 1], strict=True)),
                          options={"maxfev": 400 * n, "xatol": 1e-12, "fatol": 1e-12})
             starts.insert(0, np.concatenate([r.x, s0[n:]]))
         for z0 in starts:

@@ -31,7 +31,7 @@ import sympy as sp
 
 from idapbc.design._certificate import TOL, Certificate, Check
 from idapbc.design._potential import _shape
-from idapbc.errors import CertificateError, DesignError
+from idapbc.errors import DesignError
 from idapbc.expr import prove_zero
 from idapbc.model import PortHamiltonianModel
 from idapbc.pde import PDESolution, default_basis, solve_pde
@@ -291,7 +291,7 @@ def _values(model: PortHamiltonianModel, expr: sp.MatrixBase, points: Sequence[S
 
 
 def certify_ph(design: PHDesign, *, seed: int = 0, points: int = 24, budget: float = 20.0,
-               raise_on_failure: bool = True) -> Certificate:
+               raise_on_failure: bool = True, accept_unproved: bool = False) -> Certificate:
     """Certify a port-Hamiltonian design: (2.3) residual zero, Jd skew, Rd >= 0, x* a strict minimum of Hd (2.4).
 
     Raises :class:`~idapbc.errors.CertificateError` naming every failed
@@ -306,6 +306,8 @@ def certify_ph(design: PHDesign, *, seed: int = 0, points: int = 24, budget: flo
         Seconds allowed for each symbolic simplification.
     raise_on_failure : bool
         If false, return the failed certificate instead of raising.
+    accept_unproved : bool
+        Let a matching check whose proof ran out of time (status ``"unproved"``) pass; the certificate says so.
     """
     start = time.perf_counter()
     model = design.model
@@ -316,8 +318,12 @@ def certify_ph(design: PHDesign, *, seed: int = 0, points: int = 24, budget: flo
     worst = float(np.max(np.abs(vals))) if vals.size else float("inf")
     proof = prove_zero(res, budget=budget)
     ok = proof.proved and vals.shape[0] > 0 and worst < TOL
-    detail = "" if ok else f"g_perp [f - (Jd - Rd) grad Hd] = {sp.sstr(res.applyfunc(sp.simplify))[:400]}"
-    checks.append(Check("matching (2.3)", ok, worst, f"symbolic ({proof.method}) and {vals.shape[0]} seeded states", detail))
+    unproved = not ok and proof.budget_exceeded and vals.shape[0] > 0 and worst < TOL
+    detail = ("" if ok else
+              f"not proved within {budget:g} s: raise the budget (--set certificate.budget=SECONDS) or pass --accept-unproved"
+              if unproved else f"g_perp [f - (Jd - Rd) grad Hd] = {sp.sstr(res)[:400]}")
+    checks.append(Check("matching (2.3)", ok, worst, f"symbolic ({proof.method}) and {vals.shape[0]} seeded states", detail,
+                        status="unproved" if unproved else ""))
     skew = prove_zero(design.Jd + design.Jd.T, budget=budget)
     checks.append(Check("Jd_skew_symmetric", skew.proved, 0.0 if skew.proved else float("inf"), f"symbolic ({skew.method})"))
     mins = []
@@ -335,9 +341,7 @@ def certify_ph(design: PHDesign, *, seed: int = 0, points: int = 24, budget: flo
     eig = np.linalg.eigvalsh(0.5 * (Hm + Hm.T))
     checks.append(Check("hess_Hd_positive_definite (2.4)", bool(eig[0] > 0), float(eig[0]), "smallest eigenvalue of Hess Hd(x*)",
                         "" if eig[0] > 0 else f"Hd has no strict minimum at x*: eigenvalues {np.round(eig, 6).tolist()}"))
-    cert = Certificate(design.method, tuple(checks), seed, points, time.perf_counter() - start)
-    if raise_on_failure and not cert.ok:
-        bad = [c for c in cert.checks if not c.ok]
-        raise CertificateError([f"{c.name} failed: residual {c.residual:.3g}. {c.detail}" for c in bad],
-                               header=f"design {design.method!r} for {model.name!r} is not certified ({len(bad)} failed checks)")
+    cert = Certificate(design.method, tuple(checks), seed, points, time.perf_counter() - start, accept_unproved)
+    if raise_on_failure:
+        cert.raise_for_failure()
     return cert

@@ -33,8 +33,26 @@ def matching_equations(model: MechanicalModel, Md: sp.MatrixBase | None = None) 
     return out
 
 
-def design_report(design: Design, certificate: Certificate | None = None) -> dict[str, Any]:
-    """JSON-ready: model, G_perp, matching equations, solution (Md, Vd, J2, Kv), route, Prop. 1, certificate."""
+def _certificate_part(certificate: Certificate) -> dict[str, Any]:
+    return {"ok": certificate.ok, "status": certificate.status, "headline": certificate.headline(),
+            "checks": certificate.to_dict()}
+
+
+def design_report(design: Any, certificate: Certificate | None = None) -> dict[str, Any]:
+    """JSON-ready: model, G_perp, matching equations, solution (Md, Vd, J2, Kv), route, Prop. 1, certificate.
+
+    A port-Hamiltonian design (:class:`~idapbc.design.PHDesign`) gives its states, Jd, Rd, Hd and route.
+    """
+    if not isinstance(design, Design):
+        m = design.model
+        rep = {"model": m.name, "coordinates": list(m.state_names), "g_perp": sp.sstr(m.g_perp),
+               "matching_equations": {"(2.3)": "g_perp [(J - R) grad H - (Jd - Rd) grad Hd] = 0"},
+               "solution": {"Jd": sp.sstr(design.Jd), "Rd": sp.sstr(design.Rd), "Hd": sp.sstr(design.Hd),
+                            "target": list(design.target), "constants": dict(design.constants)},
+               "route": [design.method, *design.notes]}
+        if certificate is not None:
+            rep["certificate"] = _certificate_part(certificate)
+        return rep
     model = design.model
     rep: dict[str, Any] = {
         "model": model.name,
@@ -49,19 +67,20 @@ def design_report(design: Design, certificate: Certificate | None = None) -> dic
     if model.underactuation == 1:
         rep["proposition1"] = proposition1(model, design.Md, design.target).reason()
     if certificate is not None:
-        rep["certificate"] = {"ok": certificate.ok, "checks": certificate.to_dict()}
+        rep["certificate"] = _certificate_part(certificate)
     return rep
 
 
 def format_design_report(rep: dict[str, Any]) -> str:
     """Plain-text form of :func:`design_report`."""
-    lines = [f"model {rep['model']} (coordinates {rep['coordinates']})", f"G_perp = {rep['G_perp']}", "matching equations:"]
+    perp = f"G_perp = {rep['G_perp']}" if "G_perp" in rep else f"g_perp = {rep['g_perp']}"
+    lines = [f"model {rep['model']} (coordinates {rep['coordinates']})", perp, "matching equations:"]
     lines += [f"  {k}: {v}" for k, v in rep["matching_equations"].items()]
     if rep.get("constant_Md_possible") is not None:
         lines.append(f"  constant Md solves (2.16) with J2 = 0: {'yes' if rep['constant_Md_possible'] else 'no'}")
     sol = rep["solution"]
-    lines += ["solution:", f"  target q* = {sol['target']}", f"  Md = {sol['Md']}", f"  Vd = {sol['Vd']}", f"  J2 = {sol['J2']}",
-              f"  Kv = {sol['Kv']}"]
+    lines += ["solution:", f"  target = {sol['target']}"]
+    lines += [f"  {k} = {sol[k]}" for k in ("Md", "Vd", "J2", "Kv", "Jd", "Rd", "Hd") if k in sol]
     if sol["constants"]:
         lines.append("  constants: " + ", ".join(f"{k} = {v:.6g}" for k, v in sol["constants"].items()))
     lines.append("route:")
@@ -70,8 +89,11 @@ def format_design_report(rep: dict[str, Any]) -> str:
         lines.append(rep["proposition1"])
     cert = rep.get("certificate")
     if cert is not None:
-        lines.append(f"certificate: {'all ok' if cert['ok'] else 'FAILED'}")
+        lines.append(f"certificate: {cert['headline']}")
+        tag = {"proved": "ok", "failed": "FAIL", "unproved": "UNPROVED"}
         for name, c in cert["checks"].items():
             res = c["residual"]
-            lines.append(f"  [{'ok' if c['ok'] else 'FAIL'}] {name}: residual {res if res is None else f'{res:.2e}'} ({c['method']})")
+            lines.append(f"  [{tag[c['status']]}] {name}: residual {res if res is None else f'{res:.2e}'} ({c['method']})")
+            if c["status"] != "proved" and c["detail"]:
+                lines.append(f"      {c['detail']}")
     return "\n".join(lines)

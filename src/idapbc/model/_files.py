@@ -7,11 +7,11 @@ Loaders are registered per table name (``[robot]`` for cable robots,
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from idapbc._textfile import read_toml
 from idapbc.errors import ModelError
 from idapbc.model._mechanical import MechanicalModel
 
@@ -34,10 +34,7 @@ def load_model_file(path: str | Path) -> MechanicalModel:
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"model file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, str(path), ModelError)
     kinds = [k for k in data if k in MODEL_FILE_LOADERS]
     if len(kinds) != 1:
         raise ModelError(f"{path}: expected exactly one of the tables {sorted(f'[{k}]' for k in MODEL_FILE_LOADERS)}, "

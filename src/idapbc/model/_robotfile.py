@@ -221,16 +221,10 @@ def robot_from_dict(data: Mapping[str, Any], where: str = "robot file") -> Cable
 
 def load_robot(path: str | Path) -> CableRobot:
     """Read a robot file (TOML) into a :class:`CableRobot`."""
-    import tomllib
+    from idapbc._textfile import read_toml
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ModelError(f"robot file {str(path)!r} cannot be read: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{path}: not valid TOML: {exc}") from exc
-    return robot_from_dict(data, str(path))
+    return robot_from_dict(read_toml(path, f"robot file {str(path)!r}", ModelError), str(path))
 
 
 @register_model_file("robot")

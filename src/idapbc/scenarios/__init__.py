@@ -6,6 +6,7 @@ from idapbc.scenarios import (
 )
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
+from idapbc.scenarios._design_target import design_target
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
@@ -17,6 +18,7 @@ __all__ = [
     "Scenario",
     "apply_overrides",
     "build_design",
+    "design_target",
     "list_scenarios",
     "load_scenario",
     "parse_override",

@@ -137,7 +137,7 @@ def run_legs(scenario: Any) -> Trajectory:
         section = dict(base, **{k: v for k, v in leg.items() if k != "t_final"})
         try:
             design = build_design(model, section, scenario.source)
-            cert = certify(design)
+            cert = certify(design, **scenario.certify_options())
         except IdapbcError as exc:
             raise ScenarioError([f"simulation.legs[{i}]: {p_}" for p_ in exc.problems]) from exc
         ctrl = IDAPBCController(compile_design(design, plant if plant.model is model else None), scenario.bounds)

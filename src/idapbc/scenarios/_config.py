@@ -30,6 +30,8 @@ SCHEMA: dict[str, dict[str, str]] = {
                    "atol": "positive", "samples": "int", "native_method": "str"},
     "disturbance": {"matched": "formulas", "unmatched": "formulas"},
     "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive"},
+    # budget: seconds for each symbolic proof; accept_unproved: let checks whose proof ran out of time pass
+    "certificate": {"budget": "positive", "accept_unproved": "bool"},
 }
 
 

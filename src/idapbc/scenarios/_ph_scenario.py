@@ -20,7 +20,6 @@ a ``[port-hamiltonian]`` table.  ``[design]``::
 from __future__ import annotations
 
 import time
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc._textfile import read_toml
 from idapbc.control import InputBounds, PHController
 from idapbc.design import Certificate, PHDesign, certify_ph, ph_ida_design
 from idapbc.errors import IdapbcError, ModelError, ScenarioError
@@ -64,9 +64,9 @@ def _select(config: Mapping[str, Any], base: Path | None) -> type | None:
     path = _model_path(config, base)
     if path is not None and path.is_file():
         try:
-            data = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, OSError):
-            return None
+            data = read_toml(path, str(path))
+        except IdapbcError:
+            return None  # the mechanical loader reports the file's problem
         if "port-hamiltonian" in data:
             return PHScenario
     return None
@@ -144,7 +144,8 @@ class PHScenario:
     @cached_property
     def certificate(self) -> Certificate:
         start = time.perf_counter()
-        cert = certify_ph(self.design)
+        sec = self._section("certificate")
+        cert = certify_ph(self.design, budget=sec.get("budget", 20.0), accept_unproved=sec.get("accept_unproved", False))
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
@@ -200,7 +201,7 @@ class PHScenario:
             out["settling_time_max"] = {"limit": exp["settling_time_max"], "ok": st is not None and st <= exp["settling_time_max"]}
         metrics["expectations"] = out
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
-                    constants=self.design.constants)
+                    constants=self.design.constants, certificate_status=self.certificate.status)
         return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd, lengths=traj.lengths,
                           target=traj.target, coordinate_names=traj.coordinate_names, input_names=traj.input_names,
                           metrics=metrics, meta=meta)

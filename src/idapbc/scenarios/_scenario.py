@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc._textfile import parse_toml, read_text
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Certificate, Design, certify
 from idapbc.errors import ModelError, ScenarioError
@@ -71,17 +72,15 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
     if text_path.suffix == ".toml" or text_path.exists():
         if not text_path.is_file():
             raise ScenarioError(f"scenario file {str(text_path)!r} does not exist")
-        source, text, base = str(text_path), text_path.read_text(), text_path.resolve().parent
+        source, base = str(text_path), text_path.resolve().parent
+        text = read_text(text_path, source, ScenarioError)
     elif builtin.is_file():
         # robot / model files of built-in scenarios are resolved beside them (e.g. data/robots/)
         source, text, base = f"built-in scenario {name_or_path!r}", builtin.read_text(), Path(str(builtin)).parent
     else:
         raise ScenarioError(f"no scenario named {str(name_or_path)!r}: built-in scenarios are {sorted(list_scenarios())}; "
                             "or give the path of a .toml file")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    raw = parse_toml(text, source, ScenarioError)
     validate_config(raw, source)
     merged = apply_overrides(raw, overrides)
     config = validate_config(merged, source + (" with overrides" if overrides else ""))
@@ -133,11 +132,18 @@ class Scenario:
         self.timings["design_s"] = time.perf_counter() - start
         return design
 
+    def certify_options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`certify` from ``[certificate]`` and ``[bounds]``."""
+        sec = self._section("certificate")
+        bounds = self._section("bounds")
+        return {"budget": sec.get("budget", 20.0), "accept_unproved": sec.get("accept_unproved", False),
+                "tension_bounds": (bounds.get("lower"), bounds.get("upper"))}
+
     @cached_property
     def certificate(self) -> Certificate:
         design = self.design
         start = time.perf_counter()
-        cert = certify(design)
+        cert = certify(design, **self.certify_options())
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
@@ -255,7 +261,7 @@ class Scenario:
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics)
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
-                    constants=self.design.constants)
+                    constants=self.design.constants, certificate_status=self.certificate.status)
         return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd,
                           lengths=traj.lengths, target=traj.target, coordinate_names=traj.coordinate_names,
                           input_names=traj.input_names, metrics=metrics, meta=meta)

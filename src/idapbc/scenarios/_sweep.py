@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from idapbc.errors import ScenarioError
+from idapbc.errors import ScenarioError, check_memory
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
 from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, simulate_batch
@@ -62,8 +62,13 @@ def parse_vary(text: str) -> tuple[str, np.ndarray]:
     count = int(m.group(3))
     if count < 1:
         raise ScenarioError(f"--vary {text!r}: count must be at least 1")
+    if count > MAX_RUNS:
+        raise ScenarioError(f"--vary {text!r}: {count:,} points is more than the {MAX_RUNS:,} runs allowed in one sweep")
+    start, stop = float(m.group(1)), float(m.group(2))
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise ScenarioError(f"--vary {text!r}: start and stop must be finite numbers")
     _check_key(key)
-    return key.strip(), np.linspace(float(m.group(1)), float(m.group(2)), count)
+    return key.strip(), np.linspace(start, stop, count)
 
 
 def parse_sample(text: str) -> tuple[str, str, float, float]:
@@ -73,6 +78,8 @@ def parse_sample(text: str) -> tuple[str, str, float, float]:
     if not key or not m:
         raise ScenarioError(f"--sample {text!r}: expected key=normal(mu,sigma) or key=uniform(lo,hi)")
     a, b = float(m.group(2)), float(m.group(3))
+    if not (np.isfinite(a) and np.isfinite(b)):
+        raise ScenarioError(f"--sample {text!r}: the parameters must be finite numbers")
     if m.group(1) == "normal" and b < 0:
         raise ScenarioError(f"--sample {text!r}: sigma must be >= 0")
     if m.group(1) == "uniform" and b < a:
@@ -89,6 +96,7 @@ def sweep_runs(vary: Sequence[tuple[str, np.ndarray]], sample: Sequence[tuple[st
         raise ScenarioError(f"a key is given twice in --vary/--sample: {keys}")
     if sample and samples < 1:
         raise ScenarioError("--sample needs --samples N (N >= 1)")
+    _check_size([len(v) for _, v in vary], samples if sample else 1, len(keys))
     grid = list(itertools.product(*[v for _, v in vary])) or [()]
     reps = samples if sample else 1
     rng = np.random.default_rng(seed)
@@ -210,7 +218,7 @@ def run_chunk(spec: Mapping[str, Any]) -> dict[str, list[Any]]:
                 params[sub] = col  # type: ignore[index]
         for name, value in base_params.items():
             params.setdefault(name, np.full(len(members), value))
-        tol = float(sc.config.get("expected", {}).get("final_error_max", 1e-3))
+        tol = float(spec.get("converged_tol", sc.config.get("expected", {}).get("final_error_max", 1e-3)))
         opts = realism_options(sim)
         res = simulate_batch(sc.native, q0, p0, float(sim.get("t_final", 20.0)), plant_params=params or None, tol=tol,
                              samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
@@ -275,6 +283,35 @@ def default_format() -> str:
     return "parquet"
 
 
+def require_format(fmt: str | None) -> str:
+    """The table format to write: ``fmt`` checked (parquet needs pyarrow), or :func:`default_format`."""
+    if fmt is None:
+        return default_format()
+    if fmt not in ("parquet", "csv"):
+        raise ScenarioError(f"format {fmt!r} is not one of ['parquet', 'csv']")
+    if fmt == "parquet" and default_format() != "parquet":
+        raise ScenarioError("--format parquet needs pyarrow, which is not installed: pip install 'idapbc[dask]' "
+                            "(or pyarrow), or use --format csv")
+    return fmt
+
+
+MAX_RUNS = 10_000_000  # a sweep's run table is built in memory; beyond this, split the sweep
+
+
+def _check_size(counts: Sequence[int], reps: int, columns: int) -> int:
+    """The number of runs of a grid (product of ``counts``) times ``reps``, checked before anything is allocated."""
+    runs = reps
+    for c in counts:
+        runs *= c
+    if runs > MAX_RUNS:
+        raise ScenarioError(f"the sweep has {runs:,} runs, more than the {MAX_RUNS:,} allowed in one sweep: "
+                            "use fewer grid points or samples, or split it into several sweeps (--out each)")
+    # the run table, the result table (Python lists, ~ 40 bytes a value) and the draws
+    check_memory(runs * (columns + len(METRICS) + 4) * 48.0, f"a sweep of {runs:,} runs",
+                 "use fewer grid points or samples, or split the sweep")
+    return runs
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """What a sweep runs (hashed into the output directory's manifest for resuming)."""
@@ -310,7 +347,7 @@ def _summary(table: Mapping[str, list[Any]], wall: float, computed: int) -> dict
 def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = (), samples: int = 0, seed: int = 0,
           overrides: Sequence[str] = (), out: str | Path | None = None, fmt: str | None = None, chunk_size: int = 256,
           scheduler: str | None = None, workers: int | None = None, progress: bool = False,
-          submit_hook: Callable[[Any], None] | None = None) -> dict[str, Any]:
+          submit_hook: Callable[[Any], None] | None = None, converged_tol: float | None = None) -> dict[str, Any]:
     """Run a sweep; return its summary (``runs``, ``converged``, ``wall_s``, ``throughput_per_s``, metrics).
 
     Parameters
@@ -329,6 +366,9 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     scheduler : address of a running Dask scheduler, optional
     workers : int, optional
         Start a local Dask cluster with this many worker processes.
+    converged_tol : float, optional
+        A run converged when ``|q(T) - q*| <= converged_tol`` (default: the scenario's
+        ``expected.final_error_max``, else 1e-3); the summary reports it.
     progress : bool
         Show a progress bar (tqdm) on stderr.
 
@@ -340,9 +380,9 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     """
     from tqdm import tqdm
 
-    fmt = fmt or default_format()
-    if fmt not in ("parquet", "csv"):
-        raise ScenarioError(f"format {fmt!r} is not one of ['parquet', 'csv']")
+    fmt = require_format(fmt)
+    if converged_tol is not None and not (np.isfinite(converged_tol) and converged_tol > 0):
+        raise ScenarioError(f"--converged-tol {converged_tol:g}: expected a positive finite number, e.g. 1e-3")
     if not (isinstance(chunk_size, int) and chunk_size > 0):
         raise ScenarioError(f"chunk size must be a positive integer, got {chunk_size!r}")
     if scheduler and workers:
@@ -350,6 +390,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     keys, rows = sweep_runs([parse_vary(v) for v in vary], [parse_sample(s) for s in sample], samples, seed)
     base = load_scenario(scenario, list(overrides) or None)  # validates the scenario and the keys early
     _validate_keys(base, keys, rows, overrides, str(scenario))
+    tol = converged_tol if converged_tol is not None else float(base.config.get("expected", {}).get("final_error_max", 1e-3))
     spec = SweepSpec(str(scenario), tuple(overrides), tuple(keys), tuple(map(tuple, rows.tolist())), int(seed), chunk_size)
     chunks = [list(range(i, min(len(rows), i + chunk_size))) for i in range(0, len(rows), chunk_size)]
     outdir = Path(out) if out is not None else None
@@ -358,10 +399,10 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         manifest = outdir / "sweep.json"
         info = {"format": "idapbc-sweep/1", "digest": spec.digest(), "scenario": spec.scenario, "keys": keys,
                 "overrides": list(overrides), "seed": seed, "chunk_size": chunk_size, "runs": len(rows), "chunks": len(chunks),
-                "table_format": fmt}
+                "table_format": fmt, "converged_tol": tol}
         if manifest.is_file():
             old = json.loads(manifest.read_text())
-            if old.get("digest") != spec.digest() or old.get("table_format") != fmt:
+            if old.get("digest") != spec.digest() or old.get("table_format") != fmt or old.get("converged_tol", tol) != tol:
                 raise ScenarioError(f"{outdir} holds a different sweep (manifest {manifest}); use another --out directory")
             for i in range(len(chunks)):
                 path = outdir / "chunks" / f"chunk-{i:05d}.{fmt}"
@@ -371,7 +412,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
             text = json.dumps(info, indent=2).encode()
             atomic_write_bytes(manifest, lambda fh: fh.write(text))
     specs = {i: {"scenario": str(scenario), "overrides": list(overrides), "keys": keys, "rows": rows[idx].tolist(),
-                 "index": idx, "seed": int(seed)} for i, idx in enumerate(chunks) if i not in done}
+                 "index": idx, "seed": int(seed), "converged_tol": tol} for i, idx in enumerate(chunks) if i not in done}
 
     def finish(i: int, table: dict[str, list[Any]]) -> None:
         done[i] = table
@@ -396,7 +437,8 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         for k, v in done[i].items():
             table.setdefault(k, []).extend(v)
     summary = _summary(table, wall, sum(len(chunks[i]) for i in specs))
-    summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys})
+    summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys,
+                    "converged_tol": tol, "table_format": fmt})
     if outdir is not None:
         data = _encode(table, fmt)
         atomic_write_bytes(outdir / f"results.{fmt}", lambda fh: fh.write(data))

@@ -1,0 +1,85 @@
+"""Reading user TOML files safely (plumbing at the level of :mod:`idapbc.errors`, importable by every layer).
+
+A user file is refused with one message, never a traceback, when it is larger than
+:data:`MAX_FILE_BYTES`, binary, not UTF-8, unreadable, not valid TOML or nested too deeply.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from idapbc.errors import IdapbcError
+
+__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "parse_toml", "read_text", "read_toml"]
+
+MAX_FILE_BYTES = 4 << 20  # scenario and model files are a few kB
+MAX_NESTING = 32  # arrays / inline tables inside each other
+
+
+def read_text(path: Path, source: str, error: type[IdapbcError] = IdapbcError) -> str:
+    """The UTF-8 text of ``path``; ``error`` (a subclass of IdapbcError) names ``source`` and the problem."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise error(f"{source}: {size:,} bytes is larger than the {MAX_FILE_BYTES >> 20} MiB allowed for a "
+                        "scenario or model file; is it the right file?")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise error(f"{source}: cannot be read ({exc.strerror or exc})") from None
+    if b"\x00" in data:
+        raise error(f"{source}: is a binary file, not a TOML text file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{source}: is not UTF-8 text (byte {exc.start} is {data[exc.start:exc.start + 1]!r}); "
+                    "save it as UTF-8 TOML") from None
+
+
+def _depth(text: str) -> int:
+    """Deepest bracket nesting outside strings and comments (an upper bound is enough: it guards recursion)."""
+    depth = best = 0
+    quote = ""
+    i = 0
+    while i < len(text):
+        ch = text[i]
+        if quote:
+            if ch == "\\" and quote == '"':
+                i += 2
+                continue
+            if ch == quote:
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            nl = text.find("\n", i)
+            i = len(text) if nl < 0 else nl
+            continue
+        elif ch in "[{":
+            depth += 1
+            best = max(best, depth)
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "\n":
+            depth = max(depth, 0)
+        i += 1
+    return best
+
+
+def parse_toml(text: str, source: str, error: type[IdapbcError] = IdapbcError) -> dict[str, Any]:
+    """``tomllib.loads`` with every failure (syntax, nesting deeper than :data:`MAX_NESTING`) as ``error``."""
+    if _depth(text) > MAX_NESTING:
+        raise error(f"{source}: arrays or tables are nested more than {MAX_NESTING} deep; a scenario or model file "
+                    "needs a few levels (e.g. a matrix is 2)")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{source}: nested too deeply for the TOML parser") from None
+
+
+def read_toml(path: Path, source: str, error: type[IdapbcError] = IdapbcError) -> dict[str, Any]:
+    """:func:`read_text` then :func:`parse_toml`."""
+    return parse_toml(read_text(path, source, error), source, error)

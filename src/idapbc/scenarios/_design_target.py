@@ -1,0 +1,57 @@
+"""What ``idapbc design NAME-or-FILE`` designs: a scenario's design, or a catalog model's / model file's.
+
+A built-in scenario name (``idapbc list``) or a scenario file gives the design that scenario would use,
+certified with its ``[certificate]`` and ``[bounds]`` options.  A catalog model without a scenario of
+the same name, or a model file (``[robot]``, ``[system]``, ``[port-hamiltonian]``), is designed by its
+registered catalog design (``method = "catalog"``) or by the kinetic procedure of Sec. 4.3
+(``method = "kinetic"``, which needs ``design.target`` and ``design.Vd``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from idapbc._textfile import read_toml
+from idapbc.design import benchmark_variants, certify
+from idapbc.errors import ScenarioError
+from idapbc.model import get_model, list_models, load_model_file
+from idapbc.scenarios._config import apply_overrides, validate_config
+from idapbc.scenarios._designs import build_design
+from idapbc.scenarios._scenario import list_scenarios, load_scenario
+
+__all__ = ["design_target"]
+
+
+def _is_scenario_file(path: Path) -> bool:
+    data = read_toml(path, str(path), ScenarioError)
+    return any(k in data for k in ("scenario", "design", "simulation"))
+
+
+def design_target(target: str, overrides: Sequence[str] | None, source: str) -> tuple[Any, Any]:
+    """``(design, certificate)`` for ``idapbc design TARGET``; the certificate is returned, not raised, on failure."""
+    path = Path(target)
+    is_file = path.suffix == ".toml" or path.exists()
+    if (not is_file and target in list_scenarios()) or (is_file and path.is_file() and _is_scenario_file(path)):
+        sc = load_scenario(target, overrides)
+        opts = sc.certify_options() if hasattr(sc, "certify_options") else {}
+        if hasattr(sc.design, "kinetic_residual"):
+            return sc.design, certify(sc.design, raise_on_failure=False, **opts)
+        from idapbc.design import certify_ph
+
+        sec = dict(sc.config.get("certificate", {}))
+        return sc.design, certify_ph(sc.design, raise_on_failure=False, budget=sec.get("budget", 20.0),
+                                     accept_unproved=sec.get("accept_unproved", False))
+    if not is_file and target not in list_models():
+        raise ScenarioError(f"{target!r} is neither a built-in scenario ({sorted(list_scenarios())}), a catalog model "
+                            f"({sorted(list_models())}) nor an existing .toml file")
+    model = get_model(target) if not is_file else load_model_file(path)
+    method = "catalog" if benchmark_variants(model.name) else "kinetic"
+    config = validate_config(apply_overrides({"design": {"method": method}}, overrides), source)
+    cert_opts = config.get("certificate", {})
+    bounds = config.get("bounds", {})
+    design = build_design(model, config["design"], source)
+    return design, certify(design, raise_on_failure=False, budget=cert_opts.get("budget", 20.0),
+                           accept_unproved=cert_opts.get("accept_unproved", False),
+                           tension_bounds=(bounds.get("lower"), bounds.get("upper")))
