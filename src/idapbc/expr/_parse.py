@@ -7,6 +7,13 @@ functions below.  Everything else (attribute access, calls of other names,
 subscripts, comparisons, strings, lambdas, ...) is an :class:`ExpressionError`
 that names the file, the key, the offending text and its position.
 ``eval`` and ``sympify`` are never applied to the raw text.
+
+Budgets keep every input cheap to refuse: a formula has at most
+:data:`MAX_LENGTH` characters and :data:`MAX_DEPTH` levels of nesting
+(parentheses, function calls, powers, signs; sums and products of many terms
+are flat, not deep), a power of a symbolic base has an exponent of magnitude
+at most :data:`MAX_EXPONENT`, and a power of numbers may have at most
+:data:`MAX_DIGITS` digits.  Each message states the limit.
 """
 
 from __future__ import annotations
@@ -19,7 +26,13 @@ import sympy as sp
 
 from idapbc.errors import IdapbcError
 
-__all__ = ["FUNCTIONS", "ExpressionError", "parse_expression", "parse_matrix"]
+__all__ = ["FUNCTIONS", "MAX_DEPTH", "MAX_DIGITS", "MAX_EXPONENT", "MAX_LENGTH", "ExpressionError", "parse_expression",
+           "parse_matrix"]
+
+MAX_LENGTH = 20_000  # characters in one formula
+MAX_DEPTH = 100  # nesting levels (parentheses, calls, powers, signs)
+MAX_EXPONENT = 1000  # |n| in base**n for a symbolic base
+MAX_DIGITS = 1000  # decimal digits of a power of numbers (or of an integer in the text)
 
 
 class ExpressionError(IdapbcError):
@@ -75,23 +88,50 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
         raise ExpressionError(f"{where}: expected a formula (string) or a number, got {type(text).__name__} {text!r}")
     if not text.strip():
         raise ExpressionError(f"{where}: empty expression")
+    src = text.strip()
+    if len(src) > MAX_LENGTH:
+        raise ExpressionError(f"{where}: the formula has {len(src):,} characters, more than the {MAX_LENGTH:,} allowed "
+                              f"(it starts {src[:40]!r}); split it or simplify it")
+    depth = _prescan_depth(src)
+    if depth > MAX_DEPTH:
+        raise ExpressionError(f"{where}: the formula is nested {depth} levels deep (parentheses and signs), more than the "
+                              f"{MAX_DEPTH} allowed (it starts {src[:40]!r})")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(src, mode="eval")
     except SyntaxError as exc:
         col = (exc.offset or 1) - 1
-        raise ExpressionError(f"{where}: {text!r} is not a formula: syntax error at position {col} ({exc.msg})") from None
-
-    src = text.strip()
+        raise ExpressionError(f"{where}: {_clip(src)!r} is not a formula: syntax error at position {col} ({exc.msg})") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"{where}: the formula has too many terms or levels for the parser (about 2,500 terms in "
+                              f"one sum, {MAX_DEPTH} levels): split it into several keys or simplify it") from None
 
     def fail(node: ast.AST, why: str) -> ExpressionError:
         col = getattr(node, "col_offset", 0)
         end = getattr(node, "end_col_offset", col + 1) or col + 1
-        return ExpressionError(f"{where}: {why}: {src[col:end]!r} at position {col} in {src!r}")
+        return ExpressionError(f"{where}: {why}: {_clip(src[col:end])!r} at position {col} in {_clip(src)!r}")
 
-    def walk(node: ast.AST) -> sp.Expr:
+    def power(node: ast.AST, base: sp.Expr, ex: sp.Expr) -> sp.Expr:
+        if ex.is_Number and base.is_Number:
+            if base.is_zero and ex.is_negative:
+                raise fail(node, "0 to a negative power (a division by zero)")
+            # digits of the result: |ex| log10 |base|, refused before SymPy computes a huge integer
+            b = abs(float(base)) if not base.is_zero else 1.0
+            digits = abs(float(ex)) * abs(math.log10(b)) if b not in (0.0, math.inf) else math.inf
+            if not digits <= MAX_DIGITS:
+                raise fail(node, f"this power has about {digits:.3g} digits, more than the {MAX_DIGITS} allowed")
+        elif ex.is_Number and abs(float(ex)) > MAX_EXPONENT:
+            raise fail(node, f"the exponent {_clip(str(ex), 30)} is larger in magnitude than the {MAX_EXPONENT} allowed")
+        return base**ex
+
+    def walk(node: ast.AST, depth: int) -> sp.Expr:
+        if depth > MAX_DEPTH:
+            raise fail(node, f"nested more than {MAX_DEPTH} levels")
         if isinstance(node, ast.Expression):
-            return walk(node.body)
+            return walk(node.body, depth)
         if isinstance(node, ast.Constant):
+            if isinstance(node.value, int) and not isinstance(node.value, bool) and \
+                    node.value.bit_length() > MAX_DIGITS * 3.33:
+                raise fail(node, f"an integer with more than {MAX_DIGITS} digits")
             try:
                 return _number(node.value)
             except (TypeError, ValueError):
@@ -102,20 +142,64 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
             if node.id in _CONSTANTS:
                 return _CONSTANTS[node.id]
             raise fail(node, f"unknown name (declared: {sorted(table)}; constants: pi, E)")
-        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            return _BINOPS[type(node.op)](walk(node.left), walk(node.right))
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div)):
+            # a chain a + b - c + ... (or a * b / c ...) is flat: walk its left spine without recursion
+            additive = isinstance(node.op, (ast.Add, ast.Sub))
+            family = (ast.Add, ast.Sub) if additive else (ast.Mult, ast.Div)
+            ops, rights = [], []
+            left: ast.AST = node
+            while isinstance(left, ast.BinOp) and isinstance(left.op, family):
+                ops.append(left.op)
+                rights.append(left.right)
+                left = left.left
+            out = walk(left, depth + 1)
+            for op, right in zip(reversed(ops), reversed(rights), strict=True):
+                out = _BINOPS[type(op)](out, walk(right, depth + 1))
+            return out
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            return power(node, walk(node.left, depth + 1), walk(node.right, depth + 1))
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            val = walk(node.operand)
+            val = walk(node.operand, depth + 1)
             return -val if isinstance(node.op, ast.USub) else val
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 raise fail(node, f"only the functions {sorted(FUNCTIONS)} may be called")
             if node.keywords or not node.args:
                 raise fail(node, "functions take positional arguments only")
-            return FUNCTIONS[node.func.id](*[walk(a) for a in node.args])  # type: ignore[operator]
+            try:
+                return FUNCTIONS[node.func.id](*[walk(a, depth + 1) for a in node.args])  # type: ignore[operator]
+            except TypeError:
+                raise fail(node, f"wrong number of arguments for {node.func.id}") from None
         raise fail(node, f"{type(node).__name__} is not allowed in a formula (numbers, names, + - * / **, parentheses, functions)")
 
-    return walk(tree)
+    try:
+        out = walk(tree, 0)
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"{where}: the formula is too large to build (limits: {MAX_LENGTH:,} characters, "
+                              f"{MAX_DEPTH} levels)") from None
+    if out.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+        raise ExpressionError(f"{where}: {_clip(src)!r} is not finite (a division by zero?)")
+    return out
+
+
+def _clip(text: str, limit: int = 200) -> str:
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _prescan_depth(src: str) -> int:
+    """Nesting of brackets plus runs of signs (``--x``), counted on the text before the parser sees it."""
+    depth = best = run = 0
+    for ch in src:
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        if ch in "+-~":
+            run += 1
+        elif not ch.isspace():
+            run = 0
+        best = max(best, depth + run)
+    return best
 
 
 def parse_matrix(rows: object, symbols: Mapping[str, sp.Symbol] | Iterable[sp.Symbol], *, where: str = "matrix") -> sp.Matrix:
