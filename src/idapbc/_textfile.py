@@ -12,7 +12,7 @@ from typing import Any
 
 from idapbc.errors import IdapbcError
 
-__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "parse_toml", "read_text", "read_toml"]
+__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "nesting_depth", "parse_toml", "read_text", "read_toml"]
 
 MAX_FILE_BYTES = 4 << 20  # scenario and model files are a few kB
 MAX_NESTING = 32  # arrays / inline tables inside each other
@@ -37,7 +37,7 @@ def read_text(path: Path, source: str, error: type[IdapbcError] = IdapbcError) -
                     "save it as UTF-8 TOML") from None
 
 
-def _depth(text: str) -> int:
+def nesting_depth(text: str) -> int:
     """Deepest bracket nesting outside strings and comments (an upper bound is enough: it guards recursion)."""
     depth = best = 0
     quote = ""
@@ -69,7 +69,7 @@ def _depth(text: str) -> int:
 
 def parse_toml(text: str, source: str, error: type[IdapbcError] = IdapbcError) -> dict[str, Any]:
     """``tomllib.loads`` with every failure (syntax, nesting deeper than :data:`MAX_NESTING`) as ``error``."""
-    if _depth(text) > MAX_NESTING:
+    if nesting_depth(text) > MAX_NESTING:
         raise error(f"{source}: arrays or tables are nested more than {MAX_NESTING} deep; a scenario or model file "
                     "needs a few levels (e.g. a matrix is 2)")
     try:

@@ -13,10 +13,13 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from idapbc._textfile import MAX_NESTING, nesting_depth
 from idapbc.errors import ScenarioError
 
 __all__ = ["CHOICES", "KIND_CHECKS", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys",
            "register_kind", "validate_config"]
+
+MAX_OVERRIDE = 100_000  # characters in one --set value
 
 # kind names: "str", "number", "positive", "int", "vector", "target", "matrix", "params", "gains", "bool",
 # "formulas", "formula_matrix"
@@ -56,9 +59,27 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def show(v: Any, limit: int = 120) -> str:
+    """``repr(v)`` clipped to ``limit`` characters (values in messages can be huge)."""
+    try:
+        text = repr(v)
+    except RecursionError:
+        text = f"<a {type(v).__name__} nested too deeply>"
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text):,} characters)"
+
+
 def _finite(key: str, v: Any) -> float:
+    if isinstance(v, str):
+        try:
+            x = float(v)
+        except ValueError:
+            x = None
+        if x is not None and not math.isfinite(x):
+            raise ScenarioError(f"{key}: {show(v)} is not a finite number (NaN and infinities are not allowed)")
+        if x is not None:
+            raise ScenarioError(f"{key}: expected a number, got the string {show(v)}; write it without quotes: {x:g}")
     if not _is_number(v):
-        raise ScenarioError(f"{key}: expected a number, got {v!r} ({type(v).__name__})")
+        raise ScenarioError(f"{key}: expected a number, got {show(v)} ({type(v).__name__})")
     if not math.isfinite(v):
         raise ScenarioError(f"{key}: {v} is not a finite number")
     return float(v)
@@ -67,10 +88,10 @@ def _finite(key: str, v: Any) -> float:
 def _check_value(key: str, kind: str, v: Any) -> Any:
     if kind == "str":
         if not isinstance(v, str):
-            raise ScenarioError(f"{key}: expected a string, got {v!r}")
+            raise ScenarioError(f"{key}: expected a string, got {show(v)}")
         choices = CHOICES.get(key)
         if choices and v not in choices:
-            raise ScenarioError(f"{key}: {v!r} is not one of {list(choices)}")
+            raise ScenarioError(f"{key}: {show(v)} is not one of {list(choices)}")
         return v
     if kind == "number":
         return _finite(key, v)
@@ -81,17 +102,17 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         return x
     if kind == "int":
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-            raise ScenarioError(f"{key}: expected a positive integer, got {v!r}")
+            raise ScenarioError(f"{key}: expected a positive integer, got {show(v)}")
         return v
     if kind == "vector":
         if not isinstance(v, list) or not v:
-            raise ScenarioError(f"{key}: expected a list of numbers, got {v!r}")
+            raise ScenarioError(f"{key}: expected a list of numbers, got {show(v)}")
         return [_finite(f"{key}[{i}]", x) for i, x in enumerate(v)]
     if kind == "vector_or_number":
         return _finite(key, v) if not isinstance(v, list) else _check_value(key, "vector", v)
     if kind == "target":
         if not isinstance(v, list) or not v:
-            raise ScenarioError(f"{key}: expected a list with a number or null (\"null\" in TOML) per coordinate, got {v!r}")
+            raise ScenarioError(f"{key}: expected a list with a number or null (\"null\" in TOML) per coordinate, got {show(v)}")
         out: list[float | None] = []
         for i, x in enumerate(v):
             if x is None or x == "null":
@@ -105,42 +126,42 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         return _check_value(key, "vector_or_number", v)
     if kind == "formulas":
         if not isinstance(v, list) or not v:
-            raise ScenarioError(f"{key}: expected a list of formulas in t (strings or numbers), got {v!r}")
+            raise ScenarioError(f"{key}: expected a list of formulas in t (strings or numbers), got {show(v)}")
         for i, x in enumerate(v):
             if not isinstance(x, str) and not _is_number(x):
-                raise ScenarioError(f"{key}[{i}]: expected a formula (string) or a number, got {x!r}")
+                raise ScenarioError(f"{key}[{i}]: expected a formula (string) or a number, got {show(x)}")
             if _is_number(x):
                 _finite(f"{key}[{i}]", x)
         return list(v)
     if kind == "formula_matrix":
         if not isinstance(v, list) or not v or not all(isinstance(r, list) and r for r in v):
-            raise ScenarioError(f"{key}: expected a matrix of formulas (a list of rows of strings or numbers), got {v!r}")
+            raise ScenarioError(f"{key}: expected a matrix of formulas (a list of rows of strings or numbers), got {show(v)}")
         for i, r in enumerate(v):
             for j, x in enumerate(r):
                 if not isinstance(x, str) and not _is_number(x):
-                    raise ScenarioError(f"{key}[{i}][{j}]: expected a formula (string) or a number, got {x!r}")
+                    raise ScenarioError(f"{key}[{i}][{j}]: expected a formula (string) or a number, got {show(x)}")
         return [list(r) for r in v]
     if kind == "bool":
         if not isinstance(v, bool):
-            raise ScenarioError(f"{key}: expected true or false, got {v!r}")
+            raise ScenarioError(f"{key}: expected true or false, got {show(v)}")
         return v
     if kind == "box":
         if not (isinstance(v, list) and v and all(isinstance(r, list) and len(r) == 2 for r in v)):
-            raise ScenarioError(f"{key}: expected a list of [low, high] pairs, one per coordinate, got {v!r}")
+            raise ScenarioError(f"{key}: expected a list of [low, high] pairs, one per coordinate, got {show(v)}")
         return [[_finite(f"{key}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)]
     if kind == "seed":
         if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-            raise ScenarioError(f"{key}: expected a non-negative integer, got {v!r}")
+            raise ScenarioError(f"{key}: expected a non-negative integer, got {show(v)}")
         return v
     if kind == "params":
         if not isinstance(v, dict):
-            raise ScenarioError(f"{key}: expected a table of parameter = number, got {v!r}")
+            raise ScenarioError(f"{key}: expected a table of parameter = number, got {show(v)}")
         return {name: _finite(f"{key}.{name}", x) for name, x in v.items()}
     if kind == "gains":
         if _is_number(v) or isinstance(v, list):
             return {"k": _check_value(key, "vector_or_number", v)}
         if not isinstance(v, dict):
-            raise ScenarioError(f"{key}: expected a table such as {{k = 0.1}} or {{k3 = 0.1, k4 = 0.1}}, got {v!r}")
+            raise ScenarioError(f"{key}: expected a table such as {{k = 0.1}} or {{k3 = 0.1, k4 = 0.1}}, got {show(v)}")
         return {name: _check_value(f"{key}.{name}", "vector_or_number", x) for name, x in v.items()}
     if kind in KIND_CHECKS:
         return KIND_CHECKS[kind](key, v)
@@ -165,7 +186,7 @@ def validate_config(config: Mapping[str, Any], source: str = "scenario") -> dict
             problems.append(f"{source}: unknown table [{section}]; expected one of {sorted(SCHEMA)}")
             continue
         if not isinstance(body, dict):
-            problems.append(f"{source}: [{section}] must be a table, got {body!r}")
+            problems.append(f"{source}: [{section}] must be a table, got {show(body)}")
             continue
         out[section] = {}
         for key, value in body.items():
@@ -185,15 +206,19 @@ def validate_config(config: Mapping[str, Any], source: str = "scenario") -> dict
 def parse_override(text: str) -> tuple[list[str], Any]:
     """Split ``key=value`` and parse the value as JSON (bare words are strings)."""
     if "=" not in text:
-        raise ScenarioError(f"override {text!r} is not of the form key=value (e.g. simulation.t_final=30)")
+        raise ScenarioError(f"override {show(text)} is not of the form key=value (e.g. simulation.t_final=30)")
     key, raw = text.split("=", 1)
     key = key.strip()
     raw = raw.strip()
     if not key:
-        raise ScenarioError(f"override {text!r} has an empty key")
+        raise ScenarioError(f"override {show(text)} has an empty key")
+    if len(raw) > MAX_OVERRIDE:
+        raise ScenarioError(f"--set {key}: the value has {len(raw):,} characters, more than the {MAX_OVERRIDE:,} allowed")
+    if nesting_depth(raw) > MAX_NESTING:
+        raise ScenarioError(f"--set {key}: the value is nested more than {MAX_NESTING} levels deep (lists inside lists)")
     try:
         value = json.loads(raw, parse_constant=lambda c: float(c))
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, RecursionError):
         value = raw
     path: list[str] = []
     for part in key.split("."):

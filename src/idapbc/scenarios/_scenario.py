@@ -17,7 +17,7 @@ import sympy as sp
 from idapbc._textfile import parse_toml, read_text
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Certificate, Design, certify
-from idapbc.errors import ModelError, ScenarioError
+from idapbc.errors import ModelError, ScenarioError, check_memory
 from idapbc.expr import parse_expression
 from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
@@ -172,6 +172,13 @@ class Scenario:
         unknown = sorted(set(params) - set(known))
         if unknown:
             raise ScenarioError(f"plant.params: unknown parameter(s) {unknown}; the model's parameters are {sorted(known)}")
+        if params:
+            try:  # the plant must be a valid mechanical system: M(q) > 0 at sampled configurations (m = 0 or -2 is not)
+                self.model.with_params(params)
+            except ModelError as exc:
+                more = len(exc.problems) - 1
+                raise ScenarioError(f"plant.params {params} do not give a valid plant: {exc.problems[0]}"
+                                    + (f" (and {more} more configurations)" if more else "")) from None
         return self.compiled.model, dict(params)
 
     @cached_property
@@ -234,6 +241,12 @@ class Scenario:
         p0 = sim.get("p0", [0.0] * model.n)
         if len(p0) != model.n:
             raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
+        horizon = sum(leg["t_final"] for leg in sim["legs"]) if "legs" in sim else sim.get("t_final", 20.0)
+        count = sim.get("samples") or max(201, int(round(100 * horizon)) + 1)
+        # the trajectory keeps t, q, p, u, u_unsat, Hd (and lengths) per sample, with a few working copies
+        check_memory(count * (2 * model.n + 3 * model.m + 4) * 8.0 * 4, f"{count:,} trajectory samples "
+                     f"(simulation.t_final = {horizon:g} s at 100 samples/s)",
+                     "shorten simulation.t_final or set simulation.samples to fewer output samples")
         controller = self.controller
         plant, plant_params = self.plant
         if "legs" in sim:  # several targets in sequence, one trajectory (scenarios/_cable_methods.py)

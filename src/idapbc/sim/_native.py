@@ -42,7 +42,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from idapbc.control import IDAPBCController
-from idapbc.errors import SimulationError
+from idapbc.errors import SimulationError, check_memory
 from idapbc.sim._metrics import compute_metrics
 from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
 from idapbc.sim._realism import STOP_REASONS, realism_problems
@@ -674,6 +674,7 @@ class NativeLoop:
             raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
         lo, hi = np.array(bounds.lower, dtype=float), np.array(bounds.upper, dtype=float)
         count = samples or max(201, int(round(100 * t_final)) + 1)
+        check_memory(count * (2 * n + 3 * model.m + 4) * 32.0, f"{count:,} output samples", "shorten t_final or pass fewer samples")
         if real.box is None:
             box_lo, box_hi, use_box = np.zeros(n), np.zeros(n), False
         else:
