@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import traceback
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from idapbc.cli._io import _strict, dumps
+from idapbc.cli._io import check_out as _check_out
 from idapbc.cli._workspace import add_workspace_parser
 from idapbc.errors import IdapbcError
 from idapbc.model import list_models, list_ph_models
@@ -26,30 +24,6 @@ EXIT_OK = 0  # completed, every expectation met
 EXIT_RUN_FAILED = 1  # the run stopped early (stop_reason other than "completed") or an expectation was not met
 EXIT_BAD_INPUT = 2  # bad input, a rejected (or unproved) design, or an internal error
 EXIT_INTERRUPTED = 130  # Ctrl-C
-
-
-def _strict(obj: Any) -> Any:
-    """Nested data with NumPy values converted and non-finite floats as ``None`` (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): _strict(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_strict(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _strict(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    return str(obj)
-
-
-def dumps(obj: Any) -> str:
-    """Strict JSON text (no NaN or Infinity: null)."""
-    return json.dumps(_strict(obj), indent=2, allow_nan=False)
 
 
 def run_status(traj: Trajectory) -> int:
@@ -129,23 +103,6 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for k, v in ph_models.items():
         print(f"  {k:24s} {v}")
     return 0
-
-
-def _check_out(out: str | None) -> Path | None:
-    """Fail before any computation when ``--out`` cannot be written: an existing file, or a read-only place."""
-    if out is None:
-        return None
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise IdapbcError(f"--out {out}: exists and is not a directory; give a directory (it is created if missing)")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".idapbc-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise IdapbcError(f"--out {out}: cannot write there ({exc.strerror or exc}); choose a writable directory") from None
-    return path
 
 
 def _scenario_overrides(args: argparse.Namespace) -> list[str] | None:

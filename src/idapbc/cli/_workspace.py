@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from idapbc.errors import ModelError
+from idapbc.cli._io import check_out, dumps
+from idapbc.errors import ModelError, check_memory
 from idapbc.model import get_model, list_models, load_model_file, statics
 from idapbc.sim import atomic_write_bytes
 from idapbc.viz import plot_equilibrium_manifold, plot_workspace
@@ -46,8 +46,29 @@ def _load(target: str) -> Any:
     raise ModelError(f"{target!r} is neither a catalog model ({sorted(list_models())}) nor a model file")
 
 
+MAX_RESOLUTION = 1000  # grid points per axis (10^6 equilibria to solve)
+
+
+def _check_request(args: argparse.Namespace, m: int, n: int) -> None:
+    """Refuse a grid or bounds that cannot give a map, before any work."""
+    problems = []
+    if not 2 <= args.resolution <= MAX_RESOLUTION:
+        problems.append(f"--resolution {args.resolution}: expected 2 to {MAX_RESOLUTION} grid points per axis (default 41)")
+    if not (np.isfinite(args.lower) and args.lower >= 0):
+        problems.append(f"--lower {args.lower:g}: a cable can only pull; the lowest tension must be a finite number >= 0")
+    if np.isnan(args.upper) or args.upper <= args.lower:
+        problems.append(f"--upper {args.upper:g} must be above --lower {args.lower:g}")
+    if problems:
+        raise ModelError(problems, header="invalid workspace request")
+    check_memory(args.resolution**2 * (2 * m + 2 * n + 4) * 8.0 * 3, f"a {args.resolution} x {args.resolution} workspace grid",
+                 "lower --resolution")
+
+
 def _cmd_workspace(args: argparse.Namespace) -> int:
+    out = check_out(args.out)
+    assert out is not None
     model = _load(args.model)
+    _check_request(args, model.m, model.n)
     if args.params:
         model = model.with_params({k: _float(v, f"--param {k}") for k, v in _pairs(args.params, "param").items()})
     names = list(model.coordinate_names)
@@ -73,7 +94,6 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     fixed = {k: _float(v, f"--fix {k}") for k, v in _pairs(args.fix, "fix").items()}
     wm = statics(model).workspace(axes, ranges=ranges, resolution=args.resolution, fixed=fixed,
                                   lower=args.lower, upper=args.upper)
-    out = Path(args.out)
     plot_workspace(wm, out / "workspace.png")
     plot_equilibrium_manifold(wm, out / "equilibrium_manifold.png")
     csv = wm.to_csv().encode()
@@ -85,7 +105,7 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
                "files": [str(out / f) for f in ("workspace.png", "equilibrium_manifold.png", "workspace.csv")]}
     if args.json:
         summary["grid"] = wm.rows()
-        print(json.dumps(summary, indent=2))
+        print(dumps(summary))
     else:
         print(f"{model.name}: {summary['feasible']} of {summary['grid_points']} grid points feasible "
               f"({found} equilibria; tensions in [{args.lower:g}, {args.upper:g}])")
