@@ -52,6 +52,12 @@ def resolve_target(model: MechanicalModel, target: Sequence[float | None]) -> np
             raise EquilibriumError(f"target coordinate {name} = {v} is not finite")
     tools = equilibrium_tools(model)
     q = tools.complete(target)
+    with np.errstate(all="ignore"):
+        G = tools.G(q)
+    if not np.all(np.isfinite(G)):
+        where = ", ".join(f"{n}={v:.6g}" for n, v in zip(model.coordinate_names, q, strict=True))
+        raise EquilibriumError(f"the input map G is not defined at the target ({where}): a cable has length 0 there "
+                               "(the target is at an anchor) or a formula is singular; choose another target")
     tools.check(q)
     return q
 

@@ -42,12 +42,19 @@ class EquilibriumTools:
         return np.asarray(self._G(*q, *self.params), dtype=float).reshape(self.model.n, self.model.m)  # type: ignore[attr-defined]
 
     def static_inputs(self, q: Sequence[float]) -> np.ndarray:
-        """Inputs that hold ``q`` at rest: least-squares solution of G u = grad V."""
-        u, *_ = np.linalg.lstsq(self.G(q), self.grad_V(q), rcond=None)
+        """Inputs that hold ``q`` at rest: least-squares solution of G u = grad V (NaN where G is undefined)."""
+        with np.errstate(all="ignore"):
+            G, gV = self.G(q), self.grad_V(q)
+        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(gV))):  # LAPACK would print to stdout and fail
+            return np.full(self.model.m, np.nan)
+        u, *_ = np.linalg.lstsq(G, gV, rcond=None)
         return u
 
     def residual_vector(self, q: Sequence[float]) -> np.ndarray:
-        G, gV = self.G(q), self.grad_V(q)
+        with np.errstate(all="ignore"):
+            G, gV = self.G(q), self.grad_V(q)
+        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(gV))):  # e.g. at an anchor, where a cable has length 0
+            return np.full(self.model.n, np.nan)
         u, *_ = np.linalg.lstsq(G, gV, rcond=None)
         return gV - G @ u
 
