@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -28,13 +29,17 @@ def _interruptible(filename: str) -> bool:
     return any(part in filename for part in _INTERRUPTIBLE)
 
 
+_DEADLINES: list[float] = []  # enclosing time_limit deadlines (time.monotonic()), innermost last
+
+
 @contextmanager
 def time_limit(seconds: float | None) -> Iterator[bool]:
     """Interrupt the block with :class:`BudgetExceeded` after ``seconds``.
 
-    Uses ``SIGALRM`` (``setitimer``), so the limit is enforced only in the main
-    thread of a POSIX process; elsewhere the block runs unbounded and the
-    context value is ``False`` so the caller can say so.
+    Blocks nest: an inner block ends at the earlier of its own and its enclosing blocks' deadlines, and on
+    exit re-arms the enclosing deadline (so a total budget around many bounded steps holds).  Uses
+    ``SIGALRM`` (``setitimer``), so the limit is enforced only in the main thread of a POSIX process;
+    elsewhere the block runs unbounded and the context value is ``False`` so the caller can say so.
     """
     usable = (
         seconds is not None
@@ -45,6 +50,11 @@ def time_limit(seconds: float | None) -> Iterator[bool]:
     if not usable:
         yield False
         return
+    assert seconds is not None
+    now = time.monotonic()
+    deadline = min([now + float(seconds), *_DEADLINES])
+    if deadline <= now:
+        raise BudgetExceeded(f"symbolic work exceeded its budget of {seconds:g} s")
 
     def _raise(signum: int, frame: Any) -> None:
         # Raise only inside the work being bounded: a handler runs in whatever Python code is executing, and an
@@ -55,9 +65,13 @@ def time_limit(seconds: float | None) -> Iterator[bool]:
         raise BudgetExceeded(f"symbolic work exceeded its budget of {seconds:g} s")
 
     previous = signal.signal(signal.SIGALRM, _raise)
-    signal.setitimer(signal.ITIMER_REAL, float(seconds), 0.05)  # type: ignore[arg-type]
+    _DEADLINES.append(deadline)
+    signal.setitimer(signal.ITIMER_REAL, max(deadline - now, 1e-3), 0.05)  # type: ignore[arg-type]
     try:
         yield True
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
+        _DEADLINES.pop()
         signal.signal(signal.SIGALRM, previous)
+        if _DEADLINES:  # re-arm the enclosing block's alarm (immediately if its deadline has passed)
+            signal.setitimer(signal.ITIMER_REAL, max(_DEADLINES[-1] - time.monotonic(), 1e-3), 0.05)

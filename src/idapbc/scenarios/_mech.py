@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,8 +20,8 @@ from idapbc.design import Design
 from idapbc.design._benchmarks import benchmark_design
 from idapbc.design._j2 import damping_J2
 from idapbc.design._kinetic import kinetic_procedure
-from idapbc.errors import ScenarioError
-from idapbc.expr import parse_expression
+from idapbc.errors import DesignError, ScenarioError
+from idapbc.expr import BudgetExceeded, parse_expression, time_limit
 from idapbc.model import MechanicalModel
 from idapbc.scenarios._config import register_keys
 from idapbc.scenarios._designs import register_design_method
@@ -44,8 +45,17 @@ def _kinetic(model: MechanicalModel, section: Mapping[str, Any], source: str) ->
     if "Vd" not in section:
         raise ScenarioError(f"{source}: method = \"kinetic\" needs Vd = \"...\" (a formula in {list(model.coordinate_names)} "
                             "and the parameters) solving (2.17) for the Md it finds; print the PDE with 'idapbc design'")
-    res = kinetic_procedure(model, target, a=section.get("a"), b=section.get("b"), lam=section.get("lam", 1),
-                            a_const=section.get("a_const"))
+    budget = float(section.get("time_budget", 120.0))
+    start = time.monotonic()
+    try:
+        with time_limit(budget):
+            res = kinetic_procedure(model, target, a=section.get("a"), b=section.get("b"), lam=section.get("lam", 1),
+                                    a_const=section.get("a_const"), budget=min(20.0, budget))
+    except BudgetExceeded:
+        res = None
+    if res is None or time.monotonic() - start > budget:
+        raise DesignError(f"{source}: the kinetic-energy procedure (Sec. 4.3) found no Md within {budget:g} s "
+                          "(design.time_budget); raise it (--set design.time_budget=600) or give the constants a, b")
     symbols = {s.name: s for s in (*model.coordinates, *model.parameters)}
     Vd = parse_expression(section["Vd"], symbols, where=f"{source}: design.Vd")
     J2 = res.J2 + damping_J2(model, res.Md) if model.has_damping else res.J2
