@@ -9,9 +9,13 @@ registered catalog design (``method = "catalog"``) or by the kinetic procedure o
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from idapbc._textfile import read_toml
 from idapbc.design import benchmark_variants, certify
@@ -22,6 +26,26 @@ from idapbc.scenarios._designs import build_design
 from idapbc.scenarios._scenario import list_scenarios, load_scenario
 
 __all__ = ["design_target"]
+
+
+def _most_tensioned(model: Any, points: int = 7) -> list[float]:
+    """A default target for a cable robot without a catalog design: the configuration of a grid over its domain
+    whose smallest static tension is largest (override with ``--set design.target=[...]``)."""
+    from idapbc.model import distribute_tensions, equilibrium_tools
+
+    tools = equilibrium_tools(model)
+    axes = [np.linspace(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), points) for lo, hi in model.domain]
+    best, best_q = -np.inf, [float(np.mean(d)) for d in model.domain]
+    lo, hi = np.zeros(model.m), np.full(model.m, np.inf)
+    for q in itertools.product(*axes):
+        with np.errstate(all="ignore"):
+            G, w = tools.G(q), tools.grad_V(q)
+            if not (np.all(np.isfinite(G)) and np.all(np.isfinite(w))):
+                continue
+            u = distribute_tensions(G, w, lo, hi)
+        if np.all(np.isfinite(u)) and np.allclose(G @ u, w, atol=1e-9) and u.min() > best:
+            best, best_q = float(u.min()), [float(v) for v in q]
+    return best_q
 
 
 def _is_scenario_file(path: Path) -> bool:
@@ -47,11 +71,24 @@ def design_target(target: str, overrides: Sequence[str] | None, source: str) -> 
         raise ScenarioError(f"{target!r} is neither a built-in scenario ({sorted(list_scenarios())}), a catalog model "
                             f"({sorted(list_models())}) nor an existing .toml file")
     model = get_model(target) if not is_file else load_model_file(path)
-    method = "catalog" if benchmark_variants(model.name) else "kinetic"
-    config = validate_config(apply_overrides({"design": {"method": method}}, overrides), source)
+    variants = benchmark_variants(model.name)
+    base: dict[str, Any] = {}
+    if variants:
+        base = {"method": "catalog"}
+        if "default" not in variants:
+            base["variant"] = next(iter(variants))
+    elif model.input_kind == "tension" and model.m >= model.n:
+        base = {"method": "theorem1", "gains": {"k": 5.0}, "Kv": 5.0, "target": _most_tensioned(model)}
+    else:
+        base = {"method": "kinetic"}
+    config = validate_config(apply_overrides({"design": base}, overrides), source)
     cert_opts = config.get("certificate", {})
     bounds = config.get("bounds", {})
     design = build_design(model, config["design"], source)
+    if "target" in base and config["design"].get("target") == base["target"]:
+        note = ("target: the point of a 7^n grid over the domain whose smallest static tension is largest "
+                "(choose another with --set design.target=[...])")
+        design = dataclasses.replace(design, notes=[*design.notes, note])
     return design, certify(design, raise_on_failure=False, budget=cert_opts.get("budget", 20.0),
                            accept_unproved=cert_opts.get("accept_unproved", False),
                            tension_bounds=(bounds.get("lower"), bounds.get("upper")))
