@@ -54,11 +54,15 @@ def design_report(design: Any, certificate: Certificate | None = None) -> dict[s
             rep["certificate"] = _certificate_part(certificate)
         return rep
     model = design.model
+    projected = design.structure.get("residuals") == "projected"
     rep: dict[str, Any] = {
         "model": model.name,
         "coordinates": list(model.coordinate_names),
-        "G_perp": sp.sstr(model.G_perp),
-        "matching_equations": matching_equations(model, design.Md),
+        # a symbolic G_perp of a large model (e.g. a 6-DOF body on 4 cables) is too large to form or print
+        "G_perp": (f"not formed symbolically (n = {model.n}, m = {model.m}); the certificate checks G_perp x = 0 as "
+                   "(I - G G^+) x = 0") if projected else sp.sstr(model.G_perp),
+        "matching_equations": ({"(2.16), (2.17)": "G_perp x = 0, checked as (I - G G^+) x = 0 (see the certificate)"}
+                               if projected else matching_equations(model, design.Md)),
         "constant_Md_possible": bool(constant_Md_possible(model)) if model.underactuation == 1 else None,
         "solution": {"Md": sp.sstr(design.Md), "Vd": sp.sstr(design.Vd), "J2": sp.sstr(design.J2),
                      "Kv": design.Kv.tolist(), "target": list(design.target), "constants": dict(design.constants)},
