@@ -101,6 +101,8 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
     except SyntaxError as exc:
         col = (exc.offset or 1) - 1
         raise ExpressionError(f"{where}: {_clip(src)!r} is not a formula: syntax error at position {col} ({exc.msg})") from None
+    except ValueError as exc:  # null bytes, lone surrogates (UnicodeEncodeError)
+        raise ExpressionError(f"{where}: {_clip(src)!r} is not a formula: {str(exc).splitlines()[0][:100]}") from None
     except (RecursionError, MemoryError):
         raise ExpressionError(f"{where}: the formula has too many terms or levels for the parser (about 2,500 terms in "
                               f"one sum, {MAX_DEPTH} levels): split it into several keys or simplify it") from None
@@ -152,10 +154,13 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
                 ops.append(left.op)
                 rights.append(left.right)
                 left = left.left
-            out = walk(left, depth + 1)
-            for op, right in zip(reversed(ops), reversed(rights), strict=True):
-                out = _BINOPS[type(op)](out, walk(right, depth + 1))
-            return out
+            # built in one step (sp.Add / sp.Mul of all terms): linear, where a + b + c ... one by one is quadratic
+            first = walk(left, depth + 1)
+            terms = [walk(r, depth + 1) for r in reversed(rights)]
+            signs = [isinstance(op, (ast.Sub, ast.Div)) for op in reversed(ops)]
+            if additive:
+                return sp.Add(first, *[-t if neg else t for t, neg in zip(terms, signs, strict=True)])
+            return sp.Mul(first, *[1 / t if neg else t for t, neg in zip(terms, signs, strict=True)])
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
             return power(node, walk(node.left, depth + 1), walk(node.right, depth + 1))
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):

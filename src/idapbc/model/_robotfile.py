@@ -44,6 +44,14 @@ ROBOT_KEYS = {"name", "description", "kind", "mass", "inertia", "gravity", "damp
 CABLE_KEYS = {"anchor", "attachment"}
 
 
+def _isfinite(v: float) -> bool:
+    """``math.isfinite`` that is false (not OverflowError) for integers beyond the float range."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 class _Reader:
     def __init__(self, where: str, params: Mapping[str, float]) -> None:
         self.where = where
@@ -60,8 +68,8 @@ class _Reader:
             except IdapbcError as exc:
                 self.problems.extend(exc.problems)
                 return None
-        if not math.isfinite(v):
-            self.problems.append(f"{self.where}: {key}: {v} is not a finite number")
+        if not _isfinite(v):
+            self.problems.append(f"{self.where}: {key}: {v:.6g} is not a finite number")
             return None
         return sp.Integer(v) if isinstance(v, int) else sp.Float(v)
 
@@ -94,7 +102,7 @@ def robot_from_dict(data: Mapping[str, Any], where: str = "robot file") -> Cable
         params = {}
     good_params: dict[str, float] = {}
     for k, v in params.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _isfinite(v):
             problems.append(f"{where}: robot.parameters.{k}: expected a finite number, got {v!r}")
         elif k in sum((list(c) for _, c in KINDS.values()), []):
             problems.append(f"{where}: robot.parameters.{k}: {k!r} is a coordinate name; choose another name")
@@ -102,7 +110,7 @@ def robot_from_dict(data: Mapping[str, Any], where: str = "robot file") -> Cable
             good_params[k] = float(v)
     rd = _Reader(where, good_params)
     kind = robot.get("kind")
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         problems.append(f"{where}: robot.kind: expected one of {sorted(KINDS)}, got {kind!r}")
         raise ModelError(problems + rd.problems, header=f"{where} is invalid")
     dim, coords = KINDS[kind]

@@ -21,6 +21,7 @@ offending text and its position, and all problems are reported at once.
 from __future__ import annotations
 
 import keyword
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,13 @@ def _names(value: Any, key: str, where: str, problems: list[str]) -> list[str]:
     return out
 
 
+def _isfinite(v: float) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 @register_model_file("system")
 def load_system(data: Mapping[str, Any], path: Path) -> MechanicalModel:
     """Build a :class:`MechanicalModel` from the ``[system]`` table of ``path``."""
@@ -75,7 +83,9 @@ def load_system(data: Mapping[str, Any], path: Path) -> MechanicalModel:
     else:
         for k, v in params_raw.items():
             if not isinstance(v, (int, float)) or isinstance(v, bool):
-                problems.append(f"{where}: system.parameters.{k} = {v!r} is not a number")
+                problems.append(f"{where}: system.parameters.{k} = {str(v)[:80]!r} is not a number")
+            elif not _isfinite(v):
+                problems.append(f"{where}: system.parameters.{k} = {v:.6g} is not a finite number")
             elif not k.isidentifier() or k in _RESERVED:
                 problems.append(f"{where}: system.parameters.{k}: {k!r} is not a valid parameter name")
             else:

@@ -80,6 +80,10 @@ def _finite(key: str, v: Any) -> float:
             raise ScenarioError(f"{key}: expected a number, got the string {show(v)}; write it without quotes: {x:g}")
     if not _is_number(v):
         raise ScenarioError(f"{key}: expected a number, got {show(v)} ({type(v).__name__})")
+    try:
+        v = float(v)
+    except OverflowError:
+        raise ScenarioError(f"{key}: {show(v, 40)} is too large for a floating-point number") from None
     if not math.isfinite(v):
         raise ScenarioError(f"{key}: {v} is not a finite number")
     return float(v)
