@@ -130,18 +130,20 @@ def _budget_always_exceeded(monkeypatch):
     monkeypatch.setattr(cert_mod, "prove_zero", fake)
 
 
-def test_budget_exceeded_rests_on_numeric_evaluation_and_says_so(planar, monkeypatch):
+def test_budget_exceeded_is_unproved_not_ok_and_says_so(planar, monkeypatch):
+    """Issue 14: small values at seeded points prove nothing; an out-of-time proof is "unproved" and not ok."""
     good = potential_shaping(planar, [4.0, -2.0, 0.0], gains=0.1, Kv=3.0)
     plain = Design(planar, good.target, planar.M, good.Vd, Kv=3.0)  # no structural information
     _budget_always_exceeded(monkeypatch)
-    cert = certify(plain, budget=0.5)
+    cert = certify(plain, budget=0.5, raise_on_failure=False)
     check = cert["potential_matching (2.17)"]
-    assert check.ok
-    assert check.method.startswith("numeric only (symbolic budget exceeded)")
-    assert "120 seeded points" in check.method
+    assert not check.ok and check.status == "unproved" and not cert.ok
+    assert check.method.startswith("unproved: no symbolic proof within 0.5 s")
+    assert "24 seeded points" in check.method
+    assert certify(plain, budget=0.5, accept_unproved=True).ok
     wrong = Design(planar, good.target, planar.M, good.Vd + 0.01 * planar.coordinates[2] ** 2 * planar.coordinates[0], Kv=3.0)
     bad = certify(wrong, budget=0.5, raise_on_failure=False)
-    assert not bad["potential_matching (2.17)"].ok
+    assert not bad["potential_matching (2.17)"].ok and bad["potential_matching (2.17)"].status == "failed"
 
 
 def test_structural_route_is_named_when_direct_proof_is_cut(planar, monkeypatch):
