@@ -306,3 +306,17 @@ def test_out_is_checked_before_any_computation(capsys, tmp_path, monkeypatch):
         assert "cannot write there" in err
     finally:
         ro.chmod(stat.S_IRWXU)
+
+
+def test_result_files_follow_the_umask(tmp_path):
+    from idapbc.sim import atomic_write_bytes
+
+    old = os.umask(0o022)
+    try:
+        path = atomic_write_bytes(tmp_path / "r.json", lambda fh: fh.write(b"{}"))
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        os.umask(0o077)
+        path = atomic_write_bytes(tmp_path / "s.json", lambda fh: fh.write(b"{}"))
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    finally:
+        os.umask(old)

@@ -140,3 +140,20 @@ def test_sweep_survives_a_lost_worker(tmp_path):
     assert lost["runs"] == 4
     assert same(pq.read_table(tmp_path / "a" / "results.parquet").to_pydict(),
                 pq.read_table(tmp_path / "b" / "results.parquet").to_pydict())
+
+
+def test_sweep_converged_tol_is_an_option_and_printed(capsys, tmp_path):
+    """Issue 14: the convergence threshold is --converged-tol (default expected.final_error_max), in the summary;
+    the summary names the table format actually written."""
+    args = ["sweep", "planar-ucdr", "--vary", "simulation.q0[0]=3.9:4.1:2", "--no-progress",
+            *sum([["--set", s] for s in SET], [])]
+    assert main([*args, "--out", str(tmp_path / "a"), "--format", "csv"]) == 0
+    out = capsys.readouterr().out
+    assert "(|q(T) - q*| <= 0.001)" in out and f"wrote {tmp_path / 'a'}/results.csv, summary.json" in out
+    assert (tmp_path / "a" / "results.csv").is_file()
+    assert main([*args, "--converged-tol", "1e-12", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    # 6 s runs settle to ~1e-3, not to 1e-12: none converged by the tighter threshold, and it is reported
+    assert rep["converged_tol"] == 1e-12 and rep["converged"] == 0 and rep["runs"] == 2
+    assert main([*args, "--converged-tol", "-1"]) == 2
+    assert "--converged-tol -1" in capsys.readouterr().err
