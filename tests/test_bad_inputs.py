@@ -320,3 +320,12 @@ def test_result_files_follow_the_umask(tmp_path):
         assert stat.S_IMODE(path.stat().st_mode) == 0o600
     finally:
         os.umask(old)
+
+
+def test_unwritable_cache_directory_compiles_elsewhere(capsys, tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("IDAPBC_CACHE_DIR", str(blocker / "cache"))  # cannot be created: not even root can
+    assert main(["run", "planar-ucdr", "--json", "--set", "simulation.t_final=20"]) == 0
+    rep = _strict_json(capsys.readouterr().out)
+    assert rep["integrator"].startswith("numba") and rep["final_error"] < 1e-3

@@ -77,6 +77,26 @@ def _entries() -> tuple[Any, Any]:
     return _kernel.entry(_kernel.run_one), _kernel.entry(_kernel.run_batch)
 
 
+_SCRATCH: list[Path] = []
+
+
+def _writable(folder: Path) -> Path:
+    """``folder`` if the generated files can be written there, else a per-process temporary directory
+    (a read-only cache costs a compile per process, not the run)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".idapbc-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return folder
+    except OSError:
+        if not _SCRATCH:
+            import tempfile
+
+            _SCRATCH.append(Path(tempfile.mkdtemp(prefix="idapbc-native-")))
+        return _SCRATCH[0]
+
+
 def cache_dir() -> Path:
     """``$IDAPBC_CACHE_DIR`` or ``~/.cache/idapbc/native``."""
     env = os.environ.get("IDAPBC_CACHE_DIR")
@@ -864,7 +884,7 @@ def compile_closed_loop(controller: IDAPBCController, *, matched: Sequence[sp.Ex
                 problems.append(f"{label} disturbance {e} uses {extra}; only t is allowed")
     if problems:
         raise SimulationError(problems, header="cannot compile the closed loop")
-    folder = Path(directory) if directory is not None else cache_dir()
+    folder = _writable(Path(directory) if directory is not None else cache_dir())
     key, lifted_values = _resolve(controller, matched, unmatched, folder)
     module, path = _load(key, lambda: generate_source(controller, matched, unmatched), folder)
     backend, note, functions = _compiled_functions(module, path)
