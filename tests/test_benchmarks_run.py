@@ -63,16 +63,27 @@ def test_controller_equals_2_15(name, variant):
         assert np.allclose(ctrl.unsaturated(qv, pv), ref, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize(("name", "t_final", "limit"), [
-    ("pendubot", 30.0, 1e-3), ("vtol", 120.0, 5e-3), ("spidercrane-2d", 60.0, 1e-3),
-    ("spatial-ucdr-total", 40.0, 0.15), ("spatial-ucdr-total-04", 40.0, 0.2), ("spatial-ucdr-md", 40.0, 0.3)])
-def test_scenarios_converge(name, t_final, limit):
+def _run_and_check_energy(name, t_final, limit):
     sc = load_scenario(name, [f"simulation.t_final={t_final}", "simulation.rtol=1e-7", "simulation.atol=1e-9"])
     traj = sc.run()
     e0 = np.linalg.norm(traj.q[0] - np.array(sc.design.target))
     assert traj.metrics["final_error"] < limit < e0
     assert traj.metrics["Hd_max_increase"] < 1e-6 * max(1.0, abs(traj.Hd[0]))
     assert traj.Hd[-1] < traj.Hd[0]
+
+
+@pytest.mark.parametrize(("name", "t_final", "limit"), [
+    ("spatial-ucdr-total", 40.0, 0.15), ("spatial-ucdr-total-04", 40.0, 0.2), ("spatial-ucdr-md", 40.0, 0.3)])
+def test_spatial_ucdr_error_shrinks_below_limit_and_Hd_decreases(name, t_final, limit):
+    """Not convergence: the out-of-plane swing z is uncontrollable at first order (test_linearize.py), so in 40 s
+    the error only falls below ``limit`` (from its start value) while Hd decreases."""
+    _run_and_check_energy(name, t_final, limit)
+
+
+@pytest.mark.parametrize(("name", "t_final", "limit"), [
+    ("pendubot", 30.0, 1e-3), ("vtol", 120.0, 5e-3), ("spidercrane-2d", 60.0, 1e-3)])
+def test_scenarios_converge(name, t_final, limit):
+    _run_and_check_energy(name, t_final, limit)
 
 
 SYSTEM = """

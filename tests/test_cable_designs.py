@@ -139,8 +139,28 @@ def test_offset_form_is_7_7():
     assert certify(d).ok
 
 
+def _aras_theta_star(x, y, a=0.24, b=1.49):
+    """theta at which the ARAS body at (x, y) hangs in equilibrium, from statics alone (independent of the model code).
+
+    Cables from the anchors (0, 0), (b, 0) to the attachments (x, y) + R(theta) (-a, 0), (x, y) + R(theta) (a, 0):
+    the tensions that balance gravity must also give zero moment about the centre of mass.
+    """
+    from scipy.optimize import brentq
+
+    def moment(th):
+        r1 = a * np.array([-np.cos(th), -np.sin(th)])
+        r2 = -r1
+        u1 = np.array([0.0, 0.0]) - (np.array([x, y]) + r1)
+        u2 = np.array([b, 0.0]) - (np.array([x, y]) + r2)
+        u1, u2 = u1 / np.linalg.norm(u1), u2 / np.linalg.norm(u2)
+        t1, t2 = np.linalg.solve(np.column_stack([u1, u2]), [0.0, 1.6 * 9.81])  # forces along the cables
+        return r1[0] * t1 * u1[1] - r1[1] * t1 * u1[0] + r2[0] * t2 * u2[1] - r2[1] * t2 * u2[0]
+
+    return brentq(moment, -1.0, 0.0, xtol=1e-14)
+
+
 @pytest.mark.parametrize("name, t_final", [("spidercam", 40.0), ("aras-ucdr", None), ("spatial-ucdr-potential", 60.0)])
-def test_cable_scenarios_converge_inside_bounds(name, t_final, spidercam_scenario):
+def test_cable_scenarios_stay_inside_bounds_and_approach_target(name, t_final, spidercam_scenario):
     sets = [f"simulation.t_final={t_final}"] if t_final else []
     sc = spidercam_scenario if name == "spidercam" else load_scenario(name, sets)
     traj = sc.run()
@@ -152,7 +172,9 @@ def test_cable_scenarios_converge_inside_bounds(name, t_final, spidercam_scenari
     if name == "aras-ucdr":
         legs = m["legs"]
         assert len(legs) == 2 and all(leg["certified"] for leg in legs)
-        assert legs[0]["target"][2] == pytest.approx(-0.392, abs=3e-3)  # theta* of Sec. 7.2.1 from (3.14)
+        # theta* of Sec. 7.2.1 is the root of (3.14) at (0.58, -0.914): -0.39405 (the thesis prints -0.392)
+        assert legs[0]["target"][2] == pytest.approx(_aras_theta_star(0.58, -0.914), abs=1e-7)
+        assert _aras_theta_star(0.58, -0.914) == pytest.approx(-0.39405, abs=5e-6)
         assert all(leg["final_error"] < 5e-3 for leg in legs)
         assert np.allclose(traj.q[-1], sc.config["simulation"]["q0"], atol=0.05)  # back at the start
         assert traj.t[-1] == pytest.approx(50.0)

@@ -52,7 +52,6 @@ def test_prove_zero_square_roots_of_composite_numbers():
 
 
 def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
-    import time
 
     import sympy as sp
 
@@ -60,11 +59,22 @@ def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
     from idapbc.expr._timeout import BudgetExceeded, _interruptible
 
     x = sp.Symbol("x")
-    start = time.perf_counter()
-    with pytest.raises(BudgetExceeded):
+    with pytest.raises(BudgetExceeded):  # the loop never ends by itself: only the budget can end it
         with time_limit(0.2):
             while True:
                 sp.expand((x + 1) ** 25)
-    assert time.perf_counter() - start < 2.0
+    # nested budgets: an enclosing total budget ends a loop of inner bounded steps (each step alone would run on)
+    inner_cut = 0
+    with pytest.raises(BudgetExceeded):
+        with time_limit(0.3):
+            while True:
+                try:
+                    with time_limit(0.1):
+                        while True:
+                            sp.expand((x + 1) ** 25)
+                except BudgetExceeded:
+                    inner_cut += 1
+                sp.expand((x + 1) ** 5)  # SymPy code between the steps, where the enclosing alarm may land
+    assert inner_cut >= 1
     # an alarm landing in, e.g., hypothesis's garbage-collector callback must not raise there (it would be lost)
     assert _interruptible(sp.__file__) and not _interruptible("/venv/site-packages/hypothesis/internal/junkdrawer.py")

@@ -139,7 +139,7 @@ def test_cart_pole_case1_design_certified_and_converges():
     from idapbc.sim import simulate
 
     d = benchmark_design(get_model("cart-pole"))
-    cert = certify(d, budget=15.0, points=12)
+    cert = certify(d, budget=None, points=12)  # no time limit: the test checks the proof, not the machine's speed
     assert cert.ok
     # proved exactly at the model's (rational) parameter values, where the design's constants were computed
     for name in ("kinetic_matching (2.16)", "potential_matching (2.17)"):

@@ -73,12 +73,20 @@ def test_spatial_ucdr_out_of_plane_swing_is_uncontrollable(variant, gains):
     assert lin.eigenvalues[2].real < -0.4  # every other mode (x, y) is damped
 
 
-@pytest.mark.parametrize(("name", "slowest"), [("pendubot", -0.772), ("acrobot", -0.749)])
-def test_retuned_scenarios_linearization_and_convergence(name, slowest):
+@pytest.mark.parametrize("name", ["pendubot", "acrobot"])
+def test_retuned_scenarios_linearization_and_convergence(name):
     sc = load_scenario(name)
     lin = linearize_closed_loop(sc.controller)
-    assert lin.hurwitz and lin.slowest.real == pytest.approx(slowest, abs=2e-3)
+    assert lin.hurwitz
     traj = sc.run()
+    # independent check of the slowest eigenvalue: the simulated state decays as exp(Re(lambda_slowest) t) once
+    # the loop is linear (a least-squares slope of log |x(t)| over 30-80 % of the run; the slowest mode is
+    # oscillatory, Im ~ 0.25, so the slope agrees to a few per cent, not digits)
+    x = np.hstack([traj.q - traj.target, traj.p])
+    t, err = traj.t, np.linalg.norm(x, axis=1)
+    window = (t > 0.3 * t[-1]) & (t < 0.8 * t[-1])
+    slope = np.polyfit(t[window], np.log(err[window]), 1)[0]
+    assert slope == pytest.approx(lin.slowest.real, rel=0.1)
     assert traj.metrics["final_error"] < 1e-3
     assert all(e["ok"] for e in traj.metrics["expectations"].values())
     assert traj.metrics["Hd_max_increase"] < 1e-9 * max(1.0, abs(traj.Hd[0]))

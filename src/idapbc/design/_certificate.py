@@ -327,7 +327,7 @@ def _where(model: Any, z: Sequence[float]) -> str:
     return "(" + ", ".join(f"{nm} = {v:.7g}" for nm, v in zip(names, z, strict=False)) + ")"
 
 
-def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float, structural: tuple[str, ZeroProof] | None,
+def _matching_check(name: str, residual: sp.MatrixBase, ev: _Evaluator, budget: float | None, structural: tuple[str, ZeroProof] | None,
                     projected: bool = False, prefer_structural: bool = False, exact: dict[sp.Symbol, sp.Expr] | None = None) -> Check:
     """A matching residual: proved zero, failed (with the largest value found) or unproved (out of time)."""
     vals = _projected_values(ev, residual) if projected else ev.values(residual)
@@ -418,7 +418,7 @@ def _tension_check(design: Design, tension_bounds: tuple[Any, Any] | None, lengt
     return Check("static_tensions_feasible", True, float(margin), method + " (residual: smallest margin to a bound)")
 
 
-def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 20.0, dps: int = 30,
+def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | None = 20.0, dps: int = 30,
             raise_on_failure: bool = True, accept_unproved: bool = False,
             tension_bounds: tuple[Any, Any] | None = None) -> Certificate:
     """Check a design; raise :class:`CertificateError` naming each failed condition.
@@ -428,10 +428,10 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
     design : Design
     seed, points : int
         Seeded random configurations (from the model's domain) and momenta.
-    budget : float
+    budget : float or None
         Seconds allowed for each direct symbolic simplification of a residual
         (the much smaller structural lemmas, e.g. ``G_perp grad f_i = 0`` for
-        Theorem 1, get at least 5 s).
+        Theorem 1, get at least 5 s); ``None``: no time limit.
     dps : int
         Decimal digits of the numeric cross-check.
     raise_on_failure : bool
@@ -489,11 +489,11 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float = 
             proof = ZeroProof("unknown", "Vd - V is not phi(f)")
         else:
             # Cable lengths: grad l_i is literally -(column i of G), and G_perp G = 0 by construction.
-            proof = prove_zero(Jt + sp.Matrix(model.G), budget=max(budget, 5.0)) if Jt.shape == model.G.shape else ZeroProof("unknown", "")
+            proof = prove_zero(Jt + sp.Matrix(model.G), budget=None if budget is None else max(budget, 5.0)) if Jt.shape == model.G.shape else ZeroProof("unknown", "")
             lengths = proof.proved
             lengths_theorem1 = lengths
             if not lengths and not projected:
-                proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=max(budget, 5.0))
+                proof = prove_zero(sp.Matrix(model.G_perp) * Jt, budget=None if budget is None else max(budget, 5.0))
         structural_pot = ("Theorem 1, Md = M, Vd - V = phi(f) and G_perp grad f_i = 0"
                           + (" (grad f_i = -G e_i)" if proof.proved and lengths else ""), proof)
     if model.m >= model.n:
