@@ -123,3 +123,20 @@ def test_check_status_must_agree_with_ok():
         Check("a", True, 0.0, "m", status="unproved")
     cert = Certificate("x", (Check("a", False, 0.0, "m", status="unproved"),), 0, 1, 0.0, accept_unproved=True)
     assert cert.ok and cert.to_dict()["a"]["status"] == "unproved"
+
+
+def test_cli_unproved_needs_accept_unproved_and_says_so(tmp_path, capsys, monkeypatch):
+    f = tmp_path / "slider3.toml"
+    f.write_text(SYSTEM)
+    _always_out_of_time(monkeypatch)
+    args = ["design", str(f), *KINETIC, "--set", f"design.Vd={GOOD_VD}", "--budget", "0.5"]
+    assert main([*args, "--json"]) == 2
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["certificate"]["status"] == "unproved" and rep["kind"] == "CertificateError"
+    assert "not proved within 0.5 s" in rep["error"]
+    assert main([*args, "--accept-unproved"]) == 0
+    out = capsys.readouterr().out
+    assert "certificate: ACCEPTED UNPROVED (--accept-unproved)" in out and "[UNPROVED]" in out
+    assert main([*args, "--accept-unproved", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["certificate"]["ok"] and rep["certificate"]["status"] == "accepted unproved"

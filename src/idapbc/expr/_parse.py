@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ast
 import math
+import warnings
 from collections.abc import Iterable, Mapping
 
 import sympy as sp
@@ -97,7 +98,9 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
         raise ExpressionError(f"{where}: the formula is nested {depth} levels deep (parentheses and signs), more than the "
                               f"{MAX_DEPTH} allowed (it starts {src[:40]!r})")
     try:
-        tree = ast.parse(src, mode="eval")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", SyntaxWarning)  # e.g. "1e5x": a SyntaxError here, never a printed warning
+            tree = ast.parse(src, mode="eval")
     except SyntaxError as exc:
         col = (exc.offset or 1) - 1
         raise ExpressionError(f"{where}: {_clip(src)!r} is not a formula: syntax error at position {col} ({exc.msg})") from None
@@ -184,6 +187,8 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
                               f"{MAX_DEPTH} levels)") from None
     if out.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise ExpressionError(f"{where}: {_clip(src)!r} is not finite (a division by zero?)")
+    if out.is_number and out.is_extended_real is False:
+        raise ExpressionError(f"{where}: {_clip(src)!r} is the complex number {_clip(str(out), 60)}, not a real number")
     return out
 
 
