@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -46,6 +47,8 @@ def _kinetic(model: MechanicalModel, section: Mapping[str, Any], source: str) ->
         raise ScenarioError(f"{source}: method = \"kinetic\" needs Vd = \"...\" (a formula in {list(model.coordinate_names)} "
                             "and the parameters) solving (2.17) for the Md it finds; print the PDE with 'idapbc design'")
     budget = float(section.get("time_budget", 120.0))
+    print(f"idapbc: solving the kinetic matching PDE (2.16) of {model.name!r} by the procedure of Sec. 4.3 "
+          f"(time budget {budget:g} s, design.time_budget) ...", file=sys.stderr, flush=True)
     start = time.monotonic()
     try:
         with time_limit(budget):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -143,7 +144,11 @@ class Scenario:
     def certificate(self) -> Certificate:
         design = self.design
         start = time.perf_counter()
-        cert = certify(design, **self.certify_options())
+        opts = self.certify_options()
+        if sys.stderr.isatty():  # a progress line for people, not for scripts
+            print(f"idapbc: certifying the design (symbolic budget {opts['budget']:g} s per residual, "
+                  "certificate.budget) ...", file=sys.stderr, flush=True)
+        cert = certify(design, **opts)
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
