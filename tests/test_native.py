@@ -248,7 +248,7 @@ def test_report_json_has_stop_reason(capsys):
     from idapbc.cli import main
 
     assert main(["run", "planar-ucdr", "--json", "--set", "simulation.t_final=2", "--set",
-                 "simulation.box=[[3.9,4.5],[-2.3,-1.0],[-1.0,1.0]]"]) == 0
+                 "simulation.box=[[3.9,4.5],[-2.3,-1.0],[-1.0,1.0]]"]) == 1  # stopped early: exit status 1
     rep = json.loads(capsys.readouterr().out)
     assert rep["stop_reason"] == "left_box"
 

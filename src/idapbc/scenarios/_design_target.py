@@ -57,8 +57,14 @@ def design_target(target: str, overrides: Sequence[str] | None, source: str) -> 
     """``(design, certificate)`` for ``idapbc design TARGET``; the certificate is returned, not raised, on failure."""
     path = Path(target)
     is_file = path.suffix == ".toml" or path.exists()
+    picks_variant = any(str(o).replace(" ", "").startswith("design.variant=") for o in overrides or [])
     if (not is_file and target in list_scenarios()) or (is_file and path.is_file() and _is_scenario_file(path)):
-        sc = load_scenario(target, overrides)
+        sc = load_scenario(target, None if picks_variant else overrides)
+        if picks_variant and hasattr(sc.model, "G_perp"):
+            # another catalog variant than the scenario's: its own gains, not the scenario's (A.4 takes no lambda3)
+            return _catalog_or_kinetic(sc.model, overrides, source)
+        if picks_variant:
+            sc = load_scenario(target, overrides)
         opts = sc.certify_options() if hasattr(sc, "certify_options") else {}
         if hasattr(sc.design, "kinetic_residual"):
             return sc.design, certify(sc.design, raise_on_failure=False, **opts)
@@ -70,7 +76,11 @@ def design_target(target: str, overrides: Sequence[str] | None, source: str) -> 
     if not is_file and target not in list_models():
         raise ScenarioError(f"{target!r} is neither a built-in scenario ({sorted(list_scenarios())}), a catalog model "
                             f"({sorted(list_models())}) nor an existing .toml file")
-    model = get_model(target) if not is_file else load_model_file(path)
+    return _catalog_or_kinetic(get_model(target) if not is_file else load_model_file(path), overrides, source)
+
+
+def _catalog_or_kinetic(model: Any, overrides: Sequence[str] | None, source: str) -> tuple[Any, Any]:
+    """A model's registered catalog design, Theorem 1 for a cable robot, else the kinetic procedure (Sec. 4.3)."""
     variants = benchmark_variants(model.name)
     base: dict[str, Any] = {}
     if variants:
