@@ -54,7 +54,7 @@ def _compare_with_python(loop, seed=0, trials=40):
     """The loop's llvm functions against the generated Python functions themselves, at seeded random states."""
     mod = loop.module
     assert loop.backend == "llvm", loop.backend_note
-    rhs, observe, lengths, dist = loop._functions()
+    rhs, observe, lengths, dist = loop._functions()[:4]
     full = loop._functions(general=True)[0]
     assert full is loop.functions[3]  # the general rhs (zero-order hold, plant mismatch) is llvm's too
     rng = np.random.default_rng(seed)
@@ -62,7 +62,7 @@ def _compare_with_python(loop, seed=0, trials=40):
     base = loop.work(loop._options(1.0, 2, None, None, None, None, True, 1e-8, 1e-10), loop.thc[:len(loop.model.parameters)])
     with np.errstate(all="ignore"):
         for k in range(trials):
-            x = np.asarray(loop.controller.compiled.target.tolist() * 2, dtype=float)[:2 * n]
+            x = np.asarray(loop.controller.program.target.tolist() * 2, dtype=float)[:2 * n]
             x = x + rng.normal(scale=0.3, size=2 * n)
             w1 = base.copy()
             w1[1] = float(k % 2)  # saturation on and off
@@ -131,7 +131,9 @@ def test_an_untranslatable_construct_falls_back_to_numba(monkeypatch, tmp_path):
     loop = compile_closed_loop(_planar_controller(), matched=saw, directory=tmp_path)  # the same module, translated
     assert loop.backend == "llvm" and loop.module is fallback.module
     a, b = loop.run([4.0, -2.0, 0.0], None, 2.0), fallback.run([4.0, -2.0, 0.0], None, 2.0)
-    assert a.metrics["stop_reason"] == b.metrics["stop_reason"] == "completed" and np.max(np.abs(a.q - b.q)) < 1e-12
+    # the same straight-line code; powers are computed differently (llvm: repeated squaring / sqrt, numba: pow),
+    # a last-bit difference that 2 s of closed loop carries to ~1e-11
+    assert a.metrics["stop_reason"] == b.metrics["stop_reason"] == "completed" and np.max(np.abs(a.q - b.q)) < 1e-9
 
 
 def test_second_process_loads_the_object_code_from_the_cache(tmp_path):
@@ -235,7 +237,7 @@ _FUNCTIONS = [sp.sign(_X), sp.Heaviside(_X), sp.Abs(_X), sp.Min(_X, _Y), sp.Max(
 @pytest.mark.parametrize("expr", _FUNCTIONS, ids=str)
 def test_sympy_functions_of_models_compute_what_their_python_computes(expr):
     """What SymPy's printer emits for the functions a model or disturbance may use (the generator's printer)."""
-    from idapbc.sim._native import _Printer
+    from idapbc.numeric._program import Printer as _Printer
 
     src = f"def _lengths(x, w, out):\n    x_0 = x[0]\n    x_1 = x[1]\n    out[0] = {_Printer().doprint(expr)}\n    return\n"
     ir = _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})

@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from idapbc._textfile import read_toml
+from idapbc._io import read_toml
 from idapbc.errors import ModelError
 from idapbc.model._mechanical import MechanicalModel
 

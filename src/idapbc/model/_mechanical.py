@@ -72,6 +72,11 @@ class MechanicalModel:
         A box of configurations in which the model is meant to be used; sample
         configurations for validation and certificates are drawn from it.
     description : str
+    units : mapping str -> str, optional
+        Physical units of coordinates and inputs by name (``{"x": "m", "theta": "rad", "T1": "N"}``),
+        optionally of momenta (``"p_x"``) and of energy (``"energy"``); used by plots only.
+    geometry : mapping, optional
+        What a picture of the system needs (cable robots: ``kind``, ``anchors``, ``attachments``); used by plots only.
 
     Validation happens at construction and reports every problem at once.
 
@@ -98,6 +103,8 @@ class MechanicalModel:
     input_kind: str = "force"
     domain: Sequence[tuple[float, float]] | None = None
     description: str = ""
+    units: Mapping[str, str] = field(default_factory=dict)
+    geometry: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -194,6 +201,8 @@ class MechanicalModel:
         else:
             dom = tuple((-1.0, 1.0) for _ in range(n))
         set_(self, "domain", dom)
+        set_(self, "units", {str(k): str(v) for k, v in dict(self.units).items()})
+        set_(self, "geometry", dict(self.geometry))
 
         if problems:
             raise ModelError(problems, header=f"model {self.name!r} is invalid ({len(problems)} problems)")
@@ -358,6 +367,19 @@ class MechanicalModel:
             raise ModelError(f"model {self.name!r} has no parameter(s) {unknown}; its parameters are {sorted(self.params)}")
         return np.array([float(changes.get(s.name, v)) for s, v in self.parameters.items()])
 
+    def geometry_values(self) -> dict[str, Any]:
+        """``geometry`` with every expression evaluated at the parameter defaults (nested lists of floats)."""
+        subs = dict(self.parameters)
+
+        def num(v: Any) -> Any:
+            if isinstance(v, (list, tuple)):
+                return [num(x) for x in v]
+            if isinstance(v, (sp.Basic, int, float)) and not isinstance(v, bool):
+                return float(sp.sympify(v).subs(subs))
+            return v
+
+        return {k: num(v) for k, v in self.geometry.items()}
+
     def describe(self) -> str:
         """A short human-readable summary."""
         return (
@@ -381,6 +403,8 @@ def _replace(model: MechanicalModel, **changes: Any) -> MechanicalModel:
         "input_kind": model.input_kind,
         "domain": model.domain,
         "description": model.description,
+        "units": model.units,
+        "geometry": model.geometry,
     }
     fields.update(changes)
     return MechanicalModel(**fields)

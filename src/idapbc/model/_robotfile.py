@@ -229,7 +229,7 @@ def robot_from_dict(data: Mapping[str, Any], where: str = "robot file") -> Cable
 
 def load_robot(path: str | Path) -> CableRobot:
     """Read a robot file (TOML) into a :class:`CableRobot`."""
-    from idapbc._textfile import read_toml
+    from idapbc._io import read_toml
 
     path = Path(path)
     return robot_from_dict(read_toml(path, f"robot file {str(path)!r}", ModelError), str(path))

@@ -9,8 +9,9 @@ from idapbc.scenarios._config import apply_overrides, parse_override, register_c
 from idapbc.scenarios._design_target import design_target
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
+from idapbc.scenarios._roa import region_of_attraction
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
-from idapbc.scenarios._sweep import sweep
+from idapbc.scenarios._sweep import default_format, encode_table, require_format, sweep
 
 __all__ = [
     "DESIGN_METHODS",
@@ -28,5 +29,9 @@ __all__ = [
     "register_scenario_kind",
     "resolve_gains",
     "sweep",
+    "default_format",
+    "encode_table",
+    "require_format",
+    "region_of_attraction",
     "validate_config",
 ]

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from idapbc._textfile import read_toml
+from idapbc._io import read_toml
 from idapbc.design import benchmark_variants, certify
 from idapbc.errors import ScenarioError
 from idapbc.model import get_model, list_models, load_model_file

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc._textfile import read_toml
+from idapbc._io import read_toml
 from idapbc.control import InputBounds, PHController
 from idapbc.design import Certificate, PHDesign, certify_ph, ph_ida_design
 from idapbc.errors import IdapbcError, ModelError, ScenarioError
@@ -64,7 +64,7 @@ def _select(config: Mapping[str, Any], base: Path | None) -> type | None:
     path = _model_path(config, base)
     if path is not None and path.is_file():
         try:
-            data = read_toml(path, str(path))
+            data = read_toml(path, str(path), ScenarioError)
         except IdapbcError:
             return None  # the mechanical loader reports the file's problem
         if "port-hamiltonian" in data:

@@ -24,8 +24,7 @@ import numpy as np
 
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._scenario import Scenario
-from idapbc.sim import STATUS, simulate_batch
-from idapbc.sim._options import native_method, realism_options
+from idapbc.sim import STATUS, native_method, realism_options, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -53,6 +52,8 @@ class RegionOfAttraction:
         return out
 
     coords: tuple[str, ...] = ()
+    target: tuple[float, ...] = ()           # q* (all coordinates), marked on the plot
+    units: tuple[str, ...] = ()              # units of ``names`` (from the model), for the axis labels
 
     def summary(self) -> dict[str, Any]:
         inside = self.estimate
@@ -64,7 +65,7 @@ class RegionOfAttraction:
                 "estimate_contained": bool(np.all(self.converged[inside])) if inside.any() else None}
 
     def plot(self, path: Any = None):  # noqa: ANN201
-        from idapbc.viz._roa import plot_roa
+        from idapbc.viz import plot_roa
 
         return plot_roa(self, path)
 
@@ -190,4 +191,5 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
                               points=points, converged=ok.reshape(shape), final_error=res.metrics["final_error"].reshape(shape),
                               bounds_violation=res.metrics["bounds_violation"].reshape(shape),
                               stop_reason=tuple(STATUS[int(s)] for s in res.metrics["status"]), Vd=vd, level=level,
-                              estimate=comp, coords=tuple(model.coordinate_names))
+                              estimate=comp, coords=tuple(model.coordinate_names), target=tuple(float(v) for v in target),
+                              units=tuple(model.units.get(model.coordinate_names[i], "") for i, _ in axes))

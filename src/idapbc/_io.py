@@ -1,25 +1,65 @@
-"""Reading user TOML files safely (plumbing at the level of :mod:`idapbc.errors`, importable by every layer).
+"""Shared plumbing at the bottom of the layers: strict JSON, atomic file writes and reading user TOML files.
 
-A user file is refused with one message, never a traceback, when it is larger than
-:data:`MAX_FILE_BYTES`, binary, not UTF-8, unreadable, not valid TOML or nested too deeply.
+A user file is refused with one message (an exception of the caller's class), never a traceback, when it is
+larger than :data:`MAX_FILE_BYTES`, binary, not UTF-8, unreadable, not valid TOML or nested deeper than
+:data:`MAX_NESTING`.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import tempfile
 import tomllib
 from pathlib import Path
 from typing import Any
 
-from idapbc.errors import IdapbcError
+__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "atomic_write_bytes", "json_safe", "nesting_depth", "parse_toml", "read_text",
+           "read_toml"]
 
-__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "nesting_depth", "parse_toml", "read_text", "read_toml"]
+
+def json_safe(obj: Any) -> Any:
+    """A copy of nested dicts/lists with non-finite floats replaced by ``None`` (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], write: Any) -> Path:
+    """Write through ``write(fileobj)`` to a temporary file, then rename over ``path``.
+
+    The file gets the permissions a plain ``open`` would give it (``0o666`` masked by the umask), not the
+    ``0o600`` of :func:`tempfile.mkstemp`.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
 
 MAX_FILE_BYTES = 4 << 20  # scenario and model files are a few kB
 MAX_NESTING = 32  # arrays / inline tables inside each other
 
 
-def read_text(path: Path, source: str, error: type[IdapbcError] = IdapbcError) -> str:
-    """The UTF-8 text of ``path``; ``error`` (a subclass of IdapbcError) names ``source`` and the problem."""
+def read_text(path: Path, source: str, error: type[Exception]) -> str:
+    """The UTF-8 text of ``path``; ``error`` (an IdapbcError subclass, raised with one message) names ``source``."""
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
@@ -67,7 +107,7 @@ def nesting_depth(text: str) -> int:
     return best
 
 
-def parse_toml(text: str, source: str, error: type[IdapbcError] = IdapbcError) -> dict[str, Any]:
+def parse_toml(text: str, source: str, error: type[Exception]) -> dict[str, Any]:
     """``tomllib.loads`` with every failure (syntax, nesting deeper than :data:`MAX_NESTING`) as ``error``."""
     if nesting_depth(text) > MAX_NESTING:
         raise error(f"{source}: arrays or tables are nested more than {MAX_NESTING} deep; a scenario or model file "
@@ -80,6 +120,6 @@ def parse_toml(text: str, source: str, error: type[IdapbcError] = IdapbcError) -
         raise error(f"{source}: nested too deeply for the TOML parser") from None
 
 
-def read_toml(path: Path, source: str, error: type[IdapbcError] = IdapbcError) -> dict[str, Any]:
+def read_toml(path: Path, source: str, error: type[Exception]) -> dict[str, Any]:
     """:func:`read_text` then :func:`parse_toml`."""
     return parse_toml(read_text(path, source, error), source, error)
