@@ -329,3 +329,13 @@ def test_unwritable_cache_directory_compiles_elsewhere(capsys, tmp_path, monkeyp
     assert main(["run", "planar-ucdr", "--json", "--set", "simulation.t_final=20"]) == 0
     rep = _strict_json(capsys.readouterr().out)
     assert rep["integrator"].startswith("numba") and rep["final_error"] < 1e-3
+
+
+@pytest.mark.parametrize(("grid", "message"), [
+    (["x=2:6:100000", "y=-5:-1:100000"], "10,000,000,000 runs"),
+    (["simulation.q0[7]=2:6:3"], "the index must be 0 to 2"),
+    (["simulation.q0[a]=2:6:3"], "the index must be 0 to 2"),
+])
+def test_roa_grid_is_checked_before_it_is_built(capsys, grid, message):
+    _, err = _error(capsys, ["roa", "planar-ucdr", *sum([["--grid", g] for g in grid], [])])
+    assert message in err

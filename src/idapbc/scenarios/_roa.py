@@ -24,6 +24,7 @@ import numpy as np
 
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._scenario import Scenario
+from idapbc.scenarios._sweep import check_run_count
 from idapbc.sim import STATUS, native_method, realism_options, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
@@ -140,7 +141,10 @@ def _coord(names: list[str], key: str) -> int:
     if key in names:
         return names.index(key)
     if key.startswith("simulation.q0[") and key.endswith("]"):
-        return int(key[len("simulation.q0["):-1])
+        idx = key[len("simulation.q0["):-1]
+        if idx.isdigit() and int(idx) < len(names):
+            return int(idx)
+        raise ScenarioError(f"--grid {key!r}: the index must be 0 to {len(names) - 1} ({names})")
     raise ScenarioError(f"--grid {key!r}: expected a coordinate name {names} or simulation.q0[i]")
 
 
@@ -166,6 +170,7 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     if not grid:
         raise ScenarioError("--grid needs at least one coordinate, e.g. --grid x=2:6:21 --grid y=-5:-1:21")
     axes = _parse_grid(model, grid)
+    check_run_count([a.size for _, a in axes], 1, model.n)  # before the grid is built
     sim = scenario.config.get("simulation", {})
     base = np.asarray(sim["q0"], dtype=float)
     shape = tuple(a.size for _, a in axes)

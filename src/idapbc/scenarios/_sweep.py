@@ -95,7 +95,7 @@ def sweep_runs(vary: Sequence[tuple[str, np.ndarray]], sample: Sequence[tuple[st
         raise ScenarioError(f"a key is given twice in --vary/--sample: {keys}")
     if sample and samples < 1:
         raise ScenarioError("--sample needs --samples N (N >= 1)")
-    _check_size([len(v) for _, v in vary], samples if sample else 1, len(keys))
+    check_run_count([len(v) for _, v in vary], samples if sample else 1, len(keys))
     grid = list(itertools.product(*[v for _, v in vary])) or [()]
     reps = samples if sample else 1
     rng = np.random.default_rng(seed)
@@ -297,7 +297,7 @@ def require_format(fmt: str | None) -> str:
 MAX_RUNS = 10_000_000  # a sweep's run table is built in memory; beyond this, split the sweep
 
 
-def _check_size(counts: Sequence[int], reps: int, columns: int) -> int:
+def check_run_count(counts: Sequence[int], reps: int, columns: int) -> int:
     """The number of runs of a grid (product of ``counts``) times ``reps``, checked before anything is allocated."""
     runs = reps
     for c in counts:
