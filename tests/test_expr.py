@@ -63,18 +63,21 @@ def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
         with time_limit(0.2):
             while True:
                 sp.expand((x + 1) ** 25)
-    # nested budgets: an enclosing total budget ends a loop of inner bounded steps (each step alone would run on)
-    inner_cut = 0
-    with pytest.raises(BudgetExceeded):
+    # nested budgets: an enclosing total budget (0.3 s) stops a loop of 40 inner bounded steps (0.1 s each, 4 s in
+    # all without it): once it has passed, an inner step is refused at its start (counted, not timed)
+    entered = 0
+    try:
         with time_limit(0.3):
-            while True:
+            for _ in range(40):
                 try:
                     with time_limit(0.1):
+                        entered += 1
                         while True:
                             sp.expand((x + 1) ** 25)
                 except BudgetExceeded:
-                    inner_cut += 1
-                sp.expand((x + 1) ** 5)  # SymPy code between the steps, where the enclosing alarm may land
-    assert inner_cut >= 1
+                    pass
+    except BudgetExceeded:  # the enclosing alarm may also land in the loop's own bookkeeping
+        pass
+    assert 1 <= entered < 40
     # an alarm landing in, e.g., hypothesis's garbage-collector callback must not raise there (it would be lost)
     assert _interruptible(sp.__file__) and not _interruptible("/venv/site-packages/hypothesis/internal/junkdrawer.py")
