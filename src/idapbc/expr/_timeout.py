@@ -60,7 +60,11 @@ def time_limit(seconds: float | None) -> Iterator[bool]:
         # Raise only inside the work being bounded: a handler runs in whatever Python code is executing, and an
         # exception raised in, e.g., a garbage-collector callback (hypothesis installs one) is "unraisable": it
         # would be lost and reported as a warning.  Elsewhere, wait for the next alarm (every 50 ms).
-        if frame is None or not _interruptible(frame.f_code.co_filename):
+        # Never inside this module (the bookkeeping of entering and leaving a block must complete), and only when
+        # the innermost deadline has passed (a stale alarm raises nothing).
+        if frame is None or frame.f_code.co_filename == __file__ or not _interruptible(frame.f_code.co_filename):
+            return
+        if not _DEADLINES or time.monotonic() < _DEADLINES[-1] - 1e-3:
             return
         raise BudgetExceeded(f"symbolic work exceeded its budget of {seconds:g} s")
 
