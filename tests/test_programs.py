@@ -217,3 +217,46 @@ def test_switch_margins_and_jump_from_python(boost):
     g = ctrl.switch_margins(0.0, x)
     assert g.shape == (1,) and g[0] == pytest.approx(ctrl.storage(x[:3], x[3:6], x[6:]) + 66.0)
     assert ctrl.jump(0.0, x, [1.0])[-1] == 1.0 and ctrl.jump(0.0, x, [0.0])[-1] == 0.0
+
+
+# ---------------------------------------------------------------- the printer every backend starts from
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(-3, 3), min_size=6, max_size=6), st.floats(0.3, 2.0), st.floats(0.3, 2.0))
+def test_printed_python_computes_the_expression(k, a, b):
+    """Squares printed as products, floats with every bit: the printed code evaluates to the expression, also
+    where a power sits in a denominator (x/y**2 must not become x/y*y)."""
+    import math
+
+    from idapbc.numeric._program import Printer
+
+    x, y = sp.symbols("x y", real=True)
+    e = (x ** k[0] * y ** k[1] + sp.Rational(k[2], 3) * sp.cos(x) ** k[3] / (x + y) ** k[4]
+         + sp.Float(1 / 1.5) * (x - y) ** 2 / y ** k[5])
+    text = Printer().doprint(e)
+    value = eval(text, {"math": math, "x": a, "y": b})  # noqa: S307  (our own printed code)
+    assert value == pytest.approx(float(e.subs({x: a, y: b})), rel=1e-12, abs=1e-12)
+
+
+def test_legs_run_the_scenarios_law_and_carry_its_state():
+    sc = load_scenario("aras-ucdr", ['controller.law="observer"', "controller.A=10.0"])
+    legs = sc.config["simulation"]["legs"]
+    short = [dict(leg, t_final=3.0) for leg in legs]
+    tr = load_scenario("aras-ucdr", ['controller.law="observer"', "controller.A=10.0",
+                                     f"simulation.legs={__import__('json').dumps(short)}"]).run()
+    assert tr.meta["law"] == "observer" and tr.z_names == ("nu_x", "nu_y", "nu_theta")
+    assert len(tr.metrics["legs"]) == len(legs)
+    k = int(np.searchsorted(tr.t, 3.0))
+    assert np.max(np.abs(tr.z[k + 1] - tr.z[k])) < 0.05 < np.max(np.abs(tr.z))  # no reset of nu at the junction
+
+
+def test_simulate_batch_takes_and_keeps_the_controller_state(observer):
+    from idapbc.sim import simulate_batch
+
+    _, loop = observer
+    q0 = np.array([[4.0, -2.0, 0.0], [3.5, -3.0, 0.1]])
+    res = simulate_batch(loop, q0, t_final=2.0, keep=2, z0=[[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    assert res.layout.z_names == ("nu_x", "nu_y", "nu_theta") and res.trajectories.shape == (2, 2, 9)
+    assert res.trajectories[1, 0, 6] == pytest.approx(0.2) and res.trajectories[0, 0, 6] == 0.0
+    with pytest.raises(Exception, match="z0 has shape"):
+        simulate_batch(loop, q0, t_final=1.0, z0=[0.0])

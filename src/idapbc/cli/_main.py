@@ -293,6 +293,59 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"wrote {', '.join(info['files'])} (law {info['law']}: IDAPBC_NQ = {info['nq']}, "
               f"IDAPBC_NU = {info['nu']}, IDAPBC_NZ = {info['nz']})")
     return 0
+def _cmd_bounds(args: argparse.Namespace) -> int:
+    """``idapbc bounds NAME|FILE``: guaranteed Theorem 2 / Remark 5-6 bounds beside a simulated run; ``--tune KEY``."""
+    from idapbc.scenarios import bounds_study, format_bounds, scenario_toml, tune_gain
+
+    if args.tune:
+        res = tune_gain(args.scenario, args.tune, args.set or None, args.box or [], rel_tol=args.tune_tol)
+        if args.out and res["config"] is not None:
+            text = scenario_toml(res["config"], f"tuned by idapbc bounds --tune {args.tune}: factor {res['factor']:g}").encode()
+            atomic_write_bytes(Path(args.out), lambda fh: fh.write(text))
+        out = {k: v for k, v in res.items() if k != "config"}
+        if args.json:
+            print(json.dumps(json_safe(out), indent=2, allow_nan=False))
+        else:
+            print(f"tune {res['path']} of {res['scenario']}: " + (f"largest factor {res['factor']:g} (value {res['value']})"
+                  if res["fits"] else "no value fits the limits") + f", {res['evaluations']} bound computations, {res['seconds']:.1f} s")
+            if args.out and res["config"] is not None:
+                print(f"wrote {args.out}")
+        return 0 if res["fits"] else 1
+    if args.out:
+        print("idapbc: error: --out is only used with --tune (the tuned scenario file)", file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.scenario, args.set or None)
+    res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate)
+    print(json.dumps(json_safe(res), indent=2, allow_nan=False) if args.json else format_bounds(res))
+    held = res.get("simulated", {}).get("holds", True)
+    return 0 if res["proved"] and held else 1
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from idapbc.scenarios import compare
+
+    rows, trajs = compare(args.scenarios, args.set or None)
+    if args.out:
+        out = Path(args.out)
+        for k, tr in enumerate(trajs):
+            tr.save(out / f"run{k}.npz")
+        text = json.dumps(json_safe(rows), indent=2).encode()
+        atomic_write_bytes(out / "compare.json", lambda fh: fh.write(text))
+    if args.json:
+        print(json.dumps(json_safe(rows), indent=2))
+        return 0
+    fmt = lambda v: "-" if v is None else f"{v:.4g}"  # noqa: E731
+    head = ["run", "law", "final error", "error per coordinate", "settling [s]", "u min", "u max", "min T",
+            "bound [s]", "int |u|^2", "TV(u)", "Hd incr"]
+    table = [[r["run"], r["law"], fmt(r["final_error"]), " ".join(f"{k}={v:.2e}" for k, v in r["error"].items()),
+              fmt(r["settling_time"]), " ".join(fmt(v) for v in r["u_min"].values()),
+              " ".join(fmt(v) for v in r["u_max"].values()), fmt(r["min_tension"]), fmt(r["bound_active_s"]),
+              fmt(r["energy"]), fmt(r["chattering"]), fmt(r["Hd_increase"])] for r in rows]
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *table, strict=True)]
+    for line in [head, *table]:
+        print("  ".join(str(x).ljust(w) for x, w in zip(line, widths, strict=True)))
+    if rows and not rows[0]["same_plant_and_start"]:
+        print("note: the runs differ in plant or start q0: " + "; ".join(
+            f"{r['run']}: {r['model']} {r['plant']} q0 = {r['q0']}" for r in rows))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -340,6 +393,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_roa.add_argument("--json", action="store_true")
     _add_certificate_options(p_roa)
     p_roa.set_defaults(func=_cmd_roa)
+    p_cmp = sub.add_parser("compare", help="run several scenarios (or one under several controller.law=...) side by side")
+    p_cmp.add_argument("scenarios", nargs="+", help="built-in scenario names or .toml files")
+    p_cmp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override for every run; controller.law=... given more than once makes one run per law")
+    p_cmp.add_argument("--json", action="store_true", help="print the table as a list of rows")
+    p_cmp.add_argument("--out", metavar="DIR", help="write run<k>.npz and compare.json to DIR")
+    p_cmp.set_defaults(func=_cmd_compare)
     p_des = sub.add_parser("design", help="design and certify IDA-PBC for a catalog model or a model file")
     p_des.add_argument("model", help="scenario or catalog model name (see 'idapbc list'), or a scenario or model TOML file")
     p_des.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -373,6 +433,18 @@ def build_parser() -> argparse.ArgumentParser:
     p_er.add_argument("--figure", metavar="7.N", help="only entries that bear on this thesis figure")
     p_er.add_argument("--json", action="store_true", help="print a JSON list")
     p_er.set_defaults(func=_cmd_errata)
+    p_bd = sub.add_parser("bounds", help="guaranteed input and velocity bounds (Theorem 2, Remarks 5-6) beside a simulated run "
+                          "(exit 1 when a bound is unproved or a simulated value leaves its bound)")
+    p_bd.add_argument("scenario", help="built-in scenario name or path to a .toml file")
+    p_bd.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry (repeatable)")
+    p_bd.add_argument("--box", action="append", metavar="COORD=LO:HI",
+                      help="region box for one coordinate (repeatable; default [bounds] region, else the workspace)")
+    p_bd.add_argument("--tune", metavar="KEY", help="largest gain (e.g. k3, design.Kv, or 'scale' for all gains) whose bounds fit the limits")
+    p_bd.add_argument("--tune-tol", type=float, default=0.02, metavar="REL", help="relative tolerance of the --tune search (default 0.02)")
+    p_bd.add_argument("--out", metavar="FILE", help="with --tune: write the tuned scenario TOML")
+    p_bd.add_argument("--no-simulate", action="store_true", help="bounds only, no simulated comparison")
+    p_bd.add_argument("--json", action="store_true", help="print one JSON object")
+    p_bd.set_defaults(func=_cmd_bounds)
     return parser
 
 

@@ -4,7 +4,11 @@ from idapbc.scenarios import (
     _cable_methods,  # noqa: F401,E402  (theorem1, prop6, simulation.legs)
     _pde_method,  # noqa: F401  (registers design method "pde")
 )
+from idapbc.scenarios import _ch5 as _ch5  # noqa: F401  (Chapter 5 laws: keys, quadratic-pd design, expectations)
+from idapbc.scenarios import _ch6 as _ch6  # noqa: F401  (controller.law choices and keys of the Chapter 6/7 laws)
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
+from idapbc.scenarios._bounds_study import bounds_study, format_bounds, scenario_toml, tune_gain
+from idapbc.scenarios._compare import compare, comparison_row
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
 from idapbc.scenarios._design_target import design_target
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
@@ -18,8 +22,12 @@ __all__ = [
     "PHScenario",
     "Scenario",
     "apply_overrides",
+    "bounds_study",
     "build_design",
+    "compare",
+    "comparison_row",
     "design_target",
+    "format_bounds",
     "list_scenarios",
     "load_scenario",
     "parse_override",
@@ -28,10 +36,12 @@ __all__ = [
     "register_keys",
     "register_scenario_kind",
     "resolve_gains",
+    "scenario_toml",
     "sweep",
     "default_format",
     "encode_table",
     "require_format",
     "region_of_attraction",
+    "tune_gain",
     "validate_config",
 ]

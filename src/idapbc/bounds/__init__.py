@@ -1,0 +1,27 @@
+"""Guaranteed input bounds (Chapter 5): interval enclosures, Theorem 2, Remarks 5-6, Theorems 3-4.
+
+Layer: ``control > bounds > numeric`` (imports design, model, errors; the control laws of Theorems 3-4 call
+:func:`optimal_ju` / :func:`kbar_scaling` or their SymPy forms).  Scenario-level studies (a simulated run beside
+the bounds, gain selection) are in :mod:`idapbc.scenarios` (``bounds_study``, ``tune_gain``).
+"""
+
+from idapbc.bounds._bnb import Budget, EigenQuantity, Enclosure, Quantity, Region, RegionError, ScalarQuantity, maximize, minimize
+from idapbc.bounds._excursion import axis_excursions
+from idapbc.bounds._interval import IntervalProgram, MeanValueProgram, UnsupportedExpression, symmetric_eigen_enclosure
+from idapbc.bounds._theorem2 import Theorem2Bounds, design_region, excursions, theorem2_bounds
+from idapbc.bounds._theorem3 import (
+    KBar,
+    OptimalJu,
+    kbar_expressions,
+    kbar_scaling,
+    optimal_ju,
+    optimal_ju_expressions,
+    script_Y,
+    skew_from_vector,
+)
+
+__all__ = [
+    "Budget", "EigenQuantity", "axis_excursions", "KBar", "OptimalJu", "kbar_expressions", "kbar_scaling", "optimal_ju", "optimal_ju_expressions", "script_Y", "skew_from_vector", "Enclosure", "IntervalProgram", "MeanValueProgram", "Quantity", "Region", "RegionError", "ScalarQuantity",
+    "Theorem2Bounds", "UnsupportedExpression", "design_region", "excursions", "maximize", "minimize",
+    "symmetric_eigen_enclosure", "theorem2_bounds",
+]
