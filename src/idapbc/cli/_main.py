@@ -304,7 +304,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
             atomic_write_bytes(Path(args.out), lambda fh: fh.write(text))
         out = {k: v for k, v in res.items() if k != "config"}
         if args.json:
-            print(json.dumps(json_safe(out), indent=2, allow_nan=False))
+            print(dumps(out))
         else:
             print(f"tune {res['path']} of {res['scenario']}: " + (f"largest factor {res['factor']:g} (value {res['value']})"
                   if res["fits"] else "no value fits the limits") + f", {res['evaluations']} bound computations, {res['seconds']:.1f} s")
@@ -316,7 +316,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         return 2
     scenario = load_scenario(args.scenario, args.set or None)
     res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate)
-    print(json.dumps(json_safe(res), indent=2, allow_nan=False) if args.json else format_bounds(res))
+    print(dumps(res) if args.json else format_bounds(res))
     held = res.get("simulated", {}).get("holds", True)
     return 0 if res["proved"] and held else 1
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -327,10 +327,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         out = Path(args.out)
         for k, tr in enumerate(trajs):
             tr.save(out / f"run{k}.npz")
-        text = json.dumps(json_safe(rows), indent=2).encode()
+        text = dumps(rows).encode()
         atomic_write_bytes(out / "compare.json", lambda fh: fh.write(text))
     if args.json:
-        print(json.dumps(json_safe(rows), indent=2))
+        print(dumps(rows))
         return 0
     fmt = lambda v: "-" if v is None else f"{v:.4g}"  # noqa: E731
     head = ["run", "law", "final error", "error per coordinate", "settling [s]", "u min", "u max", "min T",
