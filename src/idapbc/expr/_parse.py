@@ -174,6 +174,9 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
                 raise fail(node, f"only the functions {sorted(FUNCTIONS)} may be called")
             if node.keywords or not node.args:
                 raise fail(node, "functions take positional arguments only")
+            arity = 2 if node.func.id == "atan2" else 1
+            if len(node.args) != arity:
+                raise fail(node, f"{node.func.id} takes {arity} argument{'s' if arity > 1 else ''}, got {len(node.args)}")
             try:
                 return FUNCTIONS[node.func.id](*[walk(a, depth + 1) for a in node.args])  # type: ignore[operator]
             except TypeError:
@@ -187,8 +190,13 @@ def parse_expression(text: str | float | int, symbols: Mapping[str, sp.Symbol] |
                               f"{MAX_DEPTH} levels)") from None
     if out.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise ExpressionError(f"{where}: {_clip(src)!r} is not finite (a division by zero?)")
-    if out.is_number and out.is_extended_real is False:
-        raise ExpressionError(f"{where}: {_clip(src)!r} is the complex number {_clip(str(out), 60)}, not a real number")
+    if out.is_number:
+        try:
+            val = complex(sp.N(out, 20))
+        except (TypeError, ValueError, OverflowError):
+            val = None
+        if out.is_extended_real is False or (val is not None and abs(val.imag) > 1e-12 * max(1.0, abs(val.real))):
+            raise ExpressionError(f"{where}: {_clip(src)!r} is the complex number {_clip(str(out), 60)}, not a real number")
     return out
 
 
