@@ -52,7 +52,6 @@ def test_prove_zero_square_roots_of_composite_numbers():
 
 
 def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
-    import time
 
     import sympy as sp
 
@@ -60,11 +59,25 @@ def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
     from idapbc.expr._timeout import BudgetExceeded, _interruptible
 
     x = sp.Symbol("x")
-    start = time.perf_counter()
-    with pytest.raises(BudgetExceeded):
+    with pytest.raises(BudgetExceeded):  # the loop never ends by itself: only the budget can end it
         with time_limit(0.2):
             while True:
                 sp.expand((x + 1) ** 25)
-    assert time.perf_counter() - start < 2.0
+    # nested budgets: an enclosing total budget (0.3 s) stops a loop of 40 inner bounded steps (0.1 s each, 4 s in
+    # all without it): once it has passed, an inner step is refused at its start (counted, not timed)
+    entered = 0
+    try:
+        with time_limit(0.3):
+            for _ in range(40):
+                try:
+                    with time_limit(0.1):
+                        entered += 1
+                        while True:
+                            sp.expand((x + 1) ** 25)
+                except BudgetExceeded:
+                    pass
+    except BudgetExceeded:  # the enclosing alarm may also land in the loop's own bookkeeping
+        pass
+    assert 1 <= entered < 40
     # an alarm landing in, e.g., hypothesis's garbage-collector callback must not raise there (it would be lost)
     assert _interruptible(sp.__file__) and not _interruptible("/venv/site-packages/hypothesis/internal/junkdrawer.py")

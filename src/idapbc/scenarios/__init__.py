@@ -10,11 +10,12 @@ from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catal
 from idapbc.scenarios._bounds_study import bounds_study, format_bounds, scenario_toml, tune_gain
 from idapbc.scenarios._compare import compare, comparison_row
 from idapbc.scenarios._config import apply_overrides, parse_override, register_choice, register_keys, validate_config
+from idapbc.scenarios._design_target import design_target
 from idapbc.scenarios._designs import DESIGN_METHODS, build_design, register_design_method, resolve_gains
 from idapbc.scenarios._ph_scenario import PHScenario
 from idapbc.scenarios._roa import region_of_attraction
 from idapbc.scenarios._scenario import Scenario, list_scenarios, load_scenario, register_scenario_kind
-from idapbc.scenarios._sweep import default_format, encode_table, sweep
+from idapbc.scenarios._sweep import default_format, encode_table, require_format, sweep
 
 __all__ = [
     "DESIGN_METHODS",
@@ -23,9 +24,10 @@ __all__ = [
     "apply_overrides",
     "bounds_study",
     "build_design",
-    "format_bounds",
     "compare",
     "comparison_row",
+    "design_target",
+    "format_bounds",
     "list_scenarios",
     "load_scenario",
     "parse_override",
@@ -38,6 +40,7 @@ __all__ = [
     "sweep",
     "default_format",
     "encode_table",
+    "require_format",
     "region_of_attraction",
     "tune_gain",
     "validate_config",

@@ -138,7 +138,7 @@ def run_legs(scenario: Any) -> Trajectory:
         section = dict(base, **{k: v for k, v in leg.items() if k != "t_final"})
         try:
             design = build_design(model, section, scenario.source)
-            cert = certify(design)
+            cert = certify(design, **scenario.certify_options())
         except IdapbcError as exc:
             raise ScenarioError([f"simulation.legs[{i}]: {p_}" for p_ in exc.problems]) from exc
         try:  # the scenario's law (with its parameters) on the leg's design

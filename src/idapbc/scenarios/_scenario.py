@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -14,9 +15,10 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc._io import parse_toml, read_text
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import Certificate, Design, certify
-from idapbc.errors import DesignError, ModelError, ScenarioError
+from idapbc.errors import DesignError, ModelError, ScenarioError, check_memory
 from idapbc.expr import parse_expression
 from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
@@ -70,17 +72,15 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
     if text_path.suffix == ".toml" or text_path.exists():
         if not text_path.is_file():
             raise ScenarioError(f"scenario file {str(text_path)!r} does not exist")
-        source, text, base = str(text_path), text_path.read_text(), text_path.resolve().parent
+        source, base = str(text_path), text_path.resolve().parent
+        text = read_text(text_path, source, ScenarioError)
     elif builtin.is_file():
         # robot / model files of built-in scenarios are resolved beside them (e.g. data/robots/)
         source, text, base = f"built-in scenario {name_or_path!r}", builtin.read_text(), Path(str(builtin)).parent
     else:
         raise ScenarioError(f"no scenario named {str(name_or_path)!r}: built-in scenarios are {sorted(list_scenarios())}; "
                             "or give the path of a .toml file")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    raw = parse_toml(text, source, ScenarioError)
     validate_config(raw, source)
     merged = apply_overrides(raw, overrides)
     config = validate_config(merged, source + (" with overrides" if overrides else ""))
@@ -132,11 +132,22 @@ class Scenario:
         self.timings["design_s"] = time.perf_counter() - start
         return design
 
+    def certify_options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`certify` from ``[certificate]`` and ``[bounds]``."""
+        sec = self._section("certificate")
+        bounds = self._section("bounds")
+        return {"budget": sec.get("budget", 20.0), "accept_unproved": sec.get("accept_unproved", False),
+                "tension_bounds": (bounds.get("lower"), bounds.get("upper"))}
+
     @cached_property
     def certificate(self) -> Certificate:
         design = self.design
         start = time.perf_counter()
-        cert = certify(design)
+        opts = self.certify_options()
+        if sys.stderr.isatty():  # a progress line for people, not for scripts
+            print(f"idapbc: certifying the design (symbolic budget {opts['budget']:g} s per residual, "
+                  "certificate.budget) ...", file=sys.stderr, flush=True)
+        cert = certify(design, **opts)
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
@@ -171,6 +182,13 @@ class Scenario:
         unknown = sorted(set(params) - set(known))
         if unknown:
             raise ScenarioError(f"plant.params: unknown parameter(s) {unknown}; the model's parameters are {sorted(known)}")
+        if params:
+            try:  # the plant must be a valid mechanical system: M(q) > 0 at sampled configurations (m = 0 or -2 is not)
+                self.model.with_params(params)
+            except ModelError as exc:
+                more = len(exc.problems) - 1
+                raise ScenarioError(f"plant.params {params} do not give a valid plant: {exc.problems[0]}"
+                                    + (f" (and {more} more configurations)" if more else "")) from None
         return self.compiled.model, dict(params)
 
     @cached_property
@@ -233,6 +251,12 @@ class Scenario:
         p0 = sim.get("p0", [0.0] * model.n)
         if len(p0) != model.n:
             raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
+        horizon = sum(leg["t_final"] for leg in sim["legs"]) if "legs" in sim else sim.get("t_final", 20.0)
+        count = sim.get("samples") or max(201, int(round(100 * horizon)) + 1)
+        # the trajectory keeps t, q, p, u, u_unsat, Hd (and lengths) per sample, with a few working copies
+        check_memory(count * (2 * model.n + 3 * model.m + 4) * 8.0 * 4, f"{count:,} trajectory samples "
+                     f"(simulation.t_final = {horizon:g} s at 100 samples/s)",
+                     "shorten simulation.t_final or set simulation.samples to fewer output samples")
         controller = self.controller
         plant, plant_params = self.plant
         if "legs" in sim:  # several targets in sequence, one trajectory (scenarios/_cable_methods.py)
@@ -260,7 +284,7 @@ class Scenario:
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics, traj)
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
-                    constants=self.design.constants)
+                    constants=self.design.constants, certificate_status=self.certificate.status)
         return traj.replace(metrics=metrics, meta=meta)
 
     def _expectations(self, metrics: Mapping[str, Any], traj: Any = None) -> dict[str, dict[str, Any]]:

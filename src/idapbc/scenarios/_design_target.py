@@ -1,0 +1,104 @@
+"""What ``idapbc design NAME-or-FILE`` designs: a scenario's design, or a catalog model's / model file's.
+
+A built-in scenario name (``idapbc list``) or a scenario file gives the design that scenario would use,
+certified with its ``[certificate]`` and ``[bounds]`` options.  A catalog model without a scenario of
+the same name, or a model file (``[robot]``, ``[system]``, ``[port-hamiltonian]``), is designed by its
+registered catalog design (``method = "catalog"``) or by the kinetic procedure of Sec. 4.3
+(``method = "kinetic"``, which needs ``design.target`` and ``design.Vd``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from idapbc._io import read_toml
+from idapbc.design import benchmark_variants, certify
+from idapbc.errors import ScenarioError
+from idapbc.model import get_model, list_models, load_model_file
+from idapbc.scenarios._config import apply_overrides, validate_config
+from idapbc.scenarios._designs import build_design
+from idapbc.scenarios._scenario import list_scenarios, load_scenario
+
+__all__ = ["design_target"]
+
+
+def _most_tensioned(model: Any, points: int = 7) -> list[float]:
+    """A default target for a cable robot without a catalog design: the configuration of a grid over its domain
+    whose smallest static tension is largest (override with ``--set design.target=[...]``)."""
+    from idapbc.model import distribute_tensions, equilibrium_tools
+
+    tools = equilibrium_tools(model)
+    axes = [np.linspace(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), points) for lo, hi in model.domain]
+    best, best_q = -np.inf, [float(np.mean(d)) for d in model.domain]
+    lo, hi = np.zeros(model.m), np.full(model.m, np.inf)
+    for q in itertools.product(*axes):
+        with np.errstate(all="ignore"):
+            G, w = tools.G(q), tools.grad_V(q)
+            if not (np.all(np.isfinite(G)) and np.all(np.isfinite(w))):
+                continue
+            u = distribute_tensions(G, w, lo, hi)
+        if np.all(np.isfinite(u)) and np.allclose(G @ u, w, atol=1e-9) and u.min() > best:
+            best, best_q = float(u.min()), [float(v) for v in q]
+    return best_q
+
+
+def _is_scenario_file(path: Path) -> bool:
+    data = read_toml(path, str(path), ScenarioError)
+    return any(k in data for k in ("scenario", "design", "simulation"))
+
+
+def design_target(target: str, overrides: Sequence[str] | None, source: str) -> tuple[Any, Any]:
+    """``(design, certificate)`` for ``idapbc design TARGET``; the certificate is returned, not raised, on failure."""
+    path = Path(target)
+    is_file = path.suffix == ".toml" or path.exists()
+    picks_variant = any(str(o).replace(" ", "").startswith("design.variant=") for o in overrides or [])
+    if (not is_file and target in list_scenarios()) or (is_file and path.is_file() and _is_scenario_file(path)):
+        sc = load_scenario(target, None if picks_variant else overrides)
+        if picks_variant and hasattr(sc.model, "G_perp"):
+            # another catalog variant than the scenario's: its own gains, not the scenario's (A.4 takes no lambda3)
+            return _catalog_or_kinetic(sc.model, overrides, source)
+        if picks_variant:
+            sc = load_scenario(target, overrides)
+        opts = sc.certify_options() if hasattr(sc, "certify_options") else {}
+        if hasattr(sc.design, "kinetic_residual"):
+            return sc.design, certify(sc.design, raise_on_failure=False, **opts)
+        from idapbc.design import certify_ph
+
+        sec = dict(sc.config.get("certificate", {}))
+        return sc.design, certify_ph(sc.design, raise_on_failure=False, budget=sec.get("budget", 20.0),
+                                     accept_unproved=sec.get("accept_unproved", False))
+    if not is_file and target not in list_models():
+        raise ScenarioError(f"{target!r} is neither a built-in scenario ({sorted(list_scenarios())}), a catalog model "
+                            f"({sorted(list_models())}) nor an existing .toml file")
+    return _catalog_or_kinetic(get_model(target) if not is_file else load_model_file(path), overrides, source)
+
+
+def _catalog_or_kinetic(model: Any, overrides: Sequence[str] | None, source: str) -> tuple[Any, Any]:
+    """A model's registered catalog design, Theorem 1 for a cable robot, else the kinetic procedure (Sec. 4.3)."""
+    variants = benchmark_variants(model.name)
+    base: dict[str, Any] = {}
+    if variants:
+        base = {"method": "catalog"}
+        if "default" not in variants:
+            base["variant"] = next(iter(variants))
+    elif model.input_kind == "tension" and model.m >= model.n:
+        base = {"method": "theorem1", "gains": {"k": 5.0}, "Kv": 5.0, "target": _most_tensioned(model)}
+    else:
+        base = {"method": "kinetic"}
+    config = validate_config(apply_overrides({"design": base}, overrides), source)
+    cert_opts = config.get("certificate", {})
+    bounds = config.get("bounds", {})
+    design = build_design(model, config["design"], source)
+    if "target" in base and config["design"].get("target") == base["target"]:
+        note = ("target: the point of a 7^n grid over the domain whose smallest static tension is largest "
+                "(choose another with --set design.target=[...])")
+        design = dataclasses.replace(design, notes=[*design.notes, note])
+    return design, certify(design, raise_on_failure=False, budget=cert_opts.get("budget", 20.0),
+                           accept_unproved=cert_opts.get("accept_unproved", False),
+                           tension_bounds=(bounds.get("lower"), bounds.get("upper")))
