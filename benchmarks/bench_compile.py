@@ -1,7 +1,8 @@
 """Compile and run cost of the native closed loop (issue: controllers as programs).
 
-Prints, for the catalog scenarios: the cold compile (fresh cache directory: controller program -> generated
-module -> machine code, plus the first run), the cached compile in a fresh process, and the 20 s planar run
+Prints, for the built-in scenarios: the cold compile (fresh cache directory: controller program -> generated
+module -> machine code, plus the first run), the cached compile in a fresh process (the kernel, compiled once
+per installation, is loaded before the clock starts; its load time is printed too), and the 20 s planar run
 time (kernel only, median of repeats).  Run it against another checkout with ``PYTHONPATH=<checkout>/src``
 to compare (the figures are printed in one format).
 
@@ -22,12 +23,16 @@ import time
 CHILD = r"""
 import json, sys, time
 import idapbc
+from idapbc.sim import _native
+t0 = time.perf_counter()
+_native._entries()  # the kernel (compiled once per installation) loaded first: not part of a model's compile
+kernel = time.perf_counter() - t0
 name = sys.argv[1]
 sc = idapbc.load_scenario(name)
 _ = sc.compiled
 start = time.perf_counter()
 loop = sc.native
-print(json.dumps({"compile_s": time.perf_counter() - start, "backend": getattr(loop, "backend", "?")}))
+print(json.dumps({"compile_s": time.perf_counter() - start, "backend": getattr(loop, "backend", "?"), "kernel_s": kernel}))
 """
 
 
@@ -57,7 +62,8 @@ def main() -> None:
             except subprocess.CalledProcessError as exc:
                 rows[name] = {"error": exc.stderr.strip().splitlines()[-1] if exc.stderr else str(exc)}
                 continue
-        rows[name] = {"cold_s": cold["compile_s"], "cached_s": warm["compile_s"], "backend": cold["backend"]}
+        rows[name] = {"cold_s": cold["compile_s"], "cached_s": warm["compile_s"], "backend": cold["backend"],
+                      "kernel_load_s": warm["kernel_s"]}
     sc = idapbc.load_scenario("planar-ucdr")
     loop = sc.native
     times = []
