@@ -47,8 +47,11 @@ def browser():
 
 
 def test_report_loads_every_image_without_console_errors(report, browser):
+    from selenium.webdriver.support.ui import WebDriverWait
+
     browser.get(report.as_uri())
-    assert browser.execute_script("return document.readyState") == "complete"
+    # get() may return while a large page still decodes its images ("interactive"): wait for the load event
+    WebDriverWait(browser, 60).until(lambda d: d.execute_script("return document.readyState") == "complete")
     html = report.read_text()
     embedded = len(re.findall(r'<img src="data:image/(png|gif);base64,', html))
     assert embedded >= 6
