@@ -46,12 +46,17 @@ def browser():
     driver.quit()
 
 
-def test_report_loads_every_image_without_console_errors(report, browser):
+def _open(browser, report):
+    """Load the report and wait for its load event (get() may return while a large page still decodes its
+    images: readyState "interactive")."""
     from selenium.webdriver.support.ui import WebDriverWait
 
     browser.get(report.as_uri())
-    # get() may return while a large page still decodes its images ("interactive"): wait for the load event
     WebDriverWait(browser, 60).until(lambda d: d.execute_script("return document.readyState") == "complete")
+
+
+def test_report_loads_every_image_without_console_errors(report, browser):
+    _open(browser, report)
     html = report.read_text()
     embedded = len(re.findall(r'<img src="data:image/(png|gif);base64,', html))
     assert embedded >= 6
@@ -75,6 +80,6 @@ def test_report_loads_every_image_without_console_errors(report, browser):
 
 
 def test_report_prints(report, browser):
-    browser.get(report.as_uri())
+    _open(browser, report)
     pdf = base64.b64decode(browser.print_page())
     assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") >= 3
