@@ -41,9 +41,7 @@ from idapbc.numeric._program import (
     LawOutput,
     Printer,
     Straight,
-    _matrix_gradient,
     rename,
-    tanh_rewrite,
 )
 
 __all__ = ["StateLayout", "cache_dir", "controller_vector", "default_storage", "generate_source", "layout", "load_program_module", "py_distribute",
@@ -246,19 +244,10 @@ class _Gen:
         """The plant's statements (parameters thp), its terms, v and the momentum rate."""
         n, m = self.n, self.m
         pp = Straight("r_")
-        model = self.model
-        q = model.coordinates
-        M = sp.Matrix(model.M)
-        ex: list[Any] = list(M) + _matrix_gradient(M, q)
-        ex += list(model.grad_V) + list(sp.Matrix(model.G)) + list(sp.Matrix(model.R))
-        vals = iter(pp.exprs([tanh_rewrite(rename(e, self.sub_p)) for e in ex], "p"))
-        P = {"M": sp.Matrix(n, n, [next(vals) for _ in range(n * n)]),
-             "dM": [sp.Matrix(n, n, [next(vals) for _ in range(n * n)]) for _ in range(n)],
-             "gV": [next(vals) for _ in range(n)], "G": sp.Matrix(n, m, [next(vals) for _ in range(n * m)]),
-             "R": sp.Matrix(n, n, [next(vals) for _ in range(n * n)])}
-        v = pp.chol_solve(P["M"], self.ps)
-        gH = [pp.let(P["gV"][k] - sp.Rational(1, 2) * sum(v[i] * P["dM"][k][i, j] * v[j] for i in range(n)
-                                                          for j in range(n)), "g") for k in range(n)]
+        ctx = LawContext(self.program, pp, self.sub_p, self.qs, self.ps, self.zs, self.tsym)  # the plant's parameters
+        T = ctx.terms(with_design=False)
+        P = {"gV": list(T["gV"]), "G": T["G"], "R": T["R"]}
+        v, gH = ctx.velocity(), ctx.grad_H()
         lines = pp.lines(self.printer)
         ua = [sp.Symbol(f"ua_{a}") for a in range(m)]
         ins = [ua[a] + (sp.Symbol(f"dm_{a}") if self.matched is not None else 0) for a in range(m)]

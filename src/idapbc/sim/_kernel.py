@@ -560,6 +560,17 @@ def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
+@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy")
+def crossings(now, old, nsw, flags):
+    """Flags (1.0) of the mode switches whose margin went from >= 0 (``old``) to < 0 (``now``); whether any did."""
+    any_ = False
+    for k in range(nsw):
+        hit = now[k] < 0.0 <= old[k]
+        flags[k] = 1.0 if hit else 0.0
+        any_ = any_ or hit
+    return any_
+
+
 _RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
                               _B, _A, _A, _F,
                               _A, _A2, _A2, _A2, _A, _A2)
@@ -762,11 +773,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
         s_sw = 1.0
         if nsw > 0:
             switch(t_new, y_new, w, sw_new)
-            crossed = False
-            for k in range(nsw):
-                if sw_new[k] < 0.0 <= sw_old[k]:
-                    crossed = True
-            if crossed:
+            if crossings(sw_new, sw_old, nsw, sw_flags):
                 if not have_dense:
                     prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
                     nfev += D8_NSE - D8_NS - 1
@@ -777,11 +784,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                     mid = 0.5 * (a_s + b_s)
                     interpolate(method, y, K, F, h, mid, ytmp)
                     switch(t + mid * h, ytmp, w, sw_mid)
-                    hit = False
-                    for k in range(nsw):
-                        if sw_mid[k] < 0.0 <= sw_old[k]:
-                            hit = True
-                    if hit:
+                    if crossings(sw_mid, sw_old, nsw, sw_flags):
                         b_s = mid
                     else:
                         a_s = mid
@@ -792,8 +795,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                     status = 0
                     interpolate(method, y, K, F, h, b_s, ytmp)
                     switch(t_stop, ytmp, w, sw_mid)
-                    for k in range(nsw):
-                        sw_flags[k] = 1.0 if sw_mid[k] < 0.0 <= sw_old[k] else 0.0
+                    crossings(sw_mid, sw_old, nsw, sw_flags)  # which switches fire (the flags for jump)
         if stream and switched:
             interpolate(method, y, K, F, h, s_sw, ytmp)
             accumulate_point(rhs, observe, dist, nm, t_stop, ytmp, w, dxs, macc, target, band)
