@@ -269,6 +269,20 @@ def iwp_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0), gai
 
 
 # ----------------------------------------------------------------------------- VTOL (B.2, corrected)
+def vtol_md(model: MechanicalModel, target: Sequence[float], gains: Mapping[str, Any] | None,
+            defaults: Mapping[str, float], label: str) -> tuple[dict[str, Any], Any, Any, Any, Any, sp.Matrix]:
+    """The VTOL's constant ``Md = [[kappa eps^2, 0, eps], [0, 1, 0], [eps, 0, kappa']]`` with its checks (shared by
+    the B.2 and the Sec. 7.1.4 designs): ``(gains, eps, g, kappa, kappa', Md)``."""
+    g_ = _gains(gains or {}, {"kappa": 20.0, "kappa_p": 0.1, **defaults}, label)
+    eps, g = _sym(model, "epsilon"), _sym(model, "g")
+    kap, kp_ = g_["kappa"], g_["kappa_p"]
+    if not (0 < kp_ < 1 and kap * kp_ > 1):
+        raise DesignError(f"vtol design needs 0 < kappa' < 1 ((4.26)) and kappa kappa' > 1 (Md > 0), got kappa = {kap}, kappa' = {kp_}")
+    if abs(target[2]) > 1e-15:
+        raise DesignError(f"the VTOL equilibria have theta* = 0, got {list(target)}")
+    return g_, eps, g, kap, kp_, sp.Matrix([[kap * eps**2, 0, eps], [0, 1, 0], [eps, 0, kp_]])
+
+
 @register_designer("vtol", description="B.2: constant Md (kappa eps^2, 1, kappa'; e = eps), corrected Vd (quadratic in the invariants)")
 def vtol_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0, 0.0), gains: Mapping[str, Any] | None = None,
                 Kv: Any = 1.0) -> Design:
@@ -280,15 +294,8 @@ def vtol_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0, 0.0
     = 2/sqrt(1 - kappa'^2) atanh(sqrt((1 + kappa')/(1 - kappa')) tan(th/2))``.
     ``Vd = g y - (g/eps) z1 + k1/2 (z1 - z1*)^2 + k2/2 (z2 - z2*)^2``.
     """
-    g_ = _gains(gains or {}, {"kappa": 20.0, "kappa_p": 0.1, "k1": 1.0, "k2": 1.0}, "vtol design")
+    g_, eps, g, kap, kp_, Md = vtol_md(model, target, gains, {"k1": 1.0, "k2": 1.0}, "vtol design")
     x, y, th = model.coordinates
-    eps, g = _sym(model, "epsilon"), _sym(model, "g")
-    kap, kp_ = g_["kappa"], g_["kappa_p"]
-    if not (0 < kp_ < 1 and kap * kp_ > 1):
-        raise DesignError(f"vtol design needs 0 < kappa' < 1 ((4.26)) and kappa kappa' > 1 (Md > 0), got kappa = {kap}, kappa' = {kp_}")
-    if abs(target[2]) > 1e-15:
-        raise DesignError(f"the VTOL equilibria have theta* = 0, got {list(target)}")
-    Md = sp.Matrix([[kap * eps**2, 0, eps], [0, 1, 0], [eps, 0, kp_]])
     I_th = 2 / sp.sqrt(1 - kp_**2) * sp.atanh(sp.sqrt((1 + kp_) / (1 - kp_)) * sp.tan(th / 2))
     z1 = eps * y + sp.log(sp.cos(th) - kp_)
     z2 = x - eps * kap * th - eps * (kap * kp_ - 1) * I_th

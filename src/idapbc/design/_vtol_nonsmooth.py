@@ -21,9 +21,8 @@ from typing import Any
 
 import sympy as sp
 
-from idapbc.design._benchmarks import _finish, _gains, _sym, register_designer
+from idapbc.design._benchmarks import _finish, register_designer, vtol_md
 from idapbc.design._design import Design
-from idapbc.errors import DesignError
 from idapbc.model import MechanicalModel
 
 __all__ = ["vtol_nonsmooth_design"]
@@ -33,16 +32,9 @@ __all__ = ["vtol_nonsmooth_design"]
 def vtol_nonsmooth_design(model: MechanicalModel, target: Sequence[float] = (0.0, 0.0, 0.0), gains: Mapping[str, Any] | None = None,
                           Kv: Any = 1.0) -> Design:
     """The Sec. 7.1.4 VTOL design (see the module docstring); gains ``kappa, kappa_p, k1, k2``."""
-    g_ = _gains(gains or {}, {"kappa": 20.0, "kappa_p": 0.1, "k1": 4.0, "k2": 5.0}, "vtol nonsmooth design")
+    g_, eps, g, kap, kp_, Md = vtol_md(model, target, gains, {"k1": 4.0, "k2": 5.0}, "vtol nonsmooth design")
     x, y, th = model.coordinates
-    eps, g = _sym(model, "epsilon"), _sym(model, "g")
-    kap, kp_ = g_["kappa"], g_["kappa_p"]
-    if not (0 < kp_ < 1 and kap * kp_ > 1):
-        raise DesignError(f"vtol design needs 0 < kappa' < 1 ((4.26)) and kappa kappa' > 1 (Md > 0), got kappa = {kap}, kappa' = {kp_}")
-    if abs(target[2]) > 1e-15:
-        raise DesignError(f"the VTOL equilibria have theta* = 0, got {list(target)}")
     xs, ys = sp.nsimplify(target[0]), sp.nsimplify(target[1])
-    Md = sp.Matrix([[kap * eps**2, 0, eps], [0, 1, 0], [eps, 0, kp_]])
     c1 = 2 * (kap * kp_ - 1) / (kap * sp.sqrt(1 - kp_**2))
     c2 = sp.sqrt((1 + kp_) / (1 - kp_))
     z1 = eps * (y - ys) + sp.log(eps * sp.cos(th) - kp_ * eps)
