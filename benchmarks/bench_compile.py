@@ -71,9 +71,9 @@ def main() -> None:
         start = time.perf_counter()
         tr = loop.run([4.0, -2.0, 0.0], None, 20.0)
         times.append(time.perf_counter() - start)
-    kernel = [tr.metrics["integration_s"]]
+    kernel = [tr.stats["integration_s"]]
     for _ in range(30):
-        kernel.append(loop.run([4.0, -2.0, 0.0], None, 20.0).metrics["integration_s"])
+        kernel.append(loop.run([4.0, -2.0, 0.0], None, 20.0).stats["integration_s"])
     colds = [r["cold_s"] for r in rows.values() if "cold_s" in r]
     summary = {"scenarios": rows, "median_cold_s": statistics.median(colds) if colds else None,
                "planar_20s_run_ms": 1e3 * statistics.median(times), "planar_20s_kernel_ms": 1e3 * statistics.median(kernel),

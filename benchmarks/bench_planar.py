@@ -60,7 +60,7 @@ def main() -> None:
         t0 = time.perf_counter()
         tr = simulate(ctrl, q0, None, 20.0, method="DOP853", rtol=1e-8, atol=1e-10)
         ours.append(time.perf_counter() - t0)
-        ours_int.append(tr.metrics["integration_s"])
+        ours_int.append(tr.stats["integration_s"])
     t0 = time.perf_counter()
     f = baseline_rhs(design)
     t_base_build = time.perf_counter() - t0
@@ -80,7 +80,7 @@ def main() -> None:
         "design_certify_compile_s": t_design + t_cert + t_compile,
         "simulate_total_s_median": statistics.median(ours),
         "simulate_integration_s_median": statistics.median(ours_int),
-        "rhs_evaluations": tr.metrics["rhs_evaluations"],
+        "rhs_evaluations": tr.stats["rhs_evaluations"],
         "baseline_build_s": t_base_build,
         "baseline_integration_s_median": statistics.median(base),
         "ratio_baseline_over_idapbc_integration": statistics.median(base) / statistics.median(ours_int),

@@ -55,7 +55,7 @@ def part_a(repeat: int) -> dict:
         t0 = time.perf_counter()
         tr = loop.run(q0, None, 20.0)
         total.append(time.perf_counter() - t0)
-        kern.append(tr.metrics["integration_s"])
+        kern.append(tr.stats["integration_s"])
     plant = ctrl.compiled.model
     theta = plant.model.param_values()
 
@@ -75,12 +75,12 @@ def part_a(repeat: int) -> dict:
         t0 = time.perf_counter()
         simulate(ctrl, q0, None, 20.0, method="DOP853")
         scipy_dop.append(time.perf_counter() - t0)
-    lean = [loop.run(q0, None, 20.0, samples=2).metrics["integration_s"] for _ in range(repeat)]
+    lean = [loop.run(q0, None, 20.0, samples=2).stats["integration_s"] for _ in range(repeat)]
     out = {
         "idapbc_kernel_s_median_no_outputs": statistics.median(lean),
         "idapbc_kernel_s_median": statistics.median(kern),
         "idapbc_run_s_median": statistics.median(total),
-        "rhs_evaluations": tr.metrics["rhs_evaluations"],
+        "rhs_evaluations": tr.stats["rhs_evaluations"],
         "scipy_rk45_same_rhs_s": statistics.median(scipy_rk45),
         "scipy_dop853_simulate_s": statistics.median(scipy_dop),
         "final_state_difference_vs_scipy_rk45": float(np.max(np.abs(sol.y[:, -1] - np.r_[tr.q[-1], tr.p[-1]]))),
@@ -195,8 +195,8 @@ def part_c() -> dict:
             compile_s = time.perf_counter() - t0
             q0 = np.asarray(target) + 0.2
             tr = lp.run(q0, None, 20.0)
-            ts = [lp.run(q0, None, 20.0, samples=2).metrics["integration_s"] for _ in range(20)]
-            evals = tr.metrics["rhs_evaluations"]
+            ts = [lp.run(q0, None, 20.0, samples=2).stats["integration_s"] for _ in range(20)]
+            evals = tr.stats["rhs_evaluations"]
             cables[f"{kind}-{k}"] = {"cables": k, "n": model.n, "kernel_s": min(ts), "rhs_evaluations": evals,
                                      "ns_per_rhs": min(ts) / evals * 1e9, "compile_s": compile_s,
                                      "stop_reason": tr.metrics["stop_reason"], "final_error": tr.metrics["final_error"],

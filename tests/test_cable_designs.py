@@ -193,7 +193,7 @@ def test_legs_honour_the_integrator_hold_noise_and_events():
     native = load_scenario("aras-ucdr", sets).run()
     ref = load_scenario("aras-ucdr", [*sets, 'simulation.integrator="scipy"']).run()
     plain = load_scenario("aras-ucdr").run()
-    assert native.metrics["integrator"].startswith("numba") and ref.metrics["integrator"].startswith("scipy")
+    assert native.stats["integrator"].startswith("numba") and ref.stats["integrator"].startswith("scipy")
     assert native.metrics["stop_reason"] == ref.metrics["stop_reason"] == "completed"
     assert np.max(np.abs(native.q[-1] - ref.q[-1])) < 1e-8 and len(native.metrics["legs"]) == 2
     assert np.max(np.abs(native.q[-1] - plain.q[-1])) > 1e-5  # the hold and the noise matter

@@ -105,7 +105,7 @@ def test_llvm_and_numba_backends_give_the_same_trajectory(monkeypatch):
     loop = compile_closed_loop(ctrl)
     assert loop.backend == "numba"
     b = loop.run([4.0, -2.0, 0.0], None, 5.0)
-    assert a.metrics["rhs_evaluations"] == b.metrics["rhs_evaluations"]
+    assert a.stats["rhs_evaluations"] == b.stats["rhs_evaluations"]
     assert np.max(np.abs(a.q - b.q)) < 1e-12 and np.max(np.abs(a.u - b.u)) < 1e-9
 
 

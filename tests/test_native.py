@@ -71,10 +71,10 @@ def test_numba_is_the_declared_backend():
 
 def test_planar_same_final_state_as_scipy_rk45(planar_loop):
     ctrl = planar_loop.controller
-    tr = planar_loop.run([4.0, -2.0, 0.0], t_final=20.0)
+    tr = planar_loop.run([4.0, -2.0, 0.0], t_final=20.0, method="dopri5")
     ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="RK45", rtol=1e-8, atol=1e-10)
     assert tr.metrics["stop_reason"] == "completed"
-    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]  # the same step-size control
+    assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]  # the same step-size control
     assert np.max(np.abs(tr.q[-1] - ref.q[-1])) < 1e-8 and np.max(np.abs(tr.p[-1] - ref.p[-1])) < 1e-8
     assert np.allclose(tr.u, ref.u, atol=1e-8) and np.allclose(tr.Hd, ref.Hd, atol=1e-8)
     assert np.allclose(tr.lengths, ref.lengths, atol=1e-9)
@@ -87,13 +87,13 @@ def test_planar_mismatch_matches_scipy(planar_loop):
     ctrl = planar_loop.controller
     tr = planar_loop.run([4.2, -2.5, 0.1], t_final=8.0, plant_params={"m": 2.2, "I": 0.2})
     plant = ctrl.compiled.model
-    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=plant, plant_params={"m": 2.2, "I": 0.2}, method="RK45")
+    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=plant, plant_params={"m": 2.2, "I": 0.2}, method="DOP853")
     assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
 
 
 def test_spatial_same_final_state_as_scipy(spatial_loop):
     q0 = [1.2, -1.6, 0.3]
-    tr = spatial_loop.run(q0, [0.1, 0.0, -0.2], 10.0)
+    tr = spatial_loop.run(q0, [0.1, 0.0, -0.2], 10.0, method="dopri5")
     ref = simulate(spatial_loop.controller, q0, [0.1, 0.0, -0.2], 10.0, method="RK45")
     assert tr.metrics["stop_reason"] == "completed"
     assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
@@ -105,7 +105,7 @@ def test_general_model_matches_scipy_with_disturbances(general):
     fm = sp.lambdify([t], [sp.sin(3 * t) / 5])
     fu = sp.lambdify([t], [sp.sqrt(1 - t / 10) / 20, sp.cos(t) / 20])
     tr = loop.run([0.6, -0.4], [0.2, -0.1], 6.0, plant_params={"a": 0.6})
-    ref = simulate(ctrl, [0.6, -0.4], [0.2, -0.1], 6.0, method="RK45", plant_params={"a": 0.6},
+    ref = simulate(ctrl, [0.6, -0.4], [0.2, -0.1], 6.0, method="DOP853", plant_params={"a": 0.6},
                    matched=lambda s: np.asarray(fm(s), dtype=float), unmatched=lambda s: np.asarray(fu(s), dtype=float))
     assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
     assert np.allclose(tr.u_unsat, ref.u_unsat, atol=1e-8)
@@ -211,7 +211,7 @@ def test_scenario_reuses_compiled_loop_and_integrator_choice():
     loop, compile_s = sc.native, sc.timings["compile_s"]
     second = sc.run()
     assert sc.native is loop and sc.timings["compile_s"] == compile_s
-    assert np.array_equal(first.q, second.q) and first.metrics["integrator"] == "numba-dopri5"
+    assert np.array_equal(first.q, second.q) and first.stats["integrator"] == "numba-dop853"
     ref = load_scenario("planar-ucdr", ["simulation.t_final=3", "simulation.integrator=scipy",
                                         "simulation.method=RK45"]).run()
     assert np.max(np.abs(first.q[-1] - ref.q[-1])) < 1e-8
@@ -258,7 +258,7 @@ def test_batch_metrics_from_the_steps_agree_with_dense_samples(planar_loop):
     q0 = np.array([[4.0, -2.0, 0.0], [4.3, -2.4, 0.1]])
     res = simulate_batch(planar_loop, q0, t_final=12.0, method="dopri5")
     for i in range(2):
-        one = planar_loop.run(q0[i], None, 12.0, samples=24001)  # 0.5 ms apart
+        one = planar_loop.run(q0[i], None, 12.0, samples=24001, method="dopri5")  # 0.5 ms apart
         m = res.metrics
         assert m["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
         assert m["settling_time"][i] == pytest.approx(one.metrics["settling_time"], abs=0.2)  # one step ~ 0.1 s

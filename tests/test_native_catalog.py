@@ -28,7 +28,7 @@ def test_native_equals_scipy_rk45_on_the_scenario(name):
     p0 = np.asarray(sim.get("p0", np.zeros(q0.size)), dtype=float)
     T = 1.0 if name in _SLOW_DESIGN else 3.0
     params = plant.get("params") or None
-    tr = loop.run(q0, p0, T, plant_params=params)
+    tr = loop.run(q0, p0, T, plant_params=params, method="dopri5")
     fm, fu = sc.disturbances
     ref = simulate(ctrl, q0, p0, T, plant_params=params, method="RK45", rtol=1e-8, atol=1e-10, matched=fm, unmatched=fu)
     assert tr.metrics["stop_reason"] == "completed"
@@ -38,7 +38,7 @@ def test_native_equals_scipy_rk45_on_the_scenario(name):
     if saturated:  # a kink in the input: last-digit differences change an accept/reject, not the result
         assert diff < 1e-7 * scale, diff
     else:
-        assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+        assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]
         assert diff < 1e-8 * scale, diff
     tol = 1e-2 if name in _STIFF_SATURATED else 1e-5 if saturated else 1e-7  # with different steps the dense outputs differ by the interpolation error
     assert np.allclose(tr.u, ref.u, rtol=tol, atol=tol)

@@ -50,8 +50,8 @@ def _same_as_scipy(ctrl, loop, q0, p0, t_final, **kw):
     tr = loop.run(q0, p0, t_final, method="dop853", **TOL, **kw)
     ref = simulate(ctrl, q0, p0, t_final, method="DOP853", **TOL, **kw)
     assert tr.metrics["stop_reason"] == ref.metrics["stop_reason"]
-    assert tr.metrics["integrator"] == "numba-dop853" and tr.meta["method"] == "DOP8(5,3) numba"
-    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]  # the same steps and lazy dense outputs
+    assert tr.stats["integrator"] == "numba-dop853" and tr.meta["method"] == "DOP8(5,3) numba"
+    assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]  # the same steps and lazy dense outputs
     assert np.array_equal(tr.t, ref.t)
     assert np.max(np.abs(_x(tr)[-1] - _x(ref)[-1])) < 1e-8
     assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8  # every dense-output sample
@@ -64,10 +64,10 @@ def test_planar_equals_scipy_dop853(planar):
     tr, _ = _same_as_scipy(ctrl, loop, [4.0, -2.0, 0.0], None, 20.0)
     assert tr.metrics["final_error"] < 1e-3
     # fewer evaluations than DOPRI5 at the same tolerance, for a final state at least as close to an exact one
-    five = loop.run([4.0, -2.0, 0.0], None, 20.0, **TOL)
+    five = loop.run([4.0, -2.0, 0.0], None, 20.0, method="dopri5", **TOL)
     exact = loop.run([4.0, -2.0, 0.0], None, 20.0, method="dop853", rtol=1e-13, atol=1e-15)
-    assert five.metrics["integrator"] == "numba-dopri5"
-    assert tr.metrics["rhs_evaluations"] < 0.7 * five.metrics["rhs_evaluations"]
+    assert five.stats["integrator"] == "numba-dopri5"
+    assert tr.stats["rhs_evaluations"] < 0.7 * five.stats["rhs_evaluations"]
     assert np.max(np.abs(_x(tr)[-1] - _x(exact)[-1])) <= np.max(np.abs(_x(five)[-1] - _x(exact)[-1]))
 
 
@@ -76,10 +76,10 @@ def test_planar_without_samples_evaluates_no_dense_output(planar):
     ctrl, loop = planar
     tr, _ = _same_as_scipy(ctrl, loop, [4.0, -2.0, 0.0], None, 20.0, samples=2)
     dense = loop.run([4.0, -2.0, 0.0], None, 20.0, method="dop853", samples=2001)
-    assert (tr.metrics["rhs_evaluations"] - 2 - 3) % 12 == 0
-    assert dense.metrics["steps"] == tr.metrics["steps"]  # samples never change the steps ...
-    extra = dense.metrics["rhs_evaluations"] - tr.metrics["rhs_evaluations"]
-    assert extra > 0 and extra % 3 == 0 and extra // 3 < tr.metrics["steps"]  # ... only which steps are interpolated
+    assert (tr.stats["rhs_evaluations"] - 2 - 3) % 12 == 0
+    assert dense.stats["steps"] == tr.stats["steps"]  # samples never change the steps ...
+    extra = dense.stats["rhs_evaluations"] - tr.stats["rhs_evaluations"]
+    assert extra > 0 and extra % 3 == 0 and extra // 3 < tr.stats["steps"]  # ... only which steps are interpolated
 
 
 def test_planar_mismatch_equals_scipy(planar):
@@ -87,7 +87,7 @@ def test_planar_mismatch_equals_scipy(planar):
     tr = loop.run([4.2, -2.5, 0.1], None, 8.0, plant_params={"m": 2.2, "I": 0.2}, method="dop853", **TOL)
     ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=ctrl.compiled.model, plant_params={"m": 2.2, "I": 0.2},
                    method="DOP853", **TOL)
-    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+    assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]
     assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8
 
 
@@ -123,7 +123,7 @@ def test_box_event_agrees_with_dopri5_and_scipy(planar):
     assert abs(np.min(np.minimum(tr.q[-1] - b[:, 0], b[:, 1] - tr.q[-1]))) < 1e-8  # located on the interpolant
     assert abs(tr.t[-1] - five.t[-1]) < 1e-6 and np.max(np.abs(_x(tr)[-1] - _x(five)[-1])) < 1e-6
     assert abs(tr.t[-1] - ref.t[-1]) < 1e-8 and np.max(np.abs(_x(tr)[-1] - _x(ref)[-1])) < 1e-8
-    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+    assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]
 
 
 def test_slack_event_agrees_with_dopri5(planar):
@@ -178,8 +178,8 @@ def test_batch_equals_single_runs(planar):
     for i in (0, 4):
         one = loop.run(q0[i], None, 6.0, plant_params={"m": masses[i]}, samples=601, method="dop853")
         # the batch takes the same steps; its metrics come from the steps, so only kept samples need dense stages
-        assert a.metrics["rhs_evaluations"][i] < one.metrics["rhs_evaluations"]
-        assert a.metrics["samples"][i] == one.metrics["steps"] + 1
+        assert a.metrics["rhs_evaluations"][i] < one.stats["rhs_evaluations"]
+        assert a.metrics["samples"][i] == one.stats["steps"] + 1
         assert np.allclose(a.trajectories[i, -1], _x(one)[-1], atol=1e-12)
         assert a.metrics["final_error"][i] == pytest.approx(one.metrics["final_error"], abs=1e-12)
         assert a.metrics["Hd_initial"][i] == pytest.approx(float(one.Hd[0]), abs=1e-12)
@@ -190,10 +190,13 @@ def test_scenario_key_selects_the_native_integrator():
     sets = ["simulation.t_final=3", "simulation.native_method=dop853"]
     tr = load_scenario("planar-ucdr", sets).run()
     ref = load_scenario("planar-ucdr", ["simulation.t_final=3", "simulation.integrator=scipy"]).run()  # DOP853
-    assert tr.metrics["integrator"] == "numba-dop853" and ref.metrics["integrator"] == "scipy-DOP853"
-    assert tr.metrics["rhs_evaluations"] == ref.metrics["rhs_evaluations"]
+    assert tr.stats["integrator"] == "numba-dop853" and ref.stats["integrator"] == "scipy-DOP853"
+    assert tr.stats["rhs_evaluations"] == ref.stats["rhs_evaluations"]
     assert np.max(np.abs(_x(tr) - _x(ref))) < 1e-8
-    assert load_scenario("planar-ucdr", ["simulation.t_final=3"]).run().metrics["integrator"] == "numba-dopri5"
+    # without native_method the native twin of simulation.method (DOP853 here; RK45 runs as dopri5)
+    assert load_scenario("planar-ucdr", ["simulation.t_final=3"]).run().stats["integrator"] == "numba-dop853"
+    rk45 = ["simulation.t_final=3", "simulation.method=RK45"]
+    assert load_scenario("planar-ucdr", rk45).run().stats["integrator"] == "numba-dopri5"
     with pytest.raises(IdapbcError, match="native_method"):
         load_scenario("planar-ucdr", ["simulation.native_method=rk4"]).run()
 

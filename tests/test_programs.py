@@ -54,7 +54,7 @@ def test_observer_damping_is_not_the_plain_law(observer):
 def test_stateful_law_native_equals_scipy(observer):
     sc, loop = observer
     tr = loop.run([4.0, -2.0, 0.0], None, 8.0, z0=[0.05, -0.02, 0.01])
-    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 8.0, method="RK45", z0=[0.05, -0.02, 0.01])
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 8.0, method="DOP853", z0=[0.05, -0.02, 0.01])
     x = np.c_[tr.q, tr.p, tr.z]
     xr = np.c_[ref.q, ref.p, ref.z]
     assert x.shape == xr.shape and np.max(np.abs(x - xr)) < 1e-8
@@ -125,7 +125,7 @@ def test_pd_with_gravity_compensation_runs_through_the_same_pipeline():
     assert np.allclose(G @ u, [0.0, 2.0 * 9.81], atol=1e-10)
     loop = compile_closed_loop(ctrl)
     tr = loop.run([1.0, -1.0], None, 10.0)
-    ref = simulate(ctrl, [1.0, -1.0], None, 10.0, method="RK45")
+    ref = simulate(ctrl, [1.0, -1.0], None, 10.0, method="DOP853")
     assert tr.metrics["final_error"] < 1e-4 and tr.metrics["stop_reason"] == "completed"
     assert np.max(np.abs(np.c_[tr.q, tr.p] - np.c_[ref.q, ref.p])) < 1e-8
     assert tr.metrics["Hd_max_increase"] <= 1e-9
@@ -155,7 +155,7 @@ def test_projection_clamps_the_state_and_zeroes_the_outward_rate(c):
     ctrl = Controller(prog)
     q0 = [0.0, 0.0]
     tr = compile_closed_loop(ctrl).run(q0, None, 2.0)
-    ref = simulate(ctrl, q0, None, 2.0, method="RK45")
+    ref = simulate(ctrl, q0, None, 2.0, method="DOP853")
     edge = 0.5 if c > 0 else 0.0
     for run in (tr, ref):
         assert np.all(run.z >= -1e-12) and np.all(run.z <= 0.5 + 1e-12)
@@ -196,7 +196,7 @@ def boost():
 def test_mode_switch_is_located_and_both_integrators_agree(boost):
     sc, ctrl, loop = boost
     tr = loop.run([4.0, -2.0, 0.0], None, 12.0)
-    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 12.0, method="RK45")
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 12.0, method="DOP853")
     for run in (tr, ref):
         mode = run.z[:, 0]
         assert set(np.unique(mode)) == {0.0, 1.0} and np.all(np.diff(mode) >= 0)  # one switch, 0 -> 1

@@ -112,7 +112,7 @@ def test_redundant_robots_native_equals_scipy_with_tensions_in_bounds(kind, anch
     ctrl = _robot(kind, anchors, mass, target)
     loop = compile_closed_loop(ctrl)
     tr = loop.run(q0, None, 15.0)
-    ref = simulate(ctrl, q0, None, 15.0, method="RK45", rtol=1e-8, atol=1e-10)
+    ref = simulate(ctrl, q0, None, 15.0, method="DOP853", rtol=1e-8, atol=1e-10)
     assert tr.metrics["stop_reason"] == "completed" and tr.metrics["final_error"] < 1e-3
     assert np.max(np.abs(np.r_[tr.q[-1], tr.p[-1]] - np.r_[ref.q[-1], ref.p[-1]])) < 1e-8
     assert np.allclose(tr.u, ref.u, atol=1e-7)

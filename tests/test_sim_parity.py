@@ -90,7 +90,7 @@ def test_slack_cable_stop_agrees(tight):
 def test_non_finite_state_stops_both():
     sc = load_scenario("planar-ucdr", ['disturbance.matched=["sqrt(1 - t)", "0"]'])  # NaN for t > 1
     q0 = sc.config["simulation"]["q0"]
-    native = sc.native.run(q0, None, 2.0)
+    native = sc.native.run(q0, None, 2.0, method="dopri5")
     ref = simulate(sc.controller, q0, None, 2.0, method="RK45", matched=sc.disturbances[0])
     # RK45 takes the native loop's steps: both keep the samples up to the last good step, then that step
     assert_agree(native, ref, "non_finite", tol=1e-7, dt=1e-8)
@@ -130,7 +130,7 @@ def test_scenario_scipy_route_passes_the_options():
             f"simulation.box={BOX}"]
     ref = load_scenario("planar-ucdr", sets + ["simulation.integrator=scipy"]).run()
     native = load_scenario("planar-ucdr", sets + ["simulation.integrator=numba"]).run()
-    assert ref.metrics["integrator"] == "scipy-DOP853" and native.metrics["integrator"] == "numba-dopri5"
+    assert ref.stats["integrator"] == "scipy-DOP853" and native.stats["integrator"] == "numba-dop853"
     assert_agree(native, ref, "left_box")
 
 
@@ -148,9 +148,9 @@ def test_property_zoh_runs_agree(planar, rate, sigma, seed, t_final):
 @pytest.mark.parametrize("force", ["1/(1-t)", "tan(1.5707963267948966*t)"])
 def test_step_size_below_float_spacing_stops_both_routes(force):
     """A force that blows up at t = 1: both integrators stop with step_too_small at the last accepted step."""
-    sets = [f'disturbance.unmatched=["{force}","0","0"]', "simulation.t_final=2"]
+    sets = [f'disturbance.unmatched=["{force}","0","0"]', "simulation.t_final=2", 'simulation.method="RK45"']
     native = load_scenario("planar-ucdr", sets).run()
-    ref = load_scenario("planar-ucdr", [*sets, 'simulation.integrator="scipy"', 'simulation.method="RK45"']).run()
+    ref = load_scenario("planar-ucdr", [*sets, 'simulation.integrator="scipy"']).run()
     assert native.metrics["stop_reason"] == ref.metrics["stop_reason"] == "step_too_small"
     assert 1 - 1e-12 < native.t[-1] < 1.0 and abs(native.t[-1] - ref.t[-1]) < 1e-13
     assert np.max(np.abs(native.q[-1] - ref.q[-1])) < 1e-9

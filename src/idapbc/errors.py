@@ -92,11 +92,16 @@ def available_memory() -> int:
         return 4 << 30
 
 
+_SMALL = 16 * 2**20
+
+
 def check_memory(nbytes: float, what: str, fix: str, *, fraction: float = 0.5) -> None:
     """Raise :class:`ResourceError` before allocating ``nbytes`` if that exceeds ``fraction`` of the free memory.
 
     ``what`` names the allocation (e.g. ``"200,000 trajectory samples x 6 states"``), ``fix`` how to shrink it.
     """
+    if 0 <= nbytes < _SMALL:  # no machine here has less free memory than this: skip reading it
+        return
     limit = fraction * available_memory()
     if not nbytes <= limit:  # also rejects nan
         raise ResourceError(f"{what} needs about {_size(nbytes)}, more than the {_size(limit)} allowed "

@@ -39,10 +39,10 @@ def report(traj: Trajectory) -> dict[str, Any]:
     """The JSON report of a scenario run."""
     m = traj.metrics
     keys = ["final_error", "settling_time", "min_input", "max_input", "min_tension", "final_lengths", "certificate",
-            "target", "timings", "expectations", "Hd_initial", "Hd_final", "Hd_max_increase", "rhs_evaluations",
-            "stop_reason", "integrator"]
+            "target", "timings", "expectations", "Hd_initial", "Hd_final", "Hd_max_increase", "stop_reason"]
     out = {"scenario": traj.meta.get("scenario"), "model": traj.meta.get("model")}
     out.update({k: m[k] for k in keys if k in m})
+    out["stats"] = dict(traj.stats)  # rhs_evaluations, steps, integration_s, integrator: how, not what
     out["constants"] = traj.meta.get("constants", {})
     out["coordinates"] = list(traj.coordinate_names)
     out["inputs"] = list(traj.input_names)

@@ -28,7 +28,7 @@ from idapbc.model import MechanicalModel
 from idapbc.numeric import compile_design
 from idapbc.scenarios._config import _check_value, register_keys, register_kind
 from idapbc.scenarios._designs import register_design_method, resolve_gains
-from idapbc.sim import Trajectory, compile_closed_loop, compute_metrics, native_method, realism_options, simulate
+from idapbc.sim import Trajectory, compile_closed_loop, native_method, realism_options, simulate
 
 __all__ = ["run_legs"]
 
@@ -174,16 +174,33 @@ def run_legs(scenario: Any) -> Trajectory:
     cat = lambda name: np.concatenate([getattr(tr, name)[k] for tr, k in zip(parts, keep, strict=True)])  # noqa: E731
     t = np.concatenate([tr.t[k] + off for tr, k, off in zip(parts, keep, offsets, strict=True)])
     last = parts[-1]
-    qs, us, Hd, lengths = cat("q"), cat("u"), cat("Hd"), cat("lengths")
-    metrics = compute_metrics(t, qs, us, Hd, last.target, lengths, model.input_kind)
-    metrics["Hd_max_increase"] = max(tr.metrics["Hd_max_increase"] for tr in parts)  # Hd changes between legs
+    ms = [tr.metrics for tr in parts]  # the legs' metrics combined (each over its own run's points)
+    metrics = {"final_error": last.metrics["final_error"],
+               "min_input": np.min([m_["min_input"] for m_ in ms], axis=0).tolist(),
+               "max_input": np.max([m_["max_input"] for m_ in ms], axis=0).tolist(),
+               "max_abs_input": max(m_["max_abs_input"] for m_ in ms), "Hd_initial": ms[0]["Hd_initial"],
+               "Hd_final": last.metrics["Hd_final"],
+               "Hd_max_increase": max(m_["Hd_max_increase"] for m_ in ms),  # Hd changes between legs
+               "t_final": float(t[-1])}
+    if model.input_kind == "tension":
+        metrics["min_tension"] = min(m_["min_tension"] for m_ in ms)
+    if "final_lengths" in last.metrics:
+        metrics["final_lengths"] = last.metrics["final_lengths"]
     metrics["legs"] = legs_info
     metrics["stop_reason"] = last.metrics["stop_reason"]
-    metrics["integrator"] = last.metrics["integrator"]
-    metrics["rhs_evaluations"] = sum(int(tr.metrics.get("rhs_evaluations", 0)) for tr in parts)
     st = legs_info[-1]["settling_time"]  # settling of the last leg, on the common time axis
     metrics["settling_time"] = None if st is None else st + legs_info[-1]["t_start"]
+    stats = {"integrator": last.stats.get("integrator"),
+             "rhs_evaluations": sum(int(tr.stats.get("rhs_evaluations", 0)) for tr in parts),
+             "steps": sum(int(tr.stats.get("steps", 0)) for tr in parts),
+             "integration_s": sum(float(tr.stats.get("integration_s", 0.0)) for tr in parts)}
     meta = dict(parts[0].meta, legs=len(parts))
-    return Trajectory(t=t, q=qs, p=cat("p"), u=us, u_unsat=cat("u_unsat"), Hd=Hd, lengths=lengths, target=last.target,
+
+    def outputs() -> dict[str, np.ndarray]:  # the legs' outputs, computed when first read
+        return {name: cat(name) for name in ("u", "u_unsat", "Hd", "lengths", "monitors")}
+
+    lazy = Trajectory.LAZY
+    return Trajectory(t=t, q=cat("q"), p=cat("p"), u=lazy, u_unsat=lazy, Hd=lazy, lengths=lazy, target=last.target,
                       coordinate_names=last.coordinate_names, input_names=last.input_names, metrics=metrics, meta=meta,
-                      z=cat("z"), z_names=last.z_names, monitors=cat("monitors"), monitor_names=last.monitor_names)
+                      z=cat("z"), z_names=last.z_names, monitors=lazy, monitor_names=last.monitor_names, stats=stats,
+                      outputs=outputs)

@@ -83,7 +83,8 @@ def _quadratic_pd(model: MechanicalModel, section: Mapping[str, Any], source: st
 def check_expectations(exp: Mapping[str, Any], metrics: Mapping[str, Any], traj: Any) -> dict[str, dict[str, Any]]:
     """The ``[expected]`` keys of this module, on a run (``traj``) and its metrics."""
     out: dict[str, dict[str, Any]] = {}
-    u = np.asarray(traj.u, dtype=float)
+    if {"input_min", "input_max", "max_abs_input_between"} & set(exp):  # on the samples: the outputs are computed
+        u = np.asarray(traj.u, dtype=float)
     if "input_min" in exp:
         lim = np.asarray(exp["input_min"], dtype=float)
         val = u.min(axis=0)

@@ -238,8 +238,9 @@ class Scenario:
         """``simulation.integrator``: ``"numba"`` (default when numba imports) or ``"scipy"``."""
         return self._section("simulation").get("integrator") or default_integrator()
 
-    def run(self) -> Trajectory:
-        """Simulate the scenario; metrics include certificate, target and timings."""
+    @cached_property
+    def _run_setup(self) -> tuple[dict[str, Any], list[float], list[float]]:
+        """The checked ``[simulation]`` table, q0 and p0 of :meth:`run` (the same at every run)."""
         sim = self._section("simulation")
         model = self.model
         try:
@@ -251,6 +252,16 @@ class Scenario:
         p0 = sim.get("p0", [0.0] * model.n)
         if len(p0) != model.n:
             raise ScenarioError(f"simulation.p0 has {len(p0)} entries, expected {model.n}")
+        return sim, q0, p0
+
+    @cached_property
+    def _certificate_dict(self) -> dict[str, Any]:
+        return self.certificate.to_dict()
+
+    def run(self) -> Trajectory:
+        """Simulate the scenario; metrics include certificate, target and timings."""
+        sim, q0, p0 = self._run_setup
+        model = self.model
         horizon = sum(leg["t_final"] for leg in sim["legs"]) if "legs" in sim else sim.get("t_final", 20.0)
         count = sim.get("samples") or max(201, int(round(100 * horizon)) + 1)
         # the trajectory keeps t, q, p, u, u_unsat, Hd (and lengths) per sample, with a few working copies
@@ -279,7 +290,7 @@ class Scenario:
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)
-        metrics["certificate"] = self.certificate.to_dict()
+        metrics["certificate"] = self._certificate_dict
         metrics["target"] = [float(v) for v in traj.target]  # the last leg's target when there are legs
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics, traj)

@@ -39,12 +39,14 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 from numba import types as nt
+from numba.experimental import structref
 from scipy.integrate import RK45
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
 
-__all__ = ["DIST_T", "LEN_T", "SW_SIG", "SW_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
+__all__ = ["DIST_T", "LEN_T", "SW_SIG", "SW_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "outputs_at", "run_batch", "run_one", "sample_errors",
+           "Functions", "FUNCTIONS_T", "make_functions", "run_one_f", "outputs_at_f"]
 
 _F = nt.float64
 _I = nt.int64
@@ -454,10 +456,13 @@ def observe_at(observe, dist, x, w):
 @nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
          error_model="numpy")
 def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
-    """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
+    """Store one output sample: state, and unless ``U`` has no rows (outputs computed later, :func:`outputs_at`)
+    the inputs (held or not), unsaturated law, Hd, lengths."""
     T[k] = tk
     for i in range(x.shape[0]):
         Y[k, i] = x[i]
+    if U.shape[0] == 0:
+        return
     law_at(rhs, dist, x, w, scratch)
     HD[k] = observe(x, w, dist)
     held = w[W_HELD] != 0.0
@@ -488,7 +493,8 @@ def interpolate(method, y_old, K, F, h, s, out):
 
 
 
-# metrics accumulated along the accepted steps (batches): no dense output is needed for them
+# metrics accumulated along the accepted steps (batches and single runs): no dense output is needed for them; an
+# accumulator of NACC + 2 m entries also keeps the minimum and maximum of each input (entries NACC.., NACC + m..)
 A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HINC, A_COUNT, A_T = range(13)
 NACC = 13
 
@@ -516,6 +522,7 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
         acc[A_SETTLE] = t
     held = w[W_HELD] != 0.0
     ouh = W_LO + 2 * nm
+    per_input = acc.shape[0] >= NACC + 2 * nm  # the extremes of each input too (single runs)
     for a in range(nm):
         u = w[ouh + a] if held else w[ouh + nm + a]
         uu = w[ouh + 2 * nm + a]
@@ -523,6 +530,13 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
         acc[A_UMAX] = max(acc[A_UMAX], u)
         acc[A_UABS] = max(acc[A_UABS], abs(u))
         acc[A_VIOL] = max(acc[A_VIOL], w[W_LO + a] - uu, uu - w[W_LO + nm + a])
+        if per_input:
+            if first:
+                acc[NACC + a] = u
+                acc[NACC + nm + a] = u
+            else:
+                acc[NACC + a] = min(acc[NACC + a], u)
+                acc[NACC + nm + a] = max(acc[NACC + nm + a], u)
     acc[A_HDP] = hd
     acc[A_EF] = e
     acc[A_T] = t
@@ -595,6 +609,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
     dop853 = method == 1
     K = np.zeros((D8_NSE if dop853 else 7, NX))
     F = np.zeros((D8_NF if dop853 else 1, NX))
+    Q = np.zeros((4, NX))  # RK45's interpolant of a step (states-only samples)
     order = 7 if dop853 else 4  # of the error estimator
     expo = -1.0 / (order + 1)
     y = x0.copy()
@@ -807,6 +822,43 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
             prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
             nfev += D8_NSE - D8_NS - 1
             have_dense = True
+        if U.shape[0] == 0 and dop853:  # the states only (the outputs later): DOP853's interpolant in place
+            while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
+                tk = t_eval[j_eval]
+                T[n_out] = tk
+                s = (tk - t) / h
+                r = 1.0 - s
+                for i in range(NX):  # dense853, unrolled (the same operations in the same order)
+                    acc = F[6, i] * s
+                    acc = (acc + F[5, i]) * r
+                    acc = (acc + F[4, i]) * s
+                    acc = (acc + F[3, i]) * r
+                    acc = (acc + F[2, i]) * s
+                    acc = (acc + F[1, i]) * r
+                    acc = (acc + F[0, i]) * s
+                    Y[n_out, i] = y[i] + acc
+                n_out += 1
+                j_eval += 1
+        elif U.shape[0] == 0 and j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:  # RK45's quartic in place
+            for i in range(NX):  # its coefficients once per step (dense computes them at every sample)
+                for j in range(4):
+                    c = 0.0
+                    for r in range(7):
+                        c += K[r, i] * DP[r, j]
+                    Q[j, i] = c
+            while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
+                tk = t_eval[j_eval]
+                T[n_out] = tk
+                s = (tk - t) / h
+                for i in range(NX):
+                    acc = 0.0
+                    xp = 1.0
+                    for j in range(4):
+                        xp *= s
+                        acc += Q[j, i] * xp
+                    Y[n_out, i] = y[i] + h * acc
+                n_out += 1
+                j_eval += 1
         while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
             interpolate(method, y, K, F, h, (t_eval[j_eval] - t) / h, ytmp)
             record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, dxs, T, Y, U, UU, HD, L)
@@ -900,3 +952,101 @@ def run_batch(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0
             k = min(keep[j], n_out - 1)
             for i in range(NX):
                 TRAJ[b, j, i] = Y[k, i]
+
+
+@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+def outputs_at(rhs, observe, lengths, dist, nm, Y, w, U, UU, HD, L):
+    """The law's outputs at the states ``Y`` (rows) of a run without a held input: applied and unsaturated inputs,
+    the storage function and the lengths (what :func:`record` stores at a sample), computed when first asked for."""
+    scratch = np.zeros(Y.shape[1])
+    x = np.zeros(Y.shape[1])
+    ou = W_LO + 3 * nm
+    for k in range(Y.shape[0]):
+        for i in range(Y.shape[1]):
+            x[i] = Y[k, i]
+        law_at(rhs, dist, x, w, scratch)
+        HD[k] = observe(x, w, dist)
+        for a in range(nm):
+            UU[k, a] = w[ou + nm + a]
+            U[k, a] = w[ou + a]
+        lengths(x, w, L[k])
+
+
+@nb.njit(nt.Tuple((_F, _F))(_A, _A2, _I, _I, _A, _F), cache=True, error_model="numpy")
+def sample_errors(T, Y, n_out, n, target, band):
+    """(final error |q - q*| at the last sample, settling time over the samples: the first time after which the
+    error stays within ``band`` of its initial value, NaN when it leaves the band again before the end)."""
+    e0 = 0.0
+    for i in range(n):
+        e0 += (Y[0, i] - target[i]) ** 2
+    e0 = np.sqrt(e0)
+    last_out = -1
+    e = e0
+    for k in range(n_out):
+        e = 0.0
+        for i in range(n):
+            e += (Y[k, i] - target[i]) ** 2
+        e = np.sqrt(e)
+        if e > band * e0:
+            last_out = k
+    if e0 == 0.0:
+        return e, 0.0
+    if last_out < 0:
+        return e, T[0]
+    if last_out == n_out - 1:
+        return e, np.nan
+    return e, T[last_out + 1]
+
+
+# ------------------------------------------------------------------ a loop's functions in one value
+@structref.register
+class FunctionsType(nt.StructRef):
+    """The numba type of :class:`Functions`."""
+
+    def preprocess_fields(self, fields):  # noqa: ANN001, ANN201
+        return tuple((name, nt.unliteral(typ)) for name, typ in fields)
+
+
+class Functions(structref.StructRefProxy):
+    """A loop's compiled functions (rhs, observe, lengths, dist, switch, jump) as one value, made once per loop.
+
+    Passing six first-class function values from Python costs their unboxing at every call (numba resolves
+    each signature, ~10 us apiece: a tenth of a millisecond per run); this value unboxes as one pointer.
+    """
+
+
+structref.define_proxy(Functions, FunctionsType, ["rhs", "observe", "lengths", "dist", "switch", "jump"])
+FUNCTIONS_T = FunctionsType([("rhs", RHS_T), ("observe", OBS_T), ("lengths", LEN_T), ("dist", DIST_T),
+                             ("switch", SW_T), ("jump", SW_T)])
+
+
+@nb.njit(FUNCTIONS_T(RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T), cache=True)
+def make_functions(rhs, observe, lengths, dist, switch, jump):
+    """:class:`Functions` of six function values (compiled and cached once, like the rest of the kernel)."""
+    fns = structref.new(FUNCTIONS_T)
+    fns.rhs = rhs
+    fns.observe = observe
+    fns.lengths = lengths
+    fns.dist = dist
+    fns.switch = switch
+    fns.jump = jump
+    return fns
+
+
+_RUN_F_SIG = nt.UniTuple(_I, 4)(_I, FUNCTIONS_T, _I, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I, _B, _A, _A,
+                                _F, _A, _A2, _A2, _A2, _A, _A2)
+
+
+@nb.njit(_RUN_F_SIG, cache=True, error_model="numpy")
+def run_one_f(method, fns, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period, noise, t_eval, rtol,
+              atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
+    """:func:`run_one` with the functions as one :class:`Functions` value."""
+    return run_one(method, fns.rhs, fns.observe, fns.lengths, fns.dist, fns.switch, fns.jump, nsw, nm, x0, w, lo_slack,
+                   check_slack, box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps, stream, macc,
+                   target, band, T, Y, U, UU, HD, L)
+
+
+@nb.njit(nt.void(FUNCTIONS_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+def outputs_at_f(fns, nm, Y, w, U, UU, HD, L):
+    """:func:`outputs_at` with the functions as one :class:`Functions` value."""
+    outputs_at(fns.rhs, fns.observe, fns.lengths, fns.dist, nm, Y, w, U, UU, HD, L)

@@ -36,17 +36,16 @@ from idapbc._io import atomic_write_bytes
 from idapbc.control import Controller
 from idapbc.errors import SimulationError, check_memory
 from idapbc.numeric import StateLayout, cache_dir, controller_vector, load_program_module, work_vector
-from idapbc.sim._metrics import compute_metrics
 from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
 from idapbc.sim._realism import STOP_REASONS, realism_problems
-from idapbc.sim._trajectory import Trajectory
+from idapbc.sim._trajectory import LAZY, Trajectory
 
 __all__ = ["METRICS", "STATUS", "NativeLoop", "cache_dir", "compile_closed_loop", "plant_theta"]
 
 STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
-_NO_ACC = np.zeros(1)  # single runs keep their metrics from the samples (sim/_metrics.py)
+_BAND = 0.02  # settling band: 2 % of the initial error
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
 
 
@@ -64,9 +63,10 @@ _kernel = _LazyKernel()
 
 
 @cache
-def _entries() -> tuple[Any, Any]:
-    """Compiled entry points of the single-run and batch drivers (:func:`idapbc.sim._kernel.entry`)."""
-    return _kernel.entry(_kernel.run_one), _kernel.entry(_kernel.run_batch)
+def _entries() -> tuple[Any, Any, Any]:
+    """Compiled entry points of the single-run and batch drivers and of the outputs at samples, the first and
+    the last taking the functions as one value (:func:`idapbc.sim._kernel.entry`)."""
+    return _kernel.entry(_kernel.run_one_f), _kernel.entry(_kernel.run_batch), _kernel.entry(_kernel.outputs_at_f)
 
 
 BACKENDS = ("llvm", "numba")
@@ -152,6 +152,40 @@ def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndar
     return np.array([float(params.get(s.name, v)) for s, v in model.parameters.items()])
 
 
+def _frozen(value: Any) -> Any:
+    """A hashable copy of an option value (nested lists and arrays as tuples)."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, tuple(value.ravel().tolist()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+class _Outputs:
+    """The law's outputs at a run's samples (u, u before saturation, Hd, lengths, monitors), computed by the
+    kernel's :func:`~idapbc.sim._kernel.outputs_at` when the trajectory is first asked for one of them."""
+
+    def __init__(self, loop: NativeLoop, fns: Any, w: np.ndarray, T: np.ndarray, Y: np.ndarray) -> None:
+        self.loop, self.fns, self.w, self.T, self.Y = loop, fns, w, T, Y
+
+    def _eval(self, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        m, nl = self.loop.model.m, self.loop.module.NL
+        rows = Y.shape[0]
+        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
+        _entries()[2](self.fns, m, np.ascontiguousarray(Y), self.w, U, UU, HD, L)
+        return U, UU, HD, L[:, :nl]
+
+    def at_last(self) -> list[float]:
+        """The cable lengths at the last sample."""
+        return self._eval(self.Y[-1:])[3][0].tolist()
+
+    def __call__(self) -> dict[str, np.ndarray]:
+        U, UU, HD, L = self._eval(self.Y)
+        ctrl = self.loop.controller
+        mons = ctrl.monitor_table(self.T, self.Y) if ctrl.program.monitors else np.zeros((self.T.size, 0))
+        return {"u": U, "u_unsat": UU, "Hd": HD, "lengths": L, "monitors": mons}
+
+
 @dataclass(frozen=True, eq=False)
 class NativeLoop:
     """A compiled closed loop (plant + controller program + saturation/distribution + disturbances).
@@ -198,6 +232,14 @@ class NativeLoop:
                 rhs = full if full is not None else k.function_value(self.module.rhs_full(k.RHS_SIG), k.RHS_SIG)
             cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG), switch, jump,
                               int(self.module.NSW))
+        return cache[general]
+
+    def _bundle(self, general: bool = False) -> tuple[Any, int]:
+        """:meth:`_functions` as one kernel value (:class:`idapbc.sim._kernel.Functions`) and the number of switches."""
+        cache = self.__dict__.setdefault("_fns_bundle", {})
+        if general not in cache:
+            *fns, nsw = self._functions(general)
+            cache[general] = (_kernel.make_functions(*fns), nsw)
         return cache[general]
 
     def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
@@ -308,42 +350,115 @@ class NativeLoop:
             DOP853's: the same steps as ``simulate(..., method="RK45")`` or ``method="DOP853"``.
         """
         model = self.model
-        n = model.n
-        opts = self._options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)
+        n, m = model.n, model.m
+        opts = self._run_options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)
         x0 = np.ascontiguousarray(self._x0(q0, p0, z0))
-        thp = plant_theta(model, plant_params)
+        thp = plant_theta(model, plant_params) if plant_params else self._thp0
         program = self.controller.program
         S = opts["t_eval"].size + 1
         T, Y = np.zeros(S), np.zeros((S, x0.size))
-        U, UU = np.zeros((S, model.m)), np.zeros((S, model.m))
-        HD = np.zeros(S)
         nl = self.module.NL
-        L = np.zeros((S, max(nl, 1)))
-        w = self.work(opts, thp)
+        eager = opts["period"] > 0.0  # a held input depends on the history: its samples are stored by the kernel
+        rows = S if eager else 0  # no rows: the kernel stores only t and x at the samples (the outputs come later)
+        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
+        acc = np.zeros(_kernel.NACC + 2 * m)
+        fns, nsw = self._bundle(self._general(opts, thp))
+        w = self._work_cached(opts, thp)
+        target = opts["target"]
         start = time.perf_counter()
         status, n_out, nfev, nsteps = _entries()[0](
-            opts["method"], *self._functions(self._general(opts, thp)), model.m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"],
-            opts["box_hi"], opts["use_box"], opts["period"], self.noise(opts, seed), opts["t_eval"], opts["rtol"],
-            opts["atol"], int(max_steps), False, _NO_ACC, _NO_ACC, 0.0, T, Y, U, UU, HD, L)
+            opts["method"], fns, nsw, m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"],
+            opts["use_box"], opts["period"], self.noise(opts, seed) if opts["noise"] is None else opts["noise"], opts["t_eval"],
+            opts["rtol"], opts["atol"], int(max_steps), True, acc, target, _BAND, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
-        q, p, z = Y[:k, :n], Y[:k, n:2 * n], program.project(Y[:k, 2 * n:])
-        lengths = L[:k, :nl] if nl else np.zeros((k, 0))
-        metrics = compute_metrics(T[:k], q, U[:k], HD[:k], program.target, lengths, model.input_kind)
-        mons = self.controller.monitor_table(T[:k], Y[:k]) if program.monitors else np.zeros((k, 0))
-        metrics.update({"rhs_evaluations": int(nfev), "steps": int(nsteps), "integration_s": elapsed,
-                        "stop_reason": STATUS[int(status)], "integrator": f"numba-{method}"})
-        meta = {"model": model.name, "controller_params": model.params,
-                "plant_params": dict(zip(model.params, thp.tolist(), strict=True)), "method": _METHOD_NAMES[method],
-                "rtol": rtol, "atol": atol, "q0": x0[:n].tolist(), "p0": x0[n:].tolist(),
+        T, Y = T[:k], Y[:k]
+        final_error, settling = _kernel.sample_errors(T, Y, k, n, target, _BAND)
+        metrics = {"final_error": float(final_error), "settling_time": None if settling != settling else float(settling),
+                   "min_input": acc[_kernel.NACC:_kernel.NACC + m].tolist(),
+                   "max_input": acc[_kernel.NACC + m:_kernel.NACC + 2 * m].tolist(),
+                   "max_abs_input": float(acc[_kernel.A_UABS]), "Hd_initial": float(acc[_kernel.A_HD0]),
+                   "Hd_final": float(acc[_kernel.A_HDP]), "Hd_max_increase": max(0.0, float(acc[_kernel.A_HINC])),
+                   "t_final": float(T[-1])}
+        if model.input_kind == "tension":
+            metrics["min_tension"] = float(acc[_kernel.A_UMIN])
+        if eager:
+            outputs = None
+            u, uu, hd, lengths = U[:k], UU[:k], HD[:k], L[:k, :nl]
+            mons = self.controller.monitor_table(T, Y) if program.monitors else None
+            if nl:
+                metrics["final_lengths"] = lengths[-1].tolist()
+        else:
+            u = uu = hd = lengths = mons = LAZY
+            outputs = _Outputs(self, fns, w, T, Y)
+            if nl:
+                metrics["final_lengths"] = outputs.at_last()
+        metrics["stop_reason"] = STATUS[int(status)]
+        stats = {"rhs_evaluations": int(nfev), "steps": int(nsteps), "integration_s": elapsed,
+                 "integrator": f"numba-{method}"}
+        meta = dict(self._meta_static, plant_params=dict(zip(model.params, thp.tolist(), strict=True)),
+                    method=_METHOD_NAMES[method], rtol=rtol, atol=atol, q0=x0[:n].tolist(), p0=x0[n:2 * n].tolist(),
+                    z0=x0[2 * n:].tolist(), control_rate=control_rate, noise=opts["sigma_list"], seed=seed,
+                    saturate=saturate)
+        return Trajectory(t=T, q=Y[:, :n], p=Y[:, n:2 * n], u=u, u_unsat=uu, Hd=hd, lengths=lengths, target=target,
+                          coordinate_names=model.coordinate_names, input_names=model.input_names, metrics=metrics,
+                          meta=meta, z=program.project(Y[:, 2 * n:]), z_names=program.z_names, monitors=mons,
+                          monitor_names=program.monitors, stats=stats, outputs=outputs)
+
+    @property
+    def _thp0(self) -> np.ndarray:
+        """The plant's parameters when they are the controller's."""
+        d = self.__dict__
+        if "_thp0_v" not in d:
+            d["_thp0_v"] = plant_theta(self.model, None)
+        return d["_thp0_v"]
+
+    @property
+    def _meta_static(self) -> dict[str, Any]:
+        """The entries of a run's ``meta`` that do not depend on the run."""
+        d = self.__dict__
+        if "_meta_v" not in d:
+            program, model = self.controller.program, self.model
+            d["_meta_v"] = {
+                "model": model.name, "controller_params": model.params,
                 "bounds": self.controller.bounds.to_dict() if self.controller.bounds is not None else None,
                 "design_method": None if program.design is None else program.design.method, "law": program.law,
-                "z0": x0[2 * n:].tolist(),
-                "disturbance": {"matched": bool(self.module.HAS_MATCHED), "unmatched": bool(self.module.HAS_UNMATCHED)},
-                "control_rate": control_rate, "noise": opts["sigma"].tolist(), "seed": seed, "saturate": saturate}
-        return Trajectory(t=T[:k], q=q, p=p, u=U[:k], u_unsat=UU[:k], Hd=HD[:k], lengths=lengths, target=program.target,
-                          coordinate_names=model.coordinate_names, input_names=model.input_names, metrics=metrics, meta=meta,
-                          z=z, z_names=program.z_names, monitors=mons, monitor_names=program.monitors)
+                "disturbance": {"matched": bool(self.module.HAS_MATCHED), "unmatched": bool(self.module.HAS_UNMATCHED)}}
+        return d["_meta_v"]
+
+    def _run_options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any,
+                     seed: int | None, box: Any, saturate: bool, rtol: float, atol: float,
+                     method: str) -> dict[str, Any]:
+        """:meth:`_options` of a run, plus its noise table (seed None) and target, kept for the same arguments."""
+        try:
+            key = (float(t_final), samples, control_rate, _frozen(noise), _frozen(box), bool(saturate), float(rtol),
+                   float(atol), method)
+            hash(key)
+        except (TypeError, ValueError):
+            key = None
+        cache = self.__dict__.setdefault("_run_opts", {})
+        opts = cache.get(key) if key is not None else None
+        if opts is None:
+            opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol, method)
+            opts["noise"] = None if np.any(opts["sigma"] > 0) else self.noise(opts, None)  # noiseless: one table
+            opts["target"] = np.ascontiguousarray(self.controller.program.target, dtype=float)
+            opts["sigma_list"] = opts["sigma"].tolist()
+            if key is not None:
+                if len(cache) >= 64:
+                    cache.clear()
+                cache[key] = opts
+        return opts
+
+    def _work_cached(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
+        """A fresh copy of the run's work vector (the kernel writes into it), built once per options and plant."""
+        cache = opts.setdefault("_work", {})
+        key = thp.tobytes()
+        w = cache.get(key)
+        if w is None:
+            if len(cache) >= 64:
+                cache.clear()
+            w = cache[key] = self.work(opts, thp)
+        return w.copy()
 
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,

@@ -199,10 +199,8 @@ def simulate(
         lengths = np.zeros((len(t), 0))
     target = controller.program.target
     metrics = compute_metrics(t, q, u, Hd, target, lengths, design_model.input_kind)
-    metrics["rhs_evaluations"] = int(nfev[0])
-    metrics["integration_s"] = elapsed
     metrics["stop_reason"] = reason
-    metrics["integrator"] = f"scipy-{method}"
+    stats = {"rhs_evaluations": int(nfev[0]), "integration_s": elapsed, "integrator": f"scipy-{method}"}
     meta = {
         "model": design_model.name,
         "controller_params": design_model.params,
@@ -222,7 +220,7 @@ def simulate(
     return Trajectory(t=t, q=q, p=p, u=u, u_unsat=u_unsat, Hd=Hd, lengths=lengths, target=target,
                       coordinate_names=design_model.coordinate_names, input_names=design_model.input_names,
                       metrics=metrics, meta=meta, z=z, z_names=controller.program.z_names, monitors=mons,
-                      monitor_names=controller.program.monitors)
+                      monitor_names=controller.program.monitors, stats=stats)
 
 
 def _measured(x: np.ndarray, noise_row: np.ndarray, n: int) -> np.ndarray:

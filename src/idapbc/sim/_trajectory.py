@@ -4,18 +4,29 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from idapbc._io import atomic_write_bytes, json_safe
 
-__all__ = ["Trajectory", "atomic_write_bytes", "json_safe"]
+__all__ = ["LAZY", "Trajectory", "atomic_write_bytes", "json_safe"]
 
 _ARRAYS = ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target", "z", "monitors")
+_DEFERRED = ("u", "u_unsat", "Hd", "lengths", "monitors")  # may be computed on first access (``outputs``)
+
+
+class _Lazy:
+    """The value of an output that ``outputs`` computes when it is first read."""
+
+    def __repr__(self) -> str:
+        return "LAZY"
+
+
+LAZY: Any = _Lazy()
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,23 +53,56 @@ class Trajectory:
     z_names: tuple[str, ...] = ()
     monitors: np.ndarray | None = None
     monitor_names: tuple[str, ...] = ()
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    LAZY: ClassVar[Any] = LAZY  # pass for u, u_unsat, Hd, lengths, monitors that ``outputs`` computes on first read
+    outputs: Callable[[], Mapping[str, np.ndarray]] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        d = self.__dict__
         rows = len(np.asarray(self.t))
         if self.z is None:
-            object.__setattr__(self, "z", np.zeros((rows, 0)))
-        if self.monitors is None:
-            object.__setattr__(self, "monitors", np.zeros((rows, 0)))
-        object.__setattr__(self, "z_names", tuple(self.z_names))
-        object.__setattr__(self, "monitor_names", tuple(self.monitor_names))
+            d["z"] = np.zeros((rows, 0))
+        if d["monitors"] is None:
+            d["monitors"] = np.zeros((rows, 0))
+        d["z_names"] = tuple(self.z_names)
+        d["monitor_names"] = tuple(self.monitor_names)
         for name in _ARRAYS:
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-        object.__setattr__(self, "coordinate_names", tuple(self.coordinate_names))
-        object.__setattr__(self, "input_names", tuple(self.input_names))
-        object.__setattr__(self, "metrics", dict(self.metrics))
-        object.__setattr__(self, "meta", dict(self.meta))
+            value = d[name]
+            if value is LAZY:
+                if self.outputs is None:
+                    raise ValueError(f"Trajectory.{name} is LAZY but no outputs function computes it")
+                del d[name]  # read through __getattr__, which calls outputs() once
+                continue
+            d[name] = _frozen_array(value)
+        d["coordinate_names"] = tuple(self.coordinate_names)
+        d["input_names"] = tuple(self.input_names)
+        d["metrics"] = dict(self.metrics)
+        d["meta"] = dict(self.meta)
+        d["stats"] = dict(self.stats)
+
+    def __getattr__(self, name: str) -> Any:  # only for attributes not in __dict__: the deferred outputs
+        d = self.__dict__
+        outputs = d.get("outputs")
+        if name not in _DEFERRED or outputs is None:
+            raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
+        values = outputs()
+        for key in _DEFERRED:
+            if key not in d:
+                d[key] = _frozen_array(values[key])
+        d["outputs"] = None
+        return d[name]
+
+    def _materialized(self) -> Trajectory:
+        """Self, with every deferred output computed."""
+        if self.__dict__.get("outputs") is not None:
+            getattr(self, "u")  # noqa: B009 - through __getattr__
+        return self
+
+    def __getstate__(self) -> dict[str, Any]:  # pickled with its outputs (the function does not leave the process)
+        return dict(self._materialized().__dict__)
+
+    def __setstate__(self, state: Mapping[str, Any]) -> None:
+        self.__dict__.update(state)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save as ``.npz`` (arrays bit for bit, metrics and meta as JSON), atomically."""
@@ -70,7 +114,9 @@ class Trajectory:
             "monitor_names": list(self.monitor_names),
             "metrics": self.metrics,
             "meta": self.meta,
+            "stats": self.stats,
         }
+        self._materialized()
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         blob = np.frombuffer(json.dumps(header, allow_nan=True).encode(), dtype=np.uint8)
         return atomic_write_bytes(path, lambda fh: np.savez(fh, header=blob, **arrays))
@@ -85,7 +131,7 @@ class Trajectory:
             arrays = {k: np.array(data[k]) for k in _ARRAYS if k in data.files}  # files before z: no z, monitors
         return cls(coordinate_names=header["coordinate_names"], input_names=header["input_names"],
                    metrics=header["metrics"], meta=header["meta"], z_names=header.get("z_names", ()),
-                   monitor_names=header.get("monitor_names", ()), **arrays)
+                   monitor_names=header.get("monitor_names", ()), stats=header.get("stats", {}), **arrays)
 
     def monitor(self, name: str) -> np.ndarray:
         """One monitor signal over time."""
@@ -94,13 +140,21 @@ class Trajectory:
         return self.monitors[:, self.monitor_names.index(name)]
 
     def replace(self, **changes: Any) -> Trajectory:
-        """A copy with some fields changed."""
+        """A copy with some fields changed (outputs not computed yet stay deferred)."""
         import dataclasses
 
-        return dataclasses.replace(self, **changes)
+        d = self.__dict__
+        kwargs = {f.name: d.get(f.name, LAZY) for f in dataclasses.fields(self) if f.init}
+        kwargs.update(changes)
+        return type(self)(**kwargs)
+
+    @property
+    def deferred(self) -> tuple[str, ...]:
+        """The outputs not computed yet (computed together when one of them is first read)."""
+        return tuple(k for k in _DEFERRED if k not in self.__dict__)
 
     def equals(self, other: Trajectory) -> bool:
-        """Exact equality of every array, name, metric and meta entry."""
+        """Exact equality of every array, name, metric and meta entry (not the run statistics)."""
         same = all(np.array_equal(getattr(self, k), getattr(other, k)) for k in _ARRAYS)
         return (same and self.coordinate_names == other.coordinate_names and self.input_names == other.input_names
                 and self.z_names == other.z_names and self.monitor_names == other.monitor_names
@@ -112,3 +166,12 @@ class Trajectory:
         from idapbc.viz import plot_trajectory  # viz sits above sim; imported lazily on request
 
         return plot_trajectory(self, path)
+
+
+def _frozen_array(value: Any) -> np.ndarray:
+    """A read-only float array: an array that already is one is kept, anything else is copied."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable:
+        return value
+    arr = np.array(value, dtype=float)
+    arr.setflags(write=False)
+    return arr
