@@ -328,7 +328,7 @@ def test_unwritable_cache_directory_compiles_elsewhere(capsys, tmp_path, monkeyp
     monkeypatch.setenv("IDAPBC_CACHE_DIR", str(blocker / "cache"))  # cannot be created: not even root can
     assert main(["run", "planar-ucdr", "--json", "--set", "simulation.t_final=20"]) == 0
     rep = _strict_json(capsys.readouterr().out)
-    assert rep["integrator"].startswith("numba") and rep["final_error"] < 1e-3
+    assert rep["stats"]["integrator"].startswith("numba") and rep["final_error"] < 1e-3
 
 
 @pytest.mark.parametrize(("grid", "message"), [

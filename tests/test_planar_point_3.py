@@ -28,7 +28,7 @@ def test_idapbc_run_converges_with_tensions_in_bounds(capsys):
     assert "planar-point-3" in capsys.readouterr().out
     assert main(["run", "planar-point-3", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["stop_reason"] == "completed" and out["integrator"] == "numba-dopri5"
+    assert out["stop_reason"] == "completed" and out["stats"]["integrator"] == "numba-dop853"
     assert out["final_error"] <= 1e-3
     assert all(e["ok"] for e in out["expectations"].values()) and set(out["expectations"]) == {"final_error_max", "min_input_min"}
     assert min(out["min_input"]) >= 1.0 - 1e-9 and max(out["max_input"]) <= 50.0 + 1e-9

@@ -17,7 +17,7 @@ from idapbc.cli._workspace import add_workspace_parser
 from idapbc.errors import IdapbcError, ScenarioError
 from idapbc.model import list_models, list_ph_models
 from idapbc.scenarios import list_scenarios, load_scenario
-from idapbc.sim import Trajectory, atomic_write_bytes
+from idapbc.sim import StopReason, Trajectory, atomic_write_bytes
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_RUN_FAILED", "dumps", "main"]
 
@@ -72,7 +72,8 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
         "closed loop:",
         f"  q0 = {_fmt_vec(traj.coordinate_names, traj.meta['q0'])}",
         f"  q* = {_fmt_vec(traj.coordinate_names, m['target'])}",
-        f"  stop reason: {stop}" + ("" if stop == "completed" else f" at t = {traj.t[-1]:.6g} s (the run did not complete)"),
+        f"  stop reason: {stop}" + ("" if stop == "completed" else f" at t = {traj.t[-1]:.6g} s (the run did not "
+                                                                   f"complete: {StopReason.of(stop).message})"),
         f"  q(T) = {_fmt_vec(traj.coordinate_names, traj.q[-1])}   (T = {m['t_final']:g} s)",
         f"  final error |q(T) - q*| = {m['final_error']:.3e}",
         f"  2% settling time = {'not settled' if st is None else f'{st:.3f} s'}",

@@ -24,7 +24,7 @@ from idapbc.model import MechanicalModel, get_model, load_model_file
 from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
-from idapbc.sim import NativeLoop, Trajectory, compile_closed_loop, default_integrator, native_method, realism_options, simulate
+from idapbc.sim import NativeLoop, SimOptions, Trajectory, compile_closed_loop, default_integrator, simulate
 
 __all__ = ["SCENARIO_KINDS", "Scenario", "list_scenarios", "load_scenario", "register_scenario_kind"]
 
@@ -255,6 +255,11 @@ class Scenario:
         return sim, q0, p0
 
     @cached_property
+    def sim_options(self) -> SimOptions:
+        """The ``[simulation]`` table as one frozen :class:`~idapbc.sim.SimOptions` value."""
+        return SimOptions.from_table(self._section("simulation"))
+
+    @cached_property
     def _certificate_dict(self) -> dict[str, Any]:
         return self.certificate.to_dict()
 
@@ -278,15 +283,12 @@ class Scenario:
         elif self.integrator == "numba":
             loop = self.native
             start = time.perf_counter()
-            traj = loop.run(q0, p0, sim.get("t_final", 20.0), plant_params=plant_params, samples=sim.get("samples"),
-                            rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10), method=native_method(sim),
-                            **realism_options(sim))
+            traj = loop.run(q0, p0, plant_params=plant_params, options=self.sim_options)
         else:
             start = time.perf_counter()
             matched, unmatched = self.disturbances
-            traj = simulate(controller, q0, p0, sim.get("t_final", 20.0), plant=plant, plant_params=plant_params,
-                            method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                            samples=sim.get("samples"), matched=matched, unmatched=unmatched, **realism_options(sim))
+            traj = simulate(controller, q0, p0, plant=plant, plant_params=plant_params, matched=matched,
+                            unmatched=unmatched, options=self.sim_options)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

@@ -12,9 +12,12 @@ import numpy as np
 from idapbc.errors import SimulationError
 from idapbc.numeric import StateLayout
 from idapbc.sim._native import METRICS, STATUS, NativeLoop, plant_theta
-from idapbc.sim._options import BATCH_METHOD
+from idapbc.sim._options import BATCH_METHOD, SimOptions, merge_options
 
 __all__ = ["BatchResult", "simulate_batch"]
+
+_DEFAULTS = {"t_final": 20.0, "samples": None, "rtol": 1e-8, "atol": 1e-10, "control_rate": None, "noise": None,
+             "seed": 0, "box": None, "saturate": True, "method": BATCH_METHOD}
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +68,7 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
                    rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None, noise: Any = None,
                    seed: int = 0, run_ids: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
                    on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None,
-                   method: str = BATCH_METHOD, z0: Any = None) -> BatchResult:
+                   method: str = BATCH_METHOD, z0: Any = None, options: SimOptions | None = None) -> BatchResult:
     """Run the compiled loop from many initial states and plant parameter sets, in parallel.
 
     Parameters
@@ -98,8 +101,10 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     on_chunk : callable ``(first_index, metrics_of_chunk)``, optional
         Called as each chunk finishes.
     method : ``"dopri5"`` or ``"dop853"``
-        The native integrator (:meth:`NativeLoop.run`); batches default to DOP853 (fewer evaluations at the
-        same tolerance), single runs to DOPRI5.
+        The native integrator (:meth:`NativeLoop.run`), DOP853 by default.
+    options : SimOptions, optional
+        ``t_final``, ``samples``, ``rtol``, ``atol``, the native method and the realism options in one frozen value
+        (its ``seed``, 0 when unset, seeds the runs' noise); then none of them may be passed apart.
 
     Returns
     -------
@@ -115,6 +120,12 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     >>> res.runs, res.stop_reasons, bool(res.converged.all())
     (2, ['completed', 'completed'], True)
     """
+    if options is not None:
+        kw = merge_options(options, {"t_final": t_final, "samples": samples, "rtol": rtol, "atol": atol,
+                                     "control_rate": control_rate, "noise": noise, "seed": seed, "box": box,
+                                     "saturate": saturate, "method": method}, _DEFAULTS, "batch")
+        return simulate_batch(loop, q0, p0, plant_params=plant_params, chunk_size=chunk_size, keep=keep, tol=tol,
+                              run_ids=run_ids, on_chunk=on_chunk, z0=z0, **kw)
     model = loop.model
     n = model.n
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))

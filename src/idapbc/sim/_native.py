@@ -36,7 +36,7 @@ from idapbc._io import atomic_write_bytes
 from idapbc.control import Controller
 from idapbc.errors import SimulationError, check_memory
 from idapbc.numeric import StateLayout, cache_dir, controller_vector, load_program_module, work_vector
-from idapbc.sim._options import BATCH_METHOD, RUN_METHOD
+from idapbc.sim._options import BATCH_METHOD, RUN_METHOD, SimOptions, merge_options
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import LAZY, Trajectory
 
@@ -46,6 +46,8 @@ STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _BAND = 0.02  # settling band: 2 % of the initial error
+_RUN_DEFAULTS = {"t_final": 20.0, "samples": None, "rtol": 1e-8, "atol": 1e-10, "control_rate": None, "noise": None,
+                 "seed": None, "box": None, "saturate": True, "max_steps": 200_000, "method": RUN_METHOD}
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
 
 
@@ -323,7 +325,7 @@ class NativeLoop:
             plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
             atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
             box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = RUN_METHOD,
-            z0: Sequence[float] | None = None) -> Trajectory:
+            z0: Sequence[float] | None = None, options: SimOptions | None = None) -> Trajectory:
         """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
 
         Parameters
@@ -345,10 +347,26 @@ class NativeLoop:
         saturate : bool
             Apply the input bounds (5.48); with ``False`` a tension below its lower bound
             (0 when none is given) stops the run with ``cable_slack``.
-        method : ``"dopri5"`` or ``"dop853"``
+        method : ``"dopri5"`` or ``"dop853"`` (default)
             Dormand-Prince 5(4) with SciPy RK45's step control, or Dormand-Prince 8(5,3) with SciPy
             DOP853's: the same steps as ``simulate(..., method="RK45")`` or ``method="DOP853"``.
+        options : SimOptions, optional
+            All of the above in one frozen value (then none of them may be passed apart).
+
+        Returns
+        -------
+        Trajectory
+            The samples of t, q, p, z; its metrics (accumulated by the kernel over the start, every accepted step
+            and the stop point, except the final error and the settling time, taken on the samples) and ``stats``;
+            ``u``, ``u_unsat``, ``Hd``, ``lengths`` and ``monitors`` are computed when first read (at once, with a
+            zero-order hold).
         """
+        if options is not None:
+            kw = merge_options(options, {"t_final": t_final, "samples": samples, "rtol": rtol, "atol": atol,
+                                         "control_rate": control_rate, "noise": noise, "seed": seed, "box": box,
+                                         "saturate": saturate, "max_steps": max_steps, "method": method},
+                               _RUN_DEFAULTS, "run")
+            return self.run(q0, p0, plant_params=plant_params, z0=z0, **kw)
         model = self.model
         n, m = model.n, model.m
         opts = self._run_options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)

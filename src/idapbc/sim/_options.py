@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
-__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "default_integrator", "native_method", "realism_options"]
+__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "SimOptions", "default_integrator", "merge_options", "native_method",
+           "realism_options"]
 
 REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
 # Native integrators (idapbc.sim._kernel.METHODS): DOP853 by default, single runs and batches (at rtol 1e-8 it needs
@@ -34,3 +36,97 @@ def realism_options(sim: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :meth:`NativeLoop.run` and :func:`idapbc.sim.simulate` from a ``[simulation]`` table."""
     return {"control_rate": sim.get("control_rate"), "noise": sim.get("noise"), "seed": sim.get("seed"),
             "box": sim.get("box"), "saturate": sim.get("saturate", True)}
+
+
+def _frozen(value: Any) -> Any:
+    """Lists (nested) as tuples: an options value is hashable and cannot change."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    if hasattr(value, "tolist"):
+        return _frozen(value.tolist())
+    return value
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """One frozen value of the simulation options, taken by :meth:`NativeLoop.run`, :func:`simulate`,
+    :func:`simulate_batch`, scenario runs, legs, sweeps and regions of attraction (``options=``).
+
+    ``method`` is the SciPy name (``"DOP853"``, ``"RK45"``, ``"LSODA"``, ...) of the reference route;
+    the compiled loop runs its native twin (``RK45`` -> ``dopri5``, anything else -> ``dop853``) unless
+    ``native_method`` says otherwise.  The realism options are those of :mod:`idapbc.sim._realism`.
+    """
+
+    t_final: float = 20.0
+    samples: int | None = None
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    method: str = "DOP853"
+    native_method: str | None = None
+    control_rate: float | None = None
+    noise: Any = None
+    seed: int | None = None
+    box: Any = None
+    saturate: bool = True
+    max_steps: int = 200_000
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "noise", _frozen(self.noise))
+        object.__setattr__(self, "box", _frozen(self.box))
+
+    @classmethod
+    def from_table(cls, sim: Mapping[str, Any]) -> SimOptions:
+        """The options of a scenario's ``[simulation]`` table (its keys are checked by the scenario schema)."""
+        keys = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in sim.items() if k in keys})
+
+    def replace(self, **changes: Any) -> SimOptions:
+        return replace(self, **changes)
+
+    def native(self, batch: bool = False) -> str:
+        """The compiled loop's integrator (:data:`idapbc.sim._kernel.METHODS`)."""
+        return self.native_method or SCIPY_TO_NATIVE.get(self.method) or (BATCH_METHOD if batch else RUN_METHOD)
+
+    def realism(self) -> dict[str, Any]:
+        """``control_rate, noise, seed, box, saturate`` as keyword arguments."""
+        return {"control_rate": self.control_rate, "noise": self.noise, "seed": self.seed, "box": self.box,
+                "saturate": self.saturate}
+
+    def run_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :meth:`NativeLoop.run`."""
+        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
+                "max_steps": self.max_steps, "method": self.native(), **self.realism()}
+
+    def simulate_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`idapbc.sim.simulate` (the SciPy route)."""
+        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
+                "method": self.method, **self.realism()}
+
+    def batch_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`idapbc.sim.simulate_batch` (noise seeded per run from ``seed``, 0 if unset)."""
+        real = self.realism()
+        real["seed"] = 0 if self.seed is None else int(self.seed)
+        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
+                "method": self.native(batch=True), **real}
+
+
+def _differs(value: Any, default: Any) -> bool:
+    if default is None or isinstance(default, bool):
+        return value is not default
+    try:
+        return bool(value != default)
+    except (TypeError, ValueError):  # an array
+        return True
+
+
+def merge_options(options: SimOptions | None, given: Mapping[str, Any], defaults: Mapping[str, Any],
+                  kind: str) -> dict[str, Any]:
+    """``given`` keyword arguments, or those of ``options`` (``kind``: ``run``, ``simulate`` or ``batch``) when
+    it is given; passing both an options value and a keyword that differs from its default is an error."""
+    if options is None:
+        return dict(given)
+    clash = sorted(k for k, v in given.items() if k in defaults and _differs(v, defaults[k]))
+    if clash:
+        raise TypeError(f"pass either options= or the keyword arguments {clash}, not both "
+                        f"(options.replace({clash[0]}=...) changes one)")
+    return {**given, **getattr(options, f"{kind}_kwargs")()}

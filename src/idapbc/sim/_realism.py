@@ -22,21 +22,67 @@ the same meaning:
 * a non-finite state (or a floating-point failure of the right-hand side)
   stops the run with ``non_finite`` at the last good step.
 
-``metrics["stop_reason"]`` is one of :data:`STOP_REASONS` (the status codes
-of the native loop).
+``metrics["stop_reason"]`` is the name of a :class:`StopReason` (whose values
+are the status codes of the native loop; :data:`STOP_REASONS` maps codes to
+names); :meth:`StopReason.message` says what it means and what to try.
 """
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["STOP_REASONS", "Realism", "realism_problems"]
+__all__ = ["STOP_REASONS", "Realism", "StopReason", "realism_problems"]
 
-STOP_REASONS = {0: "completed", 1: "non_finite", 2: "cable_slack", 3: "left_box", 4: "step_too_small", 5: "max_steps"}
+
+class StopReason(enum.IntEnum):
+    """Why a run ended; the value is the native loop's status code, the name (lower case) ``metrics["stop_reason"]``."""
+
+    COMPLETED = 0
+    NON_FINITE = 1
+    CABLE_SLACK = 2
+    LEFT_BOX = 3
+    STEP_TOO_SMALL = 4
+    MAX_STEPS = 5
+
+    @property
+    def label(self) -> str:
+        """The name used in metrics, tables and JSON (``"completed"``, ``"cable_slack"``, ...)."""
+        return self.name.lower()
+
+    @classmethod
+    def of(cls, value: int | str) -> StopReason:
+        """The reason of a status code or a label."""
+        if isinstance(value, str):
+            try:
+                return cls[value.upper()]
+            except KeyError:
+                raise ValueError(f"unknown stop reason {value!r}; one of {[r.label for r in cls]}") from None
+        return cls(int(value))
+
+    @property
+    def message(self) -> str:
+        """What the reason means for the run, and what to try."""
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    StopReason.COMPLETED: "the run reached t_final",
+    StopReason.NON_FINITE: "the state or the input became non-finite (NaN or inf): the closed loop left the model's "
+                           "domain (e.g. a singular M(q) or G(q)); the run ends at the last good step",
+    StopReason.CABLE_SLACK: "a cable tension fell below its lower bound with saturation off (saturate = false): "
+                            "bound the inputs (Chapter 5 laws) or turn saturation on",
+    StopReason.LEFT_BOX: "a coordinate left simulation.box: the closed loop leaves the workspace from this start",
+    StopReason.STEP_TOO_SMALL: "the step size fell below the spacing of floats at t (a finite-time blow-up of the "
+                               "closed loop or its disturbance)",
+    StopReason.MAX_STEPS: "the step budget (max_steps) ran out before t_final: the closed loop is stiff or fast "
+                          "here; loosen rtol/atol, shorten t_final or raise max_steps",
+}
+STOP_REASONS = {int(r): r.label for r in StopReason}
 
 
 @dataclass(frozen=True, eq=False)

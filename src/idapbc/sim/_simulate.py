@@ -21,6 +21,7 @@ from idapbc.control import Controller
 from idapbc.errors import SimulationError
 from idapbc.numeric import CompiledModel
 from idapbc.sim._metrics import compute_metrics
+from idapbc.sim._options import SimOptions, merge_options
 from idapbc.sim._realism import Realism, realism_problems
 from idapbc.sim._trajectory import Trajectory
 
@@ -29,6 +30,8 @@ __all__ = ["simulate"]
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 _SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 _IVP_OWN = ("t_eval", "events", "dense_output", "vectorized", "args")  # set by simulate itself
+_DEFAULTS = {"t_final": 20.0, "method": "DOP853", "rtol": 1e-8, "atol": 1e-10, "samples": None, "control_rate": None,
+             "noise": None, "seed": None, "box": None, "saturate": True}
 
 
 class _NonFinite(Exception):
@@ -57,6 +60,7 @@ def simulate(
     saturate: bool = True,
     solve_ivp_kwargs: Mapping[str, Any] | None = None,
     z0: Sequence[float] | None = None,
+    options: SimOptions | None = None,
 ) -> Trajectory:
     """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the controller's law, and the
     controller state ``z' = f_z(t, q, p, z)``: the state is ``x = (q, p, z)``.
@@ -100,11 +104,20 @@ def simulate(
     solve_ivp_kwargs : mapping, optional
         Further options for ``solve_ivp`` (e.g. ``max_step``).
     z0 : initial controller state (default: the program's)
+    options : SimOptions, optional
+        ``t_final``, ``method``, ``rtol``, ``atol``, ``samples`` and the realism options in one frozen value
+        (then none of them may be passed apart).
 
     Returns
     -------
     Trajectory
     """
+    if options is not None:
+        kw = merge_options(options, {"t_final": t_final, "method": method, "rtol": rtol, "atol": atol,
+                                     "samples": samples, "control_rate": control_rate, "noise": noise, "seed": seed,
+                                     "box": box, "saturate": saturate}, _DEFAULTS, "simulate")
+        return simulate(controller, q0, p0, plant=plant, plant_params=plant_params, matched=matched,
+                        unmatched=unmatched, solve_ivp_kwargs=solve_ivp_kwargs, z0=z0, **kw)
     design_model = controller.program.model
     n = design_model.n
     nz = controller.program.nz
