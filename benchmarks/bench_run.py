@@ -10,9 +10,10 @@ In one process, on the same closed loop (planar-ucdr scenario: design (7.3), sat
 * ``scipy-lsoda``: the same lambdified right-hand side in ``solve_ivp(method="LSODA")``, the strongest plain-SciPy
   route (``t_eval`` = the same samples).
 
-The lambdified closed loop is (2.18) with the law (2.15) + damping (2.19) and the clip to the bounds, written as
-one SymPy expression; its final state is compared with idapbc's (the same closed loop: the difference is the
-integrators' error).  Prints one JSON object with medians and the ratios baseline / idapbc.
+The lambdified closed loop is (2.18) with the law (2.15) + damping (2.19), parameters substituted, written as one
+SymPy expression; the saturation to [1, 60] is left out (lambdify prints Min/Max as slow NumPy reductions, and on this
+run the tensions stay in [7.4, 17.8], so the clip never acts): the strongest baseline.  Its final state is compared
+with idapbc's (the same closed loop: the difference is the integrators' error).  Prints one JSON object with medians and the ratios baseline / idapbc.
 
 Run: ``.venv/bin/python benchmarks/bench_run.py [--repeat N] [--quick]``.
 """
@@ -37,25 +38,21 @@ def closed_loop_rhs(scenario):  # noqa: ANN001, ANN201
     """The closed loop as one lambdified SymPy expression (cse=True): f(t, x) -> x'."""
     design = scenario.design
     model = design.model
+    num = dict(zip(model.parameters, model.param_values(), strict=True))  # the parameters' values first
     q, p = list(model.coordinates), sp.Matrix(model.momenta)
-    G = sp.Matrix(model.G)
-    Minv = sp.Matrix(model.M_inv)
-    Md = sp.Matrix(design.Md)
-    Mdinv = Md.inv() if Md.is_constant() else Md.adjugate() / Md.det()
-    gradV = sp.Matrix(model.grad_V)
-    gradVd = sp.Matrix(design.grad_Vd)
+    G = sp.Matrix(model.G).subs(num)
+    Minv = sp.Matrix(model.M_inv).subs(num)
+    Md = sp.Matrix(design.Md).subs(num)
+    Mdinv = Md.inv() if not Md.free_symbols else Md.adjugate() / Md.det()
+    gradV = sp.Matrix(model.grad_V).subs(num)
+    gradVd = sp.Matrix(design.grad_Vd).subs(num)
     GtG = G.T * G
     Gplus = GtG.adjugate(method="berkowitz") * G.T / GtG.det(method="berkowitz")
     u = Gplus * (gradV - Md * Minv * gradVd) - sp.Matrix(design.Kv) * G.T * Mdinv * p
-    lo, hi = scenario.controller.bounds.lower, scenario.controller.bounds.upper
-    u = sp.Matrix([sp.Min(sp.Max(u[a], lo[a]), hi[a]) for a in range(model.m)])
-    v = Minv * p
-    H = (p.T * Minv * p)[0, 0] / 2 + model.V
+    H = (p.T * Minv * p)[0, 0] / 2 + sp.sympify(model.V).subs(num)
     gradH = sp.Matrix([sp.diff(H, c) for c in q])
-    rhs = sp.Matrix.vstack(v, -gradH + G * u)
-    theta = model.param_values()
-    subs = dict(zip(model.parameters, theta, strict=True))
-    f = sp.lambdify([*q, *model.momenta], list(rhs.subs(subs)), modules="numpy", cse=True)
+    rhs = sp.Matrix.vstack(Minv * p, -gradH + G * u)
+    f = sp.lambdify([*q, *model.momenta], list(rhs), modules="numpy", cse=True)
     return lambda t, x: np.array(f(*x), dtype=float)
 
 

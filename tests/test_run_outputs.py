@@ -1,0 +1,112 @@
+"""A run pays for what it returns (issue 15): outputs on first read, metrics from the kernel, one options value."""
+
+import json
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from idapbc.scenarios import load_scenario
+from idapbc.sim import STOP_REASONS, SimOptions, StopReason, Trajectory, simulate, simulate_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def planar():
+    sc = load_scenario("planar-ucdr", ["simulation.t_final=6"])
+    return sc, sc.native
+
+
+def test_outputs_are_computed_on_first_read_and_equal_the_eager_ones(planar):
+    sc, loop = planar
+    lazy = loop.run([4.0, -2.0, 0.0], None, 6.0)
+    assert lazy.deferred == ("u", "u_unsat", "Hd", "lengths", "monitors")
+    copy = lazy.replace(meta={"x": 1})
+    assert copy.deferred == lazy.deferred  # replace does not compute them
+    # the law at each sample, one point at a time (the compiled law's own entry point)
+    for k in (0, 150, len(lazy.t) - 1):
+        uu, u, hd = loop.law(lazy.q[k], lazy.p[k])
+        assert np.array_equal(lazy.u[k], u) and np.array_equal(lazy.u_unsat[k], uu) and lazy.Hd[k] == hd
+    assert lazy.deferred == () and copy.deferred != ()
+    assert np.array_equal(copy.u, lazy.u) and np.array_equal(copy.lengths, lazy.lengths)
+    assert lazy.lengths.shape == (len(lazy.t), 2) and lazy.metrics["final_lengths"] == lazy.lengths[-1].tolist()
+    # a zero-order hold depends on the history: its outputs are stored by the kernel at once
+    held = loop.run([4.0, -2.0, 0.0], None, 1.0, control_rate=20.0)
+    assert held.deferred == ()
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 1.0, control_rate=20.0, method="DOP853")
+    assert np.max(np.abs(held.u - ref.u)) < 1e-6
+
+
+def test_a_lazy_trajectory_saves_pickles_and_compares(planar, tmp_path):
+    _, loop = planar
+    tr = loop.run([4.0, -2.0, 0.0], None, 2.0)
+    back = pickle.loads(pickle.dumps(tr))  # the outputs function stays in its process: computed first
+    assert back.deferred == () and np.array_equal(back.u, tr.u)
+    tr2 = loop.run([4.0, -2.0, 0.0], None, 2.0)
+    path = tr2.save(tmp_path / "run.npz")
+    loaded = Trajectory.load(path)
+    assert loaded.equals(tr2) and loaded.stats["integrator"] == "numba-dop853"
+    with pytest.raises(ValueError, match="LAZY"):
+        Trajectory(t=[0.0], q=[[0.0]], p=[[0.0]], u=Trajectory.LAZY, u_unsat=[[0.0]], Hd=[0.0], lengths=np.zeros((1, 0)),
+                   target=[0.0], coordinate_names=("x",), input_names=("u",))
+
+
+def test_run_metrics_come_from_the_kernel_and_equal_the_batch(planar):
+    """Single runs and batches accumulate the same metrics over the same accepted steps; the final error and the
+    settling time are taken on the samples, and input extremes per input."""
+    _, loop = planar
+    q0 = np.array([[4.0, -2.0, 0.0], [4.2, -2.3, 0.05]])
+    res = simulate_batch(loop, q0, t_final=6.0, samples=601)
+    for i in range(2):
+        one = loop.run(q0[i], None, 6.0, samples=601)
+        m = res.metrics
+        assert m["min_input"][i] == min(one.metrics["min_input"]) and m["max_input"][i] == max(one.metrics["max_input"])
+        assert m["max_abs_input"][i] == one.metrics["max_abs_input"] and m["Hd_final"][i] == one.metrics["Hd_final"]
+        assert m["Hd_max_increase"][i] == one.metrics["Hd_max_increase"]
+        assert one.metrics["final_error"] == pytest.approx(float(np.linalg.norm(one.q[-1] - one.target)), abs=0)
+        # the extremes over the steps bracket those over the samples to the resolution of the steps
+        assert np.allclose(one.metrics["min_input"], one.u.min(axis=0), atol=0.05)
+        assert np.allclose(one.metrics["max_input"], one.u.max(axis=0), atol=0.05)
+        err = np.linalg.norm(one.q - one.target, axis=1)
+        last_out = np.nonzero(err > 0.02 * err[0])[0][-1]
+        assert one.metrics["settling_time"] == one.t[last_out + 1]
+
+
+def test_one_options_value_runs_every_route(planar):
+    sc, loop = planar
+    opts = SimOptions(t_final=2.0, samples=201, method="RK45")
+    assert opts.native() == "dopri5" and SimOptions().native() == "dop853" and opts.replace(native_method="dop853").native() == "dop853"
+    a = loop.run([4.0, -2.0, 0.0], options=opts)
+    b = loop.run([4.0, -2.0, 0.0], None, 2.0, samples=201, method="dopri5")
+    assert np.array_equal(a.q, b.q) and a.stats["integrator"] == "numba-dopri5"
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], options=opts)
+    assert ref.stats["integrator"] == "scipy-RK45" and np.max(np.abs(ref.q - a.q)) < 1e-8
+    res = simulate_batch(loop, np.array([[4.0, -2.0, 0.0]]), options=opts)
+    assert res.metrics["final_error"][0] == pytest.approx(a.metrics["final_error"], abs=1e-12)
+    with pytest.raises(TypeError, match="options= or the keyword arguments"):
+        loop.run([4.0, -2.0, 0.0], rtol=1e-6, options=opts)
+    assert SimOptions(noise=[0.1, 0.2]).noise == (0.1, 0.2)  # frozen: hashable
+    hash(SimOptions(box=[[0, 1], [0, 1]]))
+    table = {"t_final": 3.0, "q0": [1, 2, 3], "native_method": "dopri5", "control_rate": 10.0}
+    assert SimOptions.from_table(table) == SimOptions(t_final=3.0, native_method="dopri5", control_rate=10.0)
+    assert sc.sim_options == SimOptions(t_final=6.0, method="DOP853", rtol=1e-8, atol=1e-10)
+
+
+def test_stop_reasons_are_an_enumeration_with_messages():
+    assert [r.label for r in StopReason] == list(STOP_REASONS.values())
+    assert StopReason.of("cable_slack") is StopReason.CABLE_SLACK is StopReason.of(2)
+    assert all(len(r.message) > 20 for r in StopReason)
+    with pytest.raises(ValueError, match="unknown stop reason"):
+        StopReason.of("exploded")
+
+
+def test_bench_run_quick_prints_the_ratios():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_run.py"), "--quick"], capture_output=True,
+                         text=True, timeout=600, check=True)
+    rep = json.loads(out.stdout)
+    assert rep["idapbc"]["run_s_median"] > 0 and rep["ratio_lsoda_over_run"] > 1
+    assert rep["scipy_lsoda_lambdify_cse"]["final_state_difference"] < 1e-5  # the same closed loop
