@@ -24,7 +24,7 @@ def planar():
 def test_outputs_are_computed_on_first_read_and_equal_the_eager_ones(planar):
     sc, loop = planar
     lazy = loop.run([4.0, -2.0, 0.0], None, 6.0)
-    assert lazy.deferred == ("u", "u_unsat", "Hd", "lengths", "monitors")
+    assert lazy.deferred == ("u", "u_unsat", "lengths", "monitors")  # Hd is stored at the samples
     copy = lazy.replace(meta={"x": 1})
     assert copy.deferred == lazy.deferred  # replace does not compute them
     # the law at each sample, one point at a time (the compiled law's own entry point)
@@ -110,3 +110,10 @@ def test_bench_run_quick_prints_the_ratios():
     rep = json.loads(out.stdout)
     assert rep["idapbc"]["run_s_median"] > 0 and rep["ratio_lsoda_over_run"] > 1
     assert rep["scipy_lsoda_lambdify_cse"]["final_state_difference"] < 1e-5  # the same closed loop
+
+
+def test_deferred_monitors_are_computed_on_first_read():
+    sc = load_scenario("planar-ucdr-observer", ["simulation.t_final=2"])
+    tr = sc.native.run([4.0, -2.0, 0.0], None, 2.0)
+    assert "monitors" in tr.deferred and tr.monitor("nu_norm").shape == tr.t.shape
+    assert tr.monitors.shape == (len(tr.t), len(tr.monitor_names)) and tr.deferred == ()

@@ -457,11 +457,13 @@ def observe_at(observe, dist, x, w):
          error_model="numpy")
 def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
     """Store one output sample: state, and unless ``U`` has no rows (outputs computed later, :func:`outputs_at`)
-    the inputs (held or not), unsaturated law, Hd, lengths."""
+    the inputs (held or not), unsaturated law, Hd, lengths; with no rows of ``U``, Hd still when ``HD`` has rows."""
     T[k] = tk
     for i in range(x.shape[0]):
         Y[k, i] = x[i]
     if U.shape[0] == 0:
+        if HD.shape[0] > 0:
+            HD[k] = observe(x, w, dist)
         return
     law_at(rhs, dist, x, w, scratch)
     HD[k] = observe(x, w, dist)
@@ -837,6 +839,8 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                     acc = (acc + F[1, i]) * r
                     acc = (acc + F[0, i]) * s
                     Y[n_out, i] = y[i] + acc
+                if HD.shape[0] > 0:
+                    HD[n_out] = observe(Y[n_out], w, dist)
                 n_out += 1
                 j_eval += 1
         elif U.shape[0] == 0 and j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:  # RK45's quartic in place
@@ -857,6 +861,8 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                         xp *= s
                         acc += Q[j, i] * xp
                     Y[n_out, i] = y[i] + h * acc
+                if HD.shape[0] > 0:
+                    HD[n_out] = observe(Y[n_out], w, dist)
                 n_out += 1
                 j_eval += 1
         while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
@@ -972,10 +978,14 @@ def outputs_at(rhs, observe, lengths, dist, nm, Y, w, U, UU, HD, L):
         lengths(x, w, L[k])
 
 
-@nb.njit(nt.Tuple((_F, _F))(_A, _A2, _I, _I, _A, _F), cache=True, error_model="numpy")
-def sample_errors(T, Y, n_out, n, target, band):
+@nb.njit(nt.Tuple((_F, _F, _F))(_A, _A2, _A, _I, _I, _A, _F), cache=True, error_model="numpy")
+def sample_errors(T, Y, HD, n_out, n, target, band):
     """(final error |q - q*| at the last sample, settling time over the samples: the first time after which the
-    error stays within ``band`` of its initial value, NaN when it leaves the band again before the end)."""
+    error stays within ``band`` of its initial value, NaN when it leaves the band again before the end, largest
+    increase of Hd between consecutive samples (0 if none))."""
+    inc = 0.0
+    for k in range(1, n_out):
+        inc = max(inc, HD[k] - HD[k - 1])
     e0 = 0.0
     for i in range(n):
         e0 += (Y[0, i] - target[i]) ** 2
@@ -990,12 +1000,12 @@ def sample_errors(T, Y, n_out, n, target, band):
         if e > band * e0:
             last_out = k
     if e0 == 0.0:
-        return e, 0.0
+        return e, 0.0, inc
     if last_out < 0:
-        return e, T[0]
+        return e, T[0], inc
     if last_out == n_out - 1:
-        return e, np.nan
-    return e, T[last_out + 1]
+        return e, np.nan, inc
+    return e, T[last_out + 1], inc
 
 
 # ------------------------------------------------------------------ a loop's functions in one value

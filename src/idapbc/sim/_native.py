@@ -378,7 +378,7 @@ class NativeLoop:
         nl = self.module.NL
         eager = opts["period"] > 0.0  # a held input depends on the history: its samples are stored by the kernel
         rows = S if eager else 0  # no rows: the kernel stores only t and x at the samples (the outputs come later)
-        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
+        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(S), np.zeros((rows, max(nl, 1)))
         acc = np.zeros(_kernel.NACC + 2 * m)
         fns, nsw = self._bundle(self._general(opts, thp))
         w = self._work_cached(opts, thp)
@@ -391,23 +391,24 @@ class NativeLoop:
         elapsed = time.perf_counter() - start
         k = int(n_out)
         T, Y = T[:k], Y[:k]
-        final_error, settling = _kernel.sample_errors(T, Y, k, n, target, _BAND)
+        HD = HD[:k]
+        final_error, settling, hd_inc = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
         metrics = {"final_error": float(final_error), "settling_time": None if settling != settling else float(settling),
                    "min_input": acc[_kernel.NACC:_kernel.NACC + m].tolist(),
                    "max_input": acc[_kernel.NACC + m:_kernel.NACC + 2 * m].tolist(),
-                   "max_abs_input": float(acc[_kernel.A_UABS]), "Hd_initial": float(acc[_kernel.A_HD0]),
-                   "Hd_final": float(acc[_kernel.A_HDP]), "Hd_max_increase": max(0.0, float(acc[_kernel.A_HINC])),
-                   "t_final": float(T[-1])}
+                   "max_abs_input": float(acc[_kernel.A_UABS]), "Hd_initial": float(HD[0]), "Hd_final": float(HD[-1]),
+                   "Hd_max_increase": float(hd_inc), "t_final": float(T[-1])}
         if model.input_kind == "tension":
             metrics["min_tension"] = float(acc[_kernel.A_UMIN])
         if eager:
             outputs = None
-            u, uu, hd, lengths = U[:k], UU[:k], HD[:k], L[:k, :nl]
+            u, uu, hd, lengths = U[:k], UU[:k], HD, L[:k, :nl]
             mons = self.controller.monitor_table(T, Y) if program.monitors else None
             if nl:
                 metrics["final_lengths"] = lengths[-1].tolist()
         else:
-            u = uu = hd = lengths = mons = LAZY
+            u = uu = lengths = mons = LAZY
+            hd = HD
             outputs = _Outputs(self, fns, w, T, Y)
             if nl:
                 metrics["final_lengths"] = outputs.at_last()

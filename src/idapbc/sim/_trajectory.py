@@ -168,6 +168,11 @@ class Trajectory:
         return plot_trajectory(self, path)
 
 
+for _name in _DEFERRED:  # a field's default lives on the class, where it would hide a deferred value from __getattr__
+    if _name in Trajectory.__dict__:
+        delattr(Trajectory, _name)
+
+
 def _frozen_array(value: Any) -> np.ndarray:
     """A read-only float array: an array that already is one is kept, anything else is copied."""
     if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable:
