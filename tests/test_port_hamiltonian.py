@@ -116,7 +116,7 @@ def test_mems_design_certified_and_converges():
     assert certify_ph(d).ok
     traj = simulate_ph(PHController(compile_ph_design(d)), [0.8, 0.0, 1.2], 25.0)
     assert traj.metrics["final_error"] < 1e-2
-    assert np.all(traj.q[:, 0] > 0)  # the physical constraint x1 > 0 holds
+    assert np.all(traj.x[:, 0] > 0)  # the physical constraint x1 > 0 holds
 
 
 # ------------------------------------------------------------------ food chain (A.3)

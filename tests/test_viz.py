@@ -156,9 +156,11 @@ def test_roa_plot_marks_the_target():
 
 def test_port_hamiltonian_trajectory_has_no_momentum_panel():
     t = np.linspace(0, 1, 20)
-    tr = Trajectory(t=t, q=np.c_[t, t, t], p=np.zeros((20, 0)), u=np.c_[t], u_unsat=np.c_[t], Hd=np.exp(-t),
-                    lengths=np.zeros((20, 0)), target=[1.0, 1.0, 0.0], coordinate_names=("x1", "x2", "x3"),
-                    input_names=("u",), meta={"scenario": "maglev", "model": "maglev", "model_kind": "port-hamiltonian"})
+    tr = Trajectory(t=t, q=np.zeros((20, 0)), p=np.zeros((20, 0)), u=np.c_[t], u_unsat=np.c_[t], Hd=np.exp(-t),
+                    lengths=np.zeros((20, 0)), target=[1.0, 1.0, 0.0], coordinate_names=(), x=np.c_[t, t, t],
+                    state_names=("x1", "x2", "x3"), input_names=("u",),
+                    meta={"scenario": "maglev", "model": "maglev", "model_kind": "port-hamiltonian"})
+    assert not tr.mechanical and tr.shown[0] == ("x1", "x2", "x3") and tr.state.shape == (20, 3)
     figs = plot_trajectory(tr)
     assert set(figs) == {"q", "u", "Hd"}
     assert "state x(t)" in figs["q"].get_suptitle() and figs["q"].axes[0].get_ylabel() == "value (no unit given)"

@@ -44,7 +44,7 @@ def report(traj: Trajectory) -> dict[str, Any]:
     out.update({k: m[k] for k in keys if k in m})
     out["stats"] = dict(traj.stats)  # rhs_evaluations, steps, integration_s, integrator: how, not what
     out["constants"] = traj.meta.get("constants", {})
-    out["coordinates"] = list(traj.coordinate_names)
+    out["coordinates"] = list(traj.shown[0])  # q's names, or the state's (port-Hamiltonian)
     out["inputs"] = list(traj.input_names)
     out["law"] = traj.meta.get("law", "ida-pbc")
     out["z_final"] = {nm: float(traj.z[-1, k]) for k, nm in enumerate(traj.z_names)} if len(traj.t) else {}
@@ -65,17 +65,19 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
     t = m["timings"]
     st = m["settling_time"]
     stop = m.get("stop_reason", "completed")
+    names, shown = traj.shown
+    q = "q" if traj.mechanical else "x"
     lines = [
         f"scenario {traj.meta.get('scenario')} ({traj.meta.get('source')})",
         traj.meta.get("design", ""),
         certificate_text,
         "closed loop:",
-        f"  q0 = {_fmt_vec(traj.coordinate_names, traj.meta['q0'])}",
-        f"  q* = {_fmt_vec(traj.coordinate_names, m['target'])}",
+        f"  {q}0 = {_fmt_vec(names, traj.meta['q0' if traj.mechanical else 'x0'])}",
+        f"  {q}* = {_fmt_vec(names, m['target'])}",
         f"  stop reason: {stop}" + ("" if stop == "completed" else f" at t = {traj.t[-1]:.6g} s (the run did not "
                                                                    f"complete: {StopReason.of(stop).message})"),
-        f"  q(T) = {_fmt_vec(traj.coordinate_names, traj.q[-1])}   (T = {m['t_final']:g} s)",
-        f"  final error |q(T) - q*| = {m['final_error']:.3e}",
+        f"  {q}(T) = {_fmt_vec(names, shown[-1])}   (T = {m['t_final']:g} s)",
+        f"  final error |{q}(T) - {q}*| = {m['final_error']:.3e}",
         f"  2% settling time = {'not settled' if st is None else f'{st:.3f} s'}",
         f"  inputs min = [{', '.join(f'{v:.4g}' for v in m['min_input'])}], max = [{', '.join(f'{v:.4g}' for v in m['max_input'])}]",
     ]

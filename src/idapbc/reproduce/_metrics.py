@@ -37,18 +37,19 @@ def _window(traj: Any, leg: int | None) -> tuple[np.ndarray, np.ndarray, np.ndar
     """``(t, q, u, target)`` of the whole run or of one leg (1-based)."""
     segs = target_segments(traj)
     if leg is None:
-        return traj.t, traj.q, traj.u, np.asarray(traj.target, dtype=float)
+        return traj.t, traj.shown[1], traj.u, np.asarray(traj.target, dtype=float)
     if not 1 <= leg <= len(segs):
         raise ScenarioError(f"metric for leg {leg}: the run has {len(segs)} leg(s)")
     t0, t1, tgt = segs[leg - 1]
     sel = (traj.t >= t0) & (traj.t <= t1)
-    return traj.t[sel], traj.q[sel], traj.u[sel], tgt
+    return traj.t[sel], traj.shown[1][sel], traj.u[sel], tgt
 
 
 def _coord(traj: Any, name: str) -> int:
-    if name not in traj.coordinate_names:
-        raise ScenarioError(f"metric names coordinate {name!r}; the run's coordinates are {list(traj.coordinate_names)}")
-    return list(traj.coordinate_names).index(name)
+    names = traj.shown[0]  # q's names, or the state's of a port-Hamiltonian run
+    if name not in names:
+        raise ScenarioError(f"metric names coordinate {name!r}; the run's coordinates are {list(names)}")
+    return list(names).index(name)
 
 
 def measure(name: str, traj: Any, config: Mapping[str, Any], compiled: Any = None) -> float | None:

@@ -39,7 +39,7 @@ def comparison_row(traj: Trajectory, label: str = "", bounds: Any = None) -> dic
     row: dict[str, Any] = {
         "run": label or traj.meta.get("scenario", ""),
         "law": traj.meta.get("law", "ida-pbc"),
-        "error": dict(zip(traj.coordinate_names, (traj.q[-1] - traj.target).tolist(), strict=True)),
+        "error": dict(zip(traj.shown[0], (traj.shown[1][-1] - traj.target).tolist(), strict=True)),
         "final_error": float(m["final_error"]),
         "settling_time": m.get("settling_time"),
         "u_min": dict(zip(traj.input_names, u.min(axis=0).tolist(), strict=True)),

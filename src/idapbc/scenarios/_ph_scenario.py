@@ -202,6 +202,4 @@ class PHScenario:
         metrics["expectations"] = out
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.design.describe(),
                     constants=self.design.constants, certificate_status=self.certificate.status)
-        return Trajectory(t=traj.t, q=traj.q, p=traj.p, u=traj.u, u_unsat=traj.u_unsat, Hd=traj.Hd, lengths=traj.lengths,
-                          target=traj.target, coordinate_names=traj.coordinate_names, input_names=traj.input_names,
-                          metrics=metrics, meta=meta)
+        return traj.replace(metrics=metrics, meta=meta)

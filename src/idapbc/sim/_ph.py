@@ -89,8 +89,7 @@ def simulate_ph(
     stats = {"rhs_evaluations": int(sol.nfev), "integration_s": elapsed, "integrator": f"scipy-{method}"}
     meta = {"model": model.name, "model_kind": "port-hamiltonian", "controller_params": model.params,
             "plant_params": dict(zip(model.params, theta.tolist(), strict=True)), "method": method, "rtol": rtol,
-            "atol": atol, "q0": x0.tolist(), "p0": [], "bounds": controller.bounds.to_dict(),
-            "design_method": design.method}
-    return Trajectory(t=sol.t, q=x, p=empty, u=u, u_unsat=u_unsat, Hd=Hd, lengths=empty, target=target,
-                      coordinate_names=model.state_names, input_names=model.input_names, metrics=metrics, meta=meta,
-                      stats=stats)
+            "atol": atol, "x0": x0.tolist(), "bounds": controller.bounds.to_dict(), "design_method": design.method}
+    return Trajectory(t=sol.t, q=empty, p=empty, u=u, u_unsat=u_unsat, Hd=Hd, lengths=empty, target=target,
+                      coordinate_names=(), input_names=model.input_names, metrics=metrics, meta=meta, x=x,
+                      state_names=model.state_names, stats=stats)

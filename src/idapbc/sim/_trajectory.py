@@ -15,7 +15,7 @@ from idapbc._io import atomic_write_bytes, json_safe
 
 __all__ = ["LAZY", "Trajectory", "atomic_write_bytes", "json_safe"]
 
-_ARRAYS = ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target", "z", "monitors")
+_ARRAYS = ("t", "q", "p", "u", "u_unsat", "Hd", "lengths", "target", "z", "monitors", "x")
 _DEFERRED = ("u", "u_unsat", "Hd", "lengths", "monitors")  # may be computed on first access (``outputs``)
 
 
@@ -35,7 +35,11 @@ class Trajectory:
     ``u_unsat`` (N, m) before saturation, ``Hd`` (N,), cable ``lengths`` (N, k) or
     empty, the ``target`` q*, names, ``metrics`` and free-form ``meta``; the controller state ``z`` (N, nz) with
     ``z_names`` and the law's ``monitors`` (N, k) with ``monitor_names`` (empty for a stateless law without
-    monitors).  ``Hd`` is the law's storage function (Hd (2.10) for IDA-PBC, Hd_new (6.5) for the observer)."""
+    monitors).  ``Hd`` is the law's storage function (Hd (2.10) for IDA-PBC, Hd_new (6.5) for the observer).
+
+    A plant that is not mechanical (a port-Hamiltonian system, Appendix A) has no (q, p): its state is ``x``
+    (N, k) with ``state_names``, ``q`` and ``p`` have no columns and ``target`` is x*.  :attr:`state` and
+    :attr:`state_names` of a mechanical run are (q, p) and their names."""
 
     t: np.ndarray
     q: np.ndarray
@@ -53,6 +57,8 @@ class Trajectory:
     z_names: tuple[str, ...] = ()
     monitors: np.ndarray | None = None
     monitor_names: tuple[str, ...] = ()
+    x: np.ndarray | None = None
+    state_names: tuple[str, ...] = ()
     stats: Mapping[str, Any] = field(default_factory=dict)
     LAZY: ClassVar[Any] = LAZY  # pass for u, u_unsat, Hd, lengths, monitors that ``outputs`` computes on first read
     outputs: Callable[[], Mapping[str, np.ndarray]] | None = field(default=None, repr=False)
@@ -64,6 +70,9 @@ class Trajectory:
             d["z"] = np.zeros((rows, 0))
         if d["monitors"] is None:
             d["monitors"] = np.zeros((rows, 0))
+        if d["x"] is None:
+            d["x"] = np.zeros((rows, 0))
+        d["state_names"] = tuple(self.state_names)
         d["z_names"] = tuple(self.z_names)
         d["monitor_names"] = tuple(self.monitor_names)
         for name in _ARRAYS:
@@ -112,6 +121,7 @@ class Trajectory:
             "input_names": list(self.input_names),
             "z_names": list(self.z_names),
             "monitor_names": list(self.monitor_names),
+            "state_names": list(self.state_names),
             "metrics": self.metrics,
             "meta": self.meta,
             "stats": self.stats,
@@ -131,7 +141,8 @@ class Trajectory:
             arrays = {k: np.array(data[k]) for k in _ARRAYS if k in data.files}  # files before z: no z, monitors
         return cls(coordinate_names=header["coordinate_names"], input_names=header["input_names"],
                    metrics=header["metrics"], meta=header["meta"], z_names=header.get("z_names", ()),
-                   monitor_names=header.get("monitor_names", ()), stats=header.get("stats", {}), **arrays)
+                   monitor_names=header.get("monitor_names", ()), stats=header.get("stats", {}),
+                   state_names=header.get("state_names", ()), **arrays)
 
     def monitor(self, name: str) -> np.ndarray:
         """One monitor signal over time."""
@@ -149,6 +160,21 @@ class Trajectory:
         return type(self)(**kwargs)
 
     @property
+    def mechanical(self) -> bool:
+        """Whether the plant is mechanical (state (q, p)) rather than a general port-Hamiltonian system (x)."""
+        return self.x.shape[1] == 0
+
+    @property
+    def state(self) -> np.ndarray:
+        """The plant's state at the samples: ``x``, or ``(q, p)`` side by side for a mechanical plant."""
+        return np.hstack([self.q, self.p]) if self.mechanical else self.x
+
+    @property
+    def shown(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """The signals that plots and reports show against the target: (names, values) of q, or of x."""
+        return (self.coordinate_names, self.q) if self.mechanical else (self.state_names, self.x)
+
+    @property
     def deferred(self) -> tuple[str, ...]:
         """The outputs not computed yet (computed together when one of them is first read)."""
         return tuple(k for k in _DEFERRED if k not in self.__dict__)
@@ -158,6 +184,7 @@ class Trajectory:
         same = all(np.array_equal(getattr(self, k), getattr(other, k)) for k in _ARRAYS)
         return (same and self.coordinate_names == other.coordinate_names and self.input_names == other.input_names
                 and self.z_names == other.z_names and self.monitor_names == other.monitor_names
+                and self.state_names == other.state_names
                 and json.dumps(self.metrics, sort_keys=True) == json.dumps(other.metrics, sort_keys=True)
                 and json.dumps(self.meta, sort_keys=True) == json.dumps(other.meta, sort_keys=True))
 

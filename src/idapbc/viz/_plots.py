@@ -57,7 +57,7 @@ def resolve_model(traj: Trajectory, model: Any = None) -> Any:
 def trajectory_units(traj: Trajectory, model: Any = None) -> SignalUnits:
     """Units of ``traj``'s signals (see :func:`idapbc.viz._units.signal_units`)."""
     kind = "tension" if "min_tension" in traj.metrics else "force"
-    return signal_units(traj.coordinate_names, traj.input_names, model, input_kind=kind)
+    return signal_units(traj.shown[0], traj.input_names, model, input_kind=kind)
 
 
 def target_segments(traj: Trajectory) -> list[tuple[float, float, np.ndarray]]:
@@ -135,14 +135,15 @@ def _leg_lines(ax: Any, traj: Trajectory) -> None:
 
 def _panel_q(traj: Trajectory, su: SignalUnits, title: str | None) -> Any:
     groups = su.groups("q")
-    ph = traj.meta.get("model_kind") == "port-hamiltonian"
+    ph = not traj.mechanical
     what = "state x(t) (dashed: target x*)" if ph else "configuration q(t) (dashed: target q*)"
     fig, axes = _group_figure(len(groups), traj, what, title)
     segs = target_segments(traj)
+    names, values = traj.shown
     for ax, (unit, idx) in zip(axes, groups, strict=True):
         for i in idx:
-            name = traj.coordinate_names[i]
-            (line,) = ax.plot(traj.t, traj.q[:, i], label=name)
+            name = names[i]
+            (line,) = ax.plot(traj.t, values[:, i], label=name)
             for j, (t0, t1, tgt) in enumerate(segs):
                 if np.isfinite(tgt[i]):
                     ax.plot([t0, t1], [tgt[i], tgt[i]], color=line.get_color(), ls="--", lw=1.0,
