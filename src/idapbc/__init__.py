@@ -9,46 +9,41 @@ controller -> simulate -> trajectory -> report.
 True
 """
 
-from idapbc import bounds, pde
-from idapbc.bounds import kbar_scaling, optimal_ju, theorem2_bounds
-from idapbc.control import IDAPBCController, InputBounds, PHController
-from idapbc.design import (
-    Certificate,
-    Check,
-    Design,
-    PHDesign,
-    certify,
-    certify_ph,
-    pde_potential_design,
-    ph_ida_design,
-    potential_shaping,
-    resolve_target,
-)
-from idapbc.errors import (
-    BoundsError,
-    CertificateError,
-    DesignError,
-    EquilibriumError,
-    IdapbcError,
-    ModelError,
-    ScenarioError,
-    SimulationError,
-)
-from idapbc.expr import prove_zero
-from idapbc.model import (
-    CableRobot,
-    MechanicalModel,
-    PortHamiltonianModel,
-    equilibrium_tools,
-    get_model,
-    get_ph_model,
-    left_annihilator,
-    list_models,
-    list_ph_models,
-)
-from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
-from idapbc.scenarios import Scenario, list_scenarios, load_scenario
-from idapbc.sim import BatchResult, NativeLoop, Trajectory, compile_closed_loop, simulate, simulate_batch, simulate_ph
+from importlib import import_module
+from typing import Any
+
+# name -> the module that defines it: imported at first use (PEP 562), so ``import idapbc`` and the command
+# line load only what they touch (bounds/SciPy's optimisers, the plots' matplotlib, numba, ... on demand)
+_LAZY = {
+    **dict.fromkeys(("bounds", "pde"), ""),
+    **dict.fromkeys(("kbar_scaling", "optimal_ju", "theorem2_bounds"), "idapbc.bounds"),
+    **dict.fromkeys(("IDAPBCController", "InputBounds", "PHController"), "idapbc.control"),
+    **dict.fromkeys(("Certificate", "Check", "Design", "PHDesign", "certify", "certify_ph", "pde_potential_design",
+                     "ph_ida_design", "potential_shaping", "resolve_target"), "idapbc.design"),
+    **dict.fromkeys(("BoundsError", "CertificateError", "DesignError", "EquilibriumError", "IdapbcError", "ModelError",
+                     "ScenarioError", "SimulationError"), "idapbc.errors"),
+    "prove_zero": "idapbc.expr",
+    **dict.fromkeys(("CableRobot", "MechanicalModel", "PortHamiltonianModel", "equilibrium_tools", "get_model",
+                     "get_ph_model", "left_annihilator", "list_models", "list_ph_models"), "idapbc.model"),
+    **dict.fromkeys(("CompiledDesign", "CompiledModel", "compile_design", "compile_model"), "idapbc.numeric"),
+    **dict.fromkeys(("Scenario", "list_scenarios", "load_scenario"), "idapbc.scenarios"),
+    **dict.fromkeys(("BatchResult", "NativeLoop", "Trajectory", "compile_closed_loop", "simulate", "simulate_batch",
+                     "simulate_ph"), "idapbc.sim"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    where = _LAZY.get(name)
+    if where is None:
+        raise AttributeError(f"module 'idapbc' has no attribute {name!r}")
+    value = import_module(f"idapbc.{name}") if where == "" else getattr(import_module(where), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = "0.1.0"
 

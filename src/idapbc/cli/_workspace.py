@@ -12,7 +12,6 @@ from idapbc.cli._io import check_out, dumps
 from idapbc.errors import ModelError, check_memory
 from idapbc.model import get_model, list_models, load_model_file, statics
 from idapbc.sim import atomic_write_bytes
-from idapbc.viz import plot_equilibrium_manifold, plot_workspace
 
 __all__ = ["add_workspace_parser"]
 
@@ -94,6 +93,8 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     fixed = {k: _float(v, f"--fix {k}") for k, v in _pairs(args.fix, "fix").items()}
     wm = statics(model).workspace(axes, ranges=ranges, resolution=args.resolution, fixed=fixed,
                                   lower=args.lower, upper=args.upper)
+    from idapbc.viz import plot_equilibrium_manifold, plot_workspace  # matplotlib: only when plotting
+
     plot_workspace(wm, out / "workspace.png")
     plot_equilibrium_manifold(wm, out / "equilibrium_manifold.png")
     csv = wm.to_csv().encode()

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -53,23 +54,31 @@ from idapbc.design._certificate import Check
 from idapbc.design._design import Design
 from idapbc.design._potential import potential_shaping, resolve_target
 from idapbc.errors import DesignError
+from idapbc.expr import numpy_function
 from idapbc.model import MechanicalModel, statics
 
 __all__ = ["prop6_design", "stiffness_6_30", "target_from_lengths", "theorem1_design", "uses_projection"]
 
 
 def _chain_rule_hessian(design: Design, base: sp.Expr) -> None:
-    """Fill ``design.hess_Vd`` by the chain rule (exact, much faster than ``sp.hessian`` for 6-DOF bodies).
+    """Have ``design.hess_Vd`` made by the chain rule (exact, much faster than ``sp.hessian`` for 6-DOF bodies),
+    when it is first used (``design.structure["hess_Vd"]``; the numeric checks of a design do not need it).
 
     ``Vd = base + phi(f)`` with a separable ``phi = sum_i phi_i(F_i)``:
     ``Hess Vd = Hess base + sum_i phi_i'(f_i) Hess f_i + phi_i''(f_i) grad f_i grad f_i^T``.
-    Stored in the instance's cache of the ``hess_Vd`` cached property.
     """
+    th1 = design.structure["theorem1"]
+    phi, F = th1["phi"], th1["symbols"]
+    if any(sp.diff(phi, a, b) != 0 for a in F for b in F if a != b):
+        return  # not separable: keep the plain sp.hessian
+    design.structure["hess_Vd"] = partial(chain_rule_hessian, base=base)
+
+
+def chain_rule_hessian(design: Design, base: sp.Expr) -> sp.ImmutableMatrix:
+    """``Hess Vd`` of a separable Theorem 1 / Prop. 6 design by the chain rule (see :func:`_chain_rule_hessian`)."""
     th1 = design.structure["theorem1"]
     funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
     q = list(design.model.coordinates)
-    if any(sp.diff(phi, a, b) != 0 for a in F for b in F if a != b):
-        return  # not separable: keep the plain sp.hessian
     H = sp.hessian(base, q) if base != 0 else sp.zeros(len(q), len(q))
     back = dict(zip(F, funcs, strict=True))
     for f, Fi in zip(funcs, F, strict=True):
@@ -77,7 +86,7 @@ def _chain_rule_hessian(design: Design, base: sp.Expr) -> None:
         d1 = sp.diff(phi, Fi).subs(back)
         d2 = sp.diff(phi, Fi, 2).subs(back)
         H += d1 * g.jacobian(q) + d2 * (g * g.T)
-    design.__dict__["hess_Vd"] = sp.ImmutableMatrix(H)
+    return sp.ImmutableMatrix(H)
 
 
 def uses_projection(model: MechanicalModel) -> bool:
@@ -148,11 +157,12 @@ def stiffness_6_30(design: Design) -> tuple[np.ndarray, np.ndarray]:
     q = np.asarray(design.target, dtype=float)
     args = list(model.coordinates) + list(model.parameters)
     pv = model.param_values()
-    HVd = np.asarray(sp.lambdify(args, design.hess_Vd, modules="numpy", cse=True)(*q, *pv), dtype=float)
+    # evaluated from Vd by symengine (a symbolic Hessian is not needed for one number)
+    HVd = numpy_function(args, design.Vd, hessian_of=list(model.coordinates))(*q, *pv).reshape(model.n, model.n)
     G = st.G(q)
     P = np.eye(model.n) - G @ np.linalg.pinv(G)
     K = HVd + P @ st.stiffness(q)
-    M = np.asarray(sp.lambdify(args, model.M, modules="numpy")(*q, *pv), dtype=float)
+    M = numpy_function(args, model.M)(*q, *pv).reshape(model.n, model.n)
     Mi = np.linalg.inv(M)
     D = G @ design.Kv @ G.T
     n = model.n

@@ -145,6 +145,9 @@ class Design:
 
     @cached_property
     def hess_Vd(self) -> sp.ImmutableMatrix:
+        maker = self.structure.get("hess_Vd")  # a design's own (faster) route, e.g. the chain rule of Theorem 1
+        if maker is not None:
+            return sp.ImmutableMatrix(maker(self))
         return sp.ImmutableMatrix(sp.hessian(self.Vd, self.model.coordinates))
 
     def kinetic_bracket(self) -> sp.ImmutableMatrix:

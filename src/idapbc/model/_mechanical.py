@@ -19,6 +19,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.errors import ModelError
+from idapbc.expr import numpy_function
 from idapbc.model._annihilator import left_annihilator
 
 __all__ = ["MechanicalModel", "momentum_symbols"]
@@ -223,7 +224,7 @@ class MechanicalModel:
 
     def _numeric(self, expr: sp.MatrixBase | sp.Expr) -> Any:
         args = list(self.coordinates) + list(self.parameters)
-        return sp.lambdify(args, expr, modules="numpy")
+        return numpy_function(args, expr)
 
     def _check_numeric(self, count: int = 8) -> None:
         problems: list[str] = []

@@ -25,6 +25,7 @@ import sympy as sp
 from scipy import optimize
 
 from idapbc.errors import EquilibriumError, ModelError
+from idapbc.expr import numpy_function
 from idapbc.model._mechanical import MechanicalModel
 
 __all__ = ["Pose", "Statics", "WorkspaceMap", "aras_theta", "statics"]
@@ -102,16 +103,16 @@ class Statics:
         q = list(model.coordinates)
         args = q + list(model.parameters)
         self._p = model.param_values()
-        lam = lambda e: sp.lambdify(args, e, modules="numpy", cse=True)  # noqa: E731
+        lam = lambda e: numpy_function(args, e)  # noqa: E731
         self._V = lam(model.V)
         self._gV = lam(model.grad_V)
-        self._HV = lam(sp.hessian(model.V, q))
+        self._HV = numpy_function(args, model.V, hessian_of=q)
         self._G = lam(model.G)
         self.has_lengths = "cable_lengths" in model.outputs
         if self.has_lengths:
             lvec = sp.Matrix(model.outputs["cable_lengths"])
             self._l = lam(lvec)
-            self._Jl = lam(lvec.jacobian(sp.Matrix(q)))
+            self._Jl = numpy_function(args, lvec, jacobian_of=q)
 
     # ------------------------------------------------------------ primitives
     def V(self, q: Sequence[float]) -> float:
@@ -134,8 +135,7 @@ class Statics:
         model = self.model
         q = list(model.coordinates)
         lvec = model.outputs["cable_lengths"]
-        fs = [sp.lambdify(q + list(model.parameters), sp.hessian(li, q), modules="numpy", cse=True) for li in lvec]
-        return fs
+        return [numpy_function(q + list(model.parameters), li, hessian_of=q) for li in lvec]
 
     def tensions(self, q: Sequence[float]) -> np.ndarray:
         """Static inputs ``u`` with ``G u = grad V`` (least squares; minimum norm if m > n)."""
@@ -212,7 +212,13 @@ class Statics:
         if not found:
             raise EquilibriumError(f"no stable pose with positive tensions found for cable lengths {ld.tolist()} "
                                    f"of {self.model.name!r}: the lengths may be unreachable (check them against the anchors)")
-        return min(found, key=lambda p: self.V(p.q))
+        # the lowest V; among poses whose V ties to rounding (one physical pose in two coordinate charts, e.g. Euler
+        # angles (a, b, c) and (a + pi, pi - b, c + pi)), the one nearest the middle of the domain: the pick must
+        # not depend on the last bits of the arithmetic
+        vmin = min(self.V(p.q) for p in found)
+        ties = [p for p in found if self.V(p.q) <= vmin + 1e-9 * max(1.0, abs(vmin))]
+        mid = 0.5 * (lo + hi)
+        return min(ties, key=lambda p: (float(np.linalg.norm(p.q - mid)), self.V(p.q)))
 
     def _polish(self, q: np.ndarray, ld: np.ndarray) -> np.ndarray:
         """Newton on the KKT system ``grad V + J^T u = 0, l(q) = l_d``."""
