@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "atomic_write_bytes", "json_safe", "nesting_depth", "parse_toml", "read_text",
+__all__ = ["MAX_FILE_BYTES", "MAX_NESTING", "atomic_write_bytes", "cache_dir", "json_safe", "nesting_depth", "parse_toml", "read_text",
            "read_toml"]
 
 
@@ -27,6 +27,13 @@ def json_safe(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [json_safe(v) for v in obj]
     return obj
+
+
+def cache_dir() -> Path:
+    """The cache of generated code, machine code and proved certificates: ``$IDAPBC_CACHE_DIR`` or
+    ``~/.cache/idapbc/native``."""
+    env = os.environ.get("IDAPBC_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "idapbc" / "native"
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any) -> Path:

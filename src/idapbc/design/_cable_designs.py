@@ -51,7 +51,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.design._certificate import Check
-from idapbc.design._design import Design
+from idapbc.design._design import Design, compose
 from idapbc.design._potential import potential_shaping, resolve_target
 from idapbc.errors import DesignError
 from idapbc.expr import numpy_function
@@ -204,7 +204,7 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
     ld = statics(model).lengths(q_star)
     F = sp.symbols(f"F1:{len(lengths) + 1}", real=True)
     phi = sum(sp.Float(ki, 17) * sp.log(sp.cosh(Fi - sp.Float(li, 17))) for ki, Fi, li in zip(k, F, ld, strict=True))
-    Vd = phi.subs(dict(zip(F, lengths, strict=True)))
+    Vd = compose(phi, F, lengths)
     structure: dict[str, Any] = {"theorem1": {"functions": tuple(lengths), "phi": phi, "symbols": F, "shape": "lncosh"},
                                  "prop6": _check_6_30, "prefer_structural": True}
     if uses_projection(model):

@@ -28,19 +28,24 @@ proved with the exact (rational) parameter values substituted.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import mpmath
 import numpy as np
 import sympy as sp
 
-from idapbc.design._design import Design
+from idapbc._io import atomic_write_bytes, cache_dir
+from idapbc.design._design import Design, compose
 from idapbc.errors import CertificateError
-from idapbc.expr import ZeroProof, prove_zero
+from idapbc.expr import ZeroProof, fingerprint, prove_zero
 
 __all__ = ["Certificate", "Check", "certify"]
 
@@ -92,6 +97,7 @@ class Certificate:
     points: int
     seconds: float
     accept_unproved: bool = False
+    cached: bool = False  # read from the cache of proved certificates (certify(cache=True))
 
     @property
     def failed(self) -> tuple[Check, ...]:
@@ -132,7 +138,8 @@ class Certificate:
         return "FAILED" if self.status == "failed" else "UNPROVED"
 
     def summary(self) -> str:
-        lines = [f"certificate ({self.headline()}; {self.points} seeded points, seed {self.seed}, {self.seconds:.2f} s)"]
+        when = f"{self.seconds:.2f} s" + (", proved earlier: from the cache" if self.cached else "")
+        lines = [f"certificate ({self.headline()}; {self.points} seeded points, seed {self.seed}, {when})"]
         tag = {"proved": "ok", "failed": "FAIL", "unproved": "UNPROVED"}
         for c in self.checks:
             lines.append(f"  [{tag[c.status]}] {c.name}: residual {c.residual:.2e} ({c.method})")
@@ -418,9 +425,70 @@ def _tension_check(design: Design, tension_bounds: tuple[Any, Any] | None, lengt
     return Check("static_tensions_feasible", True, float(margin), method + " (residual: smallest margin to a bound)")
 
 
+def _source_digest() -> str:
+    """Digest of the source of every package a certificate depends on (expressions, models, designs, errors)."""
+    global _SOURCE
+    if _SOURCE is None:
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256()
+        for path in sorted([*root.joinpath("expr").glob("*.py"), *root.joinpath("model").glob("*.py"),
+                            *root.joinpath("design").glob("*.py"), root / "errors.py"]):
+            h.update(path.name.encode() + b"\x00" + path.read_bytes())
+        _SOURCE = h.hexdigest()
+    return _SOURCE
+
+
+_SOURCE: str | None = None
+
+
+def _cache_key(design: Design, options: dict[str, Any]) -> str:
+    """The key of a certificate: everything it is computed from.  The design with its model (every field:
+    expressions, parameter values, domain, structure facts), the options, the source of the packages that compute
+    it, the versions of the libraries, and the functions this module calls by name (a test that replaces the prover
+    gets another key)."""
+    import scipy
+    import symengine
+
+    parts = [sys.version, sp.__version__, mpmath.__version__, np.__version__, scipy.__version__, symengine.__version__,
+             _source_digest(), fingerprint((design, design.model)), fingerprint(options),
+             fingerprint((prove_zero, ZeroProof, _matching_check, _search_worst))]
+    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:24]
+
+
+def _encode_float(v: float) -> str:
+    return float.hex(float(v))
+
+
+def _cached_certificate(path: Path, design: Design, accept_unproved: bool, start: float) -> Certificate | None:
+    try:
+        data = json.loads(path.read_text())
+        checks = tuple(Check(c["name"], bool(c["ok"]), float.fromhex(c["residual"]), str(c["method"]), str(c["detail"]),
+                             str(c["status"])) for c in data["checks"])
+        if data["design_method"] != design.method or not all(c.status == "proved" for c in checks):
+            return None
+        return Certificate(design.method, checks, int(data["seed"]), int(data["points"]), time.perf_counter() - start,
+                           accept_unproved, cached=True)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # none yet, or unreadable: certify again
+
+
+def _store_certificate(path: Path, cert: Certificate) -> None:
+    """Keep a certificate whose every check is proved (a timed-out proof may succeed next time: never kept)."""
+    if cert.status != "certified":
+        return
+    data = {"design_method": cert.design_method, "seed": cert.seed, "points": cert.points,
+            "checks": [{"name": c.name, "ok": c.ok, "residual": _encode_float(c.residual), "method": c.method,
+                        "detail": c.detail, "status": c.status} for c in cert.checks]}
+    text = json.dumps(data).encode()
+    try:
+        atomic_write_bytes(path, lambda fh: fh.write(text))
+    except OSError:
+        pass  # a read-only cache: certified again next time
+
+
 def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | None = 20.0, dps: int = 30,
             raise_on_failure: bool = True, accept_unproved: bool = False,
-            tension_bounds: tuple[Any, Any] | None = None) -> Certificate:
+            tension_bounds: tuple[Any, Any] | None = None, cache: bool = False) -> Certificate:
     """Check a design; raise :class:`CertificateError` naming each failed condition.
 
     Parameters
@@ -442,6 +510,10 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
     tension_bounds : (lower, upper) or None
         For cable robots (``input_kind == "tension"``): the tension bounds (numbers or one per cable, None for
         none) that the static tensions at q* must respect; default: positive tensions.
+    cache : bool
+        Reuse a certificate proved before for the same design (:func:`idapbc._io.cache_dir`, keyed by the design's
+        expressions, its model, these options and the source of the code that proves it), and keep a new one
+        whose every check is proved.  The proofs are not weakened: a cached certificate is one that was proved.
 
     Examples
     --------
@@ -452,6 +524,15 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
     True
     """
     start = time.perf_counter()
+    path = None
+    if cache:
+        bounds = None if tension_bounds is None else [None if b is None else np.asarray(b, dtype=float).tolist()
+                                                      for b in tension_bounds]
+        options = {"seed": seed, "points": points, "budget": budget, "dps": dps, "tension_bounds": bounds}
+        path = cache_dir() / f"idapbc_certificate_{_cache_key(design, options)}.json"
+        found = _cached_certificate(path, design, accept_unproved, start)
+        if found is not None:
+            return found
     model = design.model
     ev = _Evaluator(design, seed, points, dps)
     checks: list[Check] = []
@@ -483,7 +564,7 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
     if th1 is not None and design.Md_equals_M:
         funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
         base = 0 if prop6 is not None else model.V
-        rebuilt = sp.expand(design.Vd - base - phi.subs(dict(zip(F, funcs, strict=True))))
+        rebuilt = sp.expand(design.Vd - base - compose(phi, F, funcs))
         Jt = sp.Matrix(funcs).jacobian(sp.Matrix(model.coordinates)).T
         if rebuilt != 0:
             proof = ZeroProof("unknown", "Vd - V is not phi(f)")
@@ -561,6 +642,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
         checks.append(_tension_check(design, tension_bounds, lengths_theorem1))
 
     cert = Certificate(design.method, tuple(checks), seed, points, time.perf_counter() - start, accept_unproved)
+    if path is not None:
+        _store_certificate(path, cert)
     if raise_on_failure:
         cert.raise_for_failure()
     return cert

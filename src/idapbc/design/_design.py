@@ -13,7 +13,24 @@ import sympy as sp
 from idapbc.errors import DesignError
 from idapbc.model import MechanicalModel
 
-__all__ = ["Design", "as_gain_matrix"]
+__all__ = ["Design", "as_gain_matrix", "compose"]
+
+
+def compose(phi: sp.Expr, symbols: Sequence[sp.Symbol], funcs: Sequence[sp.Expr]) -> sp.Expr:
+    """``phi.subs(F_i -> f_i)`` for a separable shaping function ``phi = sum_i c_i S(F_i - d_i)``, without SymPy's
+    re-evaluation of every function node (its assumption queries on a large ``ln cosh`` argument took 0.3-0.7 s
+    for the spidercam; the result is the same expression).  Each term is renamed unevaluated and the sum is
+    evaluated; a term where evaluation could change the form (an even function whose argument could extract a
+    minus sign) goes through ``subs``."""
+    sub = dict(zip(symbols, funcs, strict=True))
+    terms = []
+    for term in sp.Add.make_args(phi):
+        with sp.evaluate(False):
+            new = term.xreplace(sub)
+        if any(f.args[0].could_extract_minus_sign() for f in new.atoms(sp.cosh, sp.cos)):
+            new = term.subs(sub)
+        terms.append(new)
+    return sp.Add(*terms)
 
 
 def as_gain_matrix(value: Any, size: int, name: str = "Kv") -> np.ndarray:

@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc._io import atomic_write_bytes
+from idapbc._io import atomic_write_bytes, cache_dir
+from idapbc.expr import fingerprint
 from idapbc.numeric._program import (
     ControllerProgram,
     LawContext,
@@ -106,12 +107,6 @@ class StateLayout:
     @property
     def names(self) -> tuple[str, ...]:
         return (*self.q_names, *(f"p_{c}" for c in self.q_names), *self.z_names)
-
-
-def cache_dir() -> Path:
-    """``$IDAPBC_CACHE_DIR`` or ``~/.cache/idapbc/native``."""
-    env = os.environ.get("IDAPBC_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "idapbc" / "native"
 
 
 def _ind(lines: Sequence[str], k: int = 1) -> list[str]:
@@ -380,42 +375,7 @@ def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | Non
 _GENERATOR_SOURCE = Path(__file__).read_text() + Path(__file__).with_name("_program.py").read_text()
 
 
-def _fingerprint(obj: Any) -> str:
-    """A stable digest of a SymPy object (or tuple/None): its tree, with symbols by name and given assumptions and
-    numbers exactly, hashed node by node (shared subtrees once).  About 50 times faster than ``srepr`` on large
-    models and independent of the process's history (a pickle is not: a symbol pickles its cache of derived
-    assumptions)."""
-    memo: dict[int, bytes] = {}
-
-    def digest(e: Any) -> bytes:
-        key = id(e)
-        if key in memo:
-            return memo[key]
-        if e is None or isinstance(e, (bool, int, str)):
-            text = repr(e).encode()
-        elif isinstance(e, float):
-            text = float.hex(e).encode()
-        elif isinstance(e, (tuple, list)):
-            text = b"(" + b",".join(digest(a) for a in e) + b")"
-        elif isinstance(e, sp.MatrixBase):
-            text = f"M{e.shape}".encode() + b"".join(digest(a) for a in e)
-        elif isinstance(e, sp.Symbol):
-            text = f"S{type(e).__name__}:{e.name}:{sorted(e.assumptions0.items())}".encode()
-        elif isinstance(e, sp.Float):
-            text = f"F{e._mpf_}".encode()
-        elif isinstance(e, sp.Rational):
-            text = f"Q{e.p}/{e.q}".encode()
-        elif isinstance(e, sp.Basic) and not e.args:
-            text = f"A{type(e).__name__}:{sp.srepr(e)}".encode()
-        elif isinstance(e, sp.Basic):
-            text = f"N{type(e).__name__}(".encode() + b",".join(digest(a) for a in e.args) + b")"
-        else:
-            text = f"O{type(e).__name__}:{e!r}".encode()
-        out = hashlib.sha256(text).digest()
-        memo[key] = out
-        return out
-
-    return digest(obj).hex()
+_fingerprint = fingerprint
 
 
 def _common_parts(program: ControllerProgram, matched: Sequence[sp.Expr] | None,

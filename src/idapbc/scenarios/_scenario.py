@@ -147,7 +147,7 @@ class Scenario:
         if sys.stderr.isatty():  # a progress line for people, not for scripts
             print(f"idapbc: certifying the design (symbolic budget {opts['budget']:g} s per residual, "
                   "certificate.budget) ...", file=sys.stderr, flush=True)
-        cert = certify(design, **opts)
+        cert = certify(design, **opts, cache=True)
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
