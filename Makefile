@@ -12,6 +12,8 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e .
+	@echo "compiling the simulation kernel (numba, once per installation: about 20 s) ..."
+	$(BIN)/idapbc warmup
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml $(VENV)/.installed

@@ -348,6 +348,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from idapbc.sim._warmup import warm_kernel
+
+    info = warm_kernel()
+    if args.json:
+        print(dumps(info))
+    else:
+        print(f"idapbc: simulation kernel ready ({info['state']} in {info['seconds']:.1f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idapbc", description="IDA-PBC design, certification and simulation of underactuated mechanical systems")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -362,6 +373,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", metavar="DIR", help="write trajectory.npz, report.json and PNG plots to DIR")
     _add_certificate_options(p_run)
     p_run.set_defaults(func=_cmd_run)
+    p_warm = sub.add_parser("warmup", help="compile the simulation kernel now (once per installation; make demo/test do it)")
+    p_warm.add_argument("--json", action="store_true", help="print JSON")
+    p_warm.set_defaults(func=_cmd_warmup)
     add_workspace_parser(sub)
     p_sw = sub.add_parser("sweep", help="run a grid / Monte Carlo sweep of a scenario (in-process or on Dask)")
     p_sw.add_argument("scenario")

@@ -421,6 +421,9 @@ def compile_closed_loop(controller: Controller, *, matched: Sequence[Any] | None
     >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-3
     ('completed', True)
     """
+    from idapbc.sim._warmup import announce_kernel
+
+    announce_kernel()  # a first import after an install compiles the kernel (~20 s): say so on a terminal
     start = time.perf_counter()
     model = controller.program.model
     problems = []

@@ -1,0 +1,160 @@
+"""Where the time of a large robot goes: model, design, certificate, code generation, backend, kernel, run.
+
+Issue 15 item 5 (spidercam design + certificate + compile under 1 s warm, under 3 s cold; ``idapbc run
+spidercam`` under 1.5 s warm, end to end) and issue 10 (cold compile = compile_design + native loop <= 0.5 s,
+cached <= 0.05 s).  Each figure is measured in a fresh process: "cold" with a fresh cache directory
+(``IDAPBC_CACHE_DIR``: generated code, machine code and proved certificates), "warm" again with the same one.  The
+numba kernel (compiled once per installation, ``idapbc warmup``) is loaded first and timed on its own.  With
+``--baseline SRC`` the same children run against another checkout's ``src`` in the same run and the ratios are
+printed beside (absolute times on a shared machine are noisy; the ratios are not).
+
+    python benchmarks/bench_spidercam.py [--json] [--scenario spidercam] [--baseline /path/to/other/src] [--no-cli]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+CHILD = r"""
+import json, sys, time
+clock = time.perf_counter
+t0 = clock()
+import idapbc.cli._main  # what the command line imports before it does anything
+from idapbc.scenarios import load_scenario
+t1 = clock()
+from idapbc.sim import _native
+_native._entries()
+t2 = clock()
+from idapbc.numeric import _codegen, _program
+
+acc = {"cse": 0.0, "print": 0.0, "generate": 0.0, "backend": 0.0}
+
+def timed(owner, name, key):
+    fn = getattr(owner, name)
+    def wrapper(*a, **k):
+        s = clock()
+        try:
+            return fn(*a, **k)
+        finally:
+            acc[key] += clock() - s
+    setattr(owner, name, wrapper)
+
+timed(_program, "_cse", "cse")
+timed(_program.Printer, "doprint", "print")
+timed(_codegen, "generate_source", "generate")
+timed(_native, "_compiled_functions", "backend")
+sc = load_scenario(sys.argv[1])
+st = {"imports_s": t1 - t0, "kernel_load_s": t2 - t1}
+for stage, attr in (("model_s", "model"), ("design_s", "design"), ("certificate_s", "certificate"),
+                    ("compile_design_s", "compiled"), ("controller_s", "controller"), ("native_loop_s", "native")):
+    s = clock()
+    getattr(sc, attr)
+    st[stage] = clock() - s
+st["codegen_cse_s"] = acc["cse"]
+st["printing_s"] = acc["print"]
+st["codegen_other_s"] = acc["generate"] - acc["cse"] - acc["print"]
+st["backend_compile_s"] = acc["backend"]
+st["native_other_s"] = st["native_loop_s"] - acc["generate"] - acc["backend"]
+s = clock()
+sc.run()
+st["first_run_s"] = clock() - s
+st["design_certificate_compile_s"] = sum(st[k] for k in ("model_s", "design_s", "certificate_s", "compile_design_s",
+                                                         "controller_s", "native_loop_s"))
+st["issue10_compile_s"] = st["compile_design_s"] + st["controller_s"] + st["native_loop_s"]
+st["backend"] = sc.native.backend
+st["certificate_cached"] = bool(getattr(sc.certificate, "cached", False))
+print(json.dumps(st))
+"""
+
+
+def _env(src: str, cache: str) -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=src, IDAPBC_CACHE_DIR=cache, MPLBACKEND="Agg")
+
+
+def _stages(src: str, name: str, cache: str) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, name], capture_output=True, text=True, env=_env(src, cache), check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _cli(src: str, name: str, cache: str, repeats: int) -> float:
+    """Median wall time of ``idapbc run NAME`` (a fresh process each: imports included)."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "idapbc", "run", name], capture_output=True, env=_env(src, cache), check=False)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def measure(src: str, name: str, cli: int) -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _stages(src, name, cache)
+        warm = _stages(src, name, cache)
+        row = {"cold": cold, "warm": warm}
+        if cli:
+            row["cli_run_warm_s"] = _cli(src, name, cache, cli)
+    return row
+
+
+TARGETS = {"warm design_certificate_compile_s": 1.0, "cold design_certificate_compile_s": 3.0, "cli_run_warm_s": 1.5,
+           "cold issue10_compile_s": 0.5, "warm issue10_compile_s": 0.05}
+
+
+def _figure(row: dict, key: str) -> float | None:
+    if " " in key:
+        kind, k = key.split(" ")
+        return row.get(kind, {}).get(k)
+    return row.get(key)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--scenario", default="spidercam")
+    ap.add_argument("--baseline", default="", help="another checkout's src directory, measured in the same run")
+    ap.add_argument("--cli", type=int, default=3, help="repeats of the warm 'idapbc run' (0: skip)")
+    args = ap.parse_args(argv)
+    runs = {"this": measure(SRC, args.scenario, args.cli)}
+    if args.baseline:
+        runs["baseline"] = measure(args.baseline, args.scenario, args.cli)
+    table = {}
+    for key, target in TARGETS.items():
+        value = _figure(runs["this"], key)
+        if value is None:
+            continue
+        entry = {"value": value, "target": target, "ok": value <= target}
+        if "baseline" in runs:
+            base = _figure(runs["baseline"], key)
+            entry["baseline"] = base
+            entry["speedup"] = base / value if base and value else None
+        table[key] = entry
+    summary = {"scenario": args.scenario, "src": SRC, "baseline_src": args.baseline or None, "targets": table, "stages": runs}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    stages = [k for k in runs["this"]["cold"] if k.endswith("_s")]
+    head = f"{'stage':32s} {'cold':>8s} {'warm':>8s}" + (f" {'base cold':>10s} {'base warm':>10s}" if "baseline" in runs else "")
+    print(head)
+    for k in stages:
+        line = f"{k:32s} {runs['this']['cold'][k]:8.3f} {runs['this']['warm'][k]:8.3f}"
+        if "baseline" in runs:
+            line += f" {runs['baseline']['cold'].get(k, float('nan')):10.3f} {runs['baseline']['warm'].get(k, float('nan')):10.3f}"
+        print(line)
+    for key, e in table.items():
+        extra = f"  baseline {e['baseline']:.3f} s, {e['speedup']:.1f}x" if e.get("baseline") else ""
+        print(f"{key:40s} {e['value']:7.3f} s  target {e['target']:.2f} s  {'ok' if e['ok'] else 'MISSED'}{extra}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""The one-time compile of the simulation kernel, announced and done ahead of time.
+
+numba compiles :mod:`idapbc.sim._kernel` (the integrators, ``cache=True``) at
+its first import after an install: about 20 s, once per installation, then
+every process loads the machine code from numba's cache in a fraction of a
+second.  :func:`warm_kernel` does it on purpose (``idapbc warmup``, run by the
+Makefile's install step), and :func:`announce_kernel` prints a progress line
+before a first import that will compile, so nobody waits without a word.  A
+stamp file (named by the kernel's source, its path and the numba and Python
+versions) records that this installation's kernel was compiled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, TextIO
+
+from idapbc._io import atomic_write_bytes, cache_dir
+
+__all__ = ["announce_kernel", "kernel_stamp", "warm_kernel"]
+
+_KERNEL = Path(__file__).with_name("_kernel.py")
+
+
+def kernel_stamp() -> Path:
+    """The stamp of this installation's compiled kernel (in :func:`idapbc._io.cache_dir`)."""
+    try:
+        numba = metadata.version("numba")
+    except metadata.PackageNotFoundError:  # pragma: no cover - numba is a dependency
+        numba = "?"
+    h = hashlib.sha256(b"\x00".join([str(_KERNEL.resolve()).encode(), _KERNEL.read_bytes(), numba.encode(),
+                                     sys.version.encode()]))
+    return cache_dir() / f"idapbc_kernel_{h.hexdigest()[:16]}.ok"
+
+
+def _loaded() -> bool:
+    return "idapbc.sim._kernel" in sys.modules
+
+
+def announce_kernel(stream: TextIO | None = None, force: bool = False) -> bool:
+    """Print a progress line when the kernel is not loaded in this process and not known to be compiled for this
+    installation (to a terminal only, unless ``force``); True when it printed."""
+    out = sys.stderr if stream is None else stream
+    if _loaded() or kernel_stamp().is_file():
+        return False
+    if not (force or (hasattr(out, "isatty") and out.isatty())):
+        return False
+    print("idapbc: compiling the simulation kernel (numba, once per installation: about 20 s; "
+          "'idapbc warmup' does it ahead of time) ...", file=out, flush=True)
+    return True
+
+
+def warm_kernel(stream: TextIO | None = None) -> dict[str, Any]:
+    """Compile (or load from numba's cache) the single-run and batch integrators now; returns what it did."""
+    out = sys.stderr if stream is None else stream
+    stamp = kernel_stamp()
+    known = stamp.is_file()
+    was_loaded = _loaded()
+    announce_kernel(out, force=True)
+    start = time.perf_counter()
+    from idapbc.sim import _native
+
+    _native._entries()
+    seconds = time.perf_counter() - start
+    try:
+        atomic_write_bytes(stamp, lambda fh: fh.write(f"compiled {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode()))
+    except OSError:
+        pass  # a read-only cache: the next first import announces itself again, nothing worse
+    state = ("in this process already" if was_loaded else "loaded from numba's cache" if known
+             else "first warm-up of this installation")
+    return {"kernel": str(_KERNEL), "state": state, "seconds": seconds, "stamp": str(stamp)}
