@@ -15,8 +15,14 @@
 
 from __future__ import annotations
 
+import hashlib
+import pickle
+import sys
+from pathlib import Path
+
 import sympy as sp
 
+from idapbc._io import atomic_write_bytes, cache_dir
 from idapbc.model._cable import CableRobot
 from idapbc.model._catalog import planar_ucdr_robot, register_model
 from idapbc.model._mechanical import MechanicalModel
@@ -77,8 +83,36 @@ def aras_cam_robot() -> CableRobot:
 
 def _cached(name: str, build) -> MechanicalModel:  # noqa: ANN001
     if name not in _CACHE:
-        _CACHE[name] = build().model()
+        _CACHE[name] = _disk_cached(name, lambda: build().model())
     return _CACHE[name]
+
+
+def _source_key(name: str) -> str:
+    """Everything a preset is built from: its name, the source of the model and expression packages, the versions."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(f"{name}\x00{sys.version}\x00{sp.__version__}".encode())
+    for path in sorted([*root.joinpath("model").glob("*.py"), *root.joinpath("expr").glob("*.py"), root / "errors.py"]):
+        h.update(path.name.encode() + b"\x00" + path.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _disk_cached(name: str, build) -> MechanicalModel:  # noqa: ANN001
+    """A large preset from the cache directory (pickled; the spidercam's SymPy Jacobian and checks cost 0.5 s to
+    build, 0.04 s to load), built and stored when absent or unreadable."""
+    path = cache_dir() / f"idapbc_model_{name}_{_source_key(name)}.pickle"
+    try:
+        model = pickle.loads(path.read_bytes())  # noqa: S301  (our own cache, beside the generated code it executes)
+        if isinstance(model, MechanicalModel) and model.name == name:
+            return model
+    except Exception:  # noqa: BLE001  (absent, truncated, from another SymPy: build it again)
+        pass
+    model = build()
+    try:
+        blob = pickle.dumps(model, protocol=pickle.HIGHEST_PROTOCOL)
+        atomic_write_bytes(path, lambda fh: fh.write(blob))
+    except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        pass  # a read-only cache or an unpicklable model: built again next time
+    return model
 
 
 @register_model("spidercam", "spidercam: 6-DOF rigid body on four cables (Sec. 3.3, data of 7.1.3)")
