@@ -103,16 +103,39 @@ class Statics:
         q = list(model.coordinates)
         args = q + list(model.parameters)
         self._p = model.param_values()
-        lam = lambda e: numpy_function(args, e)  # noqa: E731
-        self._V = lam(model.V)
-        self._gV = lam(model.grad_V)
-        self._HV = numpy_function(args, model.V, hessian_of=q)
-        self._G = lam(model.G)
+        self._args = args
         self.has_lengths = "cable_lengths" in model.outputs
-        if self.has_lengths:
-            lvec = sp.Matrix(model.outputs["cable_lengths"])
-            self._l = lam(lvec)
-            self._Jl = numpy_function(args, lvec, jacobian_of=q)
+
+    # V, grad V, G, l and its Jacobian drive SLSQP (forward kinematics) and give the design's constants: SymPy's
+    # lambdify, whose rounding the designs were made with (symengine's differs in the last bits, which moves q* by
+    # 1e-16 and a saturated run's step acceptance with it); each made at its first use.  The Hessians are only
+    # checked (signs of eigenvalues): symengine's, 80 times faster to make.
+    def _lam(self, expr):  # noqa: ANN001, ANN202
+        return sp.lambdify(self._args, expr, modules="numpy", cse=True)
+
+    @cached_property
+    def _V(self):  # noqa: ANN202
+        return self._lam(self.model.V)
+
+    @cached_property
+    def _gV(self):  # noqa: ANN202
+        return self._lam(self.model.grad_V)
+
+    @cached_property
+    def _HV(self):  # noqa: ANN202
+        return numpy_function(self._args, self.model.V, hessian_of=list(self.model.coordinates))
+
+    @cached_property
+    def _G(self):  # noqa: ANN202
+        return self._lam(self.model.G)
+
+    @cached_property
+    def _l(self):  # noqa: ANN202
+        return self._lam(sp.Matrix(self.model.outputs["cable_lengths"]))
+
+    @cached_property
+    def _Jl(self):  # noqa: ANN202
+        return self._lam(sp.Matrix(self.model.outputs["cable_lengths"]).jacobian(sp.Matrix(list(self.model.coordinates))))
 
     # ------------------------------------------------------------ primitives
     def V(self, q: Sequence[float]) -> float:
@@ -218,7 +241,9 @@ class Statics:
         vmin = min(self.V(p.q) for p in found)
         ties = [p for p in found if self.V(p.q) <= vmin + 1e-9 * max(1.0, abs(vmin))]
         mid = 0.5 * (lo + hi)
-        return min(ties, key=lambda p: (float(np.linalg.norm(p.q - mid)), self.V(p.q)))
+        near = min(ties, key=lambda p: float(np.linalg.norm(p.q - mid)))
+        chart = [p for p in ties if float(np.linalg.norm(p.q - near.q)) < 1e-6]  # that pose, from several starts
+        return min(chart, key=lambda p: self.V(p.q))
 
     def _polish(self, q: np.ndarray, ld: np.ndarray) -> np.ndarray:
         """Newton on the KKT system ``grad V + J^T u = 0, l(q) = l_d``."""
