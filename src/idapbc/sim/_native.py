@@ -174,7 +174,7 @@ class _Outputs:
         m, nl = self.loop.model.m, self.loop.module.NL
         rows = Y.shape[0]
         U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
-        _entries()[2](self.fns, m, np.ascontiguousarray(Y), self.w, U, UU, HD, L)
+        _entries()[2](self.fns, m, np.array(Y, dtype=float, order="C"), self.w, U, UU, HD, L)
         return U, UU, HD, L[:, :nl]
 
     def at_last(self) -> list[float]:
@@ -390,9 +390,11 @@ class NativeLoop:
             opts["rtol"], opts["atol"], int(max_steps), True, acc, target, _BAND, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
+        final_error, settling, hd_inc = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
+        for arr in (T, Y, HD):  # the run's own arrays, frozen in place: the trajectory shares them, no copies
+            arr.setflags(write=False)
         T, Y = T[:k], Y[:k]
         HD = HD[:k]
-        final_error, settling, hd_inc = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
         metrics = {"final_error": float(final_error), "settling_time": None if settling != settling else float(settling),
                    "min_input": acc[_kernel.NACC:_kernel.NACC + m].tolist(),
                    "max_input": acc[_kernel.NACC + m:_kernel.NACC + 2 * m].tolist(),
