@@ -115,7 +115,7 @@ def entry(dispatcher: object) -> object:
 _PIVOT = 1e-12
 
 
-@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy")
+@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy", _nrt=False)
 def _solve_free(w, n, m, oG, of, ob, os_):
     """u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries (flags at os_ + n*n + 2n + m); False if rank lost."""
     oA = os_
@@ -170,7 +170,7 @@ def _solve_free(w, n, m, oG, of, ob, os_):
     return True
 
 
-@nb.njit(DIST_SIG, cache=True, error_model="numpy")
+@nb.njit(DIST_SIG, cache=True, error_model="numpy", _nrt=False)
 def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
     """Tensions with ``G u = f`` nearest the reference, clamped (the algorithm of control/_redundant.py) into w[ouu:].
 
@@ -220,6 +220,17 @@ def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
             break
     for a in range(m):
         w[ouu + a] = w[ou + a]
+
+
+# The helpers below allocate nothing, so they are compiled without numba's reference counting (``_nrt=False``):
+# with it, every array argument of a call and every row view ``K[s]`` costs an atomic increment and decrement of
+# the array's reference count (``lock inc/dec``), measured at 13 % of a DOP853 batch run's time.
+
+
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _A2, _I), cache=True, error_model="numpy", _nrt=False)
+def _stage(rhs, dist, t, x, w, K, s):
+    """``K[s] = rhs(t, x)`` (the row view made without reference counting)."""
+    rhs(t, x, w, K[s], dist)
 
 
 # ------------------------------------------------------------------ Dormand-Prince 5(4), SciPy RK45's step control
@@ -272,7 +283,7 @@ if ([_nonzero(row) for row in D8_A] != [tuple(r) for r in _NONZERO["A"]]
 _A8, _B8, _C8, _E3, _E5, _D8 = D8_A, D8_B, D8_C, D8_E3, D8_E5, D8_D
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
 def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     """One DOP853 step (SciPy ``rk_step`` with DOP853's tableau): stages into K[0:12], y_new, f(t + h, y_new) into K[12]."""
     NX = y.shape[0]
@@ -324,7 +335,7 @@ def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     rhs(t + h, y_new, w, K[12], dist)
 
 
-@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy")
+@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", _nrt=False)
 def error853(K, y, y_new, h, rtol, atol):
     """SciPy ``DOP853._estimate_error_norm`` (the 5th- and 3rd-order estimates blended) and whether y_new, f_new are finite."""
     NX = y.shape[0]
@@ -348,7 +359,7 @@ def error853(K, y, y_new, h, rtol, atol):
     return abs(h) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX), finite
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy", _nrt=False)
 def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
     """SciPy ``DOP853._dense_output_impl``: the three extra stages (K[13:16], three evaluations) and the 7 rows F."""
     NX = y.shape[0]
@@ -386,7 +397,7 @@ def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
                        _D8[3, 12] * K[12, i] + _D8[3, 13] * K[13, i] + _D8[3, 14] * K[14, i] + _D8[3, 15] * K[15, i])
 
 
-@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", _nrt=False)
 def dense853(y_old, F, s, out):
     """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step."""
     for i in range(y_old.shape[0]):
@@ -400,7 +411,7 @@ def dense853(y_old, F, s, out):
         out[i] = y_old[i] + acc
 
 
-@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy")
+@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", _nrt=False)
 def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
     g = np.inf
@@ -421,7 +432,7 @@ def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     return g, which
 
 
-@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", _nrt=False)
 def dense(y_old, K, h, s, out):
     """SciPy RK45's quartic interpolant at fraction s of the step."""
     for i in range(y_old.shape[0]):
@@ -436,7 +447,7 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
 def law_at(rhs, dist, x, w, scratch):
     """The law (not the held input) at ``x`` into ``w``: ``rhs`` with the hold switched off (dx into scratch)."""
     held = w[W_HELD]
@@ -445,14 +456,14 @@ def law_at(rhs, dist, x, w, scratch):
     w[W_HELD] = held
 
 
-@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy")
+@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy", _nrt=False)
 def observe_at(observe, dist, x, w):
     """Hd at ``x`` (``observe`` called from compiled code, whatever compiled it)."""
     return observe(x, w, dist)
 
 
 @nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
-         error_model="numpy")
+         error_model="numpy", _nrt=False)
 def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
     """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
     T[k] = tk
@@ -469,7 +480,7 @@ def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, H
     lengths(x, w, L[k])
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
 def sample_input(rhs, dist, nm, xm, w, scratch):
     """Zero-order hold: the law at the measured state, stored as the held input."""
     law_at(rhs, dist, xm, w, scratch)
@@ -478,7 +489,7 @@ def sample_input(rhs, dist, nm, xm, w, scratch):
         w[ouh + a] = w[ouh + nm + a]
 
 
-@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy", _nrt=False)
 def interpolate(method, y_old, K, F, h, s, out):
     """The method's dense output at fraction s of the step: RK45's quartic (K) or DOP853's 7th-order one (F)."""
     if method == 0:
@@ -493,7 +504,7 @@ A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HIN
 NACC = 13
 
 
-@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy")
+@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", _nrt=False)
 def accumulate(acc, t, x, w, nm, target, band, hd):
     """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held)."""
     e = 0.0
@@ -529,7 +540,7 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
     acc[A_COUNT] += 1.0
 
 
-@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy")
+@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", _nrt=False)
 def finish(acc, status, nfev, met):
     """The accumulated metrics into the columns of METRICS (_native.py)."""
     if acc[A_E0] == 0.0:
@@ -553,14 +564,14 @@ def finish(acc, status, nfev, met):
     met[12] = acc[A_COUNT]
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy")
+@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy", _nrt=False)
 def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band):
     """The law (not the held input) and Hd at a point that is not a stage end, then :func:`accumulate`."""
     law_at(rhs, dist, x, w, scratch)
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
-@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy")
+@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", _nrt=False)
 def crossings(now, old, nsw, flags):
     """Flags (1.0) of the mode switches whose margin went from >= 0 (``old``) to < 0 (``now``); whether any did."""
     any_ = False
@@ -658,7 +669,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
     h0 = min(h0, t_bound - t)
     for i in range(NX):
         ytmp[i] = y[i] + h0 * f[i]
-    rhs(t + h0, ytmp, w, K[1], dist)
+    _stage(rhs, dist, t + h0, ytmp, w, K, 1)
     nfev += 1
     d2 = 0.0
     for i in range(NX):
@@ -707,14 +718,14 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                             for r in range(s):
                                 acc += RK_A[s, r] * K[r, i]
                             ytmp[i] = y[i] + h * acc
-                        rhs(t + RK_C[s] * h, ytmp, w, K[s], dist)
+                        _stage(rhs, dist, t + RK_C[s] * h, ytmp, w, K, s)
                     else:
                         for i in range(NX):
                             acc = 0.0
                             for r in range(6):
                                 acc += RK_B[r] * K[r, i]
                             y_new[i] = y[i] + h * acc
-                        rhs(t + h, y_new, w, K[6], dist)
+                        _stage(rhs, dist, t + h, y_new, w, K, 6)
                 nfev += 6
                 finite = True
                 err = 0.0

@@ -1,0 +1,203 @@
+"""Batch kernel throughput (issue 15, item 3): ``simulate_batch`` runs/s against a baseline commit, in one run.
+
+Measures ``idapbc.sim.simulate_batch`` (DOP853, rtol 1e-8, the batch defaults) on planar-ucdr 20 s runs with
+mixed plant parameters (m, I and the cable offset a varied +-10 %, seeded), for B = 500, 2,000 and 8,000 runs,
+the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``, against the number of cables
+(point masses on 3, 4 and 6 cables, as part c of ``bench_scale.py``).
+
+The same measurements run on a baseline checkout (``--baseline REV``, default the commit before the kernel
+work of issue 15; ``git archive`` of its ``src`` into a directory kept between runs, so that numba's cache of
+its kernel is reused) and on this checkout, each in its own process, alternating over ``--rounds`` rounds; the
+best wall time of each is kept and the ratio printed.  The metrics of every run are compared between the two
+(``identical_metrics``: the kernel work must not change results).
+
+Prints one JSON object.  Exit codes: 0 ok, 1 the metrics differ from the baseline's (or ``--target`` runs/s not
+reached), 2 bad input (unknown revision, no git).
+
+    python benchmarks/bench_batch.py [--quick] [--rounds 3] [--baseline REV | --baseline none] [--cables]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE = "0d93352"  # the last commit before the batch-kernel work (issue 15, item 3)
+
+# one process measures one checkout (the one on its PYTHONPATH); arguments as JSON in argv[1]
+CHILD = r"""
+import hashlib, json, sys, time
+import numpy as np
+cfg = json.loads(sys.argv[1])
+t0 = time.perf_counter()
+import numba
+from idapbc import load_scenario, simulate_batch
+sc = load_scenario("planar-ucdr")
+loop = sc.native
+out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}
+
+def batch(lp, q0, T, params):
+    best, res = None, None
+    for _ in range(cfg["repeat"]):
+        r = simulate_batch(lp, q0, t_final=T, plant_params=params)
+        best = r.wall_s if best is None else min(best, r.wall_s)
+        res = r
+    met = np.stack([res.metrics[k] for k in sorted(res.metrics)], axis=1)
+    return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best, "runs_per_s": q0.shape[0] / best,
+            "rhs_evaluations_mean": float(np.mean(res.metrics["rhs_evaluations"])),
+            "converged": float(res.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest()}
+
+def planar(B, seed):
+    rng = np.random.default_rng(seed)
+    q0 = np.array(sc.config["simulation"]["q0"], dtype=float) + rng.normal(0.0, 0.2, (B, 3))
+    base = loop.model.params
+    params = {k: base[k] * rng.uniform(0.9, 1.1, B) for k in ("m", "I", "a")}
+    return q0, params
+
+q0, params = planar(64, 0)
+simulate_batch(loop, q0, t_final=1.0, plant_params=params)  # the parallel kernel loaded (or compiled) first
+for B, T in cfg["planar"]:
+    q0, params = planar(B, 1)
+    out["runs"][f"planar B={B} T={T}"] = batch(loop, q0, T, params)
+if cfg["cables"]:
+    sys.path.insert(0, cfg["benchmarks"])
+    from bench_scale import _robot
+    from idapbc import IDAPBCController, InputBounds, compile_closed_loop, compile_design, potential_shaping
+    for k in cfg["cables"]:
+        model, target = _robot("planar-point", k)
+        d = potential_shaping(model, target, gains=2.0, Kv=3.0)
+        bounds = InputBounds.create(k, [1.0] * k, [200.0] * k, input_kind="tension")
+        lp = compile_closed_loop(IDAPBCController(compile_design(d), bounds))
+        rng = np.random.default_rng(2)
+        B = cfg["cable_runs"]
+        q0 = np.asarray(target) + 0.2 + rng.normal(0.0, 0.05, (B, model.n))
+        params = {"m": model.params["m"] * rng.uniform(0.9, 1.1, B)}
+        simulate_batch(lp, q0[:8], t_final=1.0, plant_params={"m": params["m"][:8]})
+        row = batch(lp, q0, 20.0, params)
+        row["cables"], row["n"] = k, model.n
+        out["runs"][f"planar-point-{k} B={B} T=20.0"] = row
+print("RESULT " + json.dumps(out))
+"""
+
+
+class BadInput(Exception):
+    pass
+
+
+def baseline_tree(rev: str) -> Path:
+    """``src`` of commit ``rev`` (``git archive``), in a directory kept between runs (numba caches its kernel
+    beside the sources: a second run of the benchmark does not compile the baseline kernel again)."""
+    try:
+        sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{rev}^{{commit}}"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise BadInput(f"--baseline {rev!r}: not a commit of {ROOT} ({exc})") from None
+    tree = Path(tempfile.gettempdir()) / f"idapbc-bench-baseline-{sha[:12]}"
+    if not (tree / "src" / "idapbc" / "__init__.py").is_file():
+        tree.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha, "src"], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    return tree
+
+
+def child(src: Path, cache: Path | None, cfg: dict) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src))
+    if cache is not None:  # the baseline's generated modules and object code apart from this checkout's
+        env["IDAPBC_CACHE_DIR"] = str(cache)
+    res = subprocess.run([sys.executable, "-c", CHILD, json.dumps(cfg)], capture_output=True, text=True, env=env)
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT ")]
+    if res.returncode != 0 or not lines:
+        raise RuntimeError(f"benchmark process for {src} failed ({res.returncode}):\n{res.stderr[-3000:]}")
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int) -> dict:
+    if quick:
+        planar = [[64, 2.0], [128, 2.0]]
+        cfg = {"planar": planar, "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1}
+    else:
+        planar = [[500, 20.0], [2000, 20.0], [8000, 20.0], [2000, 10.0], [2000, 40.0]]
+        cfg = {"planar": planar, "cables": [3, 4, 6] if cables else [], "cable_runs": 1000, "repeat": repeat}
+    cfg["benchmarks"] = str(ROOT / "benchmarks")
+    sides = {"current": (ROOT / "src", None)}
+    if baseline is not None:
+        tree = baseline_tree(baseline)
+        sides["baseline"] = (tree / "src", tree / "native-cache")
+    best: dict[str, dict] = {}
+    info: dict[str, dict] = {}
+    for _ in range(rounds):
+        for side, (src, cache) in sides.items():  # alternating: both see the same load on a shared machine
+            out = child(src, cache, cfg)
+            info[side] = {k: out[k] for k in ("threads", "backend", "load_s")}
+            for key, row in out["runs"].items():
+                prev = best.setdefault(side, {}).get(key)
+                if prev is None or row["wall_s"] < prev["wall_s"]:
+                    best[side][key] = row
+    report: dict = {"benchmark": "simulate_batch throughput (issue 15, item 3)", "method": "dop853", "rtol": 1e-8,
+                    "cores": os.cpu_count(), "rounds": rounds, "quick": quick, "processes": info,
+                    "baseline": baseline, "runs": {}}
+    same = True
+    for key, row in best["current"].items():
+        entry = {"B": row["B"], "t_final": row["t_final"], "runs_per_s": round(row["runs_per_s"], 1),
+                 "wall_s": round(row["wall_s"], 4), "us_per_run_per_core": round(row["wall_s"] / row["B"] * 1e6
+                                                                                 * info["current"]["threads"], 1),
+                 "rhs_evaluations_mean": row["rhs_evaluations_mean"], "converged": row["converged"]}
+        for extra in ("cables", "n"):
+            if extra in row:
+                entry[extra] = row[extra]
+        base = best.get("baseline", {}).get(key)
+        if base is not None:
+            entry["baseline_runs_per_s"] = round(base["runs_per_s"], 1)
+            entry["ratio"] = round(row["runs_per_s"] / base["runs_per_s"], 3)
+            entry["identical_metrics"] = base["metrics_sha256"] == row["metrics_sha256"]
+            same = same and entry["identical_metrics"]
+        report["runs"][key] = entry
+    ratios = [e["ratio"] for e in report["runs"].values() if "ratio" in e]
+    if ratios:
+        report["ratio_min"], report["ratio_max"] = min(ratios), max(ratios)
+        report["identical_metrics"] = same
+    key20 = next((k for k in report["runs"] if k.startswith("planar B=") and k.endswith("T=20.0")), None)
+    if key20 is not None:
+        report["planar_20s_runs_per_s_best"] = max(e["runs_per_s"] for k, e in report["runs"].items()
+                                                   if k.startswith("planar B=") and k.endswith("T=20.0"))
+    report["digest"] = hashlib.sha256(json.dumps(report["runs"], sort_keys=True).encode()).hexdigest()[:12]
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="tiny batches, one round (a smoke test)")
+    ap.add_argument("--rounds", type=int, default=None, help="alternating rounds (default 3, 1 with --quick)")
+    ap.add_argument("--repeat", type=int, default=2, help="repeats of each batch within a process (best kept)")
+    ap.add_argument("--baseline", default=BASELINE, help=f"commit to compare with (default {BASELINE}); 'none': skip")
+    ap.add_argument("--cables", action="store_true", help="also point masses on 3, 4, 6 cables (compiles each)")
+    ap.add_argument("--target", type=float, default=None, help="exit 1 when the best planar 20 s runs/s is below")
+    args = ap.parse_args(argv)
+    rounds = args.rounds if args.rounds is not None else (1 if args.quick else 3)
+    try:
+        if rounds < 1 or args.repeat < 1:
+            raise BadInput("--rounds and --repeat must be positive")
+        report = run(args.quick, rounds, None if args.baseline == "none" else args.baseline, args.cables, args.repeat)
+    except BadInput as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(report, indent=2, allow_nan=False))
+    if report.get("identical_metrics") is False:
+        return 1
+    if args.target is not None and report.get("planar_20s_runs_per_s_best", 0.0) < args.target:
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
