@@ -277,6 +277,30 @@ def _alias(gen: _Gen, plant_terms: Mapping[str, Any], shared: Mapping[str, Any])
     return out
 
 
+_STATE_CALL = re.compile(r"math\.(\w+)\(([qpz]_\d+)\)")
+
+
+def _shared_calls(lines: Sequence[str]) -> list[str]:
+    """``lines`` with each ``math.f(q_i)`` (of a state variable) that occurs on several lines computed once, first.
+
+    The general right-hand side computes the law's terms and the plant's in separate branches (the plant has its
+    own parameters), so the same ``cos(q_i)`` appears in both and LLVM cannot merge them; hoisted, it is computed
+    once (the same call: the same value).
+    """
+    count: dict[tuple[str, str], int] = {}
+    for ln in lines:
+        for key in set(_STATE_CALL.findall(ln)):
+            count[key] = count.get(key, 0) + 1
+    shared = sorted(k for k, c in count.items() if c > 1)
+    if not shared:
+        return list(lines)
+    names = {k: f"sc_{k[0]}_{k[1]}" for k in shared}
+    out = [f"{names[k]} = math.{k[0]}({k[1]})" for k in shared]
+    for ln in lines:
+        out.append(_STATE_CALL.sub(lambda mt: names.get((mt.group(1), mt.group(2)), mt.group(0)), ln))
+    return out
+
+
 def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | None = None,
                     unmatched: Sequence[sp.Expr] | None = None) -> str:
     """Python source of the closed loop of ``program`` and its model's plant (see the module docstring)."""
@@ -309,7 +333,7 @@ def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | Non
     else:
         plant_full = plant_lines
     rhs_full = ["def _rhs_full(t, x, w, dx, dist):",
-                *_ind(g.state + g.load_p + ["held = w[0] != 0.0"] + body_full + plant_full), *tail]
+                *_ind(g.state + _shared_calls(g.load_p + ["held = w[0] != 0.0"] + body_full + plant_full)), *tail]
     law_fn = ["def _law(t, x, w, dx, dist):", *_ind(g.state + g.load_c + law_lines
                                                     + [f"dx[{2 * n + j}] = zd_{j}" for j in range(g.nz)]
                                                     + ["return"]), "", ""]
