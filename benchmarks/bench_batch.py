@@ -1,7 +1,8 @@
 """Batch kernel throughput (issue 15, item 3): ``simulate_batch`` runs/s against a baseline commit, in one run.
 
 Measures ``idapbc.sim.simulate_batch`` (DOP853, rtol 1e-8, the batch defaults) on planar-ucdr 20 s runs with
-mixed plant parameters (m, I and the cable offset a varied +-10 %, seeded), for B = 500, 2,000 and 8,000 runs,
+mixed plant parameters (m +-5 %, I +-20 %, the cable offset a +-5 %, seeded; the controller keeps its nominal
+ones), and with the nominal plant (the lean right-hand side), for B = 500, 2,000 and 8,000 runs,
 the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``, against the number of cables
 (point masses on 3, 4 and 6 cables, as part c of ``bench_scale.py``).
 
@@ -58,7 +59,7 @@ def planar(B, seed):
     rng = np.random.default_rng(seed)
     q0 = np.array(sc.config["simulation"]["q0"], dtype=float) + rng.normal(0.0, 0.2, (B, 3))
     base = loop.model.params
-    params = {k: base[k] * rng.uniform(0.9, 1.1, B) for k in ("m", "I", "a")}
+    params = {k: base[k] * rng.uniform(1.0 - s, 1.0 + s, B) for k, s in (("m", 0.05), ("I", 0.2), ("a", 0.05))}
     return q0, params
 
 q0, params = planar(64, 0)
@@ -66,6 +67,9 @@ simulate_batch(loop, q0, t_final=1.0, plant_params=params)  # the parallel kerne
 for B, T in cfg["planar"]:
     q0, params = planar(B, 1)
     out["runs"][f"planar B={B} T={T}"] = batch(loop, q0, T, params)
+for B, T in cfg["nominal"]:  # the plant's parameters the controller's (the lean right-hand side)
+    q0, _ = planar(B, 1)
+    out["runs"][f"planar-nominal B={B} T={T}"] = batch(loop, q0, T, None)
 if cfg["cables"]:
     sys.path.insert(0, cfg["benchmarks"])
     from bench_scale import _robot
@@ -121,10 +125,11 @@ def child(src: Path, cache: Path | None, cfg: dict) -> dict:
 def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int) -> dict:
     if quick:
         planar = [[64, 2.0], [128, 2.0]]
-        cfg = {"planar": planar, "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1}
+        cfg = {"planar": planar, "nominal": [[64, 2.0]], "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1}
     else:
         planar = [[500, 20.0], [2000, 20.0], [8000, 20.0], [2000, 10.0], [2000, 40.0]]
-        cfg = {"planar": planar, "cables": [3, 4, 6] if cables else [], "cable_runs": 1000, "repeat": repeat}
+        cfg = {"planar": planar, "nominal": [[2000, 20.0]], "cables": [3, 4, 6] if cables else [], "cable_runs": 1000,
+               "repeat": repeat}
     cfg["benchmarks"] = str(ROOT / "benchmarks")
     sides = {"current": (ROOT / "src", None)}
     if baseline is not None:

@@ -877,37 +877,60 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
     return status, n_out, nfev, nsteps
 
 
+BATCH_CHUNK = 16  # runs per chunk of run_batch (one set of buffers; small enough to balance the threads)
+
+
+@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+                 _A, _F, _IA, _A3, _A2, _I, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack, check_slack,
+               box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, b, w,
+               acc, T, Y, U, UU, HD, L):
+    """Run ``b`` of :func:`run_batch` on the chunk's buffers (``w``, ``acc`` reset here; the outputs are
+    overwritten before they are read)."""
+    NX = X0.shape[1]
+    for j in range(w0.shape[0]):
+        w[j] = w0[j]
+    same = 1.0
+    for j in range(THP.shape[1]):
+        w[othp + j] = THP[b, j]
+        if THP[b, j] != w[othp + THP.shape[1] + j]:  # the controller's parameters follow the plant's
+            same = 0.0
+    w[W_SAME] = same
+    for j in range(NACC):
+        acc[j] = 0.0
+    noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
+    status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0[b], w, lo_slack,
+                                          check_slack, box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol,
+                                          max_steps, True, acc, target, band, T, Y, U, UU, HD, L)
+    finish(acc, status, nfev, MET[b])
+    for j in range(keep.shape[0]):
+        k = min(keep[j], n_out - 1)
+        for i in range(NX):
+            TRAJ[b, j, i] = Y[k, i]
+
+
 @nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
 def run_batch(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
               NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
-    """Runs with ``method`` (0 DOPRI5, 1 DOP853) in parallel (prange over the batch), each on its own copy of the
+    """Runs with ``method`` (0 DOPRI5, 1 DOP853) in parallel (prange over chunks of the batch), each on its own copy of the
     work vector ``w0`` with the plant parameters ``THP[b]`` at ``othp``; metrics (accumulated over the accepted
     steps) into MET, the samples at ``t_eval`` (the kept ones) into TRAJ."""
     B = X0.shape[0]
     NX = X0.shape[1]
     S = t_eval.shape[0] + 1
-    for b in nb.prange(B):
-        w = w0.copy()
-        same = 1.0
-        for j in range(THP.shape[1]):
-            w[othp + j] = THP[b, j]
-            if THP[b, j] != w[othp + THP.shape[1] + j]:  # the controller's parameters follow the plant's
-                same = 0.0
-        w[W_SAME] = same
+    # chunks of BATCH_CHUNK runs, each with its buffers allocated once (a run overwrites what it reads)
+    nchunk = (B + BATCH_CHUNK - 1) // BATCH_CHUNK
+    for c in nb.prange(nchunk):
+        w = np.empty_like(w0)
         T = np.zeros(S)
         Y = np.zeros((S, NX))
         U = np.zeros((S, nm))
         UU = np.zeros((S, nm))
         HD = np.zeros(S)
         L = np.zeros((S, max(nl, 1)))
-        noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
         acc = np.zeros(NACC)
-        status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0[b], w, lo_slack, check_slack,
-                                              box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol, max_steps,
-                                              True, acc, target, band, T, Y, U, UU, HD, L)
-        finish(acc, status, nfev, MET[b])
-        for j in range(keep.shape[0]):
-            k = min(keep[j], n_out - 1)
-            for i in range(NX):
-                TRAJ[b, j, i] = Y[k, i]
+        for b in range(c * BATCH_CHUNK, min(B, (c + 1) * BATCH_CHUNK)):
+            _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack,
+                       check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target,
+                       band, keep, TRAJ, MET, b, w, acc, T, Y, U, UU, HD, L)
