@@ -45,13 +45,16 @@ loop = sc.native
 out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}
 
 def batch(lp, q0, T, params):
-    best, res = None, None
+    best, cpu, res = None, None, None
     for _ in range(cfg["repeat"]):
+        c0 = time.process_time()
         r = simulate_batch(lp, q0, t_final=T, plant_params=params)
+        c1 = time.process_time() - c0
         best = r.wall_s if best is None else min(best, r.wall_s)
+        cpu = c1 if cpu is None else min(cpu, c1)
         res = r
     met = np.stack([res.metrics[k] for k in sorted(res.metrics)], axis=1)
-    return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best, "runs_per_s": q0.shape[0] / best,
+    return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best, "runs_per_s": q0.shape[0] / best, "cpu_s": cpu,
             "rhs_evaluations_mean": float(np.mean(res.metrics["rhs_evaluations"])),
             "converged": float(res.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest()}
 
@@ -113,6 +116,8 @@ def baseline_tree(rev: str) -> Path:
 
 def child(src: Path, cache: Path | None, cfg: dict) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src))
+    if cfg.get("threads"):
+        env["NUMBA_NUM_THREADS"] = str(cfg["threads"])
     if cache is not None:  # the baseline's generated modules and object code apart from this checkout's
         env["IDAPBC_CACHE_DIR"] = str(cache)
     res = subprocess.run([sys.executable, "-c", CHILD, json.dumps(cfg)], capture_output=True, text=True, env=env)
@@ -122,7 +127,8 @@ def child(src: Path, cache: Path | None, cfg: dict) -> dict:
     return json.loads(lines[-1][len("RESULT "):])
 
 
-def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int) -> dict:
+def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int, threads: int | None = None,
+        sizes: list[int] | None = None) -> dict:
     if quick:
         planar = [[64, 2.0], [128, 2.0]]
         cfg = {"planar": planar, "nominal": [[64, 2.0]], "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1}
@@ -130,7 +136,9 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         planar = [[500, 20.0], [2000, 20.0], [8000, 20.0], [2000, 10.0], [2000, 40.0]]
         cfg = {"planar": planar, "nominal": [[2000, 20.0]], "cables": [3, 4, 6] if cables else [], "cable_runs": 1000,
                "repeat": repeat}
-    cfg["benchmarks"] = str(ROOT / "benchmarks")
+    if sizes:
+        cfg["planar"], cfg["nominal"] = [[B, 20.0] for B in sizes], [[sizes[0], 20.0]]
+    cfg["benchmarks"], cfg["threads"] = str(ROOT / "benchmarks"), threads
     sides = {"current": (ROOT / "src", None)}
     if baseline is not None:
         tree = baseline_tree(baseline)
@@ -151,8 +159,7 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     same = True
     for key, row in best["current"].items():
         entry = {"B": row["B"], "t_final": row["t_final"], "runs_per_s": round(row["runs_per_s"], 1),
-                 "wall_s": round(row["wall_s"], 4), "us_per_run_per_core": round(row["wall_s"] / row["B"] * 1e6
-                                                                                 * info["current"]["threads"], 1),
+                 "wall_s": round(row["wall_s"], 4), "cpu_us_per_run": round(row["cpu_s"] / row["B"] * 1e6, 1),
                  "rhs_evaluations_mean": row["rhs_evaluations_mean"], "converged": row["converged"]}
         for extra in ("cables", "n"):
             if extra in row:
@@ -161,17 +168,19 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         if base is not None:
             entry["baseline_runs_per_s"] = round(base["runs_per_s"], 1)
             entry["ratio"] = round(row["runs_per_s"] / base["runs_per_s"], 3)
+            entry["baseline_cpu_us_per_run"] = round(base["cpu_s"] / base["B"] * 1e6, 1)
+            entry["ratio_cpu"] = round(base["cpu_s"] / row["cpu_s"], 3)  # CPU time: less sensitive to other load
             entry["identical_metrics"] = base["metrics_sha256"] == row["metrics_sha256"]
             same = same and entry["identical_metrics"]
         report["runs"][key] = entry
     ratios = [e["ratio"] for e in report["runs"].values() if "ratio" in e]
     if ratios:
         report["ratio_min"], report["ratio_max"] = min(ratios), max(ratios)
+        cpu = [e["ratio_cpu"] for e in report["runs"].values()]
+        report["ratio_cpu_min"], report["ratio_cpu_max"] = min(cpu), max(cpu)
         report["identical_metrics"] = same
-    key20 = next((k for k in report["runs"] if k.startswith("planar B=") and k.endswith("T=20.0")), None)
-    if key20 is not None:
-        report["planar_20s_runs_per_s_best"] = max(e["runs_per_s"] for k, e in report["runs"].items()
-                                                   if k.startswith("planar B=") and k.endswith("T=20.0"))
+    full = [e["runs_per_s"] for k, e in report["runs"].items() if k.startswith("planar B=") and k.endswith("T=20.0")]
+    report["planar_20s_runs_per_s_best"] = max(full) if full else None  # the target: 25,000 on 2 cores
     report["digest"] = hashlib.sha256(json.dumps(report["runs"], sort_keys=True).encode()).hexdigest()[:12]
     return report
 
@@ -183,13 +192,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="repeats of each batch within a process (best kept)")
     ap.add_argument("--baseline", default=BASELINE, help=f"commit to compare with (default {BASELINE}); 'none': skip")
     ap.add_argument("--cables", action="store_true", help="also point masses on 3, 4, 6 cables (compiles each)")
+    ap.add_argument("--threads", type=int, default=None, help="numba threads of the measuring processes (default all)")
+    ap.add_argument("--sizes", type=int, nargs="*", default=None, help="batch sizes of the 20 s runs (replaces the "
+                    "default sizes and horizons)")
     ap.add_argument("--target", type=float, default=None, help="exit 1 when the best planar 20 s runs/s is below")
     args = ap.parse_args(argv)
     rounds = args.rounds if args.rounds is not None else (1 if args.quick else 3)
     try:
-        if rounds < 1 or args.repeat < 1:
-            raise BadInput("--rounds and --repeat must be positive")
-        report = run(args.quick, rounds, None if args.baseline == "none" else args.baseline, args.cables, args.repeat)
+        if rounds < 1 or args.repeat < 1 or (args.threads is not None and args.threads < 1):
+            raise BadInput("--rounds, --repeat and --threads must be positive")
+        if args.sizes is not None and (not args.sizes or min(args.sizes) < 1):
+            raise BadInput("--sizes must be positive batch sizes")
+        report = run(args.quick, rounds, None if args.baseline == "none" else args.baseline, args.cables, args.repeat,
+                     args.threads, args.sizes)
     except BadInput as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -199,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(report, indent=2, allow_nan=False))
     if report.get("identical_metrics") is False:
         return 1
-    if args.target is not None and report.get("planar_20s_runs_per_s_best", 0.0) < args.target:
+    if args.target is not None and (report["planar_20s_runs_per_s_best"] or 0.0) < args.target:
         return 1
     return 0
 
