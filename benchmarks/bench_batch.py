@@ -67,6 +67,31 @@ def planar(B, seed):
 
 q0, params = planar(64, 0)
 simulate_batch(loop, q0, t_final=1.0, plant_params=params)  # the parallel kernel loaded (or compiled) first
+
+@numba.njit
+def rhs_loop(rhs, dist, x, w, dx, count):  # the generated right-hand side alone, as the kernel calls it
+    s = 0.0
+    for _ in range(count):
+        x[0] += 1e-12
+        rhs(0.1, x, w, dx, dist)
+        s += dx[3]
+    return s
+
+out["rhs_ns_per_call"] = {}
+opts = loop._options(20.0, None, None, None, None, None, True, 1e-8, 1e-10, "dop853")
+theta = np.array(loop.model.param_values(), dtype=float)
+for name, general in (("lean", False), ("general", True)):
+    th = theta * np.where(np.arange(theta.size) == 0, 1.05, 1.0) if general else theta
+    fns = loop._functions(general)
+    w = loop.work(opts, th)
+    x = np.array([4.0, -2.0, 0.1, 0.3, 0.2, 0.1])
+    rhs_loop(fns[0], fns[3], x, w, np.zeros(6), 10)
+    times = []
+    for _ in range(5):
+        c0 = time.process_time()
+        rhs_loop(fns[0], fns[3], x, w, np.zeros(6), cfg["rhs_calls"])
+        times.append(time.process_time() - c0)
+    out["rhs_ns_per_call"][name] = min(times) / cfg["rhs_calls"] * 1e9
 for B, T in cfg["planar"]:
     q0, params = planar(B, 1)
     out["runs"][f"planar B={B} T={T}"] = batch(loop, q0, T, params)
@@ -131,11 +156,12 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         sizes: list[int] | None = None) -> dict:
     if quick:
         planar = [[64, 2.0], [128, 2.0]]
-        cfg = {"planar": planar, "nominal": [[64, 2.0]], "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1}
+        cfg = {"planar": planar, "nominal": [[64, 2.0]], "cables": [3] if cables else [], "cable_runs": 32, "repeat": 1,
+               "rhs_calls": 20_000}
     else:
         planar = [[500, 20.0], [2000, 20.0], [8000, 20.0], [2000, 10.0], [2000, 40.0]]
         cfg = {"planar": planar, "nominal": [[2000, 20.0]], "cables": [3, 4, 6] if cables else [], "cable_runs": 1000,
-               "repeat": repeat}
+               "repeat": repeat, "rhs_calls": 1_000_000}
     if sizes:
         cfg["planar"], cfg["nominal"] = [[B, 20.0] for B in sizes], [[sizes[0], 20.0]]
     cfg["benchmarks"], cfg["threads"] = str(ROOT / "benchmarks"), threads
@@ -145,21 +171,30 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         sides["baseline"] = (tree / "src", tree / "native-cache")
     best: dict[str, dict] = {}
     info: dict[str, dict] = {}
+    rhs_ns: dict[str, dict] = {}
     for _ in range(rounds):
         for side, (src, cache) in sides.items():  # alternating: both see the same load on a shared machine
             out = child(src, cache, cfg)
             info[side] = {k: out[k] for k in ("threads", "backend", "load_s")}
+            prev_rhs = rhs_ns.setdefault(side, {})
+            for k, v in out["rhs_ns_per_call"].items():
+                prev_rhs[k] = min(v, prev_rhs.get(k, v))
             for key, row in out["runs"].items():
                 prev = best.setdefault(side, {}).get(key)
                 if prev is None or row["wall_s"] < prev["wall_s"]:
                     best[side][key] = row
     report: dict = {"benchmark": "simulate_batch throughput (issue 15, item 3)", "method": "dop853", "rtol": 1e-8,
                     "cores": os.cpu_count(), "rounds": rounds, "quick": quick, "processes": info,
-                    "baseline": baseline, "runs": {}}
+                    "baseline": baseline, "runs": {},
+                    # CPU time of one call of the generated right-hand side alone (a numba loop), planar-ucdr: lean (the
+                    # plant's parameters the controller's) and general (they differ); beside cpu_ns_per_rhs_evaluation
+                    # of the runs, the rest is the integrator's share
+                    "rhs_ns_per_call_cpu": {side: {k: round(v, 1) for k, v in d.items()} for side, d in rhs_ns.items()}}
     same = True
     for key, row in best["current"].items():
         entry = {"B": row["B"], "t_final": row["t_final"], "runs_per_s": round(row["runs_per_s"], 1),
                  "wall_s": round(row["wall_s"], 4), "cpu_us_per_run": round(row["cpu_s"] / row["B"] * 1e6, 1),
+                 "cpu_ns_per_rhs_evaluation": round(row["cpu_s"] / row["B"] / row["rhs_evaluations_mean"] * 1e9, 1),
                  "rhs_evaluations_mean": row["rhs_evaluations_mean"], "converged": row["converged"]}
         for extra in ("cables", "n"):
             if extra in row:
