@@ -44,6 +44,13 @@ from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
 
+try:
+    from numba.core.options import DefaultOptions as _NumbaOptions
+
+    _LEAF = {"_nrt": False} if hasattr(_NumbaOptions, "_nrt") else {}  # see _stage
+except ImportError:  # pragma: no cover - another numba
+    _LEAF = {}
+
 __all__ = ["DIST_T", "LEN_T", "SW_SIG", "SW_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "run_batch", "run_one"]
 
 _F = nt.float64
@@ -115,7 +122,7 @@ def entry(dispatcher: object) -> object:
 _PIVOT = 1e-12
 
 
-@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy", **_LEAF)
 def _solve_free(w, n, m, oG, of, ob, os_):
     """u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries (flags at os_ + n*n + 2n + m); False if rank lost."""
     oA = os_
@@ -170,7 +177,7 @@ def _solve_free(w, n, m, oG, of, ob, os_):
     return True
 
 
-@nb.njit(DIST_SIG, cache=True, error_model="numpy", _nrt=False)
+@nb.njit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)
 def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
     """Tensions with ``G u = f`` nearest the reference, clamped (the algorithm of control/_redundant.py) into w[ouu:].
 
@@ -224,10 +231,11 @@ def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
 
 # The helpers below allocate nothing, so they are compiled without numba's reference counting (``_nrt=False``):
 # with it, every array argument of a call and every row view ``K[s]`` costs an atomic increment and decrement of
-# the array's reference count (``lock inc/dec``), measured at 13 % of a DOP853 batch run's time.
+# the array's reference count (``lock inc/dec``), measured at 13 % of a DOP853 batch run's time.  The option is
+# numba's (``DefaultOptions._nrt``); a numba without it compiles them with reference counting (slower, same results).
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _A2, _I), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _A2, _I), cache=True, error_model="numpy", **_LEAF)
 def _stage(rhs, dist, t, x, w, K, s):
     """``K[s] = rhs(t, x)`` (the row view made without reference counting)."""
     rhs(t, x, w, K[s], dist)
@@ -283,7 +291,7 @@ if ([_nonzero(row) for row in D8_A] != [tuple(r) for r in _NONZERO["A"]]
 _A8, _B8, _C8, _E3, _E5, _D8 = D8_A, D8_B, D8_C, D8_E3, D8_E5, D8_D
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     """One DOP853 step (SciPy ``rk_step`` with DOP853's tableau): stages into K[0:12], y_new, f(t + h, y_new) into K[12]."""
     NX = y.shape[0]
@@ -335,7 +343,7 @@ def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     rhs(t + h, y_new, w, K[12], dist)
 
 
-@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", **_LEAF)
 def error853(K, y, y_new, h, rtol, atol):
     """SciPy ``DOP853._estimate_error_norm`` (the 5th- and 3rd-order estimates blended) and whether y_new, f_new are finite."""
     NX = y.shape[0]
@@ -359,7 +367,7 @@ def error853(K, y, y_new, h, rtol, atol):
     return abs(h) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX), finite
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
     """SciPy ``DOP853._dense_output_impl``: the three extra stages (K[13:16], three evaluations) and the 7 rows F."""
     NX = y.shape[0]
@@ -397,7 +405,7 @@ def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
                        _D8[3, 12] * K[12, i] + _D8[3, 13] * K[13, i] + _D8[3, 14] * K[14, i] + _D8[3, 15] * K[15, i])
 
 
-@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def dense853(y_old, F, s, out):
     """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step."""
     for i in range(y_old.shape[0]):
@@ -411,7 +419,7 @@ def dense853(y_old, F, s, out):
         out[i] = y_old[i] + acc
 
 
-@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
 def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
     g = np.inf
@@ -432,7 +440,7 @@ def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     return g, which
 
 
-@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def dense(y_old, K, h, s, out):
     """SciPy RK45's quartic interpolant at fraction s of the step."""
     for i in range(y_old.shape[0]):
@@ -447,7 +455,7 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def law_at(rhs, dist, x, w, scratch):
     """The law (not the held input) at ``x`` into ``w``: ``rhs`` with the hold switched off (dx into scratch)."""
     held = w[W_HELD]
@@ -456,14 +464,14 @@ def law_at(rhs, dist, x, w, scratch):
     w[W_HELD] = held
 
 
-@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def observe_at(observe, dist, x, w):
     """Hd at ``x`` (``observe`` called from compiled code, whatever compiled it)."""
     return observe(x, w, dist)
 
 
 @nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
-         error_model="numpy", _nrt=False)
+         error_model="numpy", **_LEAF)
 def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
     """Store one output sample: state, inputs (held or not), unsaturated law, Hd, lengths."""
     T[k] = tk
@@ -480,7 +488,7 @@ def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, H
     lengths(x, w, L[k])
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def sample_input(rhs, dist, nm, xm, w, scratch):
     """Zero-order hold: the law at the measured state, stored as the held input."""
     law_at(rhs, dist, xm, w, scratch)
@@ -489,7 +497,7 @@ def sample_input(rhs, dist, nm, xm, w, scratch):
         w[ouh + a] = w[ouh + nm + a]
 
 
-@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def interpolate(method, y_old, K, F, h, s, out):
     """The method's dense output at fraction s of the step: RK45's quartic (K) or DOP853's 7th-order one (F)."""
     if method == 0:
@@ -504,7 +512,7 @@ A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HIN
 NACC = 13
 
 
-@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
 def accumulate(acc, t, x, w, nm, target, band, hd):
     """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held)."""
     e = 0.0
@@ -540,7 +548,7 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
     acc[A_COUNT] += 1.0
 
 
-@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def finish(acc, status, nfev, met):
     """The accumulated metrics into the columns of METRICS (_native.py)."""
     if acc[A_E0] == 0.0:
@@ -564,14 +572,14 @@ def finish(acc, status, nfev, met):
     met[12] = acc[A_COUNT]
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy", **_LEAF)
 def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band):
     """The law (not the held input) and Hd at a point that is not a stage end, then :func:`accumulate`."""
     law_at(rhs, dist, x, w, scratch)
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
-@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", _nrt=False)
+@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def crossings(now, old, nsw, flags):
     """Flags (1.0) of the mode switches whose margin went from >= 0 (``old``) to < 0 (``now``); whether any did."""
     any_ = False
