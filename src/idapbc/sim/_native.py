@@ -247,6 +247,8 @@ class NativeLoop:
     def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
         """Whether a run needs the general right-hand side (zero-order hold, or a plant that differs)."""
         assert self.thc is not None
+        if thp is self.__dict__.get("_thp0_v"):  # the controller's own parameters (the common case): no comparison
+            return bool(opts["period"] > 0.0)
         rows = np.atleast_2d(thp)
         return bool(opts["period"] > 0.0 or not np.all(rows == self.thc[:rows.shape[1]]))
 
@@ -308,7 +310,7 @@ class NativeLoop:
             raise SimulationError(f"q0 and p0 must be {lay.n} finite numbers each ({list(lay.q_names)})"
                                   + (f", z0 {lay.nz} ({list(lay.z_names)})" if lay.nz else ""))
         x0 = np.concatenate([q, p, z])
-        if not np.all(np.isfinite(x0)):
+        if not np.isfinite(x0).all():
             raise SimulationError(f"the initial state must be finite, got {x0.tolist()}")
         return x0
 
