@@ -372,7 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="Monte Carlo: plant.params.m=normal(2.0,0.1) or uniform(lo,hi) (repeatable)")
     p_sw.add_argument("--samples", type=int, default=0, help="Monte Carlo draws per grid point")
     p_sw.add_argument("--seed", type=int, default=0, help="seed of the draws and of the measurement noise")
-    p_sw.add_argument("--chunk-size", type=int, default=256, help="runs per chunk (memory and checkpoint unit)")
+    p_sw.add_argument("--chunk-size", type=int, default=None,
+                      help="runs per chunk (checkpoint, progress and Dask unit; default: sized by the sweep, 256 to 4096, "
+                           "or the chunk size of the sweep being resumed)")
     p_sw.add_argument("--out", metavar="DIR", help="write chunks, results table and summary.json; resume from DIR")
     p_sw.add_argument("--format", choices=["parquet", "csv"], help="table format (default parquet when pyarrow is installed)")
     p_sw.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks on this Dask scheduler")

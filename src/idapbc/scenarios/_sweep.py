@@ -5,11 +5,17 @@ A sweep is a table of runs; each run assigns values to scenario keys
 initial states and plant parameters are batched on one compiled loop
 (:func:`idapbc.sim.simulate_batch`); any other key changes the scenario
 itself (design, bounds, ...) and its runs are grouped under their own
-scenario.  Runs are cut into chunks; each chunk's table is written to
-``OUT/chunks/chunk-NNNNN.<fmt>`` as it finishes (atomically), so an
-interrupted sweep resumes from the chunks already written.  Results do not
-depend on where chunks run: the Monte Carlo draws are made once from the
-seed, and the noise of run ``i`` is seeded by ``(seed, i)``.
+scenario.  Runs are cut into chunks (sized by the sweep, :func:`auto_chunk_size`);
+each chunk's table is written to ``OUT/chunks/chunk-NNNNN.<fmt>`` as it
+finishes (atomically), so an interrupted sweep resumes from the chunks
+already written.  Results do not depend on where chunks run: the Monte Carlo
+draws are made once from the seed, and the noise of run ``i`` is seeded by
+``(seed, i)``.
+
+Each process compiles the loop of a scenario structure once
+(:mod:`idapbc.scenarios._loop_cache`): in process, consecutive chunks run as
+one kernel batch; a Dask worker keeps its loops between chunks.  Tables are
+columns of NumPy arrays from the kernel's metrics to the encoder.
 """
 
 from __future__ import annotations
@@ -30,10 +36,11 @@ import numpy as np
 
 from idapbc.errors import ScenarioError, check_memory
 from idapbc.scenarios._config import register_choice, register_keys
+from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario, load_scenario
 from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, native_method, realism_options, simulate_batch
 
-__all__ = ["SweepSpec", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs"]
+__all__ = ["SweepSpec", "auto_chunk_size", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs", "table_columns"]
 
 register_keys("simulation", {"integrator": "str", "control_rate": "positive", "noise": "vector_or_number",
                              "seed": "seed", "box": "box", "saturate": "bool"})
@@ -156,14 +163,26 @@ def _validate_keys(base: Scenario, keys: Sequence[str], rows: np.ndarray, overri
         load_scenario(name, _merge_overrides(_structural(base.config, struct), overrides))
 
 
-_SCENARIOS: dict[str, Scenario] = {}
+_CONFIGS: dict[tuple[Any, ...], Scenario] = {}
+
+
+def _file_stamp(name: str) -> tuple[int, int] | None:
+    path = Path(name)
+    try:
+        st = path.stat() if path.is_file() else None
+    except OSError:
+        st = None
+    return None if st is None else (st.st_mtime_ns, st.st_size)
 
 
 def _scenario(name: str, overrides: Sequence[str], struct: Mapping[str, Any]) -> Scenario:
-    key = json.dumps([name, list(overrides), dict(struct)], sort_keys=True)
-    if key not in _SCENARIOS:
-        _SCENARIOS[key] = load_scenario(name, _merge_overrides(struct, overrides) if struct else (list(overrides) or None))
-    return _SCENARIOS[key]
+    """The scenario of one group of runs (its configuration), loaded once per process and scenario file version."""
+    key = (str(name), tuple(overrides), json.dumps(dict(struct), sort_keys=True), _file_stamp(str(name)))
+    sc = _CONFIGS.get(key)
+    if sc is None:
+        sc = load_scenario(name, _merge_overrides(struct, overrides) if struct else (list(overrides) or None))
+        _CONFIGS[key] = sc
+    return sc
 
 
 def _merge_overrides(struct: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
@@ -177,100 +196,127 @@ def _merge_overrides(struct: Mapping[str, Any], overrides: Sequence[str]) -> dic
     return merged
 
 
-def run_chunk(spec: Mapping[str, Any]) -> dict[str, list[Any]]:
+_STOP_NAMES = np.empty(max(STATUS) + 1, dtype=object)  # status code -> stop reason
+_STOP_NAMES[list(STATUS)] = list(STATUS.values())
+
+
+def table_columns(keys: Sequence[str]) -> list[str]:
+    """The columns of a sweep's table, in order: ``run``, the keys, ``converged``, ``stop_reason``, the metrics."""
+    return ["run", *keys, "converged", "stop_reason", *[m for m in METRICS if m != "status"]]
+
+
+def run_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """Run one chunk of a sweep (a plain function of plain data, so Dask can ship it).
 
     ``spec``: ``scenario``, ``overrides`` (``--set`` strings), ``keys``,
-    ``rows`` (values per run), ``index`` (global run numbers), ``seed``,
-    ``threads`` (numba threads, optional).  Returns the chunk's table as columns.
+    ``rows`` (values per run, ``(runs, keys)``), ``index`` (global run numbers),
+    ``seed``, ``converged_tol`` (optional), ``threads`` (numba threads, optional).
+    Returns the chunk's table as columns (NumPy arrays, :func:`table_columns`), ordered by run.
+
+    Runs are grouped by the values of their non-batched keys; each group runs
+    as one batch on the compiled loop of its scenario's structure, built once
+    per process (:func:`idapbc.scenarios._loop_cache.compiled_scenario`).
     """
     if spec.get("threads"):
         import numba
 
         numba.set_num_threads(int(spec["threads"]))
     keys = list(spec["keys"])
-    rows = np.asarray(spec["rows"], dtype=float).reshape(len(spec["index"]), len(keys))
-    struct_keys = [k for k in keys if not _batched(k)]
-    base = load_scenario(spec["scenario"], list(spec["overrides"]) or None)
-    table: dict[str, list[Any]] = {"run": [], **{k: [] for k in keys}, "converged": [], "stop_reason": [],
-                                   **{m: [] for m in METRICS if m != "status"}}
-    groups: dict[str, list[int]] = {}
-    for r in range(rows.shape[0]):
-        struct = _structural(base.config, {k: rows[r, keys.index(k)] for k in struct_keys})
-        groups.setdefault(json.dumps(struct, sort_keys=True), []).append(r)
-    for struct_json, members in groups.items():
-        sc = _scenario(spec["scenario"], spec["overrides"], json.loads(struct_json))
+    index = np.asarray(spec["index"], dtype=np.int64).reshape(-1)
+    rows = np.asarray(spec["rows"], dtype=float).reshape(index.size, len(keys))
+    struct_cols = [j for j, k in enumerate(keys) if not _batched(k)]
+    base = _scenario(spec["scenario"], spec["overrides"], {})
+    if struct_cols:
+        values, inverse = np.unique(rows[:, struct_cols], axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        groups = [(_structural(base.config, {keys[j]: v for j, v in zip(struct_cols, values[g], strict=True)}),
+                   np.flatnonzero(inverse == g)) for g in range(values.shape[0])]
+    else:
+        groups = [({}, np.arange(index.size))]
+    parts: list[dict[str, np.ndarray]] = []
+    for struct, members in groups:
+        sc = _scenario(spec["scenario"], spec["overrides"], struct)
+        loop = compiled_scenario(sc).native
         sim = sc.config.get("simulation", {})
-        model = sc.model
-        q0 = np.tile(np.asarray(sim["q0"], dtype=float), (len(members), 1))
-        p0 = np.tile(np.asarray(sim.get("p0", [0.0] * model.n), dtype=float), (len(members), 1))
+        model = loop.model
+        q0 = np.tile(np.asarray(sim["q0"], dtype=float), (members.size, 1))
+        p0 = np.tile(np.asarray(sim.get("p0", [0.0] * model.n), dtype=float), (members.size, 1))
         params: dict[str, np.ndarray] = {}
-        base_params = dict(sc.config.get("plant", {}).get("params", {}))
-        for k in keys:
+        for j, k in enumerate(keys):
             if not _batched(k):
                 continue
             sec, name, sub, idx = _check_key(k)
-            col = rows[members, keys.index(k)]
+            col = rows[members, j]
             if sec == "simulation":
                 (q0 if name == "q0" else p0)[:, idx] = col
             else:
                 params[sub] = col  # type: ignore[index]
-        for name, value in base_params.items():
-            params.setdefault(name, np.full(len(members), value))
+        for name, value in dict(sc.config.get("plant", {}).get("params", {})).items():
+            params.setdefault(name, np.full(members.size, value))
         tol = float(spec.get("converged_tol", sc.config.get("expected", {}).get("final_error_max", 1e-3)))
         opts = realism_options(sim)
-        res = simulate_batch(sc.native, q0, p0, float(sim.get("t_final", 20.0)), plant_params=params or None, tol=tol,
+        res = simulate_batch(loop, q0, p0, float(sim.get("t_final", 20.0)), plant_params=params or None, tol=tol,
                              samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
                              control_rate=opts["control_rate"], noise=opts["noise"], box=opts["box"],
-                             saturate=opts["saturate"], seed=int(spec.get("seed", 0)),
-                             run_ids=[int(spec["index"][r]) for r in members], method=native_method(sim, batch=True))
-        for j, r in enumerate(members):
-            table["run"].append(int(spec["index"][r]))
-            for k in keys:
-                table[k].append(float(rows[r, keys.index(k)]))
-            table["converged"].append(bool(res.converged[j]))
-            table["stop_reason"].append(STATUS[int(res.metrics["status"][j])])
-            for m in METRICS:
-                if m != "status":
-                    table[m].append(float(res.metrics[m][j]))
-    order = np.argsort(table["run"], kind="stable")
-    return {k: [v[i] for i in order] for k, v in table.items()}
+                             saturate=opts["saturate"], seed=int(spec.get("seed", 0)), run_ids=index[members],
+                             method=native_method(sim, batch=True))
+        part = {"run": index[members], **{k: rows[members, j] for j, k in enumerate(keys)},
+                "converged": np.asarray(res.converged, dtype=bool),
+                "stop_reason": _STOP_NAMES[res.metrics["status"].astype(np.int64)]}
+        part.update({m: np.asarray(res.metrics[m], dtype=float) for m in METRICS if m != "status"})
+        parts.append(part)
+    cols = table_columns(keys)
+    if len(parts) == 1:
+        table = parts[0]
+        order = None if index.size < 2 or bool(np.all(index[1:] >= index[:-1])) else np.argsort(index, kind="stable")
+    else:
+        table = {c: np.concatenate([p[c] for p in parts]) for c in cols}
+        order = np.argsort(table["run"], kind="stable")
+    return {c: (table[c] if order is None else table[c][order]) for c in cols}
 
 
-def encode_table(table: Mapping[str, list[Any]], fmt: str) -> bytes:
+def _column_text(values: Any) -> list[str]:
+    """A column as CSV fields: ``repr`` of floats (round-trip exact), ``str`` of the rest."""
+    items = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    return [repr(v) if isinstance(v, float) else str(v) for v in items]
+
+
+def encode_table(table: Mapping[str, Any], fmt: str) -> bytes:
+    """A table (columns: NumPy arrays or lists, all of one length) as Parquet or CSV bytes."""
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         buf = io.BytesIO()
-        pq.write_table(pa.table(dict(table)), buf)
+        pq.write_table(pa.table({k: (v if isinstance(v, np.ndarray) else list(v)) for k, v in table.items()}), buf)
         return buf.getvalue()
-    out = io.StringIO()
     cols = list(table)
-    out.write(",".join(cols) + "\n")
-    for i in range(len(table[cols[0]]) if cols else 0):
-        out.write(",".join(repr(table[c][i]) if isinstance(table[c][i], float) else str(table[c][i]) for c in cols) + "\n")
-    return out.getvalue().encode()
+    lines = [",".join(cols)]
+    if cols:
+        lines.extend(map(",".join, zip(*[_column_text(table[c]) for c in cols], strict=True)))
+    return ("\n".join(lines) + "\n").encode()
 
 
-def _decode(data: bytes, fmt: str) -> dict[str, list[Any]]:
+def _decode(data: bytes, fmt: str) -> dict[str, np.ndarray]:
+    """A chunk's table written by :func:`encode_table`, as columns."""
     if fmt == "parquet":
         import pyarrow.parquet as pq
 
-        return pq.read_table(io.BytesIO(data)).to_pydict()
+        tab = pq.read_table(io.BytesIO(data))
+        return {name: tab.column(name).to_numpy() for name in tab.column_names}
     lines = data.decode().splitlines()
     cols = lines[0].split(",")
-    out: dict[str, list[Any]] = {c: [] for c in cols}
-    for ln in lines[1:]:
-        for c, v in zip(cols, ln.split(","), strict=True):
-            if c == "run":
-                out[c].append(int(v))
-            elif c == "converged":
-                out[c].append(v == "True")
-            elif c == "stop_reason":
-                out[c].append(v)
-            else:
-                out[c].append(float(v))
+    fields = list(zip(*[ln.split(",") for ln in lines[1:]], strict=True)) or [() for _ in cols]
+    out: dict[str, np.ndarray] = {}
+    for c, vals in zip(cols, fields, strict=True):
+        if c == "run":
+            out[c] = np.array([int(v) for v in vals], dtype=np.int64)
+        elif c == "converged":
+            out[c] = np.array(vals, dtype=object) == "True"
+        elif c == "stop_reason":
+            out[c] = np.array(vals, dtype=object)
+        else:
+            out[c] = np.array([float(v) for v in vals], dtype=float)
     return out
 
 
@@ -323,16 +369,33 @@ class SweepSpec:
     chunk_size: int
 
     def digest(self) -> str:
-        text = json.dumps([self.scenario, self.overrides, self.keys, self.rows, self.seed, self.chunk_size])
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return _digest(self.scenario, self.overrides, self.keys, self.rows, self.seed, self.chunk_size)
 
 
-def _summary(table: Mapping[str, list[Any]], wall: float, computed: int) -> dict[str, Any]:
-    runs = len(table.get("run", []))
-    out: dict[str, Any] = {"runs": runs, "converged": int(sum(table.get("converged", []))), "wall_s": wall,
-                           "computed_runs": computed, "throughput_per_s": computed / wall if wall > 0 else None,
-                           "stop_reasons": {r: table["stop_reason"].count(r) for r in sorted(set(table.get("stop_reason", [])))},
-                           "metrics": {}}
+def _digest(scenario: str, overrides: Sequence[str], keys: Sequence[str], rows: Any, seed: int, chunk_size: int) -> str:
+    """The manifest's digest of a sweep (``rows``: nested sequences or an array; tuples and lists hash alike)."""
+    rows = rows.tolist() if isinstance(rows, np.ndarray) else rows
+    text = json.dumps([scenario, list(overrides), list(keys), rows, seed, chunk_size])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+BATCH_RUNS = 4096  # runs per kernel call in process (simulate_batch's chunk): consecutive chunks run together
+MIN_CHUNK, MAX_CHUNK, CHUNKS = 256, 4096, 16
+
+
+def auto_chunk_size(runs: int) -> int:
+    """Runs per chunk when none is given: the sweep in about :data:`CHUNKS` chunks (progress, checkpoints and Dask
+    balance), each of :data:`MIN_CHUNK` to :data:`MAX_CHUNK` runs.  It depends on the sweep's size only, so a
+    resumed sweep finds its chunks again."""
+    return int(min(MAX_CHUNK, max(MIN_CHUNK, -(-runs // CHUNKS))))
+
+
+def _summary(table: Mapping[str, Any], wall: float, computed: int) -> dict[str, Any]:
+    runs = int(len(table.get("run", ())))
+    reasons, counts = np.unique(np.asarray(table.get("stop_reason", ()), dtype=str), return_counts=True)
+    out: dict[str, Any] = {"runs": runs, "converged": int(np.count_nonzero(np.asarray(table.get("converged", ()), dtype=bool))),
+                           "wall_s": wall, "computed_runs": computed, "throughput_per_s": computed / wall if wall > 0 else None,
+                           "stop_reasons": {str(r): int(c) for r, c in zip(reasons, counts, strict=True)}, "metrics": {}}
     for m in METRICS:
         if m == "status" or m not in table:
             continue
@@ -344,9 +407,10 @@ def _summary(table: Mapping[str, list[Any]], wall: float, computed: int) -> dict
 
 
 def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = (), samples: int = 0, seed: int = 0,
-          overrides: Sequence[str] = (), out: str | Path | None = None, fmt: str | None = None, chunk_size: int = 256,
-          scheduler: str | None = None, workers: int | None = None, progress: bool = False,
-          submit_hook: Callable[[Any], None] | None = None, converged_tol: float | None = None) -> dict[str, Any]:
+          overrides: Sequence[str] = (), out: str | Path | None = None, fmt: str | None = None,
+          chunk_size: int | None = None, scheduler: str | None = None, workers: int | None = None,
+          progress: bool = False, submit_hook: Callable[[Any], None] | None = None,
+          converged_tol: float | None = None) -> dict[str, Any]:
     """Run a sweep; return its summary (``runs``, ``converged``, ``wall_s``, ``throughput_per_s``, metrics).
 
     Parameters
@@ -361,10 +425,14 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         Chunks go to ``out/chunks``, the table to ``out/results.<fmt>``, the summary to ``out/summary.json``;
         chunks already there (same sweep) are not recomputed.
     fmt : ``"parquet"`` (needs pyarrow) or ``"csv"``
-    chunk_size : int
+    chunk_size : int, optional
+        Runs per chunk (the unit of checkpoints, progress and Dask tasks).  Default: the chunk size of the
+        sweep in ``out`` when resuming, else :func:`auto_chunk_size` (sized by the sweep).  In process,
+        consecutive chunks run in one kernel batch of up to :data:`BATCH_RUNS` runs.
     scheduler : address of a running Dask scheduler, optional
     workers : int, optional
-        Start a local Dask cluster with this many worker processes.
+        Start a local Dask cluster with this many worker processes.  Each worker keeps the compiled loop
+        of every scenario structure it has run between chunks.
     converged_tol : float, optional
         A run converged when ``|q(T) - q*| <= converged_tol`` (default: the scenario's
         ``expected.final_error_max``, else 1e-3); the summary reports it.
@@ -382,26 +450,30 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     fmt = require_format(fmt)
     if converged_tol is not None and not (np.isfinite(converged_tol) and converged_tol > 0):
         raise ScenarioError(f"--converged-tol {converged_tol:g}: expected a positive finite number, e.g. 1e-3")
-    if not (isinstance(chunk_size, int) and chunk_size > 0):
+    if chunk_size is not None and not (isinstance(chunk_size, int) and not isinstance(chunk_size, bool) and chunk_size > 0):
         raise ScenarioError(f"chunk size must be a positive integer, got {chunk_size!r}")
     if scheduler and workers:
         raise ScenarioError("give either --scheduler ADDRESS (an existing cluster) or --workers N (a local one), not both")
     keys, rows = sweep_runs([parse_vary(v) for v in vary], [parse_sample(s) for s in sample], samples, seed)
-    base = load_scenario(scenario, list(overrides) or None)  # validates the scenario and the keys early
+    base = _scenario(str(scenario), list(overrides), {})  # validates the scenario and the keys early
     _validate_keys(base, keys, rows, overrides, str(scenario))
     tol = converged_tol if converged_tol is not None else float(base.config.get("expected", {}).get("final_error_max", 1e-3))
-    spec = SweepSpec(str(scenario), tuple(overrides), tuple(keys), tuple(map(tuple, rows.tolist())), int(seed), chunk_size)
-    chunks = [list(range(i, min(len(rows), i + chunk_size))) for i in range(0, len(rows), chunk_size)]
     outdir = Path(out) if out is not None else None
-    done: dict[int, dict[str, list[Any]]] = {}
-    if outdir is not None:
-        manifest = outdir / "sweep.json"
-        info = {"format": "idapbc-sweep/1", "digest": spec.digest(), "scenario": spec.scenario, "keys": keys,
+    manifest = outdir / "sweep.json" if outdir is not None else None
+    old = json.loads(manifest.read_text()) if manifest is not None and manifest.is_file() else None
+    if chunk_size is None:
+        resumed = old.get("chunk_size") if old is not None else None
+        chunk_size = resumed if isinstance(resumed, int) and resumed > 0 else auto_chunk_size(len(rows))
+    starts = range(0, len(rows), chunk_size)
+    chunks = [np.arange(i, min(len(rows), i + chunk_size)) for i in starts]
+    done: dict[int, dict[str, np.ndarray]] = {}
+    if outdir is not None and manifest is not None:
+        digest = _digest(str(scenario), overrides, keys, rows, int(seed), chunk_size)
+        info = {"format": "idapbc-sweep/1", "digest": digest, "scenario": str(scenario), "keys": keys,
                 "overrides": list(overrides), "seed": seed, "chunk_size": chunk_size, "runs": len(rows), "chunks": len(chunks),
                 "table_format": fmt, "converged_tol": tol}
-        if manifest.is_file():
-            old = json.loads(manifest.read_text())
-            if old.get("digest") != spec.digest() or old.get("table_format") != fmt or old.get("converged_tol", tol) != tol:
+        if old is not None:
+            if old.get("digest") != digest or old.get("table_format") != fmt or old.get("converged_tol", tol) != tol:
                 raise ScenarioError(f"{outdir} holds a different sweep (manifest {manifest}); use another --out directory")
             for i in range(len(chunks)):
                 path = outdir / "chunks" / f"chunk-{i:05d}.{fmt}"
@@ -410,10 +482,10 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         else:
             text = json.dumps(info, indent=2).encode()
             atomic_write_bytes(manifest, lambda fh: fh.write(text))
-    specs = {i: {"scenario": str(scenario), "overrides": list(overrides), "keys": keys, "rows": rows[idx].tolist(),
+    specs = {i: {"scenario": str(scenario), "overrides": list(overrides), "keys": keys, "rows": rows[idx],
                  "index": idx, "seed": int(seed), "converged_tol": tol} for i, idx in enumerate(chunks) if i not in done}
 
-    def finish(i: int, table: dict[str, list[Any]]) -> None:
+    def finish(i: int, table: dict[str, np.ndarray]) -> None:
         done[i] = table
         if outdir is not None:
             data = encode_table(table, fmt)
@@ -425,17 +497,13 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         if scheduler or workers:
             _run_dask(specs, finish, bar, scheduler, workers, submit_hook)
         else:
-            for i, s in specs.items():
-                finish(i, run_chunk(s))
-                bar.update(1)
+            _run_in_process(specs, finish, bar, max(BATCH_RUNS, chunk_size))
     finally:
         bar.close()
     wall = time.perf_counter() - start
-    table: dict[str, list[Any]] = {}
-    for i in range(len(chunks)):
-        for k, v in done[i].items():
-            table.setdefault(k, []).extend(v)
-    summary = _summary(table, wall, sum(len(chunks[i]) for i in specs))
+    cols = table_columns(keys)
+    table = {c: np.concatenate([np.asarray(done[i][c]) for i in range(len(chunks))]) for c in cols}
+    summary = _summary(table, wall, int(sum(chunks[i].size for i in specs)))
     summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys,
                     "converged_tol": tol, "table_format": fmt})
     if outdir is not None:
@@ -446,9 +514,43 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     return summary
 
 
+def _run_in_process(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, np.ndarray]], None], bar: Any,
+                    batch_runs: int) -> None:
+    """Run the chunks in order, consecutive ones together in batches of up to ``batch_runs`` runs (one
+    :func:`run_chunk` each, its table split back into the chunks' tables)."""
+    pending = list(specs.items())
+    first = 0
+    while first < len(pending):
+        last, runs = first + 1, len(pending[first][1]["index"])
+        while last < len(pending) and runs + len(pending[last][1]["index"]) <= batch_runs:
+            runs += len(pending[last][1]["index"])
+            last += 1
+        group = pending[first:last]
+        if len(group) == 1:
+            finish(group[0][0], run_chunk(group[0][1]))
+        else:
+            merged = dict(group[0][1], rows=np.concatenate([np.asarray(s["rows"], dtype=float) for _, s in group]),
+                          index=np.concatenate([np.asarray(s["index"], dtype=np.int64) for _, s in group]))
+            table = run_chunk(merged)  # ordered by run; the chunks' runs are consecutive ranges in increasing order
+            at = 0
+            for i, s in group:
+                size = len(s["index"])
+                finish(i, {k: v[at:at + size] for k, v in table.items()})
+                at += size
+        bar.update(len(group))
+        first = last
 
 
-def _run_dask(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, list[Any]]], None], bar: Any,
+def _chunk_key(i: int, spec: Mapping[str, Any]) -> str:
+    """A Dask key naming chunk ``i`` of this sweep (its runs and settings)."""
+    h = hashlib.sha256(json.dumps([spec["scenario"], list(spec["overrides"]), list(spec["keys"]), spec["seed"],
+                                   spec.get("converged_tol")]).encode())
+    h.update(np.ascontiguousarray(spec["rows"], dtype=float).tobytes())
+    h.update(np.ascontiguousarray(spec["index"], dtype=np.int64).tobytes())
+    return f"idapbc-chunk-{i}-{h.hexdigest()[:8]}"
+
+
+def _run_dask(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, np.ndarray]], None], bar: Any,
               scheduler: str | None, workers: int | None, submit_hook: Callable[[Any], None] | None) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -466,8 +568,7 @@ def _run_dask(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[s
         threads = 1 if workers else None
         futures = {}
         for i, s in specs.items():
-            fut = client.submit(run_chunk, dict(s, threads=threads), key=f"idapbc-chunk-{i}-{hash(json.dumps(s)) & 0xffffffff:x}",
-                                retries=3, pure=False)
+            fut = client.submit(run_chunk, dict(s, threads=threads), key=_chunk_key(i, s), retries=3, pure=False)
             futures[fut] = i
         if submit_hook is not None:
             submit_hook(client)
