@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import itertools
 import json
 import re
 import sys
@@ -103,14 +102,15 @@ def sweep_runs(vary: Sequence[tuple[str, np.ndarray]], sample: Sequence[tuple[st
     if sample and samples < 1:
         raise ScenarioError("--sample needs --samples N (N >= 1)")
     check_run_count([len(v) for _, v in vary], samples if sample else 1, len(keys))
-    grid = list(itertools.product(*[v for _, v in vary])) or [()]
+    # the grid in itertools.product order (the last key varies fastest), each point repeated for its draws
+    axes = [np.asarray(v, dtype=float) for _, v in vary]
+    grid = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=1) if axes else np.zeros((1, 0))
     reps = samples if sample else 1
     rng = np.random.default_rng(seed)
-    draws = np.zeros((len(grid) * reps, len(sample)))
+    draws = np.zeros((grid.shape[0] * reps, len(sample)))
     for j, (_, law, a, b) in enumerate(sample):
         draws[:, j] = rng.normal(a, b, draws.shape[0]) if law == "normal" else rng.uniform(a, b, draws.shape[0])
-    rows = [list(g) + list(draws[i * reps + r]) for i, g in enumerate(grid) for r in range(reps)]
-    return keys, np.array(rows, dtype=float).reshape(len(rows), len(keys))
+    return keys, np.concatenate([np.repeat(grid, reps, axis=0), draws], axis=1)
 
 
 def _batched(key: str) -> bool:
