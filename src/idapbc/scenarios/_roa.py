@@ -7,7 +7,7 @@ acts).  The estimate of Prop. (2.7) (Sec. 2.1) is the largest bounded
 sublevel set ``{Hd <= c}`` around ``x*``; at ``p = 0``, ``Hd = Vd``.  On the
 grid it is computed exactly for the grid: ``c*`` is the lowest value at
 which the sublevel component of the target's cell reaches the grid's edge
-(a priority flood from the edge), and the estimate is that component at
+(a bisection over the grid's values, one labelling each), and the estimate is that component at
 ``Vd < c*``.  The grid spans the swept coordinates; the others stay at the
 scenario's ``q0``, so with fewer swept coordinates than ``n`` this is the
 estimate's section through that slice.
@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from idapbc.errors import ScenarioError
+from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario
 from idapbc.scenarios._sweep import check_run_count
-from idapbc.sim import STATUS, native_method, realism_options, simulate_batch
+from idapbc.sim import native_method, realism_options, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -74,9 +75,55 @@ class RegionOfAttraction:
 def level_set_estimate(values: np.ndarray, target_index: tuple[int, ...]) -> tuple[float, np.ndarray]:
     """Largest ``c`` whose sublevel component of ``target_index`` stays off the grid edge, and that component.
 
-    A priority flood from the edge: the level of a cell is the smallest
-    possible maximum of ``values`` along a path from the edge to it.
+    The level of a cell is the smallest possible maximum of ``values`` along a
+    path (between face neighbours) from the grid's edge to it; ``c`` is the
+    target's level.  It is one of the values: the smallest ``v`` at which the
+    target is connected to the edge within ``{values <= v}`` (a bisection over
+    the sorted values, each step one labelling of the grid).  The estimate is the
+    target's component of ``{values < c}``.  With NaN values the priority flood
+    from the edge decides instead (:func:`_flood_levels`).
     """
+    values = np.asarray(values, dtype=float)
+    shape = values.shape
+    target_index = tuple(int(i) for i in target_index)
+    if np.isnan(values).any():
+        c = float(_flood_levels(values)[target_index])
+    else:
+        from scipy import ndimage
+
+        structure = ndimage.generate_binary_structure(values.ndim, 1)
+        edge = np.zeros(shape, dtype=bool)
+        for d in range(values.ndim):
+            sl: list[Any] = [slice(None)] * values.ndim
+            sl[d] = [0, shape[d] - 1]
+            edge[tuple(sl)] = True
+
+        def reaches_edge(v: float) -> bool:
+            labels, _ = ndimage.label(values <= v, structure=structure)
+            mine = labels[target_index]
+            return bool(mine) and bool(np.any(labels[edge] == mine))
+
+        levels = np.unique(values[values >= values[target_index]])  # sorted; the largest always reaches the edge
+        lo, hi = 0, levels.size - 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if reaches_edge(float(levels[mid])):
+                hi = mid
+            else:
+                lo = mid + 1
+        c = float(levels[lo])
+    inside = values < c
+    comp = np.zeros(shape, dtype=bool)
+    if inside[target_index]:
+        from scipy import ndimage
+
+        labels, _ = ndimage.label(inside, structure=ndimage.generate_binary_structure(values.ndim, 1))
+        comp = labels == labels[target_index]
+    return c, comp
+
+
+def _flood_levels(values: np.ndarray) -> np.ndarray:
+    """The level of every cell by a priority flood from the edge (the reference of :func:`level_set_estimate`)."""
     shape = values.shape
     level = np.full(shape, np.inf)
     heap: list[tuple[float, tuple[int, ...]]] = []
@@ -100,25 +147,7 @@ def level_set_estimate(values: np.ndarray, target_index: tuple[int, ...]) -> tup
                     if new < level[t]:
                         level[t] = new
                         heapq.heappush(heap, (new, t))
-    c = float(level[target_index])
-    inside = values < c
-    # the connected component of the target within {values < c}
-    comp = np.zeros(shape, dtype=bool)
-    if inside[target_index]:
-        stack = [target_index]
-        comp[target_index] = True
-        while stack:
-            idx = stack.pop()
-            for d in range(len(shape)):
-                for step in (-1, 1):
-                    nb = list(idx)
-                    nb[d] += step
-                    if 0 <= nb[d] < shape[d]:
-                        t = tuple(nb)
-                        if inside[t] and not comp[t]:
-                            comp[t] = True
-                            stack.append(t)
-    return c, comp
+    return level
 
 
 def _parse_grid(model: Any, grid: list[str]) -> list[tuple[int, np.ndarray]]:
@@ -152,6 +181,10 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
                          chunk_size: int = 4096) -> RegionOfAttraction:
     """Simulate every grid point and compute the (2.7) estimate on the same grid.
 
+    The grid runs as one batch on the compiled loop of the scenario's structure, built once per process
+    (:func:`idapbc.scenarios._loop_cache.compiled_scenario`: a second region of the same scenario, or one that
+    differs only in ``[simulation]``, reuses it).
+
     Parameters
     ----------
     scenario : Scenario
@@ -181,20 +214,21 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     tol = float(tol if tol is not None else scenario.config.get("expected", {}).get("final_error_max", 1e-3))
     opts = realism_options(sim)
     params = dict(scenario.config.get("plant", {}).get("params", {})) or None
-    res = simulate_batch(scenario.native, points, None, float(sim.get("t_final", 20.0)), plant_params=params, tol=tol,
+    held = compiled_scenario(scenario)  # the loop of this structure, built once per process
+    res = simulate_batch(held.native, points, None, float(sim.get("t_final", 20.0)), plant_params=params, tol=tol,
                          chunk_size=chunk_size, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
                          atol=sim.get("atol", 1e-10), control_rate=opts["control_rate"], noise=opts["noise"],
                          box=opts["box"], saturate=opts["saturate"], seed=int(sim.get("seed", 0)),
                          method=native_method(sim, batch=True))
     ok = res.converged & (res.metrics["bounds_violation"] <= 0.0)
-    cd = scenario.compiled
-    vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)
+    cd = held.compiled
+    vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)  # per point: NumPy's vector kernels round differently
     target = np.asarray(cd.target)
     t_idx = tuple(int(np.argmin(np.abs(a - target[i]))) for i, a in axes)
     level, comp = level_set_estimate(vd, t_idx)
     return RegionOfAttraction(names=tuple(model.coordinate_names[i] for i, _ in axes), axes=tuple(a for _, a in axes),
                               points=points, converged=ok.reshape(shape), final_error=res.metrics["final_error"].reshape(shape),
                               bounds_violation=res.metrics["bounds_violation"].reshape(shape),
-                              stop_reason=tuple(STATUS[int(s)] for s in res.metrics["status"]), Vd=vd, level=level,
+                              stop_reason=tuple(res.stop_reasons), Vd=vd, level=level,
                               estimate=comp, coords=tuple(model.coordinate_names), target=tuple(float(v) for v in target),
                               units=tuple(model.units.get(model.coordinate_names[i], "") for i, _ in axes))
