@@ -111,12 +111,18 @@ def test_roa_cli_writes_table_plot_and_summary(capsys, tmp_path):
 
 
 def test_sweep_on_an_existing_scheduler_address(tmp_path):
-    from dask.distributed import LocalCluster
+    from dask.distributed import Client, LocalCluster
+
+    from idapbc.scenarios._loop_cache import loop_cache_info
 
     kw = dict(vary=["simulation.q0[0]=3.9:4.1:3"], overrides=SET, chunk_size=1)
     sweep("planar-ucdr", out=tmp_path / "a", **kw)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         remote = sweep("planar-ucdr", out=tmp_path / "b", scheduler=cluster.scheduler_address, **kw)
+        with Client(cluster) as client:  # each worker built its loop once and kept it between its chunks
+            infos = list(client.run(loop_cache_info).values())
+    assert all(i["builds"] <= 1 for i in infos) and sum(i["builds"] + i["hits"] for i in infos) == 3
+    assert sum(i["hits"] for i in infos) >= 1
     assert remote["runs"] == 3 and remote["chunks"] == 3
     assert same(pq.read_table(tmp_path / "a" / "results.parquet").to_pydict(),
                 pq.read_table(tmp_path / "b" / "results.parquet").to_pydict())
@@ -157,3 +163,120 @@ def test_sweep_converged_tol_is_an_option_and_printed(capsys, tmp_path):
     assert rep["converged_tol"] == 1e-12 and rep["converged"] == 0 and rep["runs"] == 2
     assert main([*args, "--converged-tol", "-1"]) == 2
     assert "--converged-tol -1" in capsys.readouterr().err
+
+
+# issue 15: one compiled loop per process, chunks sized by the sweep, columnar tables
+
+
+def _table(out, fmt="parquet"):
+    return pq.read_table(out / "results.parquet").to_pydict() if fmt == "parquet" else None
+
+
+def test_sweep_rows_equal_simulate_batch_and_single_runs(tmp_path):
+    """Every row of a sweep is the run simulate_batch (and a single DOP853 run) gives for the same parameters."""
+    from idapbc.scenarios._sweep import table_columns
+    from idapbc.sim import METRICS, simulate_batch
+
+    sample = ["simulation.q0[0]=uniform(3.7,4.3)", "simulation.q0[1]=uniform(-2.3,-1.7)", "plant.params.m=normal(2.0,0.05)"]
+    s = sweep("planar-ucdr", sample=sample, samples=40, seed=7, overrides=SET, out=tmp_path, chunk_size=16)
+    assert s["runs"] == 40 and s["chunks"] == 3
+    table = _table(tmp_path)
+    keys, rows = sweep_runs([], [parse_sample(x) for x in sample], samples=40, seed=7)
+    assert list(table) == table_columns(keys) and table["run"] == list(range(40))
+    assert np.array_equal(np.column_stack([table[k] for k in keys]), rows)
+    sc = load_scenario("planar-ucdr", SET)
+    q0 = np.tile(np.array(sc.config["simulation"]["q0"]), (40, 1))
+    q0[:, :2] = rows[:, :2]
+    res = simulate_batch(sc.native, q0, None, 6.0, plant_params={"m": rows[:, 2]}, samples=61)
+    for m in METRICS:
+        if m != "status":
+            assert np.array_equal(table[m], res.metrics[m], equal_nan=True), m
+    assert table["stop_reason"] == res.stop_reasons and table["converged"] == res.converged.tolist()
+    for i in (0, 17, 39):
+        one = sc.native.run(q0[i], None, 6.0, plant_params={"m": rows[i, 2]}, method="dop853", samples=61)
+        assert table["final_error"][i] == one.metrics["final_error"] and table["stop_reason"][i] == one.metrics["stop_reason"]
+        assert table["Hd_initial"][i] == pytest.approx(one.metrics["Hd_initial"], rel=1e-12)
+
+
+def test_one_compiled_loop_per_process_and_structure():
+    """Chunks, sweeps and regions of attraction of one scenario structure share one loop; [simulation] keys
+    (here t_final, a non-batched key) do not make a new one; a design key does, once per value."""
+    from idapbc.scenarios._loop_cache import clear_loop_cache, loop_cache_info, structural_identity
+
+    clear_loop_cache()
+    kw = dict(vary=["simulation.t_final=4:6:2", "simulation.q0[0]=3.9:4.1:5"], overrides=SET, chunk_size=2)
+    first = sweep("planar-ucdr", **kw)
+    assert first["chunks"] == 5 and first["runs"] == 10
+    assert loop_cache_info()["builds"] == 1
+    sweep("planar-ucdr", **kw)
+    region_of_attraction(load_scenario("planar-ucdr", ["simulation.t_final=4"]), ["x=3.9:4.1:2"])
+    info = loop_cache_info()
+    assert info["builds"] == 1 and info["hits"] >= 3  # one request per group of runs: t_final 4 and 6, twice, and the roa
+    sweep("planar-ucdr", vary=["design.gains.k3=0.1:0.2:2"], overrides=SET, chunk_size=1)
+    assert loop_cache_info()["builds"] == 2  # k3 = 0.1 is the scenario's own value: only k3 = 0.2 is new
+    a, b = load_scenario("planar-ucdr", SET), load_scenario("planar-ucdr", ["design.gains.k3=0.2"])
+    assert structural_identity(a) == structural_identity(load_scenario("planar-ucdr", ["plant.params.m=2.5"]))
+    assert structural_identity(a) != structural_identity(b)
+
+
+def test_chunks_run_together_in_process_resume_and_progress(tmp_path, capsys):
+    out = tmp_path / "sw"
+    kw = dict(vary=["simulation.q0[0]=3.8:4.2:5", "simulation.q0[1]=-2.2:-1.8:2"], overrides=SET, out=out)
+    first = sweep("planar-ucdr", chunk_size=2, progress=True, **kw)
+    err = capsys.readouterr().err
+    assert "sweep" in err and "5/5" in err and "chunk" in err
+    table = _table(out)
+    for lost in (0, 2, 4):  # pending chunks that are not neighbours run in one batch and split back
+        (out / "chunks" / f"chunk-{lost:05d}.parquet").unlink()
+    again = sweep("planar-ucdr", **kw)  # no chunk size: the directory's (2), not the default
+    assert again["chunks"] == 5 and again["resumed_chunks"] == 2 and again["computed_runs"] == 6
+    assert same(_table(out), table) and again["metrics"] == first["metrics"]
+    one = sweep("planar-ucdr", vary=kw["vary"], overrides=SET)  # default chunking: one chunk
+    assert one["chunks"] == 1 and one["metrics"] == first["metrics"]
+
+
+def test_auto_chunk_size_is_sized_by_the_sweep():
+    from idapbc.scenarios._sweep import auto_chunk_size
+
+    assert [auto_chunk_size(n) for n in (1, 4000, 20_000, 10**6)] == [256, 256, 1250, 4096]
+    with pytest.raises(ScenarioError, match="positive integer"):
+        sweep("planar-ucdr", vary=["simulation.q0[0]=3.9:4.1:2"], chunk_size=0)
+
+
+def test_columnar_tables_encode_as_the_row_writer_did():
+    """CSV fields are repr() of floats and str() of the rest, as the per-row writer wrote them; both formats
+    decode back to the same columns."""
+    from idapbc.scenarios._sweep import _decode, encode_table
+
+    table = {"run": np.array([0, 1, 2, 3], dtype=np.int64),
+             "x": np.array([0.1, -0.0, 1e-5, 1e16]), "converged": np.array([True, False, True, False]),
+             "stop_reason": np.array(["completed", "left_box", "completed", "cable_slack"], dtype=object),
+             "settling_time": np.array([np.nan, np.inf, 2.5, 1 / 3])}
+    rows = [[table[c][i].item() if isinstance(table[c][i], np.generic) else table[c][i] for c in table] for i in range(4)]
+    expected = "run,x,converged,stop_reason,settling_time\n" + "".join(
+        ",".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n" for row in rows)
+    assert encode_table(table, "csv").decode() == expected
+    assert encode_table({k: v.tolist() for k, v in table.items()}, "csv").decode() == expected  # lists too
+    for fmt in ("csv", "parquet"):
+        back = _decode(encode_table(table, fmt), fmt)
+        assert list(back) == list(table) and same(back, table) and back["run"].dtype == np.int64
+
+
+def test_level_set_estimate_equals_the_priority_flood():
+    from idapbc.scenarios._roa import _flood_levels
+
+    rng = np.random.default_rng(11)
+    for shape in [(9,), (7, 6), (4, 5, 3), (1, 6), (8, 8)]:
+        for plateau in (False, True):
+            v = rng.normal(size=shape)
+            v = np.round(v * 2) / 2 if plateau else v
+            target = tuple(int(rng.integers(0, s)) for s in shape)
+            c, comp = level_set_estimate(v, target)
+            assert c == _flood_levels(v)[target]
+            if v[target] < c:
+                assert comp[target] and not np.any(comp & (v >= c))
+            else:
+                assert not comp.any()
+    v = np.ones((5, 5))
+    v[1, 1] = np.nan  # NaN values: the flood decides
+    assert level_set_estimate(v, (2, 2))[0] == 1.0

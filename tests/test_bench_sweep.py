@@ -1,0 +1,22 @@
+"""benchmarks/bench_sweep.py runs on a tiny size (--quick) and prints its figures as one strict JSON object."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_sweep.py"
+
+
+def test_bench_sweep_quick(capsys):
+    spec = importlib.util.spec_from_file_location("bench_sweep", _PATH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--quick"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] and len(report["sizes"]) == 1
+    size = report["sizes"][0]
+    assert size["runs"] == 60 and size["same_converged"] and size["same_final_error_statistics"]
+    for key in ("sweep_cli_in_process_throughput_per_s_median", "sweep_cli_in_process_end_to_end_runs_per_s_median",
+                "simulate_batch_runs_per_s_median", "ratio_sweep_to_simulate_batch_median",
+                "cpu_ratio_simulate_batch_to_sweep_cli_median", "subprocess_wall_s", "subprocess_end_to_end_runs_per_s"):
+        assert size[key] > 0, key
