@@ -238,7 +238,7 @@ def test_chunks_run_together_in_process_resume_and_progress(tmp_path, capsys):
 def test_auto_chunk_size_is_sized_by_the_sweep():
     from idapbc.scenarios._sweep import auto_chunk_size
 
-    assert [auto_chunk_size(n) for n in (1, 4000, 20_000, 10**6)] == [256, 256, 1250, 4096]
+    assert [auto_chunk_size(n) for n in (1, 4000, 8192, 20_000, 10**6)] == [256, 256, 512, 1024, 4096]
     with pytest.raises(ScenarioError, match="positive integer"):
         sweep("planar-ucdr", vary=["simulation.q0[0]=3.9:4.1:2"], chunk_size=0)
 

@@ -26,6 +26,7 @@ import json
 import re
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -384,18 +385,20 @@ MIN_CHUNK, MAX_CHUNK, CHUNKS = 256, 4096, 16
 
 
 def auto_chunk_size(runs: int) -> int:
-    """Runs per chunk when none is given: the sweep in about :data:`CHUNKS` chunks (progress, checkpoints and Dask
-    balance), each of :data:`MIN_CHUNK` to :data:`MAX_CHUNK` runs.  It depends on the sweep's size only, so a
+    """Runs per chunk when none is given: the sweep in :data:`CHUNKS` to ``2 * CHUNKS`` chunks (progress,
+    checkpoints and Dask balance), a power of two from :data:`MIN_CHUNK` to :data:`MAX_CHUNK` runs, so that
+    in-process batches of :data:`BATCH_RUNS` runs are whole chunks.  It depends on the sweep's size only, so a
     resumed sweep finds its chunks again."""
-    return int(min(MAX_CHUNK, max(MIN_CHUNK, -(-runs // CHUNKS))))
+    per = max(1, -(-runs // CHUNKS))
+    return int(min(MAX_CHUNK, max(MIN_CHUNK, 1 << (per.bit_length() - 1))))
 
 
 def _summary(table: Mapping[str, Any], wall: float, computed: int) -> dict[str, Any]:
     runs = int(len(table.get("run", ())))
-    reasons, counts = np.unique(np.asarray(table.get("stop_reason", ()), dtype=str), return_counts=True)
+    reasons = Counter(np.asarray(table.get("stop_reason", ()), dtype=object).tolist())
     out: dict[str, Any] = {"runs": runs, "converged": int(np.count_nonzero(np.asarray(table.get("converged", ()), dtype=bool))),
                            "wall_s": wall, "computed_runs": computed, "throughput_per_s": computed / wall if wall > 0 else None,
-                           "stop_reasons": {str(r): int(c) for r, c in zip(reasons, counts, strict=True)}, "metrics": {}}
+                           "stop_reasons": {str(r): int(reasons[r]) for r in sorted(reasons)}, "metrics": {}}
     for m in METRICS:
         if m == "status" or m not in table:
             continue

@@ -143,7 +143,8 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     mets, trajs = [], []
     for first in range(0, B, chunk_size):
         sl = slice(first, min(B, first + chunk_size))
-        seeds = [[int(seed), int(ids[i])] for i in range(sl.start, sl.stop)]
+        # noise seeds (used only with measurement noise)
+        seeds = None if noise is None else [[int(seed), int(ids[i])] for i in range(sl.start, sl.stop)]
         met, traj = loop.run_batch(x0[sl], theta[sl], t_final, samples=samples, keep=keep, rtol=rtol, atol=atol,
                                    control_rate=control_rate, noise=noise, seeds=seeds, box=box, saturate=saturate,
                                    method=method)
