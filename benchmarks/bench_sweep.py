@@ -12,6 +12,8 @@ Monte Carlo sweep of planar-ucdr (20 s, rtol 1e-8, DOP853) over ``q0[0]``,
   same compiled loop (N over its wall time);
 * their ratio (median of the per-repeat ratios; 1.0 = the sweep loses nothing), and the ratio of the
   process CPU times (the batch's over the whole CLI call's), steadier than wall times on a shared machine;
+* the sweep's kernel share: the fraction of its chunks' wall time spent in ``NativeLoop.run_batch`` (one
+  instrumented call; 1 - share is what the sweep adds around the kernel, whatever the machine's load);
 * once, end to end: the same command in a new process (``python -m idapbc``):
   its wall time, including imports, design, certificate and the loop load.
 
@@ -70,6 +72,28 @@ def batch_inputs(runs: int, overrides: list[str]):
     return sc, q0, params, float(sim.get("t_final", 20.0))
 
 
+@contextlib.contextmanager
+def kernel_clock():
+    """Seconds spent in :meth:`NativeLoop.run_batch` (the kernel calls and their set-up) while the block runs."""
+    from idapbc.sim import NativeLoop
+
+    spent = [0.0]
+    original = NativeLoop.run_batch
+
+    def timed(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        start = time.perf_counter()
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            spent[0] += time.perf_counter() - start
+
+    NativeLoop.run_batch = timed  # type: ignore[method-assign]
+    try:
+        yield spent
+    finally:
+        NativeLoop.run_batch = original  # type: ignore[method-assign]
+
+
 def measure(runs: int, repeat: int, overrides: list[str]) -> dict:
     from idapbc.sim import simulate_batch
 
@@ -102,6 +126,9 @@ def measure(runs: int, repeat: int, overrides: list[str]) -> dict:
         batch_tp.append(tp)
         ratios.append(rep["throughput_per_s"] / tp)
         cpu_ratios.append(batch_cpu / cpu)
+    with kernel_clock() as spent:  # one more call, instrumented: the share of the chunks' time in the kernel
+        rep_k, _, _ = cli_in_process(argv)
+    kernel_share = spent[0] / rep_k["wall_s"]
     env = dict(os.environ)
     start = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "idapbc", *argv], capture_output=True, text=True, env=env, check=False)
@@ -117,6 +144,7 @@ def measure(runs: int, repeat: int, overrides: list[str]) -> dict:
         "ratio_sweep_to_simulate_batch_median": statistics.median(ratios),
         "ratio_sweep_to_simulate_batch_all": ratios,
         "cpu_ratio_simulate_batch_to_sweep_cli_median": statistics.median(cpu_ratios),
+        "sweep_kernel_share": kernel_share,
         "sweep_chunks": rep["chunks"],
         "subprocess_wall_s": sub_wall,
         "subprocess_throughput_per_s": sub["throughput_per_s"],

@@ -18,5 +18,6 @@ def test_bench_sweep_quick(capsys):
     assert size["runs"] == 60 and size["same_converged"] and size["same_final_error_statistics"]
     for key in ("sweep_cli_in_process_throughput_per_s_median", "sweep_cli_in_process_end_to_end_runs_per_s_median",
                 "simulate_batch_runs_per_s_median", "ratio_sweep_to_simulate_batch_median",
-                "cpu_ratio_simulate_batch_to_sweep_cli_median", "subprocess_wall_s", "subprocess_end_to_end_runs_per_s"):
+                "cpu_ratio_simulate_batch_to_sweep_cli_median", "sweep_kernel_share", "subprocess_wall_s",
+                "subprocess_end_to_end_runs_per_s"):
         assert size[key] > 0, key
