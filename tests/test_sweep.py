@@ -168,8 +168,8 @@ def test_sweep_converged_tol_is_an_option_and_printed(capsys, tmp_path):
 # issue 15: one compiled loop per process, chunks sized by the sweep, columnar tables
 
 
-def _table(out, fmt="parquet"):
-    return pq.read_table(out / "results.parquet").to_pydict() if fmt == "parquet" else None
+def _table(out):
+    return pq.read_table(out / "results.parquet").to_pydict()
 
 
 def test_sweep_rows_equal_simulate_batch_and_single_runs(tmp_path):
@@ -233,6 +233,25 @@ def test_chunks_run_together_in_process_resume_and_progress(tmp_path, capsys):
     assert same(_table(out), table) and again["metrics"] == first["metrics"]
     one = sweep("planar-ucdr", vary=kw["vary"], overrides=SET)  # default chunking: one chunk
     assert one["chunks"] == 1 and one["metrics"] == first["metrics"]
+
+
+def test_slow_batches_are_one_chunk_each(monkeypatch, tmp_path):
+    """A batch holds about BATCH_SECONDS of work at the measured rate: with none, every chunk is its own batch
+    (the progress bar moves chunk by chunk), with the same results."""
+    import idapbc.scenarios._sweep as sw
+
+    calls = []
+    run = sw.run_chunk
+    monkeypatch.setattr(sw, "run_chunk", lambda spec: calls.append(len(spec["index"])) or run(spec))
+    kw = dict(vary=["simulation.q0[0]=3.8:4.2:5"], overrides=SET, chunk_size=2)
+    sweep("planar-ucdr", **kw)  # the loop is built (when this test runs alone, the build slows the first batch)
+    calls.clear()
+    fast = sweep("planar-ucdr", **kw)
+    assert calls == [2, 3]  # the first chunk alone, then the rest together
+    calls.clear()
+    monkeypatch.setattr(sw, "BATCH_SECONDS", 0.0)
+    slow = sweep("planar-ucdr", **kw)
+    assert calls == [2, 2, 1] and slow["metrics"] == fast["metrics"] and slow["chunks"] == 3
 
 
 def test_auto_chunk_size_is_sized_by_the_sweep():

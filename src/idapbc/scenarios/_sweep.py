@@ -381,6 +381,7 @@ def _digest(scenario: str, overrides: Sequence[str], keys: Sequence[str], rows: 
 
 
 BATCH_RUNS = 4096  # runs per kernel call in process (simulate_batch's chunk): consecutive chunks run together
+BATCH_SECONDS = 2.0  # ... for about this long at most, so that the progress bar moves
 MIN_CHUNK, MAX_CHUNK, CHUNKS = 256, 4096, 16
 
 
@@ -431,7 +432,8 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     chunk_size : int, optional
         Runs per chunk (the unit of checkpoints, progress and Dask tasks).  Default: the chunk size of the
         sweep in ``out`` when resuming, else :func:`auto_chunk_size` (sized by the sweep).  In process,
-        consecutive chunks run in one kernel batch of up to :data:`BATCH_RUNS` runs.
+        consecutive chunks run in one kernel batch of up to :data:`BATCH_RUNS` runs (and about
+        :data:`BATCH_SECONDS` of work, so the progress bar moves).
     scheduler : address of a running Dask scheduler, optional
     workers : int, optional
         Start a local Dask cluster with this many worker processes.  Each worker keeps the compiled loop
@@ -519,16 +521,22 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
 
 def _run_in_process(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, dict[str, np.ndarray]], None], bar: Any,
                     batch_runs: int) -> None:
-    """Run the chunks in order, consecutive ones together in batches of up to ``batch_runs`` runs (one
-    :func:`run_chunk` each, its table split back into the chunks' tables)."""
+    """Run the chunks in order, consecutive ones together (one :func:`run_chunk` each, its table split back into
+    the chunks' tables).
+
+    A batch holds up to ``batch_runs`` runs and about :data:`BATCH_SECONDS` of work at the rate measured on
+    the batches before (the first batch is one chunk), so the progress bar moves on slow scenarios too; it
+    always holds at least one chunk.  Batching does not change the results (each run is independent).
+    """
     pending = list(specs.items())
-    first = 0
+    first, limit = 0, 0  # the first batch: one chunk (its rate sizes the next ones)
     while first < len(pending):
         last, runs = first + 1, len(pending[first][1]["index"])
-        while last < len(pending) and runs + len(pending[last][1]["index"]) <= batch_runs:
+        while last < len(pending) and runs + len(pending[last][1]["index"]) <= limit:
             runs += len(pending[last][1]["index"])
             last += 1
         group = pending[first:last]
+        start = time.perf_counter()
         if len(group) == 1:
             finish(group[0][0], run_chunk(group[0][1]))
         else:
@@ -540,6 +548,8 @@ def _run_in_process(specs: Mapping[int, dict[str, Any]], finish: Callable[[int, 
                 size = len(s["index"])
                 finish(i, {k: v[at:at + size] for k, v in table.items()})
                 at += size
+        rate = runs / max(time.perf_counter() - start, 1e-9)
+        limit = int(min(batch_runs, rate * BATCH_SECONDS))
         bar.update(len(group))
         first = last
 
