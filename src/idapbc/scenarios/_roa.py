@@ -26,7 +26,7 @@ from idapbc.errors import ScenarioError
 from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario
 from idapbc.scenarios._sweep import check_run_count
-from idapbc.sim import native_method, realism_options, simulate_batch
+from idapbc.sim import SimOptions, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -212,14 +212,10 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     for (i, _), m in zip(axes, mesh, strict=True):
         points[:, i] = m.ravel()
     tol = float(tol if tol is not None else scenario.config.get("expected", {}).get("final_error_max", 1e-3))
-    opts = realism_options(sim)
     params = dict(scenario.config.get("plant", {}).get("params", {})) or None
     held = compiled_scenario(scenario)  # the loop of this structure, built once per process
-    res = simulate_batch(held.native, points, None, float(sim.get("t_final", 20.0)), plant_params=params, tol=tol,
-                         chunk_size=chunk_size, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
-                         atol=sim.get("atol", 1e-10), control_rate=opts["control_rate"], noise=opts["noise"],
-                         box=opts["box"], saturate=opts["saturate"], seed=int(sim.get("seed", 0)),
-                         method=native_method(sim, batch=True))
+    res = simulate_batch(held.native, points, None, plant_params=params, tol=tol, chunk_size=chunk_size,
+                         options=SimOptions.from_table(sim))
     ok = res.converged & (res.metrics["bounds_violation"] <= 0.0)
     cd = held.compiled
     vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)  # per point: NumPy's vector kernels round differently

@@ -38,7 +38,7 @@ from idapbc.errors import ScenarioError, check_memory
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario, load_scenario
-from idapbc.sim import METRICS, STATUS, atomic_write_bytes, json_safe, native_method, realism_options, simulate_batch
+from idapbc.sim import METRICS, STATUS, SimOptions, atomic_write_bytes, json_safe, simulate_batch
 
 __all__ = ["SweepSpec", "auto_chunk_size", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs", "table_columns"]
 
@@ -255,12 +255,9 @@ def run_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
         for name, value in dict(sc.config.get("plant", {}).get("params", {})).items():
             params.setdefault(name, np.full(members.size, value))
         tol = float(spec.get("converged_tol", sc.config.get("expected", {}).get("final_error_max", 1e-3)))
-        opts = realism_options(sim)
-        res = simulate_batch(loop, q0, p0, float(sim.get("t_final", 20.0)), plant_params=params or None, tol=tol,
-                             samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                             control_rate=opts["control_rate"], noise=opts["noise"], box=opts["box"],
-                             saturate=opts["saturate"], seed=int(spec.get("seed", 0)), run_ids=index[members],
-                             method=native_method(sim, batch=True))
+        options = SimOptions.from_table(sim).replace(seed=int(spec.get("seed", 0)))  # the sweep's seed
+        res = simulate_batch(loop, q0, p0, plant_params=params or None, tol=tol, run_ids=index[members],
+                             options=options)
         part = {"run": index[members], **{k: rows[members, j] for j, k in enumerate(keys)},
                 "converged": np.asarray(res.converged, dtype=bool),
                 "stop_reason": _STOP_NAMES[res.metrics["status"].astype(np.int64)]}
