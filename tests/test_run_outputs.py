@@ -117,3 +117,21 @@ def test_deferred_monitors_are_computed_on_first_read():
     tr = sc.native.run([4.0, -2.0, 0.0], None, 2.0)
     assert "monitors" in tr.deferred and tr.monitor("nu_norm").shape == tr.t.shape
     assert tr.monitors.shape == (len(tr.t), len(tr.monitor_names)) and tr.deferred == ()
+
+
+def test_switch_inside_a_step_is_found_by_both_integrators(capsys):
+    """vtol-two-phase: the switch margin is negative only on [3.4426, ~3.465] s, shorter than a DOP853 step; the
+    margins are also probed inside each step, so the native DOP853 and SciPy's switch at the same time."""
+    from idapbc.cli import main
+
+    sc = load_scenario("vtol-two-phase", ["simulation.t_final=8.0", "simulation.samples=801"])
+    nat = sc.native.run([20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="dop853", rtol=1e-9, atol=1e-11, samples=801)
+    ref = simulate(sc.controller, [20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="DOP853", rtol=1e-9, atol=1e-11,
+                   samples=801)
+    assert nat.monitor("t_switch")[-1] == pytest.approx(3.44258814, abs=1e-6)
+    assert nat.monitor("t_switch")[-1] == pytest.approx(ref.monitor("t_switch")[-1], abs=1e-8)
+    assert np.max(np.abs(np.c_[nat.q, nat.p] - np.c_[ref.q, ref.p])) < 1e-5
+    # the text summary prints list-valued limits and the measured values
+    assert main(["run", "vtol-two-phase", "--set", "simulation.t_final=8"]) in (0, 1)
+    out = capsys.readouterr().out
+    assert "expected input_min [-0.19, -10]:" in out and "expected monitor_max.t_switch 10: ok (measured 3.44259)" in out

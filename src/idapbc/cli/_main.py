@@ -56,6 +56,18 @@ def report(traj: Trajectory) -> dict[str, Any]:
     return _strict(out)
 
 
+def _fmt_value(v: Any) -> str:
+    """A limit or a measured value of an expectation: a number, a string, or a list of them."""
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return str(v)
+    try:
+        return f"{float(v):g}"
+    except (TypeError, ValueError):
+        return str(v)
+
+
 def _fmt_vec(names: Sequence[str], values: Sequence[float]) -> str:
     return ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, values, strict=True))
 
@@ -88,7 +100,8 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
         lines.append(f"  final cable lengths = [{', '.join(f'{v:.6g}' for v in m['final_lengths'])}]")
     lines.append(f"  Hd: {m['Hd_initial']:.6g} -> {m['Hd_final']:.6g} (largest increase {m['Hd_max_increase']:.2e})")
     for name, e in m.get("expectations", {}).items():
-        lines.append(f"  expected {name} {e['limit']:g}: {'ok' if e['ok'] else 'NOT MET'}")
+        value = f" (measured {_fmt_value(e['value'])})" if "value" in e else ""
+        lines.append(f"  expected {name} {_fmt_value(e['limit'])}: {'ok' if e['ok'] else 'NOT MET'}{value}")
     lines.append("timings: " + ", ".join(f"{k} = {v:.3f} s" for k, v in t.items()))
     lines.append("result: " + ("ok" if run_status(traj) == EXIT_OK else
                                "FAILED (" + ", ".join([f"stopped: {stop}"] * (stop != "completed")

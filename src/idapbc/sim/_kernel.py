@@ -595,6 +595,9 @@ def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
+SWITCH_PROBES = 4  # mode switches: the margins are also checked at s = 1/4, 1/2, 3/4 of each step (the interpolant)
+
+
 @nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def crossings(now, old, nsw, flags):
     """Flags (1.0) of the mode switches whose margin went from >= 0 (``old``) to < 0 (``now``); whether any did."""
@@ -809,13 +812,30 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
         s_sw = 1.0
         if nsw > 0:
             switch(t_new, y_new, w, sw_new)
-            if crossings(sw_new, sw_old, nsw, sw_flags):
+            hit = crossings(sw_new, sw_old, nsw, sw_flags)
+            b_s = 1.0
+            armed = False
+            for k in range(nsw):
+                armed = armed or sw_old[k] >= 0.0
+            if not hit and armed:  # a dip below 0 that begins and ends inside the step: probe the interpolant
+                if not have_dense:
+                    prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
+                    nfev += D8_NSE - D8_NS - 1
+                    have_dense = True
+                for j in range(1, SWITCH_PROBES):
+                    s_p = j / SWITCH_PROBES
+                    interpolate(method, y, K, F, h, s_p, ytmp)
+                    switch(t + s_p * h, ytmp, w, sw_mid)
+                    if crossings(sw_mid, sw_old, nsw, sw_flags):
+                        hit = True
+                        b_s = s_p
+                        break
+            if hit:
                 if not have_dense:
                     prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
                     nfev += D8_NSE - D8_NS - 1
                     have_dense = True
                 a_s = 0.0
-                b_s = 1.0
                 for _ in range(60):
                     mid = 0.5 * (a_s + b_s)
                     interpolate(method, y, K, F, h, mid, ytmp)

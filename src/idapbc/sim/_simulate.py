@@ -30,6 +30,7 @@ __all__ = ["simulate"]
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 _SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 _IVP_OWN = ("t_eval", "events", "dense_output", "vectorized", "args")  # set by simulate itself
+SWITCH_PROBES = 4  # mode switches are also checked at 1/4, 1/2, 3/4 of each step (idapbc.sim._kernel.SWITCH_PROBES)
 _DEFAULTS = {"t_final": 20.0, "method": "DOP853", "rtol": 1e-8, "atol": 1e-10, "samples": None, "control_rate": None,
              "noise": None, "seed": None, "box": None, "saturate": True}
 
@@ -393,8 +394,16 @@ def _segment_modes(fun: Callable[[float, np.ndarray], np.ndarray], events: Seque
         fired_ev = (g_new < 0.0) & (g_old >= 0.0)
         fired_sw = (s_new < 0.0) & (s_old >= 0.0)
         stop = None
+        b_end = solver.t
+        if not fired_sw.any() and (s_old >= 0.0).any():  # a dip that begins and ends inside the step (as natively)
+            for probe in range(1, SWITCH_PROBES):
+                t_p = t_prev + (probe / SWITCH_PROBES) * (solver.t - t_prev)
+                if ((np.asarray(modes.switch_margins(t_p, dense(t_p)), dtype=float) < 0.0) & (s_old >= 0.0)).any():
+                    fired_sw = np.ones_like(fired_sw)
+                    b_end = t_p
+                    break
         if fired_ev.any() or fired_sw.any():
-            a, b = t_prev, solver.t
+            a, b = t_prev, b_end
             for _ in range(60):
                 mid = 0.5 * (a + b)
                 g_m, s_m = margins(mid, dense(mid))
