@@ -95,8 +95,9 @@ def uses_projection(model: MechanicalModel) -> bool:
 
 
 def target_from_lengths(model: MechanicalModel, lengths: Sequence[float]) -> np.ndarray:
-    """q* from desired cable lengths: the settled pose (forward kinematics, stable, tensions > 0)."""
-    return statics(model).forward_kinematics(lengths).q
+    """q* from desired cable lengths: the settled pose (forward kinematics, stable, tensions > 0; kept in the cache
+    directory, see :meth:`~idapbc.model.Statics.forward_kinematics`)."""
+    return statics(model).forward_kinematics(lengths, cache=True).q
 
 
 def _target(model: MechanicalModel, target: Sequence[float | None] | None, target_lengths: Sequence[float] | None) -> np.ndarray:
@@ -193,7 +194,12 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
     """
     if "cable_lengths" not in model.outputs:
         raise DesignError(f"model {model.name!r} has no cable lengths: prop6 needs a cable robot")
-    q_star = _target(model, target, target_lengths)
+    if target_lengths is not None and target is None:  # the settled pose carries l(q*) and the static tensions
+        pose = statics(model).forward_kinematics(target_lengths, cache=True)
+        q_star, ld, u = pose.q, pose.lengths, pose.tensions
+    else:
+        q_star = _target(model, target, target_lengths)
+        ld, u = statics(model).lengths(q_star), statics(model).tensions(q_star)
     lengths = list(model.outputs["cable_lengths"])
     k = np.asarray(gains, dtype=float)
     k = np.full(len(lengths), float(k)) if k.ndim == 0 else k
@@ -201,7 +207,6 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
         raise DesignError(f"gains has {k.size} entries, expected 1 or {len(lengths)} (one per cable)")
     if not np.all(np.isfinite(k)) or np.any(k <= 0):
         raise DesignError(f"gains must be positive and finite, got {k.tolist()}")
-    ld = statics(model).lengths(q_star)
     F = sp.symbols(f"F1:{len(lengths) + 1}", real=True)
     phi = sum(sp.Float(ki, 17) * sp.log(sp.cosh(Fi - sp.Float(li, 17))) for ki, Fi, li in zip(k, F, ld, strict=True))
     Vd = compose(phi, F, lengths)
@@ -209,7 +214,6 @@ def prop6_design(model: MechanicalModel, target: Sequence[float | None] | None =
                                  "prop6": _check_6_30, "prefer_structural": True}
     if uses_projection(model):
         structure["residuals"] = "projected"
-    u = statics(model).tensions(q_star)
     constants = {f"l{i + 1}d": float(v) for i, v in enumerate(ld)}
     constants.update({f"T{i + 1}*": float(v) for i, v in enumerate(u)})
     d = Design(model=model, target=tuple(q_star), Md=model.M, Vd=Vd, J2=None, Kv=Kv, method="prop6",

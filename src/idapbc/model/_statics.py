@@ -16,16 +16,21 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import sympy as sp
-from scipy import optimize
 
+from idapbc._io import atomic_write_bytes, cache_dir
 from idapbc.errors import EquilibriumError, ModelError
-from idapbc.expr import numpy_function
+from idapbc.expr import fingerprint, numpy_function
 from idapbc.model._mechanical import MechanicalModel
 
 __all__ = ["Pose", "Statics", "WorkspaceMap", "aras_theta", "statics"]
@@ -194,18 +199,51 @@ class Statics:
 
     # ------------------------------------------------------------ forward kinematics
     def forward_kinematics(self, lengths: Sequence[float], q0: Sequence[float] | None = None, *,
-                           starts: int = 12, seed: int = 0, tol: float = 1e-9) -> Pose:
+                           starts: int = 12, seed: int = 0, tol: float = 1e-9, cache: bool = False) -> Pose:
         """The pose a suspended robot settles in with cable lengths ``l_d``.
 
         Minimises ``V`` subject to ``l(q) = l_d`` (SLSQP from ``q0`` and from
         seeded starts in the model's domain), keeps the solutions that are
         stable with positive tensions and returns the one of lowest ``V``.
 
+        With ``cache``, a pose found before for the same model (every field), arguments, library versions and
+        source of the model and expression packages is read from :func:`idapbc._io.cache_dir` (bit for bit the
+        pose computed then: a pure function of those), and a new one is kept there.
+
         Raises
         ------
         EquilibriumError
             If no stable pose with positive tensions exists for ``l_d``.
         """
+        if not cache:
+            return self._forward_kinematics(lengths, q0, starts=starts, seed=seed, tol=tol)
+        path = None
+        try:
+            path = cache_dir() / f"idapbc_fk_{self._fk_key(lengths, q0, starts, seed, tol)}.json"
+            pose = _read_pose(path)
+        except (TypeError, ValueError, OverflowError):  # lengths that are not numbers: the solver says what is wrong
+            pose = None
+        if pose is not None:
+            return pose
+        pose = self._forward_kinematics(lengths, q0, starts=starts, seed=seed, tol=tol)
+        if path is not None:
+            _write_pose(path, pose)
+        return pose
+
+    def _fk_key(self, lengths: Sequence[float], q0: Sequence[float] | None, starts: int, seed: int, tol: float) -> str:
+        import scipy
+
+        args = [[float(v).hex() for v in np.asarray(lengths, dtype=float).reshape(-1)],
+                None if q0 is None else [float(v).hex() for v in np.asarray(q0, dtype=float).reshape(-1)],
+                int(starts), int(seed), float(tol).hex()]
+        parts = [sys.version, sp.__version__, np.__version__, scipy.__version__, _source_digest(),
+                 fingerprint(self.model), json.dumps(args)]
+        return hashlib.sha256("\x00".join(parts).encode()).hexdigest()[:24]
+
+    def _forward_kinematics(self, lengths: Sequence[float], q0: Sequence[float] | None, *,
+                            starts: int, seed: int, tol: float) -> Pose:
+        from scipy import optimize
+
         if not self.has_lengths:
             raise ModelError(f"model {self.model.name!r} has no cable lengths: forward kinematics needs a cable robot")
         ld = np.asarray(lengths, dtype=float)
@@ -254,6 +292,8 @@ class Statics:
             qq, uu = z[:n], z[n:]
             return np.concatenate([self.grad_V(qq) + self.length_jacobian(qq).T @ uu, self.lengths(qq) - ld])
 
+        from scipy import optimize
+
         sol = optimize.least_squares(kkt, np.concatenate([q, u]), xtol=1e-15, ftol=1e-15, gtol=1e-15)
         return sol.x[:n] if np.linalg.norm(kkt(sol.x)) <= np.linalg.norm(kkt(np.concatenate([q, u]))) else q
 
@@ -271,6 +311,8 @@ class Statics:
             with np.errstate(all="ignore"):
                 r = self.residual_vector(q)
             return np.where(np.isfinite(r), r, 1e6)
+
+        from scipy import optimize
 
         sol = optimize.least_squares(fun, z0, xtol=1e-13, ftol=1e-13, gtol=1e-13)
         q = base.copy()
@@ -363,8 +405,54 @@ class Statics:
         if self.model.m <= self.model.n:
             return self.tensions(q)
         bnds = [(float(a) if np.isfinite(a) else None, float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi, strict=True)]
+        from scipy import optimize
+
         res = optimize.linprog(np.ones(self.model.m), A_eq=G, b_eq=g, bounds=bnds, method="highs")
         return np.asarray(res.x) if res.status == 0 else None
+
+
+def _source_digest() -> str:
+    """Digest of the source a pose is computed from (the model and expression packages, the errors)."""
+    global _SOURCE
+    if _SOURCE is None:
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256()
+        for path in sorted([*root.joinpath("model").glob("*.py"), *root.joinpath("expr").glob("*.py"), root / "errors.py"]):
+            h.update(path.name.encode() + b"\x00" + path.read_bytes())
+        _SOURCE = h.hexdigest()
+    return _SOURCE
+
+
+_SOURCE: str | None = None
+
+
+def _hexes(a: np.ndarray) -> list[str]:
+    return [float(v).hex() for v in np.asarray(a, dtype=float).reshape(-1)]
+
+
+def _unhex(items: Any) -> np.ndarray:
+    return np.array([float.fromhex(str(v)) for v in items], dtype=float)
+
+
+def _read_pose(path: Path) -> Pose | None:
+    """A pose kept by :func:`_write_pose` (floats in hexadecimal: exact), or None (absent or unreadable)."""
+    try:
+        d = json.loads(path.read_text())
+        return Pose(_unhex(d["q"]), _unhex(d["tensions"]), _unhex(d["lengths"]), float.fromhex(d["residual"]),
+                    float.fromhex(d["reduced_hessian_min"]), bool(d["stable"]), bool(d["positive"]))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
+def _write_pose(path: Path, pose: Pose) -> None:
+    d = {"q": _hexes(pose.q), "tensions": _hexes(pose.tensions), "lengths": _hexes(pose.lengths),
+         "residual": float(pose.residual).hex(), "reduced_hessian_min": float(pose.reduced_hessian_min).hex(),
+         "stable": bool(pose.stable), "positive": bool(pose.positive)}
+    text = json.dumps(d).encode()
+    try:
+        atomic_write_bytes(path, lambda fh: fh.write(text))
+    except OSError:
+        pass  # a read-only cache: solved again next time
 
 
 @lru_cache(maxsize=32)
