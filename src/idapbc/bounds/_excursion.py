@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from scipy.optimize import brentq
 
 from idapbc.design import Design
 
@@ -35,6 +34,8 @@ def axis_excursions(design: Design, level: float, box: Sequence[Sequence[float]]
     >>> [round(v, 4) for v in ax["q2"]["range"]]
     [-0.1808, 0.1808]
     """
+    from scipy import optimize  # here, not at import: the command line loads this module for every command
+
     model = design.model
     sub = dict(zip(model.parameter_symbols, model.param_values(), strict=True))
     q = model.coordinates
@@ -63,7 +64,7 @@ def axis_excursions(design: Design, level: float, box: Sequence[Sequence[float]]
                 continue
             j = int(above[0])
             a, b = ts[j - 1], ts[j]
-            ends.append(brentq(f, a, b, xtol=1e-13) if np.isfinite(vals[j]) else _bisect_inf(f, a, b))
+            ends.append(optimize.brentq(f, a, b, xtol=1e-13) if np.isfinite(vals[j]) else _bisect_inf(f, a, b))
             reached.append(False)
         out[name] = {"range": [float(ends[0]), float(ends[1])], "max_abs_deviation": float(max(star[i] - ends[0], ends[1] - star[i])),
                      "reached_box": reached}

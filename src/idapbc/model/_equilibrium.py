@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from scipy import optimize
 
 from idapbc.errors import EquilibriumError
 from idapbc.model._mechanical import MechanicalModel
@@ -99,6 +98,8 @@ class EquilibriumTools:
         hi = np.array([model.domain[i][1] for i in free])
         starts = [0.5 * (lo + hi)] + [lo + (hi - lo) * rng.random(len(free)) for _ in range(24)]
         found: list[np.ndarray] = []
+        from scipy import optimize  # here: 0.3 s of import that a run from cached models does not need
+
         for z0 in starts:
             sol = optimize.least_squares(fun, z0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
             q = base.copy()
@@ -132,6 +133,8 @@ class EquilibriumTools:
             except EquilibriumError:
                 continue
         best = min(candidates, key=lambda q: float(np.linalg.norm(q - q0))) if candidates else q0
+        from scipy import optimize
+
         cons = {"type": "eq", "fun": lambda q: self.residual_vector(q)}
         sol = optimize.minimize(lambda q: float(np.sum((q - q0) ** 2)), best, constraints=[cons], method="SLSQP",
                                 options={"ftol": 1e-14, "maxiter": 200})

@@ -7,7 +7,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from idapbc.control import PHController
 from idapbc.errors import SimulationError
@@ -68,6 +67,8 @@ def simulate_ph(
 
     count = samples or max(201, int(round(100 * t_final)) + 1)
     t_eval = np.linspace(0.0, t_final, count)
+    from scipy.integrate import solve_ivp
+
     start = time.perf_counter()
     with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
         try:

@@ -15,7 +15,6 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau, solve_ivp
 
 from idapbc.control import Controller
 from idapbc.errors import SimulationError
@@ -28,7 +27,16 @@ from idapbc.sim._trajectory import Trajectory
 __all__ = ["simulate"]
 
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
-_SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+
+
+def _solver(method: str) -> Any:
+    """SciPy's stepper class of ``method`` (scipy.integrate imported at the first SciPy run, not by a native one)."""
+    from scipy import integrate
+
+    return {"RK45": integrate.RK45, "RK23": integrate.RK23, "DOP853": integrate.DOP853, "Radau": integrate.Radau,
+            "BDF": integrate.BDF, "LSODA": integrate.LSODA}[method]
+
+
 _IVP_OWN = ("t_eval", "events", "dense_output", "vectorized", "args")  # set by simulate itself
 _DEFAULTS = {"t_final": 20.0, "method": "DOP853", "rtol": 1e-8, "atol": 1e-10, "samples": None, "control_rate": None,
              "noise": None, "seed": None, "box": None, "saturate": True}
@@ -345,6 +353,8 @@ def _segment(dynamics: Callable[..., np.ndarray], law: Callable[..., np.ndarray]
     te = np.unique(np.append(outs, t1))
     is_out = np.isin(te, outs)
     try:
+        from scipy.integrate import solve_ivp
+
         sol = solve_ivp(fun, (t0, t1), x0, method=method, rtol=rtol, atol=atol, t_eval=te, events=events or None,
                         **options)
     except _NonFinite:
@@ -375,7 +385,7 @@ def _segment_modes(fun: Callable[[float, np.ndarray], np.ndarray], events: Seque
     ts: list[float] = []
     xs: list[np.ndarray] = []
     try:
-        solver = _SOLVERS[method](fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
+        solver = _solver(method)(fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
         g_old, s_old = margins(t0, x0)
     except _NonFinite:
         return ts, xs, x0, ("non_finite", t0, x0)
@@ -431,7 +441,7 @@ def _replay(fun: Callable[[float, np.ndarray], np.ndarray], t0: float, t1: float
     ts: list[float] = []
     xs: list[np.ndarray] = []
     try:
-        solver = _SOLVERS[method](fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
+        solver = _solver(method)(fun, t0, x0, t1, rtol=rtol, atol=atol, **options)
     except _NonFinite:
         return ts, xs, x0, ("non_finite", t0, x0)
     stop = reason
