@@ -37,6 +37,27 @@ def rotation(kind: str, angles: np.ndarray) -> np.ndarray:
     return np.eye(3 if kind.startswith("spatial") else 2)
 
 
+def rotations(kind: str, angles: np.ndarray) -> np.ndarray:
+    """:func:`rotation` of every row of ``angles`` (``(N, k)``): ``(N, dim, dim)``, the same products."""
+    N = angles.shape[0]
+    if kind == "planar-rigid":
+        c, s = np.cos(angles[:, 0]), np.sin(angles[:, 0])
+        return np.stack([np.stack([c, -s], axis=1), np.stack([s, c], axis=1)], axis=1)
+    if kind == "spatial-rigid":
+        ca, sa, cb, sb, cg, sg = (f(angles[:, k]) for k in range(3) for f in (np.cos, np.sin))
+        one, zero = np.ones(N), np.zeros(N)
+
+        def mat(rows: list[list[np.ndarray]]) -> np.ndarray:
+            return np.stack([np.stack(r, axis=1) for r in rows], axis=1)
+
+        Rx = mat([[one, zero, zero], [zero, ca, -sa], [zero, sa, ca]])
+        Ry = mat([[cb, zero, sb], [zero, one, zero], [-sb, zero, cb]])
+        Rz = mat([[cg, -sg, zero], [sg, cg, zero], [zero, zero, one]])
+        return Rz @ Ry @ Rx
+    d = 3 if kind.startswith("spatial") else 2
+    return np.broadcast_to(np.eye(d), (N, d, d))
+
+
 @dataclass(frozen=True)
 class Mechanism:
     """``draw(q)`` -> list of ``(name, points (k, dim), style)``; ``fixed`` polylines (anchors, ground) do not move.
@@ -54,12 +75,17 @@ class Mechanism:
     cable_lengths: Callable[[np.ndarray], np.ndarray] | None = None
     anchors: np.ndarray | None = None
     perm: tuple[int, ...] = ()  # plotted axis k shows coordinate perm[k] (spatial robots: "up" last)
+    # the points draw(q) shows for every row of qs, (N, k, dim) at once (a path of thousands of samples)
+    points_many: Callable[[np.ndarray], np.ndarray] | None = None
 
     def extent(self, qs: np.ndarray) -> np.ndarray:
         """``(dim, 2)`` bounds of everything drawn for the configurations ``qs`` (rows), with a margin."""
         pts = [pl[1] for pl in self.fixed]
-        for q in np.atleast_2d(qs):
-            pts.extend(pl[1] for pl in self.draw(q))
+        if self.points_many is not None:
+            pts.append(self.points_many(np.atleast_2d(np.asarray(qs, dtype=float))).reshape(-1, self.dim))
+        else:
+            for q in np.atleast_2d(qs):
+                pts.extend(pl[1] for pl in self.draw(q))
         allp = np.vstack(pts)
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         span = max(float(np.max(hi - lo)), 1e-3)
@@ -102,13 +128,18 @@ def _cable_robot(model: Any) -> Mechanism:
                     {"color": "k", "marker": "o", "ms": 7 if not rigid else 4, "ls": "none"}))
         return out
 
+    def points_many(qs: np.ndarray) -> np.ndarray:  # draw's points: anchors, attachments, centre
+        P = qs[:, :dim]
+        att = (P[:, None, :] + B[None, :, :] @ np.swapaxes(rotations(kind, qs[:, dim:]), 1, 2))[:, :, perm]
+        return np.concatenate([np.broadcast_to(A[:, perm], (len(qs), len(A), dim)), att, P[:, None, perm]], axis=1)
+
     def lengths(q: np.ndarray) -> np.ndarray:
         return np.linalg.norm(points(q) - A, axis=1)
 
     fixed = [("anchors", A[:, perm], {"color": "k", "marker": "^", "ms": 9, "ls": "none"})]
     names = tuple(("x [m]", "y [m]", "z [m]")[k] for k in perm)
     return Mechanism(model.name, dim, draw, lambda q: np.asarray(q[:dim], dtype=float)[perm], fixed, names,
-                     cable_lengths=lengths, anchors=A[:, perm], perm=tuple(perm))
+                     cable_lengths=lengths, anchors=A[:, perm], perm=tuple(perm), points_many=points_many)
 
 
 def _ball_beam(model: Any) -> Mechanism:
