@@ -32,6 +32,41 @@ def test_unreachable_lengths_are_reported(spidercam_statics):
         spidercam_statics.forward_kinematics([5.0, 4.5])
 
 
+def _same_pose(a, b):
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("q", "tensions", "lengths")) and (
+        (a.residual, a.reduced_hessian_min, a.stable, a.positive) == (b.residual, b.reduced_hessian_min, b.stable, b.positive))
+
+
+def test_cached_forward_kinematics_is_the_computed_pose(tmp_path, monkeypatch):
+    """cache=True keeps the pose bit for bit, reads it back without solving, is keyed by the arguments, and a
+    damaged file is solved again."""
+    monkeypatch.setenv("IDAPBC_CACHE_DIR", str(tmp_path))
+    st_ = statics(get_model("planar-ucdr"))
+    plain = st_.forward_kinematics([4.0, 5.0])
+    first = st_.forward_kinematics([4.0, 5.0], cache=True)
+    files = list(tmp_path.glob("idapbc_fk_*.json"))
+    assert len(files) == 1 and _same_pose(first, plain)
+    solved = []
+    monkeypatch.setattr(type(st_), "_forward_kinematics", lambda self, *a, **k: solved.append(a) or plain)
+    again = st_.forward_kinematics([4.0, 5.0], cache=True)
+    assert not solved and _same_pose(again, plain)
+    st_.forward_kinematics([4.0, 5.1], cache=True)  # other lengths: another key, solved
+    st_.forward_kinematics([4.0, 5.0], cache=True, starts=3)  # other options too
+    assert len(solved) == 2 and len(list(tmp_path.glob("idapbc_fk_*.json"))) == 3
+    files[0].write_text("{not json")
+    assert _same_pose(st_.forward_kinematics([4.0, 5.0], cache=True), plain) and len(solved) == 3
+
+
+def test_cached_forward_kinematics_leaves_errors_uncached(tmp_path, monkeypatch):
+    monkeypatch.setenv("IDAPBC_CACHE_DIR", str(tmp_path))
+    st_ = statics(get_model("planar-ucdr"))
+    with pytest.raises(EquilibriumError, match="expected 2"):
+        st_.forward_kinematics([4.0], cache=True)
+    with pytest.raises(EquilibriumError, match="positive and finite"):
+        st_.forward_kinematics([4.0, -1.0], cache=True)
+    assert not list(tmp_path.glob("idapbc_fk_*.json"))
+
+
 def test_planar_settled_pose_is_an_equilibrium():
     """Planar UCDR: the pose for given lengths lies on (3.14) with positive tensions."""
     model = get_model("planar-ucdr")

@@ -1,6 +1,8 @@
 """Plots users can read: units, one axis per quantity, targets per leg, bounds, legends outside, Hd titles,
 geometry pictures, animations (issue 13)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -102,6 +104,20 @@ def test_mechanism_cable_lengths_equal_the_model_outputs(name):
     theta = model.param_values()
     for q in model.sample_configurations(4, seed=3):
         assert np.allclose(mech.cable_lengths(q), np.ravel(cm.output("cable_lengths", q, theta)), rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["planar-ucdr", "spatial-ucdr", "spidercam", "aras-cam"])
+def test_points_of_many_configurations_are_the_drawn_points(name):
+    """points_many (the extent of a long path at once) gives exactly the points draw(q) shows, row by row."""
+    model = get_model(name)
+    mech = mechanism_for(model)
+    qs = np.vstack(list(model.sample_configurations(5, seed=1)))
+    many = mech.points_many(qs)
+    for q, pts in zip(qs, many, strict=True):
+        drawn = np.vstack([pl[1] for pl in mech.draw(q)])
+        assert {tuple(r) for r in drawn} == {tuple(r) for r in np.vstack([mech.anchors, pts])}
+    loop = dataclasses.replace(mech, points_many=None)
+    assert np.array_equal(mech.extent(qs), loop.extent(qs))
 
 
 def test_geometry_picture_of_cable_robots(tmp_path):
