@@ -6,9 +6,10 @@ cached <= 0.05 s).  Each figure is measured in a fresh process: "cold" with a fr
 (``IDAPBC_CACHE_DIR``: generated code, machine code and proved certificates), "warm" again with the same one.  The
 numba kernel (compiled once per installation, ``idapbc warmup``) is loaded first and timed on its own.  With
 ``--baseline SRC`` the same children run against another checkout's ``src`` in the same run and the ratios are
-printed beside (absolute times on a shared machine are noisy; the ratios are not).
+printed beside (absolute times on a shared machine are noisy; the ratios are not); the warm ``idapbc run`` and
+``idapbc run --out DIR`` (trajectory, report and six plots; no target of its own) alternate between the checkouts.
 
-    python benchmarks/bench_spidercam.py [--json] [--scenario spidercam] [--baseline /path/to/other/src] [--no-cli]
+    python benchmarks/bench_spidercam.py [--json] [--scenario spidercam] [--baseline /path/to/other/src] [--cli N]
 """
 
 from __future__ import annotations
@@ -86,28 +87,35 @@ def _stages(src: str, name: str, cache: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _cli(src: str, name: str, cache: str, repeats: int) -> float:
-    """Median wall time of ``idapbc run NAME`` (a fresh process each: imports included)."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "idapbc", "run", name], capture_output=True, env=_env(src, cache), check=False)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+def _cli_once(src: str, name: str, cache: str, out: str | None = None) -> float:
+    """Wall time of ``idapbc run NAME`` (``--out DIR``: with the trajectory, report and plots) in a fresh process:
+    imports included."""
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "idapbc", "run", name, *(["--out", out] if out else [])], capture_output=True,
+                   env=_env(src, cache), check=False)
+    return time.perf_counter() - start
 
 
-def measure(src: str, name: str, cli: int) -> dict:
-    with tempfile.TemporaryDirectory() as cache:
-        cold = _stages(src, name, cache)
-        warm = _stages(src, name, cache)
-        row = {"cold": cold, "warm": warm}
-        if cli:
-            row["cli_run_warm_s"] = _cli(src, name, cache, cli)
-    return row
+def measure(srcs: dict[str, str], name: str, cli: int) -> dict:
+    """Cold and warm stages of each checkout (its own fresh cache), then the warm command lines of all of them
+    interleaved (this, baseline, this, ...: the same load of a shared machine on each) and their medians."""
+    with tempfile.TemporaryDirectory() as tmp:
+        caches = {k: str(Path(tmp) / k) for k in srcs}
+        rows = {k: {"cold": _stages(src, name, caches[k]), "warm": _stages(src, name, caches[k])} for k, src in srcs.items()}
+        for key, out in (("cli_run_warm_s", False), ("cli_run_out_warm_s", True)):
+            times: dict[str, list[float]] = {k: [] for k in srcs}
+            for _ in range(cli):
+                for k, src in srcs.items():
+                    times[k].append(_cli_once(src, name, caches[k], str(Path(tmp) / f"out-{k}") if out else None))
+            for k in srcs:
+                if times[k]:
+                    rows[k][key] = statistics.median(times[k])
+    return rows
 
 
 TARGETS = {"warm design_certificate_compile_s": 1.0, "cold design_certificate_compile_s": 3.0, "cli_run_warm_s": 1.5,
-           "cold issue10_compile_s": 0.5, "warm issue10_compile_s": 0.05}
+           "cold issue10_compile_s": 0.5, "warm issue10_compile_s": 0.05,
+           "cli_run_out_warm_s": None}  # run --out (six plots): reported beside, no target of its own
 
 
 def _figure(row: dict, key: str) -> float | None:
@@ -122,17 +130,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--scenario", default="spidercam")
     ap.add_argument("--baseline", default="", help="another checkout's src directory, measured in the same run")
-    ap.add_argument("--cli", type=int, default=3, help="repeats of the warm 'idapbc run' (0: skip)")
+    ap.add_argument("--cli", type=int, default=3, help="repeats of the warm 'idapbc run' and 'idapbc run --out', interleaved with the baseline's (0: skip)")
     args = ap.parse_args(argv)
-    runs = {"this": measure(SRC, args.scenario, args.cli)}
-    if args.baseline:
-        runs["baseline"] = measure(args.baseline, args.scenario, args.cli)
+    runs = measure({"this": SRC, **({"baseline": args.baseline} if args.baseline else {})}, args.scenario, args.cli)
     table = {}
     for key, target in TARGETS.items():
         value = _figure(runs["this"], key)
         if value is None:
             continue
-        entry = {"value": value, "target": target, "ok": value <= target}
+        entry = {"value": value, "target": target, "ok": target is None or value <= target}
         if "baseline" in runs:
             base = _figure(runs["baseline"], key)
             entry["baseline"] = base
@@ -152,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     for key, e in table.items():
         extra = f"  baseline {e['baseline']:.3f} s, {e['speedup']:.1f}x" if e.get("baseline") else ""
-        print(f"{key:40s} {e['value']:7.3f} s  target {e['target']:.2f} s  {'ok' if e['ok'] else 'MISSED'}{extra}")
+        goal = "no target" if e["target"] is None else f"target {e['target']:.2f} s  {'ok' if e['ok'] else 'MISSED'}"
+        print(f"{key:40s} {e['value']:7.3f} s  {goal}{extra}")
     return 0
 
 
