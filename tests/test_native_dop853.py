@@ -225,3 +225,17 @@ def test_kernel_is_called_without_per_call_function_resolution(planar):
     assert again.__wrapper_address__() == fns[3].__wrapper_address__()
     rhs = pickle.loads(pickle.dumps(fns[0]))  # reloaded from the cached object code
     assert rhs.__wrapper_address__() != 0 and rhs.signature() == fns[0].signature()
+
+
+def test_the_kernels_tableaux_are_scipys_bit_for_bit():
+    """The kernel reads copies (sim/_tableaux.py, so that loading it does not import scipy.integrate)."""
+    from scipy.integrate import RK45
+    from scipy.integrate._ivp import dop853_coefficients as ref
+
+    from idapbc.sim import _tableaux as tab
+
+    for name in ("A", "B", "C", "E3", "E5", "D"):
+        assert np.array_equal(getattr(tab, name), getattr(ref, name)) and getattr(tab, name).dtype == np.float64
+    assert (tab.N_STAGES, tab.N_STAGES_EXTENDED, tab.INTERPOLATOR_POWER) == (ref.N_STAGES, ref.N_STAGES_EXTENDED,
+                                                                           ref.INTERPOLATOR_POWER)
+    assert np.array_equal(tab.RK45_P, RK45.P)

@@ -40,10 +40,9 @@ import numba as nb
 import numpy as np
 from numba import types as nt
 from numba.experimental import structref
-from scipy.integrate import RK45
-from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
+from idapbc.sim import _tableaux as _dop853  # SciPy's tableaux, copied (no scipy.integrate import at load)
 
 try:
     from numba.core.options import DefaultOptions as _NumbaOptions
@@ -253,7 +252,7 @@ RK_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
 RK_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0])
 RK_C = np.array([0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0])
 RK_E = np.array([-71.0 / 57600.0, 0.0, 71.0 / 16695.0, -71.0 / 1920.0, 17253.0 / 339200.0, -22.0 / 525.0, 1.0 / 40.0])
-DP = np.ascontiguousarray(RK45.P, dtype=float)
+DP = np.ascontiguousarray(_dop853.RK45_P, dtype=float)
 SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
