@@ -24,7 +24,7 @@ def planar():
 def test_outputs_are_computed_on_first_read_and_equal_the_eager_ones(planar):
     sc, loop = planar
     lazy = loop.run([4.0, -2.0, 0.0], None, 6.0)
-    assert lazy.deferred == ("u", "u_unsat", "lengths", "monitors")  # Hd is stored at the samples
+    assert lazy.deferred == ("u", "u_unsat", "Hd", "lengths", "monitors")
     copy = lazy.replace(meta={"x": 1})
     assert copy.deferred == lazy.deferred  # replace does not compute them
     # the law at each sample, one point at a time (the compiled law's own entry point)

@@ -1043,10 +1043,11 @@ def outputs_at(rhs, observe, lengths, dist, nm, Y, w, U, UU, HD, L):
 def sample_errors(T, Y, HD, n_out, n, target, band):
     """(final error |q - q*| at the last sample, settling time over the samples: the first time after which the
     error stays within ``band`` of its initial value, NaN when it leaves the band again before the end, largest
-    increase of Hd between consecutive samples (0 if none))."""
+    increase of Hd between consecutive samples (0 if none, or if ``HD`` holds no samples))."""
     inc = 0.0
-    for k in range(1, n_out):
-        inc = max(inc, HD[k] - HD[k - 1])
+    if HD.shape[0] >= n_out:
+        for k in range(1, n_out):
+            inc = max(inc, HD[k] - HD[k - 1])
     e0 = 0.0
     for i in range(n):
         e0 += (Y[0, i] - target[i]) ** 2

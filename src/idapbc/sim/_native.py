@@ -380,7 +380,7 @@ class NativeLoop:
         nl = self.module.NL
         eager = opts["period"] > 0.0  # a held input depends on the history: its samples are stored by the kernel
         rows = S if eager else 0  # no rows: the kernel stores only t and x at the samples (the outputs come later)
-        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(S), np.zeros((rows, max(nl, 1)))
+        U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
         acc = np.zeros(_kernel.NACC + 2 * m)
         fns, nsw = self._bundle(self._general(opts, thp))
         w = self._work_cached(opts, thp)
@@ -392,7 +392,7 @@ class NativeLoop:
             opts["rtol"], opts["atol"], int(max_steps), True, acc, target, _BAND, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
-        final_error, settling, hd_inc = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
+        final_error, settling, _ = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
         for arr in (T, Y, HD):  # the run's own arrays, frozen in place: the trajectory shares them, no copies
             arr.setflags(write=False)
         T, Y = T[:k], Y[:k]
@@ -400,8 +400,9 @@ class NativeLoop:
         metrics = {"final_error": float(final_error), "settling_time": None if settling != settling else float(settling),
                    "min_input": acc[_kernel.NACC:_kernel.NACC + m].tolist(),
                    "max_input": acc[_kernel.NACC + m:_kernel.NACC + 2 * m].tolist(),
-                   "max_abs_input": float(acc[_kernel.A_UABS]), "Hd_initial": float(HD[0]), "Hd_final": float(HD[-1]),
-                   "Hd_max_increase": float(hd_inc), "t_final": float(T[-1])}
+                   "max_abs_input": float(acc[_kernel.A_UABS]), "Hd_initial": float(acc[_kernel.A_HD0]),
+                   "Hd_final": float(acc[_kernel.A_HDP]), "Hd_max_increase": max(0.0, float(acc[_kernel.A_HINC])),
+                   "t_final": float(T[-1])}
         if model.input_kind == "tension":
             metrics["min_tension"] = float(acc[_kernel.A_UMIN])
         if eager:
@@ -411,8 +412,7 @@ class NativeLoop:
             if nl:
                 metrics["final_lengths"] = lengths[-1].tolist()
         else:
-            u = uu = lengths = mons = LAZY
-            hd = HD
+            u = uu = hd = lengths = mons = LAZY
             outputs = _Outputs(self, fns, w, T, Y)
             if nl:
                 metrics["final_lengths"] = outputs.at_last()

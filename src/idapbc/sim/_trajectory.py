@@ -155,6 +155,12 @@ class Trajectory:
         import dataclasses
 
         d = self.__dict__
+        if changes and set(changes) <= {"metrics", "meta", "stats"}:  # the arrays are frozen already: no re-checks
+            new = object.__new__(type(self))
+            new.__dict__.update(d)
+            for key, value in changes.items():
+                new.__dict__[key] = dict(value)
+            return new
         kwargs = {f.name: d.get(f.name, LAZY) for f in dataclasses.fields(self) if f.init}
         kwargs.update(changes)
         return type(self)(**kwargs)
