@@ -260,6 +260,11 @@ class Scenario:
         return SimOptions.from_table(self._section("simulation"))
 
     @cached_property
+    def _native_run_kwargs(self) -> dict[str, Any]:
+        """``sim_options.run_kwargs()``, once (the compiled loop's keyword arguments)."""
+        return self.sim_options.run_kwargs()
+
+    @cached_property
     def _certificate_dict(self) -> dict[str, Any]:
         return self.certificate.to_dict()
 
@@ -283,7 +288,7 @@ class Scenario:
         elif self.integrator == "numba":
             loop = self.native
             start = time.perf_counter()
-            traj = loop.run(q0, p0, plant_params=plant_params, options=self.sim_options)
+            traj = loop.run(q0, p0, plant_params=plant_params, **self._native_run_kwargs)
         else:
             start = time.perf_counter()
             matched, unmatched = self.disturbances

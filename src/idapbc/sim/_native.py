@@ -58,17 +58,20 @@ class _LazyKernel:
     def __getattr__(self, name: str) -> Any:
         import idapbc.sim._kernel as kernel
 
-        return getattr(kernel, name)
+        value = getattr(kernel, name)
+        setattr(self, name, value)  # later lookups are plain attribute reads
+        return value
 
 
 _kernel = _LazyKernel()
 
 
 @cache
-def _entries() -> tuple[Any, Any, Any]:
-    """Compiled entry points of the single-run and batch drivers and of the outputs at samples, the first and
-    the last taking the functions as one value (:func:`idapbc.sim._kernel.entry`)."""
-    return _kernel.entry(_kernel.run_one_f), _kernel.entry(_kernel.run_batch), _kernel.entry(_kernel.outputs_at_f)
+def _entries() -> tuple[Any, Any, Any, Any]:
+    """Compiled entry points of the single-run and batch drivers, of the outputs at samples (these two take the
+    functions as one value) and of the sample metrics (:func:`idapbc.sim._kernel.entry`)."""
+    return (_kernel.entry(_kernel.run_one_f), _kernel.entry(_kernel.run_batch), _kernel.entry(_kernel.outputs_at_f),
+            _kernel.entry(_kernel.sample_errors))
 
 
 BACKENDS = ("llvm", "numba")
@@ -392,7 +395,7 @@ class NativeLoop:
             opts["rtol"], opts["atol"], int(max_steps), True, acc, target, _BAND, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
-        final_error, settling, _ = _kernel.sample_errors(T, Y, HD, k, n, target, _BAND)
+        final_error, settling, _ = _entries()[3](T, Y, HD, k, n, target, _BAND)
         for arr in (T, Y, HD):  # the run's own arrays, frozen in place: the trajectory shares them, no copies
             arr.setflags(write=False)
         T, Y = T[:k], Y[:k]
