@@ -1,20 +1,15 @@
 """benchmarks/bench_batch.py on tiny batches (the full run, against the baseline commit, is the benchmark itself)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_batch.py"
+from _helpers import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_batch", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("bench_batch")
 
 
 def test_quick_run_prints_one_json_object(bench, capsys):

@@ -1,16 +1,12 @@
 """benchmarks/bench_sweep.py runs on a tiny size (--quick) and prints its figures as one strict JSON object."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_sweep.py"
+from _helpers import load_benchmark
 
 
 def test_bench_sweep_quick(capsys):
-    spec = importlib.util.spec_from_file_location("bench_sweep", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_benchmark("bench_sweep")
     assert module.main(["--quick"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] and len(report["sizes"]) == 1

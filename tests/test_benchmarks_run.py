@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from _helpers import SLIDER3
 from idapbc.cli import main
 from idapbc.control import IDAPBCController
 from idapbc.design import benchmark_design
@@ -86,16 +87,7 @@ def test_scenarios_converge(name, t_final, limit):
     _run_and_check_energy(name, t_final, limit)
 
 
-SYSTEM = """
-[system]
-name = "slider3"
-coordinates = ["q1", "q2", "q3"]
-parameters = { k = 2.0 }
-M = [["1", "0", "0"], ["0", "1", "0"], ["0", "0", "1 + q2**2"]]
-V = "k*(1 - cos(q2))"
-G = [["1", "0"], ["0", "0"], ["0", "1"]]
-domain = [[-1, 1], [-1, 1], [-1, 1]]
-"""
+SYSTEM = SLIDER3
 
 
 def test_system_file_kinetic_scenario_and_cli(tmp_path, capsys):

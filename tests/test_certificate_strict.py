@@ -12,22 +12,14 @@ import re
 import pytest
 import sympy as sp
 
+from _helpers import SLIDER3
 from idapbc.cli import main
 from idapbc.design import Certificate, Check, Design, certify, potential_shaping
 from idapbc.errors import CertificateError
 from idapbc.expr import ZeroProof
 from idapbc.model import get_model
 
-SYSTEM = """
-[system]
-name = "slider3"
-coordinates = ["q1", "q2", "q3"]
-parameters = { k = 2.0 }
-M = [["1", "0", "0"], ["0", "1", "0"], ["0", "0", "1 + q2**2"]]
-V = "k*(1 - cos(q2))"
-G = [["1", "0"], ["0", "0"], ["0", "1"]]
-domain = [[-1, 1], [-1, 1], [-1, 1]]
-"""
+SYSTEM = SLIDER3
 GOOD_VD = "k/2*(1 - cos(q2)) + (q1**2 + q3**2)/2"
 KINETIC = ["--set", "design.target=[0,0,0]", "--set", "design.a=[1,2]", "--set", "design.b=[0,0]",
            "--set", "design.a_const=0.5"]

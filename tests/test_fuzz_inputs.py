@@ -1,20 +1,15 @@
 """The 2,000-input profile of benchmarks/fuzz_inputs.py (the 100,000-input run is the benchmark itself)."""
 
-import importlib.util
 import random
-from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "fuzz_inputs.py"
+from _helpers import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def fuzz():
-    spec = importlib.util.spec_from_file_location("fuzz_inputs", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("fuzz_inputs")
 
 
 def test_generator_is_seeded(fuzz, tmp_path):

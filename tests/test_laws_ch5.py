@@ -264,14 +264,12 @@ def test_reproduce_chapter5_studies(tmp_path):
                                        ("spidercrane-theorem3", []), ("vtol-two-phase", [])])
 def test_c_export_of_the_chapter5_laws(tmp_path, name, sets):
     """Piecewise / Max / Abs / sign of Theorems 3-4 and the two-phase mode print in C and compute what evaluate does."""
-    import importlib.util
     from pathlib import Path
 
+    from _helpers import load_module
     from idapbc.interop import export_c
 
-    spec = importlib.util.spec_from_file_location("_export_helpers", Path(__file__).with_name("test_export.py"))
-    helpers = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(helpers)  # the C build / comparison helpers of tests/test_export.py
+    helpers = load_module(Path(__file__).with_name("test_export.py"), "_export_helpers")  # its C build / comparison
     build_library, compare, sample_points = helpers.build_library, helpers.compare, helpers.sample_points
 
     sc = load_scenario(name, sets)

@@ -28,7 +28,7 @@ from idapbc.model import MechanicalModel
 from idapbc.numeric import compile_design
 from idapbc.scenarios._config import _check_value, register_keys, register_kind
 from idapbc.scenarios._designs import register_design_method, resolve_gains
-from idapbc.sim import Trajectory, compile_closed_loop, native_method, realism_options, simulate
+from idapbc.sim import Trajectory, compile_closed_loop, simulate
 
 __all__ = ["run_legs"]
 
@@ -126,7 +126,7 @@ def run_legs(scenario: Any) -> Trajectory:
     # the native loop takes the disturbance formulas, SciPy their NumPy functions
     exprs = scenario.disturbance_exprs if native else (None, None)
     matched, unmatched = (None, None) if native else scenario.disturbances
-    realism = realism_options(sim)
+    options = scenario.sim_options
     tsym = sp.Symbol("t", real=True)
     parts: list[Trajectory] = []
     legs_info = []
@@ -148,18 +148,15 @@ def run_legs(scenario: Any) -> Trajectory:
             raise ScenarioError([f"controller: {p_}" for p_ in exc.problems]) from exc
         shift = t0
         # each leg restarts the zero-order hold at its start; its noise draws are seeded with seed + leg index
-        opts = dict(realism, seed=None if realism["seed"] is None else int(realism["seed"]) + i)
+        opts = options.replace(t_final=leg["t_final"], seed=None if options.seed is None else int(options.seed) + i)
         if native:  # the disturbances of t, shifted to the leg's start; legs of one design structure share a module
             d_m, d_u = ([e.xreplace({tsym: tsym + shift}) for e in ex] if ex is not None and shift else ex for ex in exprs)
-            traj = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u).run(
-                q, p, leg["t_final"], plant_params=plant_params, samples=sim.get("samples"), rtol=sim.get("rtol", 1e-8),
-                atol=sim.get("atol", 1e-10), method=native_method(sim), z0=z, **opts)
+            traj = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u).run(q, p, plant_params=plant_params, z0=z,
+                                                                             options=opts)
         else:
-            traj = simulate(ctrl, q, p, leg["t_final"], plant=plant, plant_params=plant_params,
-                            method=sim.get("method", "DOP853"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                            samples=sim.get("samples"),
+            traj = simulate(ctrl, q, p, plant=plant, plant_params=plant_params, options=opts,
                             matched=(lambda t, s=shift: matched(t + s)) if matched else None,
-                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, z0=z, **opts)
+                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, z0=z)
         legs_info.append({"target": list(design.target), "t_start": t0, "t_final": leg["t_final"],
                           "final_error": traj.metrics["final_error"], "settling_time": traj.metrics["settling_time"],
                           "min_tension": traj.metrics.get("min_tension"), "certified": cert.ok,

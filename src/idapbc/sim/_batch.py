@@ -16,8 +16,6 @@ from idapbc.sim._options import BATCH_METHOD, SimOptions, merge_options
 
 __all__ = ["BatchResult", "simulate_batch"]
 
-_DEFAULTS = {"t_final": 20.0, "samples": None, "rtol": 1e-8, "atol": 1e-10, "control_rate": None, "noise": None,
-             "seed": 0, "box": None, "saturate": True, "method": BATCH_METHOD}
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,7 +121,7 @@ def simulate_batch(loop: NativeLoop, q0: Any, p0: Any = None, t_final: float = 2
     if options is not None:
         kw = merge_options(options, {"t_final": t_final, "samples": samples, "rtol": rtol, "atol": atol,
                                      "control_rate": control_rate, "noise": noise, "seed": seed, "box": box,
-                                     "saturate": saturate, "method": method}, _DEFAULTS, "batch")
+                                     "saturate": saturate, "method": method}, simulate_batch, "batch")
         return simulate_batch(loop, q0, p0, plant_params=plant_params, chunk_size=chunk_size, keep=keep, tol=tol,
                               run_ids=run_ids, on_chunk=on_chunk, z0=z0, **kw)
     model = loop.model

@@ -43,6 +43,7 @@ from numba.experimental import structref
 
 from idapbc.numeric import W_HELD, W_LO, W_MARGIN, W_SAME, layout
 from idapbc.sim import _tableaux as _dop853  # SciPy's tableaux, copied (no scipy.integrate import at load)
+from idapbc.sim._options import SWITCH_PROBES
 
 try:
     from numba.core.options import DefaultOptions as _NumbaOptions
@@ -408,15 +409,17 @@ def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
 
 @nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def dense853(y_old, F, s, out):
-    """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step."""
+    """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step: its loop over the 7 rows of F (s and
+    1 - s alternating), unrolled (D8_NF = 7 is checked at import)."""
+    r = 1.0 - s
     for i in range(y_old.shape[0]):
-        acc = 0.0
-        for k in range(D8_NF):
-            acc += F[D8_NF - 1 - k, i]
-            if k % 2 == 0:
-                acc *= s
-            else:
-                acc *= 1.0 - s
+        acc = F[6, i] * s
+        acc = (acc + F[5, i]) * r
+        acc = (acc + F[4, i]) * s
+        acc = (acc + F[3, i]) * r
+        acc = (acc + F[2, i]) * s
+        acc = (acc + F[1, i]) * r
+        acc = (acc + F[0, i]) * s
         out[i] = y_old[i] + acc
 
 
@@ -592,9 +595,6 @@ def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band
     """The law (not the held input) and Hd at a point that is not a stage end, then :func:`accumulate`."""
     law_at(rhs, dist, x, w, scratch)
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
-
-
-SWITCH_PROBES = 4  # mode switches: the margins are also checked at s = 1/4, 1/2, 3/4 of each step (the interpolant)
 
 
 @nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", **_LEAF)
@@ -864,19 +864,8 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
             have_dense = True
         if U.shape[0] == 0 and dop853:  # the states only (the outputs later): DOP853's interpolant in place
             while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
-                tk = t_eval[j_eval]
-                T[n_out] = tk
-                s = (tk - t) / h
-                r = 1.0 - s
-                for i in range(NX):  # dense853, unrolled (the same operations in the same order)
-                    acc = F[6, i] * s
-                    acc = (acc + F[5, i]) * r
-                    acc = (acc + F[4, i]) * s
-                    acc = (acc + F[3, i]) * r
-                    acc = (acc + F[2, i]) * s
-                    acc = (acc + F[1, i]) * r
-                    acc = (acc + F[0, i]) * s
-                    Y[n_out, i] = y[i] + acc
+                T[n_out] = t_eval[j_eval]
+                dense853(y, F, (t_eval[j_eval] - t) / h, Y[n_out])
                 if HD.shape[0] > 0:
                     HD[n_out] = observe(Y[n_out], w, dist)
                 n_out += 1

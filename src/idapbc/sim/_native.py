@@ -36,7 +36,7 @@ from idapbc._io import atomic_write_bytes
 from idapbc.control import Controller
 from idapbc.errors import SimulationError, check_memory
 from idapbc.numeric import StateLayout, cache_dir, controller_vector, load_program_module, work_vector
-from idapbc.sim._options import BATCH_METHOD, RUN_METHOD, SimOptions, merge_options
+from idapbc.sim._options import BATCH_METHOD, RUN_METHOD, SimOptions, frozen_value, merge_options
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import LAZY, Trajectory
 
@@ -46,8 +46,6 @@ STATUS = STOP_REASONS
 METRICS = ("status", "t_end", "final_error", "settling_time", "min_input", "max_input", "max_abs_input", "Hd_initial",
            "Hd_final", "Hd_max_increase", "bounds_violation", "rhs_evaluations", "samples")
 _BAND = 0.02  # settling band: 2 % of the initial error
-_RUN_DEFAULTS = {"t_final": 20.0, "samples": None, "rtol": 1e-8, "atol": 1e-10, "control_rate": None, "noise": None,
-                 "seed": None, "box": None, "saturate": True, "max_steps": 200_000, "method": RUN_METHOD}
 _METHOD_NAMES = {"dopri5": "DOP5(4) numba", "dop853": "DOP8(5,3) numba"}
 
 
@@ -155,15 +153,6 @@ def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndar
         raise SimulationError(f"plant parameter(s) {unknown} are not parameters of {model.name!r}; "
                               f"its parameters are {sorted(model.params)}")
     return np.array([float(params.get(s.name, v)) for s, v in model.parameters.items()])
-
-
-def _frozen(value: Any) -> Any:
-    """A hashable copy of an option value (nested lists and arrays as tuples)."""
-    if isinstance(value, np.ndarray):
-        return ("array", value.shape, tuple(value.ravel().tolist()))
-    if isinstance(value, (list, tuple)):
-        return tuple(_frozen(v) for v in value)
-    return value
 
 
 class _Outputs:
@@ -370,7 +359,7 @@ class NativeLoop:
             kw = merge_options(options, {"t_final": t_final, "samples": samples, "rtol": rtol, "atol": atol,
                                          "control_rate": control_rate, "noise": noise, "seed": seed, "box": box,
                                          "saturate": saturate, "max_steps": max_steps, "method": method},
-                               _RUN_DEFAULTS, "run")
+                               NativeLoop.run, "run")
             return self.run(q0, p0, plant_params=plant_params, z0=z0, **kw)
         model = self.model
         n, m = model.n, model.m
@@ -457,7 +446,7 @@ class NativeLoop:
                      method: str) -> dict[str, Any]:
         """:meth:`_options` of a run, plus its noise table (seed None) and target, kept for the same arguments."""
         try:
-            key = (float(t_final), samples, control_rate, _frozen(noise), _frozen(box), bool(saturate), float(rtol),
+            key = (float(t_final), samples, control_rate, frozen_value(noise), frozen_value(box), bool(saturate), float(rtol),
                    float(atol), method)
             hash(key)
         except (TypeError, ValueError):

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Mapping
+import inspect
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
+from functools import cache
 from typing import Any
 
-__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "SimOptions", "default_integrator", "merge_options", "native_method",
+__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "SWITCH_PROBES", "SimOptions", "default_integrator", "frozen_value", "merge_options", "native_method",
            "realism_options"]
 
 REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
@@ -18,6 +20,7 @@ REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
 RUN_METHOD = "dop853"
 BATCH_METHOD = "dop853"
 SCIPY_TO_NATIVE = {"RK45": "dopri5", "DOP853": "dop853"}
+SWITCH_PROBES = 4  # mode switches: the margins are also checked at 1/4, 1/2, 3/4 of each step (both integrators)
 
 
 def default_integrator() -> str:
@@ -28,22 +31,20 @@ def default_integrator() -> str:
 def native_method(sim: Mapping[str, Any], batch: bool = False) -> str:
     """``simulation.native_method`` of a ``[simulation]`` table, else the native twin of ``simulation.method``
     (``RK45`` -> ``dopri5``, ``DOP853`` -> ``dop853``), else the default of single runs or of batches."""
-    return (sim.get("native_method") or SCIPY_TO_NATIVE.get(sim.get("method", ""))
-            or (BATCH_METHOD if batch else RUN_METHOD))
+    return SimOptions.from_table(sim).native(batch)
 
 
 def realism_options(sim: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :meth:`NativeLoop.run` and :func:`idapbc.sim.simulate` from a ``[simulation]`` table."""
-    return {"control_rate": sim.get("control_rate"), "noise": sim.get("noise"), "seed": sim.get("seed"),
-            "box": sim.get("box"), "saturate": sim.get("saturate", True)}
+    return SimOptions.from_table(sim).realism()
 
 
-def _frozen(value: Any) -> Any:
-    """Lists (nested) as tuples: an options value is hashable and cannot change."""
+def frozen_value(value: Any) -> Any:
+    """Lists and arrays (nested) as tuples: an options value is hashable and cannot change."""
     if isinstance(value, (list, tuple)):
-        return tuple(_frozen(v) for v in value)
+        return tuple(frozen_value(v) for v in value)
     if hasattr(value, "tolist"):
-        return _frozen(value.tolist())
+        return frozen_value(value.tolist())
     return value
 
 
@@ -71,8 +72,8 @@ class SimOptions:
     max_steps: int = 200_000
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "noise", _frozen(self.noise))
-        object.__setattr__(self, "box", _frozen(self.box))
+        object.__setattr__(self, "noise", frozen_value(self.noise))
+        object.__setattr__(self, "box", frozen_value(self.box))
 
     @classmethod
     def from_table(cls, sim: Mapping[str, Any]) -> SimOptions:
@@ -119,12 +120,16 @@ def _differs(value: Any, default: Any) -> bool:
         return True
 
 
-def merge_options(options: SimOptions | None, given: Mapping[str, Any], defaults: Mapping[str, Any],
+@cache
+def _defaults(func: Callable[..., Any]) -> dict[str, Any]:
+    return {k: p.default for k, p in inspect.signature(func).parameters.items() if p.default is not p.empty}
+
+
+def merge_options(options: SimOptions, given: Mapping[str, Any], func: Callable[..., Any],
                   kind: str) -> dict[str, Any]:
-    """``given`` keyword arguments, or those of ``options`` (``kind``: ``run``, ``simulate`` or ``batch``) when
-    it is given; passing both an options value and a keyword that differs from its default is an error."""
-    if options is None:
-        return dict(given)
+    """The keyword arguments of ``options`` for ``func`` (``kind``: ``run``, ``simulate`` or ``batch``); an argument
+    in ``given`` that differs from ``func``'s own default is an error (pass one or the other)."""
+    defaults = _defaults(func)
     clash = sorted(k for k, v in given.items() if k in defaults and _differs(v, defaults[k]))
     if clash:
         raise TypeError(f"pass either options= or the keyword arguments {clash}, not both "

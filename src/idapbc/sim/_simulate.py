@@ -20,7 +20,7 @@ from idapbc.control import Controller
 from idapbc.errors import SimulationError
 from idapbc.numeric import CompiledModel
 from idapbc.sim._metrics import compute_metrics
-from idapbc.sim._options import SimOptions, merge_options
+from idapbc.sim._options import SWITCH_PROBES, SimOptions, merge_options
 from idapbc.sim._realism import Realism, realism_problems
 from idapbc.sim._trajectory import Trajectory
 
@@ -38,9 +38,6 @@ def _solver(method: str) -> Any:
 
 
 _IVP_OWN = ("t_eval", "events", "dense_output", "vectorized", "args")  # set by simulate itself
-SWITCH_PROBES = 4  # mode switches are also checked at 1/4, 1/2, 3/4 of each step (idapbc.sim._kernel.SWITCH_PROBES)
-_DEFAULTS = {"t_final": 20.0, "method": "DOP853", "rtol": 1e-8, "atol": 1e-10, "samples": None, "control_rate": None,
-             "noise": None, "seed": None, "box": None, "saturate": True}
 
 
 class _NonFinite(Exception):
@@ -124,7 +121,7 @@ def simulate(
     if options is not None:
         kw = merge_options(options, {"t_final": t_final, "method": method, "rtol": rtol, "atol": atol,
                                      "samples": samples, "control_rate": control_rate, "noise": noise, "seed": seed,
-                                     "box": box, "saturate": saturate}, _DEFAULTS, "simulate")
+                                     "box": box, "saturate": saturate}, simulate, "simulate")
         return simulate(controller, q0, p0, plant=plant, plant_params=plant_params, matched=matched,
                         unmatched=unmatched, solve_ivp_kwargs=solve_ivp_kwargs, z0=z0, **kw)
     design_model = controller.program.model
