@@ -135,3 +135,14 @@ def test_switch_inside_a_step_is_found_by_both_integrators(capsys):
     assert main(["run", "vtol-two-phase", "--set", "simulation.t_final=8"]) in (0, 1)
     out = capsys.readouterr().out
     assert "expected input_min [-0.19, -10]:" in out and "expected monitor_max.t_switch 10: ok (measured 3.44259)" in out
+
+
+def test_sweep_and_roa_refuse_a_scenario_with_legs(tmp_path, capsys):
+    from idapbc.cli import main
+
+    path = tmp_path / "legs.toml"
+    text = (ROOT / "src" / "idapbc" / "scenarios" / "data" / "planar-ucdr.toml").read_text()
+    path.write_text(text.replace("t_final = 20.0", 'legs = [{ t_final = 5.0, target = [3.0, -3.5, "null"] }]'))
+    assert main(["sweep", str(path), "--vary", "plant.params.m=2.0:2.2:2"]) == 2
+    assert main(["roa", str(path), "--grid", "x=3:5:3", "--grid", "y=-3:-2:3"]) == 2
+    assert "simulation.legs is not supported" in capsys.readouterr().err
