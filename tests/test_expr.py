@@ -81,3 +81,87 @@ def test_time_limit_interrupts_sympy_but_never_a_foreign_callback():
     assert 1 <= entered < 40
     # an alarm landing in, e.g., hypothesis's garbage-collector callback must not raise there (it would be lost)
     assert _interruptible(sp.__file__) and not _interruptible("/venv/site-packages/hypothesis/internal/junkdrawer.py")
+
+
+# ---------------------------------------------------------------- renaming and symengine -> SymPy without re-evaluation
+
+_X, _Y, _Z = sp.symbols("x y z", real=True)
+_ATOMS = st.sampled_from([_X, _Y, _Z, sp.Integer(2), sp.Rational(-1, 2), sp.Float(0.75)])
+
+
+def _expressions():
+    unary = [sp.sin, sp.cos, sp.cosh, sp.sinh, sp.tanh, sp.exp, sp.atan,
+             lambda a: sp.log(sp.cosh(a)), lambda a: sp.sqrt(a ** 2 + 1)]
+    return st.recursive(
+        _ATOMS,
+        lambda inner: st.one_of(
+            st.tuples(inner, inner).map(lambda ab: ab[0] + ab[1]),
+            st.tuples(inner, inner).map(lambda ab: ab[0] * ab[1]),
+            st.tuples(inner, inner).map(lambda ab: ab[0] - 3 * ab[1]),
+            st.tuples(inner, st.integers(-3, 3)).map(lambda ab: ab[0] ** ab[1] if ab[0] != 0 or ab[1] > 0 else ab[0]),
+            st.tuples(st.sampled_from(unary), inner).map(lambda fa: fa[0](fa[1])),
+        ),
+        max_leaves=8,
+    )
+
+
+def _values_equal(a, b, syms) -> bool:
+    import math
+
+    fa, fb = sp.lambdify(syms, a, "math"), sp.lambdify(syms, b, "math")
+    for point in ((0.3, -0.7, 1.1), (-1.2, 0.4, 0.25), (0.9, 0.8, -0.6)):
+        try:
+            va = fa(*point)
+        except (ValueError, ZeroDivisionError, OverflowError):
+            continue
+        vb = fb(*point)
+        if not math.isclose(complex(va).real, complex(vb).real, rel_tol=1e-12, abs_tol=1e-12):
+            return False
+    return True
+
+
+@given(_expressions())
+def test_rename_unevaluated_is_xreplace_without_evaluation(e):
+    """The explicit-keyword rebuild gives what ``xreplace`` under ``evaluate(False)`` gives, node for node."""
+    from idapbc.expr import rename_unevaluated
+
+    u, v = sp.symbols("u v", real=True)
+    sub = {_X: u * v, _Y: sp.cosh(v)}
+    with sp.evaluate(False):
+        want = e.xreplace(sub)
+    got = rename_unevaluated(e, sub)
+    assert sp.srepr(got) == sp.srepr(want)
+
+
+@given(_expressions())
+def test_from_symengine_is_sympys_conversion_up_to_function_evaluation(e):
+    """symengine -> SymPy with function nodes not re-evaluated: the same numbers as ``_sympy_()``, the same
+    symbols (with their assumptions), and the same tree whenever SymPy's evaluation of a function node changes
+    nothing."""
+    import symengine as se
+
+    from idapbc.expr import from_symengine
+
+    s = se.sympify(e)
+    names = {sym.name: sym for sym in e.free_symbols}
+    got = from_symengine(s, names)
+    ref = s._sympy_().xreplace({sym: names[sym.name] for sym in s._sympy_().free_symbols})
+    assert got.free_symbols <= set(names.values())
+    assert _values_equal(got, ref, [_X, _Y, _Z])
+    if not got.has(sp.exp, sp.log):
+        assert sp.srepr(got) == sp.srepr(ref)
+
+
+def test_code_generation_never_clears_sympys_cache(monkeypatch):
+    """``with sympy.evaluate(False)`` clears SymPy's whole cache on entry and exit; code generation entered it
+    ~500 times per model and derived every assumption again (0.3 s of the spidercam's cold compile)."""
+    import sympy.core.parameters as params
+
+    import idapbc
+    from idapbc.numeric import _codegen
+
+    program = idapbc.load_scenario("planar-ucdr").controller.program
+    calls = []
+    monkeypatch.setattr(params, "clear_cache", lambda: calls.append(1))
+    _codegen.generate_source(program)
+    assert calls == []

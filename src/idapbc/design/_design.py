@@ -11,6 +11,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.errors import DesignError
+from idapbc.expr import rename_unevaluated
 from idapbc.model import MechanicalModel
 
 __all__ = ["Design", "as_gain_matrix", "compose"]
@@ -25,8 +26,7 @@ def compose(phi: sp.Expr, symbols: Sequence[sp.Symbol], funcs: Sequence[sp.Expr]
     sub = dict(zip(symbols, funcs, strict=True))
     terms = []
     for term in sp.Add.make_args(phi):
-        with sp.evaluate(False):
-            new = term.xreplace(sub)
+        new = rename_unevaluated(term, sub)
         if any(f.args[0].could_extract_minus_sign() for f in new.atoms(sp.cosh, sp.cos)):
             new = term.subs(sub)
         terms.append(new)

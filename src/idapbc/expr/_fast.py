@@ -20,10 +20,99 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-__all__ = ["fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "numpy_function", "to_symengine"]
+__all__ = ["fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "from_symengine", "numpy_function", "rename_unevaluated",
+           "to_symengine"]
 
 # what symengine raises on an expression it cannot take (an unknown function, a Derivative, ...)
 _FAILURES = (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError)
+
+
+def rename_unevaluated(expr: Any, sub: Any) -> Any:
+    """``expr.xreplace(sub)`` with the rebuilt nodes not re-evaluated (``evaluate=False`` passed to each
+    constructor).
+
+    SymPy's re-evaluation of every function node (assumption queries on ``cosh``, ``exp``, ...) is most of the
+    cost of renaming a large expression.  The global ``with sympy.evaluate(False)`` context avoids it too, but
+    SymPy clears its whole cache on entering and on leaving that context (``global_parameters.__setattr__``):
+    code generation entered it ~500 times per model, and every assumption SymPy had derived was derived again.
+    """
+    expr = sp.sympify(expr)
+    memo: dict[Any, Any] = {}
+
+    def walk(e: Any) -> Any:
+        done = memo.get(e)
+        if done is not None:
+            return done
+        if e in sub:
+            out = sub[e]
+        elif not e.args:
+            out = e
+        else:
+            args = tuple(walk(a) for a in e.args)
+            if all(a is b for a, b in zip(args, e.args, strict=True)):
+                out = e
+            else:
+                try:
+                    out = e.func(*args, evaluate=False)
+                except TypeError:  # a class without the keyword (ExprCondPair, Tuple, ...): it does not evaluate
+                    out = e.func(*args)
+        memo[e] = out
+        return out
+
+    return walk(expr)
+
+
+_SE_FUNCTIONS = ("sin", "cos", "tan", "cot", "sec", "csc", "asin", "acos", "atan", "acot", "sinh", "cosh", "tanh",
+                 "coth", "asinh", "acosh", "atanh", "log", "atan2", "sign", "floor", "ceiling", "erf", "erfc", "gamma",
+                 "Abs", "Max", "Min")
+
+
+def from_symengine(e: Any, names: Any, memo: dict[Any, Any] | None = None) -> sp.Expr:
+    """A symengine expression as SymPy, its symbols named through ``names`` (name -> SymPy symbol; others get a
+    plain SymPy symbol), numbers and sums, products, powers evaluated as ``e._sympy_()`` makes them, function
+    nodes (``exp``, ``log``, ``cosh``, ...) not re-evaluated.
+
+    ``_sympy_()`` evaluates every function node again, and SymPy's ``exp``/``log`` evaluation asks assumption
+    questions of its argument (``Mod`` of the imaginary coefficient, ``is_nonnegative`` of ``cosh``) that cost
+    ~0.3 s per large model; symengine's result is already canonical.  ``memo`` keeps the shared sub-expressions
+    shared across calls.
+    """
+    memo = {} if memo is None else memo
+
+    def walk(x: Any) -> Any:
+        done = memo.get(x)
+        if done is not None:
+            return done
+        kind = type(x).__name__
+        if x.is_Symbol:
+            out = names.get(x.name) or sp.Symbol(x.name)
+        elif x.is_Integer:
+            out = sp.Integer(int(x))
+        elif x.is_Rational:
+            num, den = x.get_num_den()
+            out = sp.Rational(int(num), int(den))
+        elif kind == "RealDouble":
+            out = sp.Float(float(x))
+        elif kind == "Add":
+            out = sp.Add(*(walk(a) for a in x.args))
+        elif kind == "Mul":
+            out = sp.Mul(*(walk(a) for a in x.args))
+        elif kind == "Pow":
+            base, ex = x.args
+            out = sp.exp(walk(ex), evaluate=False) if type(base).__name__ == "Exp1" else sp.Pow(walk(base), walk(ex))
+        elif kind in _SE_FUNCTIONS and x.args:
+            args = [walk(a) for a in x.args]
+            # SymPy moves a minus sign out of an even or odd function's argument (cosh(-a) -> cosh(a)); the same
+            # form as _sympy_() gives, so generated code does not change with the route
+            evaluate = len(args) == 1 and args[0].could_extract_minus_sign()
+            out = getattr(sp, kind)(*args, evaluate=evaluate)
+        else:  # anything else (constants, Piecewise, ...): symengine's own conversion, renamed
+            y = x._sympy_()
+            out = rename_unevaluated(y, {s: names[s.name] for s in y.free_symbols if s.name in names})
+        memo[x] = out
+        return out
+
+    return walk(e)
 
 
 def to_symengine(exprs: Sequence[Any]) -> tuple[list[Any], dict[str, sp.Symbol]]:
@@ -49,8 +138,8 @@ def _back(exprs: Sequence[Any], own: dict[str, sp.Symbol]) -> list[sp.Expr]:
         x = e._sympy_()
         if x.has(sp.Derivative, sp.Subs):  # an unevaluated derivative: not symengine's business
             raise TypeError("unevaluated derivative")
-        with sp.evaluate(False):  # renaming leaves the (evaluated) result evaluated
-            out.append(x.xreplace({s: own[s.name] for s in x.free_symbols if s.name in own}))
+        # renaming leaves the (evaluated) result evaluated
+        out.append(rename_unevaluated(x, {s: own[s.name] for s in x.free_symbols if s.name in own}))
     return out
 
 

@@ -30,6 +30,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from idapbc.expr import from_symengine, rename_unevaluated
+
 __all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch", "gradient"]
 
 
@@ -65,8 +67,7 @@ def rename(expr: Any, sub: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
     """``expr`` with symbols renamed, not re-evaluated: renaming leaves an evaluated expression evaluated, and
     SymPy's re-evaluation of every function node (assumption queries on cosh, exp, ...) is most of the cost
     of code generation on large models (spidercam: 0.6 s)."""
-    with sp.evaluate(False):
-        return sp.sympify(expr).xreplace(sub)
+    return rename_unevaluated(expr, sub)
 
 
 def tanh_rewrite(expr: sp.Expr) -> sp.Expr:
@@ -87,8 +88,24 @@ def tanh_rewrite(expr: sp.Expr) -> sp.Expr:
     expr = sp.sympify(expr)
     if not (expr.has(sp.sinh) and expr.has(sp.cosh)):
         return expr
-    with sp.evaluate(False):  # not re-evaluated: SymPy's assumption queries on large tanh arguments dominate codegen
-        return expr.replace(lambda e: e.is_Mul, fix)
+    # not re-evaluated: SymPy's assumption queries on large tanh arguments dominate codegen
+    memo: dict[Any, Any] = {}
+
+    def walk(e: Any) -> Any:
+        done = memo.get(e)
+        if done is None:
+            args = tuple(walk(a) for a in e.args)
+            if e.args and not all(a is b for a, b in zip(args, e.args, strict=True)):
+                try:
+                    new = e.func(*args, evaluate=False)
+                except TypeError:
+                    new = e.func(*args)
+            else:
+                new = e
+            done = memo[e] = fix(new)
+        return done
+
+    return walk(expr)
 
 
 def gradient(expr: Any, variables: Sequence[sp.Symbol]) -> list[sp.Expr]:
@@ -106,9 +123,9 @@ def gradient(expr: Any, variables: Sequence[sp.Symbol]) -> list[sp.Expr]:
         out = [e.diff(se.sympify(v))._sympy_() for v in variables]
         if any(o.has(sp.Derivative, sp.Subs) for o in out):  # an unevaluated derivative: not symengine's business
             raise TypeError("unevaluated derivative")
-        # symengine's symbols carry no assumptions: back to the caller's (real, positive, ...) symbols
-        with sp.evaluate(False):  # renaming leaves the (evaluated) result evaluated
-            return [o.xreplace({s: own[s.name] for s in o.free_symbols if s.name in own}) for o in out]
+        # symengine's symbols carry no assumptions: back to the caller's (real, positive, ...) symbols (renaming
+        # leaves the evaluated result evaluated)
+        return [rename_unevaluated(o, {s: own[s.name] for s in o.free_symbols if s.name in own}) for o in out]
     except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError):
         return [sp.diff(expr, v) for v in variables]
 
@@ -131,10 +148,12 @@ def _cse(exprs: list[sp.Expr], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Ex
             temps[str(a)] = sp.Symbol(f"{prefix}{k}", real=True)
         names = own | temps
 
+        memo: dict[Any, Any] = {}
+
         def back(e: Any) -> sp.Expr:
-            x = e._sympy_()  # evaluated: numbers stay numbers (unevaluated, -1/2 would print as C integer division)
-            with sp.evaluate(False):
-                return x.xreplace({s: names[s.name] for s in x.free_symbols if s.name in names})
+            # numbers, sums and products evaluated (unevaluated, -1/2 would print as C integer division), function
+            # nodes not re-evaluated (symengine's result is canonical already)
+            return from_symengine(e, names, memo)
 
         out_repl = [(temps[str(a)], back(b)) for a, b in repl]
         out_red = [back(b) for b in red]
@@ -142,7 +161,7 @@ def _cse(exprs: list[sp.Expr], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Ex
             raise TypeError("unevaluated derivative")
         return out_repl, out_red
     except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError):
-        with sp.evaluate(False):
+        with sp.evaluate(False):  # the fallback only (this context clears SymPy's cache)
             r, d = sp.cse(exprs, symbols=sp.numbered_symbols(prefix))
         return list(r), list(d)
 
