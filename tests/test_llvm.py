@@ -56,7 +56,10 @@ def _compare_with_python(loop, seed=0, trials=40):
     assert loop.backend == "llvm", loop.backend_note
     rhs, observe, lengths, dist = loop._functions()[:4]
     full = loop._functions(general=True)[0]
-    assert full is loop.functions[3]  # the general rhs (zero-order hold, plant mismatch) is llvm's too
+    # the general rhs (zero-order hold, plant mismatch) is llvm's too, compiled at its first use into its own object
+    assert loop.functions[3] is None and isinstance(full, _llvm.Address)
+    assert full is loop._functions(general=True)[0]
+    assert full._path.startswith(str(loop.path.with_name(f"{loop.path.stem}.general.")))
     rng = np.random.default_rng(seed)
     n = mod.N
     base = loop.work(loop._options(1.0, 2, None, None, None, None, True, 1e-8, 1e-10), loop.thc[:len(loop.model.parameters)])

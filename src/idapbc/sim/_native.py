@@ -77,9 +77,13 @@ _LLVM_FUNCTIONS = {
     "_rhs": ("idapbc_rhs", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
     "_observe": ("idapbc_observe", {"x": "array", "w": "array", "dist": "function"}, "double"),
     "_lengths": ("idapbc_lengths", {"x": "array", "w": "array", "out": "array"}, "void"),
-    "_rhs_full": ("idapbc_rhs_full", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
     "_switch": ("idapbc_switch", {"t": "double", "x": "array", "w": "array", "out": "array"}, "void"),
     "_jump": ("idapbc_jump", {"t": "double", "x": "array", "w": "array", "flags": "array"}, "void"),
+}
+# the general right-hand side (a held input, plant parameters that differ): compiled at its first use, in an
+# object file of its own (most runs never need it, and it is the largest function: the law and the plant)
+_LLVM_GENERAL = {
+    "_rhs_full": ("idapbc_rhs_full", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
 }
 
 
@@ -96,7 +100,7 @@ def _numba_functions(module: ModuleType) -> tuple[Any, ...]:
     k = _kernel
     rhs, observe, lengths, switch, jump = module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG, k.SW_SIG)
     return (k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG),
-            None,  # the general rhs: numba compiles it at its first use (module.rhs_full(RHS_SIG))
+            None,  # the general rhs: compiled at its first use (_general_rhs)
             k.function_value(switch, k.SW_SIG), k.function_value(jump, k.SW_SIG))
 
 
@@ -120,29 +124,60 @@ def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple
 _LOADED: dict[str, tuple[str, str, tuple[Any, ...]]] = {}
 
 
-def _llvm_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
+def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str) -> tuple[bytes, Path, str]:
+    """Object code of ``functions`` of the generated module at ``path`` (cached beside it, named by the host) and
+    ``"cached"`` when it came from disk."""
+    from idapbc.sim import _llvm
+
+    host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
+    obj_path = path.with_name(f"{path.stem}{tag}.{host}.o")
+    if obj_path.is_file():
+        return obj_path.read_bytes(), obj_path, "cached"
+    obj = _llvm.compile_ir(_llvm.translate(path.read_text(), functions))
+    atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+    return obj, obj_path, ""
+
+
+def _llvm_load(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str) -> tuple[str, tuple[Any, ...]]:
+    """``(note, function values)`` of ``functions`` (in their order), translated and compiled by llvmlite."""
     from idapbc.sim import _llvm
 
     k = _kernel
     sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG, "_rhs_full": k.RHS_SIG, "_switch": k.SW_SIG,
             "_jump": k.SW_SIG}
-    host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
-    obj_path = path.with_name(f"{path.stem}.{host}.o")
+    obj, obj_path, note = _llvm_object(path, functions, tag)
+    addresses = _llvm.load_object(obj, [sym for sym, _, _ in functions.values()])
+    return note, tuple(_llvm.Address(addresses[sym], sigs[name], obj_path, sym) for name, (sym, _, _) in functions.items())
+
+
+def _llvm_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
+    from idapbc.sim import _llvm
+
     try:
-        note = "cached"
-        if obj_path.is_file():
-            obj = obj_path.read_bytes()
-        else:
-            note = ""
-            obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_FUNCTIONS))
-            atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
-        addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_FUNCTIONS.values()])
+        note, (rhs, observe, lengths, switch, jump) = _llvm_load(path, _LLVM_FUNCTIONS, "")
     except _llvm.Unsupported as exc:
         return "numba", f"llvm: {exc}", _numba_functions(module)
     except (AttributeError, RuntimeError, OSError) as exc:  # an llvmlite without the API used here, an unwritable cache
         return "numba", f"llvm failed ({type(exc).__name__}: {exc})", _numba_functions(module)
-    values = tuple(_llvm.Address(addresses[sym], sigs[name], obj_path, sym) for name, (sym, _, _) in _LLVM_FUNCTIONS.items())
-    return "llvm", note, values
+    return "llvm", note, (rhs, observe, lengths, None, switch, jump)  # the general rhs: at its first use
+
+
+def _general_rhs(module: ModuleType, path: Path, backend: str) -> Any:
+    """The general right-hand side as a kernel function value: llvmlite's (cached beside the module; loaded once
+    per process) or, with the numba backend or where the translator fails, numba's."""
+    k = _kernel
+    if backend == "llvm":
+        from idapbc.sim import _llvm
+
+        key = f"{path}|general"
+        if key not in _LOADED:
+            try:
+                _LOADED[key] = ("llvm", "", _llvm_load(path, _LLVM_GENERAL, ".general")[1])
+            except (_llvm.Unsupported, AttributeError, RuntimeError, OSError):
+                _LOADED[key] = ("numba", "", ())
+        if _LOADED[key][2]:
+            return _LOADED[key][2][0]
+    return k.function_value(module.rhs_full(k.RHS_SIG), k.RHS_SIG)
 
 
 def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
@@ -223,7 +258,7 @@ class NativeLoop:
             assert self.functions is not None
             rhs, observe, lengths, full, switch, jump = self.functions
             if general:
-                rhs = full if full is not None else k.function_value(self.module.rhs_full(k.RHS_SIG), k.RHS_SIG)
+                rhs = full if full is not None else _general_rhs(self.module, self.path, self.backend)
             cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG), switch, jump,
                               int(self.module.NSW))
         return cache[general]
