@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
+from sympy.printing.repr import ReprPrinter
 
 from idapbc.expr import from_symengine, rename_unevaluated
 
@@ -120,12 +121,13 @@ def gradient(expr: Any, variables: Sequence[sp.Symbol]) -> list[sp.Expr]:
         if len(own) != len(set(expr.free_symbols) | set(variables)):
             raise TypeError("two symbols share a name")  # symengine keys symbols by name only
         e = se.sympify(expr)
-        out = [e.diff(se.sympify(v))._sympy_() for v in variables]
+        memo: dict[Any, Any] = {}
+        # symengine's symbols carry no assumptions: back to the caller's (real, positive, ...) symbols, function
+        # nodes not re-evaluated (symengine's derivative is canonical already)
+        out = [from_symengine(e.diff(se.sympify(v)), own, memo) for v in variables]
         if any(o.has(sp.Derivative, sp.Subs) for o in out):  # an unevaluated derivative: not symengine's business
             raise TypeError("unevaluated derivative")
-        # symengine's symbols carry no assumptions: back to the caller's (real, positive, ...) symbols (renaming
-        # leaves the evaluated result evaluated)
-        return [rename_unevaluated(o, {s: own[s.name] for s in o.free_symbols if s.name in own}) for o in out]
+        return out
     except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError, SyntaxError):
         return [sp.diff(expr, v) for v in variables]
 
@@ -357,6 +359,35 @@ class LawContext:
 _FLOAT_SREPR = re.compile(r"Float\('[^']*', precision=\d+\)")
 
 
+def _rebuild(node: sp.Basic, args: Sequence[Any]) -> sp.Basic:
+    """``node`` with new arguments; a function node is not re-evaluated (a constant replaced by a symbol changes
+    nothing SymPy's evaluation of ``exp``, ``log``, ``cosh`` would act on, and that evaluation's assumption queries
+    were 0.25 s of the spidercam's first lifting)."""
+    if isinstance(node, sp.Function):
+        try:
+            return node.func(*args, evaluate=False)
+        except TypeError:
+            pass
+    return node.func(*args)
+
+
+class _MemoRepr(ReprPrinter):
+    """``sympy.srepr`` with every sub-expression printed once: the masks of nested nodes share their children's
+    text (srepr of each node from scratch was quadratic in the depth: 0.05 s of the spidercam's lifting)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._memo: dict[Any, str] = {}
+
+    def _print(self, expr: Any, **kwargs: Any) -> str:
+        if kwargs or not isinstance(expr, sp.Basic):
+            return super()._print(expr, **kwargs)
+        done = self._memo.get(expr)
+        if done is None:
+            done = self._memo[expr] = super()._print(expr)
+        return done
+
+
 class Lifted:
     """A design's Md, Vd, J2 with every Float constant replaced by a symbol ``kc_i``.
 
@@ -372,10 +403,11 @@ class Lifted:
         # occurrence gets the symbol of its (role, value): two gains that happen to be equal stay two constants,
         # so designs whose numbers coincide share the module of those whose numbers differ.
         masks: dict[sp.Basic, str] = {}
+        printer = _MemoRepr()
 
         def mask(node: sp.Basic) -> str:
             if node not in masks:
-                masks[node] = _FLOAT_SREPR.sub("K", sp.srepr(node))
+                masks[node] = _FLOAT_SREPR.sub("K", printer.doprint(node))
             return masks[node]
 
         slots: set[tuple[str, float]] = set()
@@ -392,7 +424,7 @@ class Lifted:
             if not args or not any(a.has(sp.Float) for a in args):
                 return node
             new = [symbol[(mask(node), float(a))] if isinstance(a, sp.Float) else lift(a) for a in args]
-            return node.func(*new)
+            return _rebuild(node, new)
 
         self.symbols = tuple(symbol.values())
         self.values = np.array([value for _, value in order], dtype=float)
