@@ -287,3 +287,29 @@ def test_designs_that_differ_only_in_their_numbers_share_one_module():
         at |= dict(zip(sc.model.parameter_symbols, sc.model.param_values(), strict=True))
         assert float(lifted.Vd.xreplace(back).subs(at)) == pytest.approx(float(sc.design.Vd.subs(at)), rel=1e-14)
     assert len(keys) == 1
+
+
+def test_a_single_run_loads_only_the_kernel_functions_it_calls():
+    """The kernel's functions are compiled (loaded from numba's cache) at first use, not at import: a single run
+    loads its driver, the outputs and the sample metrics, never the batch driver or the callees (a caller loaded
+    from the cache carries their code)."""
+    code = (
+        "import json, idapbc\n"
+        "from idapbc.sim import _kernel as k\n"
+        "tr = idapbc.load_scenario('planar-ucdr').run()\n"
+        "assert tr.metrics['stop_reason'] == 'completed'\n"
+        "_ = tr.u\n"
+        "print(json.dumps(sorted(d.py_func.__name__ for d, _ in k._DECLARED.values() if d.overloads)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert "run_one_f" in loaded and "run_batch" not in loaded and "stages853" not in loaded, loaded
+    assert len(loaded) <= 8, loaded
+
+
+def test_kernel_functions_keep_their_declared_signatures():
+    from idapbc.sim import _kernel as k
+
+    k.ready(k.observe_at)
+    assert len(k.observe_at.signatures) == 1 and not k.observe_at._can_compile  # like an eager declaration
+    assert k.ready_all() == len(k._DECLARED) and all(len(d.signatures) >= 1 for d, _ in k._DECLARED.values())

@@ -36,6 +36,9 @@ many steps.
 
 from __future__ import annotations
 
+import threading
+from typing import Any
+
 import numba as nb
 import numpy as np
 from numba import types as nt
@@ -53,7 +56,7 @@ except ImportError:  # pragma: no cover - another numba
     _LEAF = {}
 
 __all__ = ["DIST_T", "LEN_T", "SW_SIG", "SW_T", "METHODS", "FunctionValue", "entry", "function_value", "OBS_T", "RHS_T", "distribute", "layout", "observe_at", "outputs_at", "run_batch", "run_one", "sample_errors",
-           "Functions", "FUNCTIONS_T", "make_functions", "run_one_f", "outputs_at_f"]
+           "Functions", "FUNCTIONS_T", "make_functions", "run_one_f", "outputs_at_f", "ready", "ready_all"]
 
 _F = nt.float64
 _I = nt.int64
@@ -75,6 +78,45 @@ LEN_T = nt.FunctionType(LEN_SIG)
 
 
 
+_READY_LOCK = threading.RLock()
+_DECLARED: dict[int, tuple[Any, Any]] = {}  # id(dispatcher) -> (dispatcher, signature), in definition order
+
+
+def _jit(sig: Any, **options: Any) -> Any:
+    """``numba.njit(sig, **options)`` compiled (or loaded from numba's cache) at first use, not at import.
+
+    Loading all 28 compiled functions from the cache took about 0.75 s of every process that simulates; a single
+    run needs a few of them (a caller loaded from the cache carries its callees' code), a batch others.
+    :func:`ready` compiles one with its declared signature and then disables further compilation, so it behaves
+    like an eagerly declared function (arguments converted to the signature, never a second specialization).
+    """
+
+    def wrap(fn: Any) -> Any:
+        dispatcher = nb.njit(**options)(fn)
+        _DECLARED[id(dispatcher)] = (dispatcher, sig)
+        return dispatcher
+
+    return wrap
+
+
+def ready(dispatcher: Any) -> Any:
+    """``dispatcher`` compiled with its declared signature (loaded from numba's cache after the first time)."""
+    declared = _DECLARED.get(id(dispatcher))
+    if declared is not None and not dispatcher.overloads:
+        with _READY_LOCK:
+            if not dispatcher.overloads:
+                dispatcher.compile(declared[1])
+                dispatcher.disable_compile()
+    return dispatcher
+
+
+def ready_all() -> int:
+    """Compile (or load) every kernel function, callees first (``idapbc warmup``); returns how many."""
+    for dispatcher, _ in list(_DECLARED.values()):
+        ready(dispatcher)
+    return len(_DECLARED)
+
+
 class FunctionValue(nt.WrapperAddressProtocol):
     """A compiled function passed to the kernel as a first-class function value, its address looked up once.
 
@@ -85,6 +127,7 @@ class FunctionValue(nt.WrapperAddressProtocol):
     def __init__(self, dispatcher: object, sig: object) -> None:
         from numba.experimental.function_type import _get_wrapper_address  # see function_value for the fallback
 
+        ready(dispatcher)
         self.dispatcher = dispatcher  # keeps the compiled code alive
         self._sig = sig
         self._addr = _get_wrapper_address(dispatcher, sig)
@@ -111,6 +154,7 @@ def function_value(dispatcher: object, sig: object) -> object:
 def entry(dispatcher: object) -> object:
     """The compiled entry point of a kernel function with one explicit signature: a call skips numba's type
     resolution of the arguments (the caller passes exactly the declared types), else the dispatcher itself."""
+    ready(dispatcher)
     try:
         return dispatcher.overloads[dispatcher.signatures[0]].entry_point  # type: ignore[attr-defined]
     except (AttributeError, IndexError, KeyError):  # pragma: no cover - another numba
@@ -124,7 +168,7 @@ def entry(dispatcher: object) -> object:
 _PIVOT = 1e-12
 
 
-@nb.njit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy", **_LEAF)
+@_jit(_B(_A, _I, _I, _I, _I, _I, _I), cache=True, error_model="numpy", **_LEAF)
 def _solve_free(w, n, m, oG, of, ob, os_):
     """u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries (flags at os_ + n*n + 2n + m); False if rank lost."""
     oA = os_
@@ -179,7 +223,7 @@ def _solve_free(w, n, m, oG, of, ob, os_):
     return True
 
 
-@nb.njit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)
+@_jit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)
 def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
     """Tensions with ``G u = f`` nearest the reference, clamped (the algorithm of control/_redundant.py) into w[ouu:].
 
@@ -237,7 +281,7 @@ def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
 # numba's (``DefaultOptions._nrt``); a numba without it compiles them with reference counting (slower, same results).
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _A2, _I), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, DIST_T, _F, _A, _A, _A2, _I), cache=True, error_model="numpy", **_LEAF)
 def _stage(rhs, dist, t, x, w, K, s):
     """``K[s] = rhs(t, x)`` (the row view made without reference counting)."""
     rhs(t, x, w, K[s], dist)
@@ -293,7 +337,7 @@ if ([_nonzero(row) for row in D8_A] != [tuple(r) for r in _NONZERO["A"]]
 _A8, _B8, _C8, _E3, _E5, _D8 = D8_A, D8_B, D8_C, D8_E3, D8_E5, D8_D
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     """One DOP853 step (SciPy ``rk_step`` with DOP853's tableau): stages into K[0:12], y_new, f(t + h, y_new) into K[12]."""
     NX = y.shape[0]
@@ -345,7 +389,7 @@ def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     rhs(t + h, y_new, w, K[12], dist)
 
 
-@nb.njit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", **_LEAF)
 def error853(K, y, y_new, h, rtol, atol):
     """SciPy ``DOP853._estimate_error_norm`` (the 5th- and 3rd-order estimates blended) and whether y_new, f_new are finite."""
     NX = y.shape[0]
@@ -369,7 +413,7 @@ def error853(K, y, y_new, h, rtol, atol):
     return abs(h) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX), finite
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A2, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
     """SciPy ``DOP853._dense_output_impl``: the three extra stages (K[13:16], three evaluations) and the 7 rows F."""
     NX = y.shape[0]
@@ -407,7 +451,7 @@ def prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w):
                        _D8[3, 12] * K[12, i] + _D8[3, 13] * K[13, i] + _D8[3, 14] * K[14, i] + _D8[3, 15] * K[15, i])
 
 
-@nb.njit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(_A, _A2, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def dense853(y_old, F, s, out):
     """SciPy ``Dop853DenseOutput`` (7th order) at fraction s of the step: its loop over the 7 rows of F (s and
     1 - s alternating), unrolled (D8_NF = 7 is checked at import)."""
@@ -423,7 +467,7 @@ def dense853(y_old, F, s, out):
         out[i] = y_old[i] + acc
 
 
-@nb.njit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
 def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
     g = np.inf
@@ -444,7 +488,7 @@ def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     return g, which
 
 
-@nb.njit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def dense(y_old, K, h, s, out):
     """SciPy RK45's quartic interpolant at fraction s of the step."""
     for i in range(y_old.shape[0]):
@@ -459,7 +503,7 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, DIST_T, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def law_at(rhs, dist, x, w, scratch):
     """The law (not the held input) at ``x`` into ``w``: ``rhs`` with the hold switched off (dx into scratch)."""
     held = w[W_HELD]
@@ -468,13 +512,13 @@ def law_at(rhs, dist, x, w, scratch):
     w[W_HELD] = held
 
 
-@nb.njit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(_F(OBS_T, DIST_T, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def observe_at(observe, dist, x, w):
     """Hd at ``x`` (``observe`` called from compiled code, whatever compiled it)."""
     return observe(x, w, dist)
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
+@_jit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _I, _F, _A, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True,
          error_model="numpy", **_LEAF)
 def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, HD, L):
     """Store one output sample: state, and unless ``U`` has no rows (outputs computed later, :func:`outputs_at`)
@@ -497,7 +541,7 @@ def record(rhs, observe, lengths, dist, nm, k, tk, x, w, scratch, T, Y, U, UU, H
     lengths(x, w, L[k])
 
 
-@nb.njit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, DIST_T, _I, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def sample_input(rhs, dist, nm, xm, w, scratch):
     """Zero-order hold: the law at the measured state, stored as the held input."""
     law_at(rhs, dist, xm, w, scratch)
@@ -506,7 +550,7 @@ def sample_input(rhs, dist, nm, xm, w, scratch):
         w[ouh + a] = w[ouh + nm + a]
 
 
-@nb.njit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(_I, _A, _A2, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
 def interpolate(method, y_old, K, F, h, s, out):
     """The method's dense output at fraction s of the step: RK45's quartic (K) or DOP853's 7th-order one (F)."""
     if method == 0:
@@ -522,7 +566,7 @@ A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HIN
 NACC = 13
 
 
-@nb.njit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
 def accumulate(acc, t, x, w, nm, target, band, hd):
     """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held)."""
     e = 0.0
@@ -566,7 +610,7 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
     acc[A_COUNT] += 1.0
 
 
-@nb.njit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def finish(acc, status, nfev, met):
     """The accumulated metrics into the columns of METRICS (_native.py)."""
     if acc[A_E0] == 0.0:
@@ -590,14 +634,14 @@ def finish(acc, status, nfev, met):
     met[12] = acc[A_COUNT]
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy", **_LEAF)
+@_jit(nt.void(RHS_T, OBS_T, DIST_T, _I, _F, _A, _A, _A, _A, _A, _F), cache=True, error_model="numpy", **_LEAF)
 def accumulate_point(rhs, observe, dist, nm, t, x, w, scratch, acc, target, band):
     """The law (not the held input) and Hd at a point that is not a stage end, then :func:`accumulate`."""
     law_at(rhs, dist, x, w, scratch)
     accumulate(acc, t, x, w, nm, target, band, observe(x, w, dist))
 
 
-@nb.njit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", **_LEAF)
+@_jit(_B(_A, _A, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def crossings(now, old, nsw, flags):
     """Flags (1.0) of the mode switches whose margin went from >= 0 (``old``) to < 0 (``now``); whether any did."""
     any_ = False
@@ -613,7 +657,7 @@ _RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _
                               _A, _A2, _A2, _A2, _A, _A2)
 
 
-@nb.njit(_RUN_SIG, cache=True, error_model="numpy")
+@_jit(_RUN_SIG, cache=True, error_model="numpy")
 def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi,
             use_box, period, noise, t_eval, rtol, atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
     """Integrate one closed loop; fill outputs at t_eval (plus the stop point); return (status, n_out, nfev, nsteps).
@@ -954,7 +998,7 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
 BATCH_CHUNK = 16  # runs per chunk of run_batch (one set of buffers; small enough to balance the threads)
 
 
-@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+@_jit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2, _I, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
 def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack, check_slack,
                box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, b, w,
@@ -983,7 +1027,7 @@ def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, T
             TRAJ[b, j, i] = Y[k, i]
 
 
-@nb.njit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+@_jit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
                  _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
 def run_batch(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, period,
               NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET):
@@ -1010,7 +1054,7 @@ def run_batch(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0
                        band, keep, TRAJ, MET, b, w, acc, T, Y, U, UU, HD, L)
 
 
-@nb.njit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+@_jit(nt.void(RHS_T, OBS_T, LEN_T, DIST_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
 def outputs_at(rhs, observe, lengths, dist, nm, Y, w, U, UU, HD, L):
     """The law's outputs at the states ``Y`` (rows) of a run without a held input: applied and unsaturated inputs,
     the storage function and the lengths (what :func:`record` stores at a sample), computed when first asked for."""
@@ -1028,7 +1072,7 @@ def outputs_at(rhs, observe, lengths, dist, nm, Y, w, U, UU, HD, L):
         lengths(x, w, L[k])
 
 
-@nb.njit(nt.Tuple((_F, _F, _F))(_A, _A2, _A, _I, _I, _A, _F), cache=True, error_model="numpy")
+@_jit(nt.Tuple((_F, _F, _F))(_A, _A2, _A, _I, _I, _A, _F), cache=True, error_model="numpy")
 def sample_errors(T, Y, HD, n_out, n, target, band):
     """(final error |q - q*| at the last sample, settling time over the samples: the first time after which the
     error stays within ``band`` of its initial value, NaN when it leaves the band again before the end, largest
@@ -1081,7 +1125,7 @@ FUNCTIONS_T = FunctionsType([("rhs", RHS_T), ("observe", OBS_T), ("lengths", LEN
                              ("switch", SW_T), ("jump", SW_T)])
 
 
-@nb.njit(FUNCTIONS_T(RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T), cache=True)
+@_jit(FUNCTIONS_T(RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T), cache=True)
 def make_functions(rhs, observe, lengths, dist, switch, jump):
     """:class:`Functions` of six function values (compiled and cached once, like the rest of the kernel)."""
     fns = structref.new(FUNCTIONS_T)
@@ -1098,7 +1142,7 @@ _RUN_F_SIG = nt.UniTuple(_I, 4)(_I, FUNCTIONS_T, _I, _I, _A, _A, _A, _B, _A, _A,
                                 _F, _A, _A2, _A2, _A2, _A, _A2)
 
 
-@nb.njit(_RUN_F_SIG, cache=True, error_model="numpy")
+@_jit(_RUN_F_SIG, cache=True, error_model="numpy")
 def run_one_f(method, fns, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi, use_box, period, noise, t_eval, rtol,
               atol, max_steps, stream, macc, target, band, T, Y, U, UU, HD, L):
     """:func:`run_one` with the functions as one :class:`Functions` value."""
@@ -1107,7 +1151,7 @@ def run_one_f(method, fns, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi
                    target, band, T, Y, U, UU, HD, L)
 
 
-@nb.njit(nt.void(FUNCTIONS_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+@_jit(nt.void(FUNCTIONS_T, _I, _A2, _A, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
 def outputs_at_f(fns, nm, Y, w, U, UU, HD, L):
     """:func:`outputs_at` with the functions as one :class:`Functions` value."""
     outputs_at(fns.rhs, fns.observe, fns.lengths, fns.dist, nm, Y, w, U, UU, HD, L)

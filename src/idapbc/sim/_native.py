@@ -56,7 +56,7 @@ class _LazyKernel:
     def __getattr__(self, name: str) -> Any:
         import idapbc.sim._kernel as kernel
 
-        value = getattr(kernel, name)
+        value = kernel.ready(getattr(kernel, name))  # a kernel function: compiled (loaded) at its first use
         setattr(self, name, value)  # later lookups are plain attribute reads
         return value
 
@@ -64,12 +64,20 @@ class _LazyKernel:
 _kernel = _LazyKernel()
 
 
+_ENTRY_NAMES = ("run_one_f", "run_batch", "outputs_at_f", "sample_errors")
+
+
 @cache
+def _entry(k: int) -> Any:
+    """The compiled entry point (:func:`idapbc.sim._kernel.entry`) of the single-run driver (0), the batch driver
+    (1), the outputs at samples (2; these take the functions as one value) or the sample metrics (3), loaded at
+    its first use: a single run never loads the batch driver."""
+    return _kernel.entry(getattr(_kernel, _ENTRY_NAMES[k]))
+
+
 def _entries() -> tuple[Any, Any, Any, Any]:
-    """Compiled entry points of the single-run and batch drivers, of the outputs at samples (these two take the
-    functions as one value) and of the sample metrics (:func:`idapbc.sim._kernel.entry`)."""
-    return (_kernel.entry(_kernel.run_one_f), _kernel.entry(_kernel.run_batch), _kernel.entry(_kernel.outputs_at_f),
-            _kernel.entry(_kernel.sample_errors))
+    """All four entry points (:func:`_entry`)."""
+    return tuple(_entry(k) for k in range(len(_ENTRY_NAMES)))  # type: ignore[return-value]
 
 
 BACKENDS = ("llvm", "numba")
@@ -201,7 +209,7 @@ class _Outputs:
         m, nl = self.loop.model.m, self.loop.module.NL
         rows = Y.shape[0]
         U, UU, HD, L = np.zeros((rows, m)), np.zeros((rows, m)), np.zeros(rows), np.zeros((rows, max(nl, 1)))
-        _entries()[2](self.fns, m, np.array(Y, dtype=float, order="C"), self.w, U, UU, HD, L)
+        _entry(2)(self.fns, m, np.array(Y, dtype=float, order="C"), self.w, U, UU, HD, L)
         return U, UU, HD, L[:, :nl]
 
     def at_last(self) -> list[float]:
@@ -413,13 +421,13 @@ class NativeLoop:
         w = self._work_cached(opts, thp)
         target = opts["target"]
         start = time.perf_counter()
-        status, n_out, nfev, nsteps = _entries()[0](
+        status, n_out, nfev, nsteps = _entry(0)(
             opts["method"], fns, nsw, m, x0, w, opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"],
             opts["use_box"], opts["period"], self.noise(opts, seed) if opts["noise"] is None else opts["noise"], opts["t_eval"],
             opts["rtol"], opts["atol"], int(max_steps), True, acc, target, _BAND, T, Y, U, UU, HD, L)
         elapsed = time.perf_counter() - start
         k = int(n_out)
-        final_error, settling, _ = _entries()[3](T, Y, HD, k, n, target, _BAND)
+        final_error, settling, _ = _entry(3)(T, Y, HD, k, n, target, _BAND)
         for arr in (T, Y, HD):  # the run's own arrays, frozen in place: the trajectory shares them, no copies
             arr.setflags(write=False)
         T, Y = T[:k], Y[:k]
@@ -550,7 +558,7 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(model.param_values(), dtype=float))
-        _entries()[1](opts["method"], *self._functions(self._general(opts, theta)), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
+        _entry(1)(opts["method"], *self._functions(self._general(opts, theta)), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
                           opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
                           opts["period"], NOISE, np.ascontiguousarray(grid), opts["rtol"], opts["atol"],
                           int(max_steps), np.ascontiguousarray(self.controller.program.target, dtype=float),

@@ -62,8 +62,9 @@ def warm_kernel(stream: TextIO | None = None) -> dict[str, Any]:
     was_loaded = _loaded()
     announce_kernel(out, force=True)
     start = time.perf_counter()
-    from idapbc.sim import _native
+    from idapbc.sim import _kernel, _native
 
+    _kernel.ready_all()  # every kernel function, callees first (a process later loads only those it calls)
     _native._entries()
     seconds = time.perf_counter() - start
     try:
