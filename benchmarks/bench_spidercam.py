@@ -78,8 +78,17 @@ print(json.dumps(st))
 """
 
 
+# A normal installation keeps Python's bytecode (__pycache__, git-ignored); a shell with PYTHONDONTWRITEBYTECODE set
+# (as on the machines this project is developed on) recompiles idapbc's ~100 modules in every process, about 0.2 s.
+# The children write and use it, as a user's processes do, unless --no-bytecode-cache is given.
+_BYTECODE = {"cache": True}
+
+
 def _env(src: str, cache: str) -> dict[str, str]:
-    return dict(os.environ, PYTHONPATH=src, IDAPBC_CACHE_DIR=cache, MPLBACKEND="Agg")
+    env = dict(os.environ, PYTHONPATH=src, IDAPBC_CACHE_DIR=cache, MPLBACKEND="Agg")
+    if _BYTECODE["cache"]:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
 
 
 def _stages(src: str, name: str, cache: str) -> dict:
@@ -130,8 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--scenario", default="spidercam")
     ap.add_argument("--baseline", default="", help="another checkout's src directory, measured in the same run")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="children inherit PYTHONDONTWRITEBYTECODE (every process compiles idapbc's sources again)")
     ap.add_argument("--cli", type=int, default=3, help="repeats of the warm 'idapbc run' and 'idapbc run --out', interleaved with the baseline's (0: skip)")
     args = ap.parse_args(argv)
+    _BYTECODE["cache"] = not args.no_bytecode_cache
     runs = measure({"this": SRC, **({"baseline": args.baseline} if args.baseline else {})}, args.scenario, args.cli)
     table = {}
     for key, target in TARGETS.items():
