@@ -501,15 +501,23 @@ def target_id() -> str:
             f"{llvm.get_host_cpu_features().flatten()}|{translator}")
 
 
+# LLVM's -O1 pipeline: on straight-line code already in SSA with its common subexpressions shared, -O3 added
+# nothing measurable (benchmarks: the same run time on planar-ucdr, planar-point-3, aras-ucdr-adaptive,
+# vtol-two-phase and spidercam, bit-identical trajectories: no fast-math either way) and cost a third more
+# compile time on the spidercam (0.135 -> 0.088 s)
+SPEED_LEVEL = 1
+
+
 def compile_ir(ir_text: str) -> bytes:
-    """Verify, optimise (LLVM -O3, no fast-math) and compile IR to object code for this host."""
+    """Verify, optimise (LLVM's pass pipeline at :data:`SPEED_LEVEL`, no fast-math) and compile IR to object code
+    for this host."""
     import llvmlite.binding as llvm
 
     with _LOCK:
         tm = _machine()
         mod = llvm.parse_assembly(ir_text)
         mod.verify()
-        pto = llvm.create_pipeline_tuning_options(speed_level=3)
+        pto = llvm.create_pipeline_tuning_options(speed_level=SPEED_LEVEL)
         pb = llvm.create_pass_builder(tm, pto)
         pb.getModulePassManager().run(mod, pb)
         return bytes(tm.emit_object(mod))
