@@ -186,10 +186,11 @@ class _Gen:
             raise ValueError(f"law {self.program.law!r} returned {len(out.zdot)} state rates, expected {self.nz}")
         return prog, out, ctx
 
-    def apply(self, prog: Straight, out: LawOutput, ctx: LawContext) -> list[str]:
-        """Law statements, then the applied input (distribution, saturation) into w and ``ua_a``, then ``zd_j``."""
+    def apply(self, prog: Straight, out: LawOutput, ctx: LawContext, printed: Sequence[str] | None = None) -> list[str]:
+        """Law statements (``printed``: already printed), then the applied input (distribution, saturation) into w
+        and ``ua_a``, then ``zd_j``."""
         pr, off, n, m = self.printer, self.off, self.n, self.m
-        lines = prog.lines(pr)
+        lines = list(prog.lines(pr) if printed is None else printed)
         if out.force is not None:  # f = G u, distributed over the m > n inputs (written to w[uu])
             G = out.shared.get("G")
             if G is None:
@@ -310,7 +311,8 @@ def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | Non
                *_ind(g.state + g.load_c + sp_.lines(pr) + [f"return {pr.doprint(sp.sympify(hd_sym))}"]), "", ""]
     # the law
     pk, out, ctx = g.law("k_")
-    law_lines = g.apply(pk, out, ctx)
+    statements = pk.lines(pr)  # printed once: the law's statements serve _rhs, _law, _monitors, _switch, _jump
+    law_lines = g.apply(pk, out, ctx, statements)
     plant_lines, plant_terms, v, pdot = g.plant()
     alias = _alias(g, plant_terms, out.shared)
     dist = g.disturbances()
@@ -332,23 +334,23 @@ def generate_source(program: ControllerProgram, matched: Sequence[sp.Expr] | Non
     law_fn = ["def _law(t, x, w, dx, dist):", *_ind(g.state + g.load_c + law_lines
                                                     + [f"dx[{2 * n + j}] = zd_{j}" for j in range(g.nz)]
                                                     + ["return"]), "", ""]
+    # the monitors, the switch margins and the jumps are values of the same emission of the law (its statements,
+    # printed once, then their own expressions): each function computes them from the state as the law does
     mon_lines = ["pass"]
     if program.monitors:
-        mon_prog, mon_out, _ = g.law("m_")
-        missing = sorted(set(program.monitors) - set(mon_out.monitors))
+        missing = sorted(set(program.monitors) - set(out.monitors))
         if missing:
             raise ValueError(f"law {program.law!r} declares monitors {missing} it does not compute")
-        mon_lines = mon_prog.lines(pr) + [f"out[{k}] = {pr.doprint(mon_out.monitors[name])}"
-                                           for k, name in enumerate(program.monitors)]
+        mon_lines = [*statements, *(f"out[{k}] = {pr.doprint(out.monitors[name])}"
+                                    for k, name in enumerate(program.monitors))]
     sw_lines, jump_lines = ["pass"], ["pass"]
     if program.switches:
-        sw_prog, sw_out, _ = g.law("s_")
-        if len(sw_out.switches) != program.switches:
-            raise ValueError(f"law {program.law!r} declares {program.switches} switches, returned {len(sw_out.switches)}")
-        sw_lines = sw_prog.lines(pr) + [f"out[{k}] = {pr.doprint(sw.margin)}" for k, sw in enumerate(sw_out.switches)]
-        jump_lines = list(sw_prog.lines(pr))
+        if len(out.switches) != program.switches:
+            raise ValueError(f"law {program.law!r} declares {program.switches} switches, returned {len(out.switches)}")
+        sw_lines = [*statements, *(f"out[{k}] = {pr.doprint(sw.margin)}" for k, sw in enumerate(out.switches))]
+        jump_lines = list(statements)
         news = []
-        for k, sw in enumerate(sw_out.switches):
+        for k, sw in enumerate(out.switches):
             for j, value in sorted(sw.jump.items()):
                 if not 0 <= j < g.nz:
                     raise ValueError(f"law {program.law!r}: switch {k} sets z[{j}], the law has {g.nz} states")
