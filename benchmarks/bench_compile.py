@@ -23,9 +23,10 @@ import time
 CHILD = r"""
 import json, sys, time
 import idapbc
-from idapbc.sim import _native
+from idapbc.sim import _kernel, _native
 t0 = time.perf_counter()
 _native._entries()  # the kernel (compiled once per installation) loaded first: not part of a model's compile
+getattr(_kernel, "ready_all", lambda: 0)()  # every kernel function (an older checkout loads them at import)
 kernel = time.perf_counter() - t0
 name = sys.argv[1]
 sc = idapbc.load_scenario(name)
@@ -36,16 +37,31 @@ print(json.dumps({"compile_s": time.perf_counter() - start, "backend": getattr(l
 """
 
 
-def _child(name: str, cache: str) -> dict:
+def _child(name: str, cache: str, src: str | None = None) -> dict:
     env = dict(os.environ, IDAPBC_CACHE_DIR=cache)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    if src is not None:
+        env["PYTHONPATH"] = src
     out = subprocess.run([sys.executable, "-c", CHILD, name], capture_output=True, text=True, env=env, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _row(name: str, src: str | None) -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        try:
+            cold = _child(name, cache, src)
+            warm = _child(name, cache, src)
+        except subprocess.CalledProcessError as exc:
+            return {"error": exc.stderr.strip().splitlines()[-1] if exc.stderr else str(exc)}
+    return {"cold_s": cold["compile_s"], "cached_s": warm["compile_s"], "backend": cold["backend"],
+            "kernel_load_s": warm["kernel_s"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--only", default="")
+    ap.add_argument("--baseline", default="", help="another checkout's src directory, measured alternately")
     args = ap.parse_args()
     import idapbc
 
@@ -53,17 +69,11 @@ def main() -> None:
     names = [n for n in names if n not in ("maglev", "mems-switch", "food-chain")]  # port-Hamiltonian: no native loop
     if args.only:
         names = [n for n in names if n in args.only.split(",")]
-    rows = {}
+    rows, base = {}, {}
     for name in names:
-        with tempfile.TemporaryDirectory() as cache:
-            try:
-                cold = _child(name, cache)
-                warm = _child(name, cache)
-            except subprocess.CalledProcessError as exc:
-                rows[name] = {"error": exc.stderr.strip().splitlines()[-1] if exc.stderr else str(exc)}
-                continue
-        rows[name] = {"cold_s": cold["compile_s"], "cached_s": warm["compile_s"], "backend": cold["backend"],
-                      "kernel_load_s": warm["kernel_s"]}
+        rows[name] = _row(name, None)
+        if args.baseline:
+            base[name] = _row(name, args.baseline)
     sc = idapbc.load_scenario("planar-ucdr")
     loop = sc.native
     times = []
@@ -75,7 +85,11 @@ def main() -> None:
     for _ in range(30):
         kernel.append(loop.run([4.0, -2.0, 0.0], None, 20.0).stats["integration_s"])
     colds = [r["cold_s"] for r in rows.values() if "cold_s" in r]
+    base_colds = [r["cold_s"] for r in base.values() if "cold_s" in r]
     summary = {"scenarios": rows, "median_cold_s": statistics.median(colds) if colds else None,
+               "baseline": ({"src": args.baseline, "scenarios": base, "median_cold_s": statistics.median(base_colds),
+                             "ratio_median_cold": statistics.median(base_colds) / statistics.median(colds)}
+                            if base_colds and colds else None),
                "planar_20s_run_ms": 1e3 * statistics.median(times), "planar_20s_kernel_ms": 1e3 * statistics.median(kernel),
                "idapbc": idapbc.__file__}
     if args.json:
@@ -85,8 +99,14 @@ def main() -> None:
         if "error" in r:
             print(f"{name:24s} error: {r['error']}")
         else:
-            print(f"{name:24s} cold {r['cold_s']:7.3f} s   cached {r['cached_s']:7.3f} s   ({r['backend']})")
+            b = base.get(name, {})
+            extra = (f"   baseline cold {b['cold_s']:7.3f} s ({b['cold_s'] / r['cold_s']:.1f}x)  cached {b['cached_s']:6.3f} s"
+                     if "cold_s" in b else "")
+            print(f"{name:24s} cold {r['cold_s']:7.3f} s   cached {r['cached_s']:7.3f} s   ({r['backend']}){extra}")
     print(f"median cold compile over {len(colds)} scenarios: {summary['median_cold_s']:.3f} s")
+    if summary["baseline"]:
+        print(f"baseline median cold compile: {summary['baseline']['median_cold_s']:.3f} s "
+              f"(ratio {summary['baseline']['ratio_median_cold']:.2f}x)")
     print(f"planar-ucdr 20 s: run() {summary['planar_20s_run_ms']:.3f} ms, kernel {summary['planar_20s_kernel_ms']:.3f} ms")
 
 
