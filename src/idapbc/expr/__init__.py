@@ -7,6 +7,7 @@ from idapbc.expr._fast import (
     fingerprint,
     from_symengine,
     numpy_function,
+    rebuild_unevaluated,
     rename_unevaluated,
     to_symengine,
 )
@@ -16,4 +17,4 @@ from idapbc.expr._zero import ZeroProof, prove_zero
 from idapbc.expr._zero import _algebraize as algebraize
 from idapbc.expr._zero import _exact as exact
 
-__all__ = ["algebraize", "exact", "fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "from_symengine", "numpy_function", "rename_unevaluated", "to_symengine", "FUNCTIONS", "BudgetExceeded", "ExpressionError", "ZeroProof", "parse_expression", "parse_matrix", "prove_zero", "time_limit"]
+__all__ = ["algebraize", "exact", "fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "from_symengine", "numpy_function", "rebuild_unevaluated", "rename_unevaluated", "to_symengine", "FUNCTIONS", "BudgetExceeded", "ExpressionError", "ZeroProof", "parse_expression", "parse_matrix", "prove_zero", "time_limit"]

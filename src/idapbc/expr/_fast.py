@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-__all__ = ["fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "from_symengine", "numpy_function", "rename_unevaluated",
+__all__ = ["fast_gradient", "fingerprint", "fast_hessian", "fast_jacobian", "from_symengine", "numpy_function", "rebuild_unevaluated", "rename_unevaluated",
            "to_symengine"]
 
 # what symengine raises on an expression it cannot take (an unknown function, a Derivative, ...)
@@ -49,17 +49,20 @@ def rename_unevaluated(expr: Any, sub: Any) -> Any:
             out = e
         else:
             args = tuple(walk(a) for a in e.args)
-            if all(a is b for a, b in zip(args, e.args, strict=True)):
-                out = e
-            else:
-                try:
-                    out = e.func(*args, evaluate=False)
-                except TypeError:  # a class without the keyword (ExprCondPair, Tuple, ...): it does not evaluate
-                    out = e.func(*args)
+            out = e if all(a is b for a, b in zip(args, e.args, strict=True)) else rebuild_unevaluated(e, args)
         memo[e] = out
         return out
 
     return walk(expr)
+
+
+def rebuild_unevaluated(node: Any, args: Sequence[Any]) -> Any:
+    """``node.func(*args)`` not re-evaluated: ``evaluate=False`` where the class takes the keyword (a class without
+    it, ExprCondPair, Tuple, ..., does not evaluate)."""
+    try:
+        return node.func(*args, evaluate=False)
+    except TypeError:
+        return node.func(*args)
 
 
 _SE_FUNCTIONS = ("sin", "cos", "tan", "cot", "sec", "csc", "asin", "acos", "atan", "acot", "sinh", "cosh", "tanh",

@@ -31,7 +31,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 from sympy.printing.repr import ReprPrinter
 
-from idapbc.expr import from_symengine, rename_unevaluated
+from idapbc.expr import from_symengine, rebuild_unevaluated, rename_unevaluated
 
 __all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch", "gradient"]
 
@@ -96,14 +96,8 @@ def tanh_rewrite(expr: sp.Expr) -> sp.Expr:
         done = memo.get(e)
         if done is None:
             args = tuple(walk(a) for a in e.args)
-            if e.args and not all(a is b for a, b in zip(args, e.args, strict=True)):
-                try:
-                    new = e.func(*args, evaluate=False)
-                except TypeError:
-                    new = e.func(*args)
-            else:
-                new = e
-            done = memo[e] = fix(new)
+            same = all(a is b for a, b in zip(args, e.args, strict=True))
+            done = memo[e] = fix(e if same else rebuild_unevaluated(e, args))
         return done
 
     return walk(expr)
@@ -363,12 +357,7 @@ def _rebuild(node: sp.Basic, args: Sequence[Any]) -> sp.Basic:
     """``node`` with new arguments; a function node is not re-evaluated (a constant replaced by a symbol changes
     nothing SymPy's evaluation of ``exp``, ``log``, ``cosh`` would act on, and that evaluation's assumption queries
     were 0.25 s of the spidercam's first lifting)."""
-    if isinstance(node, sp.Function):
-        try:
-            return node.func(*args, evaluate=False)
-        except TypeError:
-            pass
-    return node.func(*args)
+    return rebuild_unevaluated(node, args) if isinstance(node, sp.Function) else node.func(*args)
 
 
 class _MemoRepr(ReprPrinter):
