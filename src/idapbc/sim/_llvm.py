@@ -428,6 +428,38 @@ def _array_type() -> str:
     return re.sub(r"i8\*|double\*", "ptr", ty)
 
 
+_TOP_DEF = re.compile(r"^def (\w+)\(", re.MULTILINE)
+
+
+def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionDef]:
+    """The syntax trees of the module-level functions ``names`` of ``source``.
+
+    Only their own text is parsed (a function runs from its ``def`` to the next line that starts in column 0):
+    a generated module also holds the law alone, the monitors and the numba fallback, and parsing all of it was
+    half of the translation time.  Whatever the split does not find is looked up in the whole module's tree.
+    """
+    wanted, defs = set(names), {}
+    starts = [(m.start(), m.group(1)) for m in _TOP_DEF.finditer(source)]
+    for k, (start, name) in enumerate(starts):
+        if name not in wanted:
+            continue
+        end = starts[k + 1][0] if k + 1 < len(starts) else len(source)
+        text = source[start:end]
+        tail = re.search(r"^\S", text[1:], re.MULTILINE)  # the first line after the body that is not indented
+        try:
+            tree = ast.parse(text if tail is None else text[:tail.start() + 1])
+        except SyntaxError:
+            continue
+        node = tree.body[0] if tree.body else None
+        if isinstance(node, ast.FunctionDef) and node.name == name:
+            defs[name] = node
+    if wanted - set(defs):
+        tree = ast.parse(source)
+        defs |= {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef) and node.name in wanted
+                 and node.name not in defs}
+    return defs
+
+
 def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]]) -> str:
     """LLVM IR of the named functions of a generated module.
 
@@ -435,8 +467,7 @@ def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str],
     ``"array"`` (float64[::1]), ``"function"`` (the tension distribution's function value); returns
     ``"double"`` or ``"void"``.
     """
-    tree = ast.parse(source)
-    defs = {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
+    defs = _function_defs(source, functions)
     arr_ty = _array_type()
     bodies, externals = [], set()
     for pyname, (symbol, kinds, returns) in functions.items():
