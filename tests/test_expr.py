@@ -90,8 +90,9 @@ _ATOMS = st.sampled_from([_X, _Y, _Z, sp.Integer(2), sp.Rational(-1, 2), sp.Floa
 
 
 def _expressions():
-    unary = [sp.sin, sp.cos, sp.cosh, sp.sinh, sp.tanh, sp.exp, sp.atan,
-             lambda a: sp.log(sp.cosh(a)), lambda a: sp.sqrt(a ** 2 + 1)]
+    unary = [sp.sin, sp.cos, sp.cosh, sp.sinh, sp.tanh, sp.exp, sp.atan, sp.Abs,
+             lambda a: sp.log(sp.cosh(a)), lambda a: sp.sqrt(a ** 2 + 1), lambda a: sp.atan2(a, 2),
+             lambda a: sp.Max(a, sp.Rational(1, 2)), lambda a: sp.Min(-a, 3)]
     return st.recursive(
         _ATOMS,
         lambda inner: st.one_of(
@@ -148,7 +149,7 @@ def test_from_symengine_is_sympys_conversion_up_to_function_evaluation(e):
     ref = s._sympy_().xreplace({sym: names[sym.name] for sym in s._sympy_().free_symbols})
     assert got.free_symbols <= set(names.values())
     assert _values_equal(got, ref, [_X, _Y, _Z])
-    if not got.has(sp.exp, sp.log):
+    if not got.has(sp.exp, sp.log, sp.Max, sp.Min, sp.Abs, sp.atan2):  # the functions SymPy's evaluation can reshape
         assert sp.srepr(got) == sp.srepr(ref)
 
 

@@ -95,7 +95,8 @@ def _delta(params: Mapping[str, Any]) -> float:
 def _tanh(a: Any) -> sp.Expr:
     """``tanh`` of an argument clipped to [-20, 20]: the same double (tanh(20) rounds to 1), and the printed Python
     form ``1 - 2/(exp(2a) + 1)`` of :class:`idapbc.numeric._program.Printer` raises OverflowError for a > 354."""
-    return sp.tanh(sp.Max(-20, sp.Min(20, a, evaluate=False), evaluate=False))  # not evaluated: SymPy compares a with +-20 (assumption queries, 0.2 s per model)
+    # not evaluated: SymPy would compare a with +-20 (assumption queries, 0.2 s of a model's code generation)
+    return sp.tanh(sp.Max(-20, sp.Min(20, a, evaluate=False), evaluate=False))
 
 
 def _y_d(ctx: LawContext, w: Sequence[sp.Expr]) -> list[sp.Expr]:

@@ -85,7 +85,7 @@ _DECLARED: dict[int, tuple[Any, Any]] = {}  # id(dispatcher) -> (dispatcher, sig
 def _jit(sig: Any, **options: Any) -> Any:
     """``numba.njit(sig, **options)`` compiled (or loaded from numba's cache) at first use, not at import.
 
-    Loading all 28 compiled functions from the cache took about 0.75 s of every process that simulates; a single
+    Loading all 26 compiled functions from the cache took about 0.75 s of every process that simulates; a single
     run needs a few of them (a caller loaded from the cache carries its callees' code), a batch others.
     :func:`ready` compiles one with its declared signature and then disables further compilation, so it behaves
     like an eagerly declared function (arguments converted to the signature, never a second specialization).
