@@ -187,23 +187,9 @@ def measure(name: str, calls: int, repeat: int) -> dict[str, Any]:
                 buf[1 + nx + index[j]] = out[j]
 
     @nb.njit(cache=False)
-    def run_one(f1: Any, d1: int, k1: Any, i1: Any, x0: Any, w: Any, calls: int) -> float:
-        nx = x0.size
-        buf = np.zeros(1 + nx + w.size)
-        buf[1 + nx:] = w
-        out, dx, x, s = np.zeros(k1.size), np.zeros(nx), x0.copy(), 0.0
-        for k in range(calls):
-            x[0] = x0[0] + 1e-9 * k
-            for j in range(nx):
-                buf[1 + j] = x[j]
-            f1(out.ctypes, buf.ctypes, d1)
-            scatter(out, k1, i1, dx, w, buf, nx)
-            s += dx[n]
-        return s
-
-    @nb.njit(cache=False)
-    def run_two(f1: Any, d1: int, k1: Any, i1: Any, f2: Any, d2: int, k2: Any, i2: Any, dist: Any, da: Any, x0: Any,
-                w: Any, calls: int) -> float:
+    def run_theirs(f1: Any, d1: int, k1: Any, i1: Any, f2: Any, d2: int, k2: Any, i2: Any, two: bool, dist: Any,
+                   da: Any, x0: Any, w: Any, calls: int) -> float:
+        """One symengine function per call, or (``two``) two with the tension distribution between them."""
         nx = x0.size
         buf = np.zeros(1 + nx + w.size)
         buf[1 + nx:] = w
@@ -214,35 +200,37 @@ def measure(name: str, calls: int, repeat: int) -> dict[str, Any]:
                 buf[1 + j] = x[j]
             f1(o1.ctypes, buf.ctypes, d1)
             scatter(o1, k1, i1, dx, w, buf, nx)
-            dist(w, da[0], da[1], da[2], da[3], da[4], da[5], da[6], da[7])
-            for j in range(w.size):
-                buf[1 + nx + j] = w[j]
-            f2(o2.ctypes, buf.ctypes, d2)
-            scatter(o2, k2, i2, dx, w, buf, nx)
+            if two:
+                dist(w, da[0], da[1], da[2], da[3], da[4], da[5], da[6], da[7])
+                for j in range(w.size):
+                    buf[1 + nx + j] = w[j]
+                f2(o2.ctypes, buf.ctypes, d2)
+                scatter(o2, k2, i2, dx, w, buf, nx)
             s += dx[n]
         return s
 
     pointers = [pointer(lam) for lam in lambdas]
     tg = [targets(seg) for seg in segments]
+    da = np.array(dist_args if dist_args is not None else [0] * 8, dtype=np.int64)
 
-    def theirs(w: Any, count: int) -> float:
-        if len(segments) == 1:
-            return run_one(*pointers[0], *tg[0], x0, w, count)
-        da = np.array(dist_args, dtype=np.int64)
-        return run_two(*pointers[0], *tg[0], *pointers[1], *tg[1], dist, da, x0, w, count)
+    def theirs(first: tuple[Any, int], kinds: tuple[Any, Any], w: Any, count: int, second: Any = None) -> float:
+        f2, t2 = second if second is not None else (first, kinds)
+        return run_theirs(*first, *kinds, *f2, *t2, second is not None, dist, da, x0, w, count)
+
+    second = (pointers[1], tg[1]) if len(segments) == 2 else None  # after the tension distribution
 
     copy = se.Lambdify(args, [args[1 + i] if a == "dx" else args[0] for seg in segments[-1:] for (a, i), _ in seg],
                        backend="llvm", cse=True, opt_level=3)
     cp = pointer(copy)
     run_ours(rhs, dist, x0, w0.copy(), 10)
-    theirs(w0.copy(), 10)
-    run_one(*cp, *tg[-1], x0, w0.copy(), 10)
+    theirs(pointers[0], tg[0], w0.copy(), 10, second)
+    theirs(cp, tg[-1], w0.copy(), 10)
     best = {"ours": float("inf"), "symengine": float("inf"), "copy_only": float("inf")}
     sums = {}
     for _ in range(repeat):
         for key, call in (("ours", lambda: run_ours(rhs, dist, x0, w0.copy(), calls)),
-                          ("symengine", lambda: theirs(w0.copy(), calls)),
-                          ("copy_only", lambda: run_one(*cp, *tg[-1], x0, w0.copy(), calls))):
+                          ("symengine", lambda: theirs(pointers[0], tg[0], w0.copy(), calls, second)),
+                          ("copy_only", lambda: theirs(cp, tg[-1], w0.copy(), calls))):
             start = time.perf_counter()
             sums[key] = call()
             best[key] = min(best[key], (time.perf_counter() - start) / calls * 1e9)
