@@ -177,15 +177,17 @@ def _general_rhs(module: ModuleType, path: Path, backend: str) -> Any:
     if backend == "llvm":
         from idapbc.sim import _llvm
 
-        key = f"{path}|general"
-        if key not in _LOADED:
+        if str(path) not in _GENERAL:
             try:
-                _LOADED[key] = ("llvm", "", _llvm_load(path, _LLVM_GENERAL, ".general")[1])
+                _GENERAL[str(path)] = _llvm_load(path, _LLVM_GENERAL, ".general")[1][0]
             except (_llvm.Unsupported, AttributeError, RuntimeError, OSError):
-                _LOADED[key] = ("numba", "", ())
-        if _LOADED[key][2]:
-            return _LOADED[key][2][0]
+                _GENERAL[str(path)] = None  # numba's, below
+        if _GENERAL[str(path)] is not None:
+            return _GENERAL[str(path)]
     return k.function_value(module.rhs_full(k.RHS_SIG), k.RHS_SIG)
+
+
+_GENERAL: dict[str, Any] = {}  # module path -> llvmlite's general rhs (None: the translator failed)
 
 
 def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
