@@ -365,7 +365,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_warmup(args: argparse.Namespace) -> int:
-    from idapbc.sim._warmup import warm_kernel
+    from idapbc.sim import warm_kernel
 
     info = warm_kernel()
     if args.json:

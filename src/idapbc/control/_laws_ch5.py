@@ -206,7 +206,7 @@ def _theorem3(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
 # ------------------------------------------------------------------------------------------ Theorem 4 (5.45)
 
 def _split_gradient(ctx: LawContext, expr: sp.Expr) -> list[sp.Expr]:
-    from idapbc.numeric._program import gradient
+    from idapbc.numeric import gradient
 
     g = gradient(expr, list(ctx.model.coordinates))
     return ctx.prog.exprs([ctx.sub(e) for e in g], "vn")
