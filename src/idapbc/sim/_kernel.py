@@ -1155,3 +1155,421 @@ def run_one_f(method, fns, nsw, nm, x0, w, lo_slack, check_slack, box_lo, box_hi
 def outputs_at_f(fns, nm, Y, w, U, UU, HD, L):
     """:func:`outputs_at` with the functions as one :class:`Functions` value."""
     outputs_at(fns.rhs, fns.observe, fns.lengths, fns.dist, nm, Y, w, U, UU, HD, L)
+
+
+# ------------------------------------------------------------------ batches in lanes: DOP853 in lockstep, SIMD across runs
+# A lane right-hand side (``idapbc.sim._llvm`` with ``lanes``) evaluates LANES closed loops in one call: entry k of
+# lane l of each array at k * LANES + l, the stage times an array of LANES.  Each lane runs its own DOP853 (its own
+# step size, accepted or rejected on its own): the stages of all lanes are computed together, the step control,
+# the metrics and the dense output of the kept samples lane by lane with the scalar functions above.  A lane's
+# arithmetic is the scalar driver's, operation for operation, so a run gives the same numbers in a lane as in
+# run_one.  A run that meets anything but accepted steps to t_final (an event, a non-finite state, the step
+# size or step count limits) is run again from its start by the scalar driver (_batch_run).
+LANES = 8
+LANE_SIG = nt.void(_A, _A, _A, _A, DIST_T)
+LANE_T = nt.FunctionType(LANE_SIG)
+
+
+@_jit(nt.void(LANE_T, DIST_T, _A, _A, _A, _A, _A2, _A, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
+def lane_stages(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV):
+    """:func:`stages853` for every lane (its own t and h)."""
+    L = LANES
+    NX = Y.shape[0] // L
+    for i in range(NX):
+        for lane in range(L):
+            K[0, i * L + lane] = F0[i * L + lane]
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[1, 0] * K[0, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[1] * H[lane]
+    rhsv(TV, YTMP, W, K[1], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[2, 0] * K[0, j] + _A8[2, 1] * K[1, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[2] * H[lane]
+    rhsv(TV, YTMP, W, K[2], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[3, 0] * K[0, j] + _A8[3, 2] * K[2, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[3] * H[lane]
+    rhsv(TV, YTMP, W, K[3], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[4, 0] * K[0, j] + _A8[4, 2] * K[2, j] + _A8[4, 3] * K[3, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[4] * H[lane]
+    rhsv(TV, YTMP, W, K[4], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[5, 0] * K[0, j] + _A8[5, 3] * K[3, j] + _A8[5, 4] * K[4, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[5] * H[lane]
+    rhsv(TV, YTMP, W, K[5], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[6, 0] * K[0, j] + _A8[6, 3] * K[3, j] + _A8[6, 4] * K[4, j] +
+                              _A8[6, 5] * K[5, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[6] * H[lane]
+    rhsv(TV, YTMP, W, K[6], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[7, 0] * K[0, j] + _A8[7, 3] * K[3, j] + _A8[7, 4] * K[4, j] + _A8[7, 5] * K[5, j] +
+                              _A8[7, 6] * K[6, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[7] * H[lane]
+    rhsv(TV, YTMP, W, K[7], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[8, 0] * K[0, j] + _A8[8, 3] * K[3, j] + _A8[8, 4] * K[4, j] + _A8[8, 5] * K[5, j] +
+                              _A8[8, 6] * K[6, j] + _A8[8, 7] * K[7, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[8] * H[lane]
+    rhsv(TV, YTMP, W, K[8], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[9, 0] * K[0, j] + _A8[9, 3] * K[3, j] + _A8[9, 4] * K[4, j] + _A8[9, 5] * K[5, j] +
+                              _A8[9, 6] * K[6, j] + _A8[9, 7] * K[7, j] + _A8[9, 8] * K[8, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[9] * H[lane]
+    rhsv(TV, YTMP, W, K[9], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[10, 0] * K[0, j] + _A8[10, 3] * K[3, j] + _A8[10, 4] * K[4, j] +
+                              _A8[10, 5] * K[5, j] + _A8[10, 6] * K[6, j] + _A8[10, 7] * K[7, j] +
+                              _A8[10, 8] * K[8, j] + _A8[10, 9] * K[9, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[10] * H[lane]
+    rhsv(TV, YTMP, W, K[10], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YTMP[j] = Y[j] + (_A8[11, 0] * K[0, j] + _A8[11, 3] * K[3, j] + _A8[11, 4] * K[4, j] +
+                              _A8[11, 5] * K[5, j] + _A8[11, 6] * K[6, j] + _A8[11, 7] * K[7, j] +
+                              _A8[11, 8] * K[8, j] + _A8[11, 9] * K[9, j] + _A8[11, 10] * K[10, j]) * H[lane]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[11] * H[lane]
+    rhsv(TV, YTMP, W, K[11], dist)
+    for i in range(NX):
+        for lane in range(L):
+            j = i * L + lane
+            YNEW[j] = Y[j] + H[lane] * (_B8[0] * K[0, j] + _B8[5] * K[5, j] + _B8[6] * K[6, j] + _B8[7] * K[7, j] +
+                                        _B8[8] * K[8, j] + _B8[9] * K[9, j] + _B8[10] * K[10, j] + _B8[11] * K[11, j])
+    for lane in range(L):
+        TV[lane] = TS[lane] + H[lane]
+    rhsv(TV, YNEW, W, K[12], dist)
+
+
+@_jit(nt.void(_A2, _A, _A, _A, _F, _F, _A, _A), cache=True, error_model="numpy", **_LEAF)
+def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN):
+    """:func:`error853` of every lane (FIN 1.0 where y_new and f_new are finite)."""
+    L = LANES
+    NX = Y.shape[0] // L
+    for lane in range(L):
+        e5n = 0.0
+        e3n = 0.0
+        finite = True
+        for i in range(NX):
+            j = i * L + lane
+            sc = atol + max(abs(Y[j]), abs(YNEW[j])) * rtol
+            a5 = (_E5[0] * K[0, j] + _E5[5] * K[5, j] + _E5[6] * K[6, j] + _E5[7] * K[7, j] + _E5[8] * K[8, j] +
+                  _E5[9] * K[9, j] + _E5[10] * K[10, j] + _E5[11] * K[11, j])
+            a3 = (_E3[0] * K[0, j] + _E3[5] * K[5, j] + _E3[6] * K[6, j] + _E3[7] * K[7, j] + _E3[8] * K[8, j] +
+                  _E3[9] * K[9, j] + _E3[10] * K[10, j] + _E3[11] * K[11, j])
+            e5 = a5 / sc
+            e3 = a3 / sc
+            e5n += e5 * e5
+            e3n += e3 * e3
+            if not (np.isfinite(YNEW[j]) and np.isfinite(K[12, j])):
+                finite = False
+        FIN[lane] = 1.0 if finite else 0.0
+        if e5n == 0.0 and e3n == 0.0:
+            ERR[lane] = 0.0
+        else:
+            ERR[lane] = abs(H[lane]) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX)
+
+
+@_jit(nt.void(_A, _I, _A), cache=True, error_model="numpy", **_LEAF)
+def lane_get(V, lane, v):
+    """Lane ``lane`` of the interleaved V into v."""
+    L = LANES
+    for k in range(v.shape[0]):
+        v[k] = V[k * L + lane]
+
+
+@_jit(nt.void(_A, _A, _I), cache=True, error_model="numpy", **_LEAF)
+def lane_put(v, V, lane):
+    """v into lane ``lane`` of the interleaved V."""
+    L = LANES
+    for k in range(v.shape[0]):
+        V[k * L + lane] = v[k]
+
+
+@_jit(nt.Tuple((_B, _F, _F, _I))(RHS_T, OBS_T, DIST_T, _I, _A, _A2, _I, _I, _A, _A, _B, _A, _A, _B, _A, _F, _F,
+                                _A, _F, _A, _A, _A, _A, _A, _A2, _A3, _I),
+      cache=True, error_model="numpy", **_LEAF)
+def lane_start(rhs, observe, dist, nm, w0, THP, othp, b, x0, lo_slack, check_slack, box_lo, box_hi, use_box, t_eval,
+               rtol, atol, acc, band, target, w, y, f, ytmp, K1, YS, lane):
+    """The start of run ``b`` (what _batch_run and run_one do before the first step, without a held input) on the
+    scalar buffers: ``(ok, g_old, h_abs, samples recorded)``; not ok: the scalar driver runs it."""
+    NX = y.shape[0]
+    for j in range(w0.shape[0]):
+        w[j] = w0[j]
+    same = 1.0
+    for j in range(THP.shape[1]):
+        w[othp + j] = THP[b, j]
+        if THP[b, j] != w[othp + THP.shape[1] + j]:
+            same = 0.0
+    w[W_SAME] = same
+    for j in range(NACC):
+        acc[j] = 0.0
+    for i in range(NX):
+        y[i] = x0[i]
+    t = t_eval[0]
+    w[W_HELD] = 0.0
+    rhs(t, y, w, f, dist)
+    for i in range(NX):
+        if not (np.isfinite(f[i]) and np.isfinite(y[i])):
+            return False, 0.0, 0.0, 0
+    g_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+    if g_old < 0.0:
+        return False, 0.0, 0.0, 0
+    accumulate(acc, t, y, w, nm, target, band, observe(y, w, dist))
+    n_out = 0
+    while n_out < t_eval.shape[0] and t_eval[n_out] <= t:
+        for i in range(NX):
+            YS[lane, n_out, i] = y[i]
+        n_out += 1
+    t_final = t_eval[t_eval.shape[0] - 1]
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = np.sqrt(d0 / NX)
+    d1 = np.sqrt(d1 / NX)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, t_final - t)
+    for i in range(NX):
+        ytmp[i] = y[i] + h0 * f[i]
+    _stage(rhs, dist, t + h0, ytmp, w, K1, 1)
+    d2 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((K1[1, i] - f[i]) / sc) ** 2
+    d2 = np.sqrt(d2 / NX) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return True, g_old, min(100.0 * h0, h1, t_final - t), n_out
+
+
+@_jit(_I(LANE_T, RHS_T, OBS_T, DIST_T, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2,
+         _IA, _IA), cache=True, error_model="numpy")
+def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, t_eval,
+               rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo):
+    """The runs ``runs`` (DOP853, no held input, no mode switches) in LANES lanes; metrics into MET, the kept samples
+    into TRAJ.  Returns how many runs it left to the scalar driver (their indices in ``redo``)."""
+    L = LANES
+    NX = X0.shape[1]
+    NW = w0.shape[0]
+    S = t_eval.shape[0]
+    t_final = t_eval[S - 1]
+    expo = -1.0 / 8.0
+    Y = np.zeros(NX * L)
+    F0 = np.zeros(NX * L)
+    YNEW = np.zeros(NX * L)
+    YTMP = np.zeros(NX * L)
+    K = np.zeros((D8_NS + 1, NX * L))
+    W = np.zeros(NW * L)
+    TS = np.zeros(L)
+    TNEW = np.zeros(L)
+    TV = np.zeros(L)
+    H = np.zeros(L)
+    ERR = np.zeros(L)
+    FIN = np.zeros(L)
+    run = np.full(L, -1, dtype=np.int64)
+    hab = np.zeros(L)
+    nst = np.zeros(L, dtype=np.int64)
+    nfe = np.zeros(L, dtype=np.int64)
+    fresh = np.ones(L, dtype=np.bool_)  # the next attempt begins a step (not a retry after a rejection)
+    rej = np.zeros(L, dtype=np.bool_)
+    mins = np.zeros(L)
+    jev = np.zeros(L, dtype=np.int64)
+    gold = np.zeros(L)
+    ACC = np.zeros((L, NACC))
+    YS = np.zeros((L, S, NX))
+    w1 = np.zeros(NW)
+    y1 = np.zeros(NX)
+    f1 = np.zeros(NX)
+    yn1 = np.zeros(NX)
+    t1 = np.zeros(NX)
+    K1 = np.zeros((D8_NSE, NX))
+    F1 = np.zeros((D8_NF, NX))
+    nxt = 0
+    nr = 0
+    while True:
+        busy = 0
+        for lane in range(L):  # an idle lane takes the next run
+            while run[lane] < 0 and nxt < runs.shape[0]:
+                b = runs[nxt]
+                nxt += 1
+                ok, g0, h_abs, n0 = lane_start(rhs, observe, dist, nm, w0, THP, othp, b, X0[b], lo_slack, check_slack,
+                                               box_lo, box_hi, use_box, t_eval, rtol, atol, ACC[lane], band, target,
+                                               w1, y1, f1, t1, K1, YS, lane)
+                if not ok:
+                    redo[nr] = b
+                    nr += 1
+                    continue
+                run[lane] = b
+                lane_put(w1, W, lane)
+                lane_put(y1, Y, lane)
+                lane_put(f1, F0, lane)
+                TS[lane] = t_eval[0]
+                hab[lane] = h_abs
+                nst[lane] = 0
+                nfe[lane] = 2
+                fresh[lane] = True
+                rej[lane] = False
+                jev[lane] = n0
+                gold[lane] = g0
+            if run[lane] >= 0:
+                busy += 1
+        if busy == 0:
+            break
+        for lane in range(L):  # the attempt's step size (run_one's step loop, up to the stages)
+            H[lane] = 0.0
+            if run[lane] < 0:
+                continue
+            t = TS[lane]
+            if fresh[lane]:
+                if nst[lane] >= max_steps:
+                    redo[nr] = run[lane]
+                    nr += 1
+                    run[lane] = -1
+                    continue
+                mins[lane] = 10.0 * abs(np.nextafter(t, np.inf) - t)
+                if hab[lane] < mins[lane]:
+                    hab[lane] = mins[lane]
+                rej[lane] = False
+            if hab[lane] < mins[lane]:
+                redo[nr] = run[lane]
+                nr += 1
+                run[lane] = -1
+                continue
+            t_new = t + hab[lane]
+            if t_new - t_final > 0.0:
+                t_new = t_final
+            H[lane] = t_new - t
+            hab[lane] = abs(H[lane])
+            TNEW[lane] = t_new
+        lane_stages(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV)
+        lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN)
+        for lane in range(L):
+            b = run[lane]
+            if b < 0:
+                continue
+            nfe[lane] += D8_NS
+            if FIN[lane] == 0.0:
+                redo[nr] = b
+                nr += 1
+                run[lane] = -1
+                continue
+            err = ERR[lane]
+            if err < 1.0:
+                if err == 0.0:
+                    factor = MAX_FACTOR
+                else:
+                    factor = min(MAX_FACTOR, SAFETY * err ** expo)
+                if rej[lane]:
+                    factor = min(1.0, factor)
+                hab[lane] *= factor
+            else:
+                hab[lane] *= max(MIN_FACTOR, SAFETY * err ** expo)
+                rej[lane] = True
+                fresh[lane] = False
+                continue
+            fresh[lane] = True
+            nst[lane] += 1
+            t = TS[lane]
+            t_new = TNEW[lane]
+            h = H[lane]
+            lane_get(W, lane, w1)
+            lane_get(YNEW, lane, yn1)
+            g_new, which = event_value(yn1, w1, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+            if g_new < 0.0 <= gold[lane]:  # an event: located by the scalar driver
+                redo[nr] = b
+                nr += 1
+                run[lane] = -1
+                continue
+            accumulate(ACC[lane], t_new, yn1, w1, nm, target, band, observe(yn1, w1, dist))
+            if jev[lane] < S and t_eval[jev[lane]] <= t_new:  # kept samples in the step: DOP853's dense output
+                lane_get(Y, lane, y1)
+                for s in range(D8_NS + 1):
+                    for i in range(NX):
+                        K1[s, i] = K[s, i * L + lane]
+                prepare_dense853(rhs, dist, t, y1, yn1, h, K1, F1, t1, w1)
+                nfe[lane] += D8_NSE - D8_NS - 1
+                while jev[lane] < S and t_eval[jev[lane]] <= t_new:
+                    dense853(y1, F1, (t_eval[jev[lane]] - t) / h, YS[lane, jev[lane]])
+                    jev[lane] += 1
+            gold[lane] = g_new
+            TS[lane] = t_new
+            for i in range(NX):
+                Y[i * L + lane] = YNEW[i * L + lane]
+                F0[i * L + lane] = K[D8_NS, i * L + lane]
+            if t_new >= t_final:  # done: run_one's status 0
+                finish(ACC[lane], 0, nfe[lane], MET[b])
+                n_out = jev[lane]
+                for j in range(keep.shape[0]):
+                    k = min(keep[j], n_out - 1)
+                    for i in range(NX):
+                        TRAJ[b, j, i] = YS[lane, k, i]
+                run[lane] = -1
+    return nr
+
+
+@_jit(nt.void(LANE_T, _I, _I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B,
+                 _F, _A3, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
+def lanes_batch(rhsv, groups, method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack,
+                check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep,
+                TRAJ, MET):
+    """:func:`run_batch` with the lane right-hand side ``rhsv`` (DOP853 without a held input or mode switches: the
+    caller checks): the runs dealt round-robin to ``groups`` groups of LANES lanes (one per thread,
+    :func:`lane_group`), then the runs a group handed back run on the scalar driver, in the same thread."""
+    B = X0.shape[0]
+    NX = X0.shape[1]
+    S = t_eval.shape[0] + 1
+    G = max(1, min(groups, (B + LANES - 1) // LANES))
+    for g in nb.prange(G):
+        runs = np.arange(g, B, G)
+        redo = np.zeros(runs.shape[0], dtype=np.int64)
+        nr = lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box,
+                        t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo)
+        w = np.empty_like(w0)
+        T = np.zeros(S)
+        Y = np.zeros((S, NX))
+        U = np.zeros((S, nm))
+        UU = np.zeros((S, nm))
+        HD = np.zeros(S)
+        L = np.zeros((S, max(nl, 1)))
+        acc = np.zeros(NACC)
+        for r in range(nr):
+            _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack,
+                       check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target,
+                       band, keep, TRAJ, MET, redo[r], w, acc, T, Y, U, UU, HD, L)

@@ -124,27 +124,48 @@ class _Function:
         self.lines.append(f"  {ref} = {text}")
         return ref
 
+    # the IR types and operands of one value: scalars here, vectors of lanes in _LaneFunction
+    D, I1 = "double", "i1"
+
+    def ty(self, kind: str) -> str:
+        return self.D if kind == "double" else self.I1
+
+    def r(self, v: _Value) -> str:
+        return v.ref
+
+    def fcmp(self, code: str, a: _Value, b: _Value) -> _Value:
+        return _Value(self.emit(f"fcmp {code} {self.D} {self.r(self.num(a))}, {self.r(self.num(b))}"), "i1")
+
+    def logic(self, code: str, a: _Value, b: _Value) -> _Value:
+        return _Value(self.emit(f"{code} {self.I1} {self.r(a)}, {self.r(b)}"), "i1")
+
+    def load(self, ptr: str) -> _Value:
+        return _Value(self.emit(f"load double, ptr {ptr}"))
+
+    def store(self, value: _Value, ptr: str) -> None:
+        self.lines.append(f"  store double {value.ref}, ptr {ptr}")
+
     def op(self, code: str, a: _Value, b: _Value, fold: Callable[[float, float], float] | None = None) -> _Value:
         if fold is not None and a.const is not None and b.const is not None and a.kind == b.kind == "double":
             try:
                 return _constant(fold(a.const, b.const))
             except (ArithmeticError, ValueError):
                 pass
-        return _Value(self.emit(f"{code} double {self.num(a).ref}, {self.num(b).ref}"))
+        return _Value(self.emit(f"{code} {self.D} {self.r(self.num(a))}, {self.r(self.num(b))}"))
 
     def num(self, v: _Value) -> _Value:
         if v.kind == "double":
             return v
         if v.const is not None:
             return _constant(float(v.const))
-        return _Value(self.emit(f"uitofp i1 {v.ref} to double"))
+        return _Value(self.emit(f"uitofp {self.I1} {v.ref} to {self.D}"))
 
     def boolean(self, v: _Value) -> _Value:
         if v.kind == "i1":
             return v
         if v.const is not None:
             return _constant(bool(v.const))
-        return _Value(self.emit(f"fcmp une double {v.ref}, {_hex(0.0)}"), "i1")
+        return self.fcmp("une", v, _constant(0.0))
 
     def call(self, name: str, *args: _Value) -> _Value:
         self.externals.add(name)
@@ -156,7 +177,8 @@ class _Function:
             return a if c.const else b
         if a.kind != b.kind:
             a, b = self.num(a), self.num(b)
-        return _Value(self.emit(f"select i1 {c.ref}, {a.kind} {a.ref}, {b.kind} {b.ref}"), a.kind)
+        return _Value(self.emit(f"select {self.I1} {self.r(c)}, {self.ty(a.kind)} {self.r(a)}, {self.ty(b.kind)} {self.r(b)}"),
+                      a.kind)
 
     def pointer(self, node: ast.Subscript) -> str:
         if not (isinstance(node.value, ast.Name) and node.value.id in self.arrays):
@@ -179,7 +201,7 @@ class _Function:
                 return _constant(node.id == "True")
             raise Unsupported(f"name {node.id}")
         if isinstance(node, ast.Subscript):
-            return _Value(self.emit(f"load double, ptr {self.pointer(node)}"))
+            return self.load(self.pointer(node))
         if isinstance(node, ast.Attribute):
             if isinstance(node.value, ast.Name) and node.value.id == "math" and node.attr in _CONST:
                 return _constant(_CONST[node.attr])
@@ -189,12 +211,12 @@ class _Function:
             if isinstance(node.op, ast.USub):
                 if a.const is not None and a.kind == "double":
                     return _constant(-a.const)
-                return _Value(self.emit(f"fneg double {self.num(a).ref}"))
+                return _Value(self.emit(f"fneg {self.D} {self.r(self.num(a))}"))
             if isinstance(node.op, ast.UAdd):
                 return self.num(a)
             if isinstance(node.op, ast.Not):
                 b = self.boolean(a)
-                return _constant(not b.const) if b.const is not None else _Value(self.emit(f"xor i1 {b.ref}, true"), "i1")
+                return _constant(not b.const) if b.const is not None else self.logic("xor", b, _constant(True))
             raise Unsupported(type(node.op).__name__)
         if isinstance(node, ast.BinOp):
             a, b = self.expr(node.left), self.expr(node.right)
@@ -219,8 +241,8 @@ class _Function:
                 if code is None:
                     raise Unsupported(type(cmp_op).__name__)
                 right = self.expr(right_node)
-                c = _Value(self.emit(f"fcmp {code} double {self.num(left).ref}, {self.num(right).ref}"), "i1")
-                out = c if out is None else _Value(self.emit(f"and i1 {out.ref}, {c.ref}"), "i1")
+                c = self.fcmp(code, left, right)
+                out = c if out is None else self.logic("and", out, c)
                 left = right
             assert out is not None
             return out
@@ -229,7 +251,7 @@ class _Function:
             code = "and" if isinstance(node.op, ast.And) else "or"
             acc = vals[0]
             for v in vals[1:]:
-                acc = _Value(self.emit(f"{code} i1 {acc.ref}, {v.ref}"), "i1")
+                acc = self.logic(code, acc, v)
             return acc
         if isinstance(node, ast.IfExp):
             return self.select(self.boolean(self.expr(node.test)), self.expr(node.body), self.expr(node.orelse))
@@ -262,11 +284,11 @@ class _Function:
         a, b = self.num(a), self.num(b)
         r = self.call("fmod", a, b)
         zero = _constant(0.0)
-        nonzero = _Value(self.emit(f"fcmp une double {r.ref}, {zero.ref}"), "i1")
-        r_neg = _Value(self.emit(f"fcmp olt double {r.ref}, {zero.ref}"), "i1")
-        b_neg = _Value(self.emit(f"fcmp olt double {b.ref}, {zero.ref}"), "i1")
-        differ = _Value(self.emit(f"xor i1 {r_neg.ref}, {b_neg.ref}"), "i1")
-        adjust = _Value(self.emit(f"and i1 {nonzero.ref}, {differ.ref}"), "i1")
+        nonzero = self.fcmp("une", r, zero)
+        r_neg = self.fcmp("olt", r, zero)
+        b_neg = self.fcmp("olt", b, zero)
+        differ = self.logic("xor", r_neg, b_neg)
+        adjust = self.logic("and", nonzero, differ)
         r = self.select(adjust, self.op("fadd", r, b), r)
         return self.select(nonzero, r, self.call("copysign", zero, b))
 
@@ -292,7 +314,7 @@ class _Function:
             for nxt in args[1:]:
                 nxt = self.num(nxt)
                 code = "olt" if f.id == "min" else "ogt"
-                c = _Value(self.emit(f"fcmp {code} double {nxt.ref}, {acc.ref}"), "i1")
+                c = self.fcmp(code, nxt, acc)
                 acc = self.select(c, nxt, acc)
             return acc
         if isinstance(f, ast.Name) and f.id == "abs" and len(args) == 1:
@@ -326,8 +348,7 @@ class _Function:
                 self.env[target.id] = value
                 return
             if isinstance(target, ast.Subscript):
-                ptr = self.pointer(target)
-                self.lines.append(f"  store double {self.num(value).ref}, ptr {ptr}")
+                self.store(self.num(value), self.pointer(target))
                 return
         if isinstance(st, ast.If):
             self.branch(st)
@@ -418,6 +439,138 @@ class _Function:
         return "\n".join([f"define {returns} @{name}({', '.join(params)}) nounwind {{", "entry:", *self.lines, ret, "}"])
 
 
+class _LaneFunction(_Function):
+    """The same statements evaluated for ``lanes`` closed loops at once (SIMD across runs).
+
+    Every value is a vector of ``lanes`` doubles (or truth values); an array argument holds entry ``k`` of lane
+    ``l`` at ``k * lanes + l``, and the ``double`` arguments (``t``) become arrays of one entry per lane.  Each lane
+    computes exactly what the scalar function computes: the same IEEE operations in the same order (arithmetic,
+    ``sqrt`` and ``fabs`` as vector instructions, which round as the scalar ones do), libm calls made lane by lane on
+    the same functions, and ``if``/``else`` evaluated on both sides with the result selected per lane (a store in a
+    branch keeps the old value in the lanes that did not take it).  A call of the tension distribution is not
+    handled (:class:`Unsupported`: the caller runs the scalar code).
+    """
+
+    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str, lanes: int) -> None:
+        super().__init__(fn, arg_kinds, arr_ty)
+        self.lanes = lanes
+        self.D, self.I1 = f"<{lanes} x double>", f"<{lanes} x i1>"
+        self.mask: _Value | None = None  # the lanes that run the current branch (None: all)
+        self.vector_intrinsics: set[str] = set()
+        self.allocas: list[str] = []
+
+    def r(self, v: _Value) -> str:
+        if v.const is None:
+            return v.ref
+        item = f"i1 {v.ref}" if v.kind == "i1" else f"double {v.ref}"
+        return "<" + ", ".join([item] * self.lanes) + ">"
+
+    def load(self, ptr: str) -> _Value:
+        return _Value(self.emit(f"load {self.D}, ptr {ptr}, align 8"))
+
+    def store(self, value: _Value, ptr: str) -> None:
+        if self.mask is not None:  # the lanes outside the branch keep what they had
+            value = self.select(self.mask, value, self.load(ptr))
+        self.lines.append(f"  store {self.D} {self.r(value)}, ptr {ptr}, align 8")
+
+    def pointer(self, node: ast.Subscript) -> str:
+        if not (isinstance(node.value, ast.Name) and node.value.id in self.arrays):
+            raise Unsupported(f"subscript of {ast.dump(node.value)}")
+        idx = node.slice
+        if not (isinstance(idx, ast.Constant) and type(idx.value) is int and idx.value >= 0):
+            raise Unsupported("non-constant index")
+        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value * self.lanes}")
+
+    def call(self, name: str, *args: _Value) -> _Value:
+        if name in ("llvm.sqrt.f64", "llvm.fabs.f64"):  # exact per lane: one vector instruction
+            vname = name.replace(".f64", f".v{self.lanes}f64")
+            self.vector_intrinsics.add(vname)
+            params = ", ".join(f"{self.D} {self.r(self.num(a))}" for a in args)
+            return _Value(self.emit(f"call {self.D} @{vname}({params})"))
+        self.externals.add(name)
+        # through memory: the arguments stored as one vector, the lanes' calls one after the other, the results
+        # loaded as one vector (no vector value lives across the calls but these buffers)
+        bufs = []
+        for a in args:
+            buf = self.buffer()
+            self.lines.append(f"  store {self.D} {self.r(self.num(a))}, ptr {buf}, align 8")
+            bufs.append(buf)
+        out = self.buffer()
+        for lane in range(self.lanes):
+            items = []
+            for buf in bufs:
+                ptr = self.emit(f"getelementptr inbounds double, ptr {buf}, i64 {lane}")
+                items.append(self.emit(f"load double, ptr {ptr}, align 8"))
+            one = self.emit(f"call double @{name}({', '.join(f'double {x}' for x in items)})")
+            ptr = self.emit(f"getelementptr inbounds double, ptr {out}, i64 {lane}")
+            self.lines.append(f"  store double {one}, ptr {ptr}, align 8")
+        return self.load(out)
+
+    def buffer(self) -> str:
+        """A stack slot of one vector (allocated in the entry block)."""
+        ref = self.tmp()
+        self.allocas.append(f"  {ref} = alloca {self.D}, align 64")
+        return ref
+
+    def branch(self, st: ast.If) -> None:
+        """Both sides, each storing only in its lanes; the names bound on either side selected per lane."""
+        c = self.boolean(self.expr(st.test))
+        if c.const is not None:
+            self.block(st.body if c.const else st.orelse)
+            return
+        outer = self.mask
+        not_c = self.logic("xor", c, _constant(True))
+        before = dict(self.env)
+        ends = []
+        self.depth += 1
+        for side, body in ((c, st.body), (not_c, st.orelse)):
+            self.env = dict(before)
+            self.mask = side if outer is None else self.logic("and", outer, side)
+            self.block(body)
+            ends.append(dict(self.env))
+        self.depth -= 1
+        self.mask = outer
+        env_a, env_b = ends
+        merged: dict[str, _Value] = {}
+        for k in list(env_a) + [k for k in env_b if k not in env_a]:
+            a, b = env_a.get(k), env_b.get(k)
+            if a is b and a is not None:
+                merged[k] = a
+                continue
+            if a is None or b is None:  # bound on one side only: Python would not read it after the other
+                merged[k] = a if a is not None else b  # type: ignore[assignment]
+                continue
+            if a.kind != b.kind:
+                raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
+            merged[k] = self.select(c, a, b)
+        self.env = merged
+
+    def call_function_value(self, name: str, args: list[ast.expr]) -> None:
+        raise Unsupported("the tension distribution in lanes")
+
+    def translate(self, name: str, returns: str) -> str:
+        if returns != "ptr":
+            raise Unsupported("lanes of a function with a value")
+        params = []
+        for a in self.args:
+            kind = self.arg_kinds[a]
+            if kind in ("double", "array"):  # a double argument: one entry per lane
+                params.append(f"{self.arr_ty} %arg.{a}")
+            elif kind == "function":
+                params.append(f"{{ptr, ptr, ptr}} %arg.{a}")
+            else:  # pragma: no cover - a signature this module does not know
+                raise Unsupported(f"argument kind {kind}")
+        for a in self.args:
+            if self.arg_kinds[a] in ("double", "array"):
+                self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
+        for a in self.args:
+            if self.arg_kinds[a] == "double":
+                self.env[a] = self.load(self.arrays[a])
+        self.block(self.fn.body)
+        return "\n".join([f"define ptr @{name}({', '.join(params)}) nounwind {{", "entry:", *self.allocas, *self.lines,
+                          "  ret ptr null", "}"])
+
+
 @cache
 def _array_type() -> str:
     """numba's array struct for ``float64[::1]`` (its data model), with opaque pointers."""
@@ -460,25 +613,29 @@ def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionD
     return defs
 
 
-def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]]) -> str:
+def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0) -> str:
     """LLVM IR of the named functions of a generated module.
 
     ``functions`` maps the Python function name to ``(symbol, argument kinds, return kind)``: kinds ``"double"``,
     ``"array"`` (float64[::1]), ``"function"`` (the tension distribution's function value); returns
-    ``"double"`` or ``"void"``.
+    ``"double"`` or ``"void"``.  With ``lanes`` > 0, void functions evaluated for that many runs at once
+    (:class:`_LaneFunction`: every argument but the function value an array, lane ``l`` of entry ``k`` at
+    ``k * lanes + l``).
     """
     defs = _function_defs(source, functions)
     arr_ty = _array_type()
-    bodies, externals = [], set()
+    bodies, externals, vector = [], set(), set()
     for pyname, (symbol, kinds, returns) in functions.items():
         if pyname not in defs:
             raise Unsupported(f"no function {pyname}")
-        fn = _Function(defs[pyname], kinds, arr_ty)
+        fn = _Function(defs[pyname], kinds, arr_ty) if not lanes else _LaneFunction(defs[pyname], kinds, arr_ty, lanes)
         if set(fn.args) != set(kinds):
             raise Unsupported(f"{pyname} has arguments {fn.args}, expected {sorted(kinds)}")
         bodies.append(fn.translate(symbol, "double" if returns == "double" else "ptr"))
         externals |= fn.externals
-    decls = []
+        vector |= getattr(fn, "vector_intrinsics", set())
+    decls = [f"declare <{lanes} x double> @{name}(<{lanes} x double>) nounwind willreturn memory(none)"
+             for name in sorted(vector)]
     for name in sorted(externals):
         arity = 2 if name in _LIBM2 or name == "llvm.pow.f64" else 1
         # libm and the intrinsics only compute (errno is never read): declared so, LLVM merges repeated calls with

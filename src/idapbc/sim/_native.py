@@ -75,6 +75,12 @@ def _entry(k: int) -> Any:
     return _kernel.entry(getattr(_kernel, _ENTRY_NAMES[k]))
 
 
+@cache
+def _lanes_entry() -> Any:
+    """The compiled batch driver in lanes (:func:`idapbc.sim._kernel.lanes_batch`), loaded at its first use."""
+    return _kernel.entry(_kernel.lanes_batch)
+
+
 def _entries() -> tuple[Any, Any, Any, Any]:
     """All four entry points (:func:`_entry`)."""
     return tuple(_entry(k) for k in range(len(_ENTRY_NAMES)))  # type: ignore[return-value]
@@ -188,6 +194,43 @@ def _general_rhs(module: ModuleType, path: Path, backend: str) -> Any:
 
 
 _GENERAL: dict[str, Any] = {}  # module path -> llvmlite's general rhs (None: the translator failed)
+
+# the right-hand sides in lanes (SIMD across the runs of a batch, idapbc.sim._kernel.lane_group): compiled at the
+# first batch that can use them, in an object file of their own
+_LLVM_LANES = {
+    "_rhs": ("idapbc_rhs_lanes", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
+    "_rhs_full": ("idapbc_rhs_full_lanes", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"},
+                  "void"),
+}
+
+
+def _lane_functions(path: Path, backend: str) -> tuple[Any, Any] | None:
+    """``(lean, general)`` right-hand sides in lanes as kernel function values, or None (the numba backend, or a
+    construct the lane translation does not handle, e.g. the tension distribution): batches then run lane-free."""
+    if backend != "llvm" or os.environ.get("IDAPBC_BATCH_LANES", "1").strip() == "0":
+        return None
+    key = str(path)
+    if key not in _LANES:
+        from idapbc.sim import _llvm
+
+        k = _kernel
+        try:
+            host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
+            obj_path = path.with_name(f"{path.stem}.lanes{k.LANES}.{host}.o")
+            if obj_path.is_file():
+                obj = obj_path.read_bytes()
+            else:
+                obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_LANES, lanes=k.LANES))
+                atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+            addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_LANES.values()])
+            _LANES[key] = tuple(_llvm.Address(addresses[sym], k.LANE_SIG, obj_path, sym)  # type: ignore[assignment]
+                                for sym, _, _ in _LLVM_LANES.values())
+        except (_llvm.Unsupported, AttributeError, RuntimeError, OSError):
+            _LANES[key] = None
+    return _LANES[key]
+
+
+_LANES: dict[str, tuple[Any, Any] | None] = {}  # module path -> the lane right-hand sides (None: not available)
 
 
 def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
@@ -524,11 +567,14 @@ class NativeLoop:
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
                   noise: Any = None, seeds: Sequence[int] | None = None, box: Any = None, saturate: bool = True,
                   band: float = 0.02, max_steps: int = 200_000,
-                  method: str = BATCH_METHOD) -> tuple[np.ndarray, np.ndarray | None]:
+                  method: str = BATCH_METHOD, lanes: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Run ``x0[b]`` (B, 2n, or 2n + nz with the controller state) with plant parameters ``theta[b]`` (B, k) in
         parallel.
 
         ``method`` is as in :meth:`run`; batches default to ``"dop853"`` (fewer evaluations at the same tolerance).
+        With ``lanes`` (the default), DOP853 batches without a held input or mode switches run LANES runs per
+        right-hand-side call (SIMD across runs, :func:`idapbc.sim._kernel.lane_group`), where the generated code
+        allows: the same numbers as one run at a time (``lanes=False``), faster.
 
         Returns ``(metrics (B, len(METRICS)), trajectories (B, keep, 2n) or None)``; the metrics are taken
         over the start, every accepted step and the stop point (no interpolation: ``samples`` in the metrics is
@@ -560,11 +606,22 @@ class NativeLoop:
         MET = np.zeros((B, len(METRICS)))
         mod = self.module
         w = self.work(opts, np.asarray(model.param_values(), dtype=float))
-        _entry(1)(opts["method"], *self._functions(self._general(opts, theta)), model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"],
-                          opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"],
-                          opts["period"], NOISE, np.ascontiguousarray(grid), opts["rtol"], opts["atol"],
-                          int(max_steps), np.ascontiguousarray(self.controller.program.target, dtype=float),
-                          float(band), keep_pos, TRAJ, MET)
+        general = self._general(opts, theta)
+        fns = self._functions(general)
+        args = (opts["method"], *fns, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"], opts["lo_slack"],
+                opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"], opts["period"], NOISE,
+                np.ascontiguousarray(grid), opts["rtol"], opts["atol"], int(max_steps),
+                np.ascontiguousarray(self.controller.program.target, dtype=float), float(band), keep_pos, TRAJ, MET)
+        lane_fns = None
+        if lanes and opts["method"] == _kernel.METHODS.index("dop853") and opts["period"] == 0.0 and fns[-1] == 0 \
+                and B >= _kernel.LANES:
+            lane_fns = _lane_functions(self.path, self.backend)
+        if lane_fns is not None:  # SIMD across runs: the same numbers, run for run
+            import numba
+
+            _lanes_entry()(lane_fns[1 if general else 0], int(numba.get_num_threads()), *args)
+        else:
+            _entry(1)(*args)
         return MET, (TRAJ if keep else None)
 
 
