@@ -153,4 +153,4 @@ def test_the_lane_object_code_is_cached_beside_the_module():
     host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]  # named by the host and the translator
     obj = loop.path.with_name(f"{loop.path.stem}.lanes{L}.{host}.o")
     assert obj.is_file() and obj.stat().st_size > 0
-    assert set(_LLVM_LANES) == {"_rhs", "_rhs_full"}
+    assert set(_LLVM_LANES) == {"_rhs", "_rhs_full", "_observe"}

@@ -1166,8 +1166,10 @@ def outputs_at_f(fns, nm, Y, w, U, UU, HD, L):
 # run_one.  A run that meets anything but accepted steps to t_final (an event, a non-finite state, the step
 # size or step count limits) is run again from its start by the scalar driver (_batch_run).
 LANES = 8
-LANE_SIG = nt.void(_A, _A, _A, _A, DIST_T)
+LANE_SIG = nt.void(_A, _A, _A, _A, DIST_T)  # rhs(T, X, W, DX, dist)
 LANE_T = nt.FunctionType(LANE_SIG)
+LANE_OBS_SIG = nt.void(_A, _A, _A, DIST_T)  # observe(X, W, HD, dist): lane l's Hd into HD[l]
+LANE_OBS_T = nt.FunctionType(LANE_OBS_SIG)
 
 
 @_jit(nt.void(LANE_T, DIST_T, _A, _A, _A, _A, _A2, _A, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
@@ -1273,16 +1275,17 @@ def lane_stages(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV):
     rhsv(TV, YNEW, W, K[12], dist)
 
 
-@_jit(nt.void(_A2, _A, _A, _A, _F, _F, _A, _A), cache=True, error_model="numpy", **_LEAF)
-def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN):
-    """:func:`error853` of every lane (FIN 1.0 where y_new and f_new are finite)."""
+@_jit(nt.void(_A2, _A, _A, _A, _F, _F, _A, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
+def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN, E5, E3):
+    """:func:`error853` of every lane (FIN 1.0 where y_new and f_new are finite); E5, E3 scratch of LANES."""
     L = LANES
     NX = Y.shape[0] // L
     for lane in range(L):
-        e5n = 0.0
-        e3n = 0.0
-        finite = True
-        for i in range(NX):
+        E5[lane] = 0.0
+        E3[lane] = 0.0
+        FIN[lane] = 1.0
+    for i in range(NX):
+        for lane in range(L):
             j = i * L + lane
             sc = atol + max(abs(Y[j]), abs(YNEW[j])) * rtol
             a5 = (_E5[0] * K[0, j] + _E5[5] * K[5, j] + _E5[6] * K[6, j] + _E5[7] * K[7, j] + _E5[8] * K[8, j] +
@@ -1291,15 +1294,76 @@ def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN):
                   _E3[9] * K[9, j] + _E3[10] * K[10, j] + _E3[11] * K[11, j])
             e5 = a5 / sc
             e3 = a3 / sc
-            e5n += e5 * e5
-            e3n += e3 * e3
+            E5[lane] += e5 * e5
+            E3[lane] += e3 * e3
             if not (np.isfinite(YNEW[j]) and np.isfinite(K[12, j])):
-                finite = False
-        FIN[lane] = 1.0 if finite else 0.0
+                FIN[lane] = 0.0
+    for lane in range(L):
+        e5n = E5[lane]
+        e3n = E3[lane]
         if e5n == 0.0 and e3n == 0.0:
             ERR[lane] = 0.0
         else:
             ERR[lane] = abs(H[lane]) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX)
+
+
+@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
+def lane_event(X, W, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
+    """:func:`event_value` of lane ``lane`` of the interleaved X, W."""
+    L = LANES
+    g = np.inf
+    which = 0
+    ou = W_LO + 3 * nm
+    if check_slack:
+        for a in range(nm):
+            m = W[(ou + a) * L + lane] - lo_slack[a]
+            if m < g:
+                g = m
+                which = 2
+    if use_box:
+        for i in range(box_lo.shape[0]):
+            m = min(X[i * L + lane] - box_lo[i], box_hi[i] - X[i * L + lane])
+            if m < g:
+                g = m
+                which = 3
+    return g, which
+
+
+@_jit(nt.void(_A, _F, _A, _A, _I, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
+def lane_accumulate(acc, t, X, W, lane, nm, target, band, hd):
+    """:func:`accumulate` of lane ``lane`` of the interleaved X, W (a batch accumulator: NACC entries)."""
+    L = LANES
+    e = 0.0
+    for i in range(target.shape[0]):
+        e += (X[i * L + lane] - target[i]) ** 2
+    e = np.sqrt(e)
+    first = acc[A_COUNT] == 0.0
+    if first:
+        acc[A_E0] = e
+        acc[A_SETTLE] = t
+        acc[A_HD0] = hd
+        acc[A_UMIN] = np.inf
+        acc[A_UMAX] = -np.inf
+    else:
+        acc[A_HINC] = max(acc[A_HINC], hd - acc[A_HDP])
+    if e > band * acc[A_E0]:
+        acc[A_OUT] = 1.0
+    elif acc[A_OUT] != 0.0:
+        acc[A_OUT] = 0.0
+        acc[A_SETTLE] = t
+    held = W[W_HELD * L + lane] != 0.0
+    ouh = W_LO + 2 * nm
+    for a in range(nm):
+        u = W[(ouh + a) * L + lane] if held else W[(ouh + nm + a) * L + lane]
+        uu = W[(ouh + 2 * nm + a) * L + lane]
+        acc[A_UMIN] = min(acc[A_UMIN], u)
+        acc[A_UMAX] = max(acc[A_UMAX], u)
+        acc[A_UABS] = max(acc[A_UABS], abs(u))
+        acc[A_VIOL] = max(acc[A_VIOL], W[(W_LO + a) * L + lane] - uu, uu - W[(W_LO + nm + a) * L + lane])
+    acc[A_HDP] = hd
+    acc[A_EF] = e
+    acc[A_T] = t
+    acc[A_COUNT] += 1.0
 
 
 @_jit(nt.void(_A, _I, _A), cache=True, error_model="numpy", **_LEAF)
@@ -1379,9 +1443,9 @@ def lane_start(rhs, observe, dist, nm, w0, THP, othp, b, x0, lo_slack, check_sla
     return True, g_old, min(100.0 * h0, h1, t_final - t), n_out
 
 
-@_jit(_I(LANE_T, RHS_T, OBS_T, DIST_T, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2,
-         _IA, _IA), cache=True, error_model="numpy")
-def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, t_eval,
+@_jit(_I(LANE_T, LANE_OBS_T, RHS_T, OBS_T, DIST_T, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A, _F, _IA,
+         _A3, _A2, _IA, _IA), cache=True, error_model="numpy")
+def lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box, t_eval,
                rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo):
     """The runs ``runs`` (DOP853, no held input, no mode switches) in LANES lanes; metrics into MET, the kept samples
     into TRAJ.  Returns how many runs it left to the scalar driver (their indices in ``redo``)."""
@@ -1403,6 +1467,9 @@ def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_
     H = np.zeros(L)
     ERR = np.zeros(L)
     FIN = np.zeros(L)
+    E5 = np.zeros(L)
+    E3 = np.zeros(L)
+    HDV = np.zeros(L)
     run = np.full(L, -1, dtype=np.int64)
     hab = np.zeros(L)
     nst = np.zeros(L, dtype=np.int64)
@@ -1479,7 +1546,8 @@ def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_
             hab[lane] = abs(H[lane])
             TNEW[lane] = t_new
         lane_stages(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV)
-        lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN)
+        lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN, E5, E3)
+        obsv(YNEW, W, HDV, dist)  # Hd at every lane's y_new (used where the step is accepted)
         for lane in range(L):
             b = run[lane]
             if b < 0:
@@ -1509,16 +1577,16 @@ def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_
             t = TS[lane]
             t_new = TNEW[lane]
             h = H[lane]
-            lane_get(W, lane, w1)
-            lane_get(YNEW, lane, yn1)
-            g_new, which = event_value(yn1, w1, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+            g_new, which = lane_event(YNEW, W, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
             if g_new < 0.0 <= gold[lane]:  # an event: located by the scalar driver
                 redo[nr] = b
                 nr += 1
                 run[lane] = -1
                 continue
-            accumulate(ACC[lane], t_new, yn1, w1, nm, target, band, observe(yn1, w1, dist))
+            lane_accumulate(ACC[lane], t_new, YNEW, W, lane, nm, target, band, HDV[lane])
             if jev[lane] < S and t_eval[jev[lane]] <= t_new:  # kept samples in the step: DOP853's dense output
+                lane_get(W, lane, w1)
+                lane_get(YNEW, lane, yn1)
                 lane_get(Y, lane, y1)
                 for s in range(D8_NS + 1):
                     for i in range(NX):
@@ -1544,9 +1612,9 @@ def lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_
     return nr
 
 
-@_jit(nt.void(LANE_T, _I, _I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B,
-                 _F, _A3, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
-def lanes_batch(rhsv, groups, method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack,
+@_jit(nt.void(LANE_T, LANE_OBS_T, _I, _I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B,
+                 _A, _A, _B, _F, _A3, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
+def lanes_batch(rhsv, obsv, groups, method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack,
                 check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep,
                 TRAJ, MET):
     """:func:`run_batch` with the lane right-hand side ``rhsv`` (DOP853 without a held input or mode switches: the
@@ -1559,7 +1627,7 @@ def lanes_batch(rhsv, groups, method, rhs, observe, lengths, dist, switch, jump,
     for g in nb.prange(G):
         runs = np.arange(g, B, G)
         redo = np.zeros(runs.shape[0], dtype=np.int64)
-        nr = lane_group(rhsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box,
+        nr = lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box,
                         t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo)
         w = np.empty_like(w0)
         T = np.zeros(S)

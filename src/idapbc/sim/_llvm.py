@@ -535,8 +535,8 @@ class _LaneFunction(_Function):
         raise Unsupported("the tension distribution in lanes")
 
     def translate(self, name: str, returns: str) -> str:
-        if returns != "ptr":
-            raise Unsupported("lanes of a function with a value")
+        """A void function; a function with a value gets one more array argument before the function value (or
+        last), ``out``, where lane l's value is stored at entry l."""
         params = []
         for a in self.args:
             kind = self.arg_kinds[a]
@@ -546,6 +546,9 @@ class _LaneFunction(_Function):
                 params.append(f"{{ptr, ptr, ptr}} %arg.{a}")
             else:  # pragma: no cover - a signature this module does not know
                 raise Unsupported(f"argument kind {kind}")
+        if returns == "double":
+            at = next((k for k, a in enumerate(self.args) if self.arg_kinds[a] == "function"), len(params))
+            params.insert(at, f"{self.arr_ty} %arg.out_")
         for a in self.args:
             if self.arg_kinds[a] in ("double", "array"):
                 self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
@@ -553,6 +556,11 @@ class _LaneFunction(_Function):
             if self.arg_kinds[a] == "double":
                 self.env[a] = self.load(self.arrays[a])
         self.block(self.fn.body)
+        if returns == "double":
+            if self.returned is None:
+                raise Unsupported(f"{self.fn.name} returns no value")
+            out = self.emit(f"extractvalue {self.arr_ty} %arg.out_, 4")
+            self.lines.append(f"  store {self.D} {self.r(self.num(self.returned))}, ptr {out}, align 8")
         return "\n".join([f"define ptr @{name}({', '.join(params)}) nounwind {{", "entry:", *self.lines, "  ret ptr null",
                           "}"])
 

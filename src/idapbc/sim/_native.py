@@ -201,11 +201,12 @@ _LLVM_LANES = {
     "_rhs": ("idapbc_rhs_lanes", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"}, "void"),
     "_rhs_full": ("idapbc_rhs_full_lanes", {"t": "double", "x": "array", "w": "array", "dx": "array", "dist": "function"},
                   "void"),
+    "_observe": ("idapbc_observe_lanes", {"x": "array", "w": "array", "dist": "function"}, "double"),  # (x, w, out, dist)
 }
 
 
-def _lane_functions(path: Path, backend: str) -> tuple[Any, Any] | None:
-    """``(lean, general)`` right-hand sides in lanes as kernel function values, or None (the numba backend, or a
+def _lane_functions(path: Path, backend: str) -> tuple[Any, Any, Any] | None:
+    """``(lean rhs, general rhs, observe)`` in lanes as kernel function values, or None (the numba backend, or a
     construct the lane translation does not handle, e.g. the tension distribution): batches then run lane-free."""
     if backend != "llvm" or os.environ.get("IDAPBC_BATCH_LANES", "1").strip() == "0":
         return None
@@ -223,14 +224,14 @@ def _lane_functions(path: Path, backend: str) -> tuple[Any, Any] | None:
                 obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_LANES, lanes=k.LANES))
                 atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
             addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_LANES.values()])
-            _LANES[key] = tuple(_llvm.Address(addresses[sym], k.LANE_SIG, obj_path, sym)  # type: ignore[assignment]
-                                for sym, _, _ in _LLVM_LANES.values())
+            _LANES[key] = tuple(_llvm.Address(addresses[sym], k.LANE_OBS_SIG if ret == "double" else k.LANE_SIG,  # type: ignore[assignment]
+                                              obj_path, sym) for sym, _, ret in _LLVM_LANES.values())
         except (_llvm.Unsupported, AttributeError, RuntimeError, OSError):
             _LANES[key] = None
     return _LANES[key]
 
 
-_LANES: dict[str, tuple[Any, Any] | None] = {}  # module path -> the lane right-hand sides (None: not available)
+_LANES: dict[str, tuple[Any, Any, Any] | None] = {}  # module path -> the lane right-hand sides (None: not available)
 
 
 def plant_theta(model: Any, plant_params: Mapping[str, float] | None) -> np.ndarray:
@@ -619,7 +620,7 @@ class NativeLoop:
         if lane_fns is not None:  # SIMD across runs: the same numbers, run for run
             import numba
 
-            _lanes_entry()(lane_fns[1 if general else 0], int(numba.get_num_threads()), *args)
+            _lanes_entry()(lane_fns[1 if general else 0], lane_fns[2], int(numba.get_num_threads()), *args)
         else:
             _entry(1)(*args)
         return MET, (TRAJ if keep else None)
