@@ -6,6 +6,8 @@ ones), and with the nominal plant (the lean right-hand side), for B = 500, 2,000
 the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``, against the number of cables
 (point masses on 3, 4 and 6 cables, as part c of ``bench_scale.py``).
 
+This checkout runs twice, with batches in lanes (SIMD across runs, the default) and with one run at a time
+(``IDAPBC_BATCH_LANES=0``): ``ratio_lanes`` and ``identical_metrics_lanes`` (the lanes must not change results).
 The same measurements run on a baseline checkout (``--baseline REV``, default the commit before the kernel
 work of issue 15; ``git archive`` of its ``src`` into a directory kept between runs, so that numba's cache of
 its kernel is reused) and on this checkout, each in its own process, alternating over ``--rounds`` rounds; the
@@ -139,8 +141,8 @@ def baseline_tree(rev: str) -> Path:
     return tree
 
 
-def child(src: Path, cache: Path | None, cfg: dict) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(src))
+def child(src: Path, cache: Path | None, cfg: dict, extra: dict | None = None) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src), **(extra or {}))
     if cfg.get("threads"):
         env["NUMBA_NUM_THREADS"] = str(cfg["threads"])
     if cache is not None:  # the baseline's generated modules and object code apart from this checkout's
@@ -165,16 +167,17 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     if sizes:
         cfg["planar"], cfg["nominal"] = [[B, 20.0] for B in sizes], [[sizes[0], 20.0]]
     cfg["benchmarks"], cfg["threads"] = str(ROOT / "benchmarks"), threads
-    sides = {"current": (ROOT / "src", None)}
+    # this checkout twice: batches in lanes (SIMD across runs, the default) and one run at a time
+    sides = {"current": (ROOT / "src", None, None), "current_no_lanes": (ROOT / "src", None, {"IDAPBC_BATCH_LANES": "0"})}
     if baseline is not None:
         tree = baseline_tree(baseline)
-        sides["baseline"] = (tree / "src", tree / "native-cache")
+        sides["baseline"] = (tree / "src", tree / "native-cache", None)
     best: dict[str, dict] = {}
     info: dict[str, dict] = {}
     rhs_ns: dict[str, dict] = {}
     for _ in range(rounds):
-        for side, (src, cache) in sides.items():  # alternating: both see the same load on a shared machine
-            out = child(src, cache, cfg)
+        for side, (src, cache, extra) in sides.items():  # alternating: all see the same load on a shared machine
+            out = child(src, cache, cfg, extra)
             info[side] = {k: out[k] for k in ("threads", "backend", "load_s")}
             prev_rhs = rhs_ns.setdefault(side, {})
             for k, v in out["rhs_ns_per_call"].items():
@@ -199,6 +202,13 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         for extra in ("cables", "n"):
             if extra in row:
                 entry[extra] = row[extra]
+        one = best.get("current_no_lanes", {}).get(key)
+        if one is not None:  # the lanes against one run at a time, this checkout, the same run of the benchmark
+            entry["no_lanes_runs_per_s"] = round(one["runs_per_s"], 1)
+            entry["ratio_lanes"] = round(row["runs_per_s"] / one["runs_per_s"], 3)
+            entry["ratio_lanes_cpu"] = round(one["cpu_s"] / row["cpu_s"], 3)
+            entry["identical_metrics_lanes"] = one["metrics_sha256"] == row["metrics_sha256"]
+            same = same and entry["identical_metrics_lanes"]
         base = best.get("baseline", {}).get(key)
         if base is not None:
             entry["baseline_runs_per_s"] = round(base["runs_per_s"], 1)
@@ -208,6 +218,10 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
             entry["identical_metrics"] = base["metrics_sha256"] == row["metrics_sha256"]
             same = same and entry["identical_metrics"]
         report["runs"][key] = entry
+    lanes = [e["ratio_lanes"] for e in report["runs"].values() if "ratio_lanes" in e]
+    if lanes:
+        report["ratio_lanes_min"], report["ratio_lanes_max"] = min(lanes), max(lanes)
+    report["identical_metrics"] = same
     ratios = [e["ratio"] for e in report["runs"].values() if "ratio" in e]
     if ratios:
         report["ratio_min"], report["ratio_max"] = min(ratios), max(ratios)

@@ -21,7 +21,9 @@ def test_quick_run_prints_one_json_object(bench, capsys):
         assert row["B"] == int(key.split("B=")[1].split()[0]) and row["runs_per_s"] > 0 and row["cpu_us_per_run"] > 0
         assert row["rhs_evaluations_mean"] > 12  # at least one DOP853 step per run
         assert "ratio" not in row  # no baseline asked for
+        assert row["identical_metrics_lanes"] is True and row["ratio_lanes"] > 0  # lanes against one run at a time
     assert report["planar_20s_runs_per_s_best"] is None or report["planar_20s_runs_per_s_best"] > 0
+    assert report["identical_metrics"] is True and report["ratio_lanes_min"] <= report["ratio_lanes_max"]
 
 
 def test_bad_inputs_exit_2(bench, capsys):
