@@ -6,8 +6,9 @@ ones), and with the nominal plant (the lean right-hand side), for B = 500, 2,000
 the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``, against the number of cables
 (point masses on 3, 4 and 6 cables, as part c of ``bench_scale.py``).
 
-This checkout runs twice, with batches in lanes (SIMD across runs, the default) and with one run at a time
-(``IDAPBC_BATCH_LANES=0``): ``ratio_lanes`` and ``identical_metrics_lanes`` (the lanes must not change results).
+This checkout runs every batch twice, back to back in one process: in lanes (SIMD across runs, the default) and
+one run at a time (``IDAPBC_BATCH_LANES=0``): ``ratio_lanes`` and ``identical_metrics_lanes`` (the lanes must not
+change results).
 The same measurements run on a baseline checkout (``--baseline REV``, default the commit before the kernel
 work of issue 15; ``git archive`` of its ``src`` into a directory kept between runs, so that numba's cache of
 its kernel is reused) and on this checkout, each in its own process, alternating over ``--rounds`` rounds; the
@@ -46,19 +47,35 @@ sc = load_scenario("planar-ucdr")
 loop = sc.native
 out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}
 
+import os
+LANES = cfg.get("lanes_ab") and hasattr(__import__("idapbc.sim._native", fromlist=["x"]), "_lane_functions")
+
 def batch(lp, q0, T, params):
-    best, cpu, res = None, None, None
+    # with lanes_ab (a checkout that has batches in lanes): each repeat runs the batch in lanes and one run at a
+    # time, back to back (the machine's speed drifts between seconds: a ratio of separate processes is noise)
+    modes = ("1", "0") if LANES else (None,)
+    best, cpu, res = {}, {}, {}
     for _ in range(cfg["repeat"]):
-        c0 = time.process_time()
-        r = simulate_batch(lp, q0, t_final=T, plant_params=params)
-        c1 = time.process_time() - c0
-        best = r.wall_s if best is None else min(best, r.wall_s)
-        cpu = c1 if cpu is None else min(cpu, c1)
-        res = r
-    met = np.stack([res.metrics[k] for k in sorted(res.metrics)], axis=1)
-    return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best, "runs_per_s": q0.shape[0] / best, "cpu_s": cpu,
-            "rhs_evaluations_mean": float(np.mean(res.metrics["rhs_evaluations"])),
-            "converged": float(res.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest()}
+        for mode in modes:
+            if mode is not None:
+                os.environ["IDAPBC_BATCH_LANES"] = mode
+            c0 = time.process_time()
+            r = simulate_batch(lp, q0, t_final=T, plant_params=params)
+            c1 = time.process_time() - c0
+            best[mode] = min(r.wall_s, best.get(mode, r.wall_s))
+            cpu[mode] = min(c1, cpu.get(mode, c1))
+            res[mode] = r
+    os.environ.pop("IDAPBC_BATCH_LANES", None)
+    def row(mode):
+        r = res[mode]
+        met = np.stack([r.metrics[k] for k in sorted(r.metrics)], axis=1)
+        return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best[mode], "runs_per_s": q0.shape[0] / best[mode],
+                "cpu_s": cpu[mode], "rhs_evaluations_mean": float(np.mean(r.metrics["rhs_evaluations"])),
+                "converged": float(r.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest()}
+    out = row(modes[0])
+    if LANES:
+        out["no_lanes"] = row("0")
+    return out
 
 def planar(B, seed):
     rng = np.random.default_rng(seed)
@@ -167,8 +184,7 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     if sizes:
         cfg["planar"], cfg["nominal"] = [[B, 20.0] for B in sizes], [[sizes[0], 20.0]]
     cfg["benchmarks"], cfg["threads"] = str(ROOT / "benchmarks"), threads
-    # this checkout twice: batches in lanes (SIMD across runs, the default) and one run at a time
-    sides = {"current": (ROOT / "src", None, None), "current_no_lanes": (ROOT / "src", None, {"IDAPBC_BATCH_LANES": "0"})}
+    sides = {"current": (ROOT / "src", None, None)}
     if baseline is not None:
         tree = baseline_tree(baseline)
         sides["baseline"] = (tree / "src", tree / "native-cache", None)
@@ -177,7 +193,7 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     rhs_ns: dict[str, dict] = {}
     for _ in range(rounds):
         for side, (src, cache, extra) in sides.items():  # alternating: all see the same load on a shared machine
-            out = child(src, cache, cfg, extra)
+            out = child(src, cache, dict(cfg, lanes_ab=side == "current"), extra)
             info[side] = {k: out[k] for k in ("threads", "backend", "load_s")}
             prev_rhs = rhs_ns.setdefault(side, {})
             for k, v in out["rhs_ns_per_call"].items():
@@ -202,8 +218,8 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
         for extra in ("cables", "n"):
             if extra in row:
                 entry[extra] = row[extra]
-        one = best.get("current_no_lanes", {}).get(key)
-        if one is not None:  # the lanes against one run at a time, this checkout, the same run of the benchmark
+        one = row.get("no_lanes")
+        if one is not None:  # the lanes against one run at a time: this checkout, the same process, back to back
             entry["no_lanes_runs_per_s"] = round(one["runs_per_s"], 1)
             entry["ratio_lanes"] = round(row["runs_per_s"] / one["runs_per_s"], 3)
             entry["ratio_lanes_cpu"] = round(one["cpu_s"] / row["cpu_s"], 3)
