@@ -25,6 +25,7 @@ import marshal
 import os
 import re
 import sys
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -477,9 +478,37 @@ def load_program_module(program: ControllerProgram, matched: Sequence[sp.Expr] |
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    _exec_header(module, path)
     sys.modules[name] = module
-    exec(_code(path), module.__dict__)  # noqa: S102  (our own generated file, compiled once and cached)
     return module, path, values
+
+
+_FUNCTIONS_LOCK = threading.Lock()
+
+
+def _exec_header(module: ModuleType, path: Path) -> None:
+    """The generated module's constants now (N, LAYOUT, ...), its Python functions at the first use of one.
+
+    A compiled loop calls the machine code translated from the text; the Python functions serve the reference
+    route, ``evaluate`` and the numba fallback.  Compiling them was 3-7 ms of a median model's cold compile.
+    """
+    text = path.read_text()
+    cut = text.find("\ndef ")
+    exec(compile(text if cut < 0 else text[:cut], str(path), "exec"), module.__dict__)  # noqa: S102  (our own file)
+
+    def __getattr__(name: str) -> Any:  # PEP 562: called for the names the header did not define
+        if name.startswith("__"):
+            raise AttributeError(name)
+        d = module.__dict__
+        with _FUNCTIONS_LOCK:
+            if d.get("__getattr__") is __getattr__:
+                exec(_code(path), d)  # noqa: S102  (our own generated file, compiled once and cached)
+                d.pop("__getattr__", None)
+        if name not in d:
+            raise AttributeError(f"module {module.__name__!r} has no attribute {name!r}")
+        return d[name]
+
+    module.__getattr__ = __getattr__  # type: ignore[attr-defined]
 
 
 def _code(path: Path) -> Any:
