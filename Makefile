@@ -12,7 +12,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e .
-	@echo "compiling the simulation kernel (numba, once per installation: about 20 s) ..."
+	@echo "compiling the simulation kernel (numba, once per installation: about 40 s) ..."
 	$(BIN)/idapbc warmup
 	touch $@
 

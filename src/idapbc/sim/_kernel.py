@@ -1590,32 +1590,20 @@ def lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, 
     return nr
 
 
-@_jit(nt.void(LANE_T, LANE_OBS_T, _I, _I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _I, _A2, _A2, _A, _I, _A, _B,
-                 _A, _A, _B, _F, _A3, _A, _F, _F, _I, _A, _F, _IA, _A3, _A2), cache=True, parallel=True, error_model="numpy")
-def lanes_batch(rhsv, obsv, groups, method, rhs, observe, lengths, dist, switch, jump, nsw, nm, nl, X0, THP, w0, othp, lo_slack,
-                check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep,
-                TRAJ, MET):
-    """:func:`run_batch` with the lane right-hand side ``rhsv`` (DOP853 without a held input or mode switches: the
-    caller checks): the runs dealt round-robin to ``groups`` groups of LANES lanes (one per thread,
-    :func:`lane_group`), then the runs a group handed back run on the scalar driver, in the same thread."""
+@_jit(nt.void(LANE_T, LANE_OBS_T, _I, RHS_T, OBS_T, DIST_T, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A,
+                 _F, _IA, _A3, _A2, _IA), cache=True, parallel=True, error_model="numpy")
+def lanes_batch(rhsv, obsv, groups, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi,
+                use_box, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, REDO):
+    """:func:`run_batch`'s runs (DOP853, no held input, no mode switches: the caller checks) with the lane right-hand
+    side ``rhsv``, dealt round-robin to ``groups`` groups of LANES lanes (one per thread, :func:`lane_group`).
+    ``REDO[b]`` is set to 1 for the runs a group handed back: the caller runs those with :func:`run_batch` (which
+    keeps the scalar driver out of this function's machine code)."""
     B = X0.shape[0]
-    NX = X0.shape[1]
-    S = t_eval.shape[0] + 1
     G = max(1, min(groups, (B + LANES - 1) // LANES))
     for g in nb.prange(G):
         runs = np.arange(g, B, G)
         redo = np.zeros(runs.shape[0], dtype=np.int64)
-        nr = lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi, use_box,
-                        t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo)
-        w = np.empty_like(w0)
-        T = np.zeros(S)
-        Y = np.zeros((S, NX))
-        U = np.zeros((S, nm))
-        UU = np.zeros((S, nm))
-        HD = np.zeros(S)
-        L = np.zeros((S, max(nl, 1)))
-        acc = np.zeros(NACC)
+        nr = lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, check_slack, box_lo, box_hi,
+                        use_box, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, runs, redo)
         for r in range(nr):
-            _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack,
-                       check_slack, box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target,
-                       band, keep, TRAJ, MET, redo[r], w, acc, T, Y, U, UU, HD, L)
+            REDO[redo[r]] = 1

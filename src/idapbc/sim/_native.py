@@ -617,12 +617,23 @@ class NativeLoop:
         if lanes and opts["method"] == _kernel.METHODS.index("dop853") and opts["period"] == 0.0 and fns[-1] == 0 \
                 and B >= _kernel.LANES:
             lane_fns = _lane_functions(self.path, self.backend)
-        if lane_fns is not None:  # SIMD across runs: the same numbers, run for run
-            import numba
-
-            _lanes_entry()(lane_fns[1 if general else 0], lane_fns[2], int(numba.get_num_threads()), *args)
-        else:
+        if lane_fns is None:
             _entry(1)(*args)
+            return MET, (TRAJ if keep else None)
+        import numba  # SIMD across runs: the same numbers, run for run
+
+        redo = np.zeros(B, dtype=np.int64)
+        rhs, observe, dist = fns[0], fns[1], fns[3]
+        _lanes_entry()(lane_fns[1 if general else 0], lane_fns[2], int(numba.get_num_threads()), rhs, observe, dist,
+                       model.m, *args[10:19], *args[21:], redo)  # run_batch's arguments but NL, the hold and the noise
+        again = np.flatnonzero(redo)
+        if again.size:  # an event, a non-finite state or a limit: these runs again from their start, one at a time
+            met, traj = np.zeros((again.size, MET.shape[1])), np.zeros((again.size, *TRAJ.shape[1:]))
+            sub = list(args)
+            sub[10], sub[11] = np.ascontiguousarray(x0[again]), np.ascontiguousarray(theta[again])
+            sub[-2], sub[-1] = traj, met
+            _entry(1)(*sub)
+            MET[again], TRAJ[again] = met, traj
         return MET, (TRAJ if keep else None)
 
 
@@ -656,7 +667,7 @@ def compile_closed_loop(controller: Controller, *, matched: Sequence[Any] | None
     """
     from idapbc.sim._warmup import announce_kernel
 
-    announce_kernel()  # a first import after an install compiles the kernel (~20 s): say so on a terminal
+    announce_kernel()  # a first import after an install compiles the kernel (~40 s): say so on a terminal
     start = time.perf_counter()
     model = controller.program.model
     problems = []

@@ -1,7 +1,7 @@
 """The one-time compile of the simulation kernel, announced and done ahead of time.
 
 numba compiles :mod:`idapbc.sim._kernel` (the integrators, ``cache=True``) at
-its first import after an install: about 20 s, once per installation, then
+its first import after an install: about 40 s, once per installation, then
 every process loads the machine code from numba's cache in a fraction of a
 second.  :func:`warm_kernel` does it on purpose (``idapbc warmup``, run by the
 Makefile's install step), and :func:`announce_kernel` prints a progress line
@@ -49,7 +49,7 @@ def announce_kernel(stream: TextIO | None = None, force: bool = False) -> bool:
         return False
     if not (force or (hasattr(out, "isatty") and out.isatty())):
         return False
-    print("idapbc: compiling the simulation kernel (numba, once per installation: about 20 s; "
+    print("idapbc: compiling the simulation kernel (numba, once per installation: about 40 s; "
           "'idapbc warmup' does it ahead of time) ...", file=out, flush=True)
     return True
 
