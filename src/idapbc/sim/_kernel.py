@@ -1306,41 +1306,42 @@ def lane_event(X, W, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
     return g, which
 
 
-@_jit(nt.void(_A, _F, _A, _A, _I, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
-def lane_accumulate(acc, t, X, W, lane, nm, target, band, hd):
-    """:func:`accumulate` of lane ``lane`` of the interleaved X, W (a batch accumulator: NACC entries)."""
+@_jit(nt.void(_A2, _F, _A, _A, _I, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
+def lane_accumulate(ACC, t, X, W, lane, nm, target, band, hd):
+    """:func:`accumulate` of lane ``lane`` of the interleaved X, W into row ``lane`` of ACC (a batch accumulator:
+    NACC entries; no row view is made per step)."""
     L = LANES
     e = 0.0
     for i in range(target.shape[0]):
         e += (X[i * L + lane] - target[i]) ** 2
     e = np.sqrt(e)
-    first = acc[A_COUNT] == 0.0
+    first = ACC[lane, A_COUNT] == 0.0
     if first:
-        acc[A_E0] = e
-        acc[A_SETTLE] = t
-        acc[A_HD0] = hd
-        acc[A_UMIN] = np.inf
-        acc[A_UMAX] = -np.inf
+        ACC[lane, A_E0] = e
+        ACC[lane, A_SETTLE] = t
+        ACC[lane, A_HD0] = hd
+        ACC[lane, A_UMIN] = np.inf
+        ACC[lane, A_UMAX] = -np.inf
     else:
-        acc[A_HINC] = max(acc[A_HINC], hd - acc[A_HDP])
-    if e > band * acc[A_E0]:
-        acc[A_OUT] = 1.0
-    elif acc[A_OUT] != 0.0:
-        acc[A_OUT] = 0.0
-        acc[A_SETTLE] = t
+        ACC[lane, A_HINC] = max(ACC[lane, A_HINC], hd - ACC[lane, A_HDP])
+    if e > band * ACC[lane, A_E0]:
+        ACC[lane, A_OUT] = 1.0
+    elif ACC[lane, A_OUT] != 0.0:
+        ACC[lane, A_OUT] = 0.0
+        ACC[lane, A_SETTLE] = t
     held = W[W_HELD * L + lane] != 0.0
     ouh = W_LO + 2 * nm
     for a in range(nm):
         u = W[(ouh + a) * L + lane] if held else W[(ouh + nm + a) * L + lane]
         uu = W[(ouh + 2 * nm + a) * L + lane]
-        acc[A_UMIN] = min(acc[A_UMIN], u)
-        acc[A_UMAX] = max(acc[A_UMAX], u)
-        acc[A_UABS] = max(acc[A_UABS], abs(u))
-        acc[A_VIOL] = max(acc[A_VIOL], W[(W_LO + a) * L + lane] - uu, uu - W[(W_LO + nm + a) * L + lane])
-    acc[A_HDP] = hd
-    acc[A_EF] = e
-    acc[A_T] = t
-    acc[A_COUNT] += 1.0
+        ACC[lane, A_UMIN] = min(ACC[lane, A_UMIN], u)
+        ACC[lane, A_UMAX] = max(ACC[lane, A_UMAX], u)
+        ACC[lane, A_UABS] = max(ACC[lane, A_UABS], abs(u))
+        ACC[lane, A_VIOL] = max(ACC[lane, A_VIOL], W[(W_LO + a) * L + lane] - uu, uu - W[(W_LO + nm + a) * L + lane])
+    ACC[lane, A_HDP] = hd
+    ACC[lane, A_EF] = e
+    ACC[lane, A_T] = t
+    ACC[lane, A_COUNT] += 1.0
 
 
 @_jit(nt.void(_A, _I, _A), cache=True, error_model="numpy", **_LEAF)
@@ -1561,7 +1562,7 @@ def lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, 
                 nr += 1
                 run[lane] = -1
                 continue
-            lane_accumulate(ACC[lane], t_new, YNEW, W, lane, nm, target, band, HDV[lane])
+            lane_accumulate(ACC, t_new, YNEW, W, lane, nm, target, band, HDV[lane])
             if jev[lane] < S and t_eval[jev[lane]] <= t_new:  # kept samples in the step: DOP853's dense output
                 lane_get(W, lane, w1)
                 lane_get(YNEW, lane, yn1)
