@@ -659,9 +659,14 @@ def _initialize() -> None:
 
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
-    libm = ctypes.util.find_library("m")
-    if libm:  # sin, atan2, ... of the generated code
-        llvm.load_library_permanently(libm)
+    for name in ("libm.so.6", None):  # sin, atan2, ... of the generated code; glibc's soname first: find_library
+        libm = name or ctypes.util.find_library("m")  # runs ldconfig in a subprocess (4 ms of every first compile)
+        if libm:
+            try:
+                llvm.load_library_permanently(libm)
+                break
+            except RuntimeError:
+                continue
 
 
 @cache
