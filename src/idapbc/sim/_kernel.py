@@ -389,6 +389,16 @@ def stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w):
     rhs(t + h, y_new, w, K[12], dist)
 
 
+@_jit(nt.UniTuple(_F, 2)(_A2, _I), cache=True, error_model="numpy", **_LEAF)
+def error_terms(K, i):
+    """DOP853's 5th- and 3rd-order error combinations of the stages at entry i (before the step and the scale)."""
+    a5 = (_E5[0] * K[0, i] + _E5[5] * K[5, i] + _E5[6] * K[6, i] + _E5[7] * K[7, i] + _E5[8] * K[8, i] +
+          _E5[9] * K[9, i] + _E5[10] * K[10, i] + _E5[11] * K[11, i])
+    a3 = (_E3[0] * K[0, i] + _E3[5] * K[5, i] + _E3[6] * K[6, i] + _E3[7] * K[7, i] + _E3[8] * K[8, i] +
+          _E3[9] * K[9, i] + _E3[10] * K[10, i] + _E3[11] * K[11, i])
+    return a5, a3
+
+
 @_jit(nt.Tuple((_F, _B))(_A2, _A, _A, _F, _F, _F), cache=True, error_model="numpy", **_LEAF)
 def error853(K, y, y_new, h, rtol, atol):
     """SciPy ``DOP853._estimate_error_norm`` (the 5th- and 3rd-order estimates blended) and whether y_new, f_new are finite."""
@@ -398,10 +408,7 @@ def error853(K, y, y_new, h, rtol, atol):
     finite = True
     for i in range(NX):
         sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-        a5 = (_E5[0] * K[0, i] + _E5[5] * K[5, i] + _E5[6] * K[6, i] + _E5[7] * K[7, i] + _E5[8] * K[8, i] +
-              _E5[9] * K[9, i] + _E5[10] * K[10, i] + _E5[11] * K[11, i])
-        a3 = (_E3[0] * K[0, i] + _E3[5] * K[5, i] + _E3[6] * K[6, i] + _E3[7] * K[7, i] + _E3[8] * K[8, i] +
-              _E3[9] * K[9, i] + _E3[10] * K[10, i] + _E3[11] * K[11, i])
+        a5, a3 = error_terms(K, i)
         e5 = a5 / sc
         e3 = a3 / sc
         e5n += e5 * e5
@@ -652,6 +659,35 @@ def crossings(now, old, nsw, flags):
     return any_
 
 
+@_jit(_F(RHS_T, DIST_T, _F, _F, _A, _A, _A, _A2, _A, _F, _F, _I), cache=True, error_model="numpy", **_LEAF)
+def initial_step(rhs, dist, t, t_bound, y, f, w, K, ytmp, rtol, atol, order):
+    """SciPy ``select_initial_step`` for an error estimator of ``order`` (4 or 7): one evaluation, into K[1]."""
+    NX = y.shape[0]
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = np.sqrt(d0 / NX)
+    d1 = np.sqrt(d1 / NX)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, t_bound - t)
+    for i in range(NX):
+        ytmp[i] = y[i] + h0 * f[i]
+    _stage(rhs, dist, t + h0, ytmp, w, K, 1)
+    d2 = 0.0
+    for i in range(NX):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((K[1, i] - f[i]) / sc) ** 2
+    d2 = np.sqrt(d2 / NX) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
+    return min(100.0 * h0, h1, t_bound - t)
+
+
 _RUN_SIG = nt.UniTuple(_I, 4)(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A, _A, _A, _B, _A, _A, _B, _F, _A2, _A, _F, _F, _I,
                               _B, _A, _A, _F,
                               _A, _A2, _A2, _A2, _A, _A2)
@@ -726,32 +762,9 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
         j_eval += 1
     if status != 0:
         return status, n_out, nfev, nsteps
-    # initial step (SciPy select_initial_step, error estimator order 4 or 7)
-    d0 = 0.0
-    d1 = 0.0
-    for i in range(NX):
-        sc = atol + abs(y[i]) * rtol
-        d0 += (y[i] / sc) ** 2
-        d1 += (f[i] / sc) ** 2
-    d0 = np.sqrt(d0 / NX)
-    d1 = np.sqrt(d1 / NX)
     t_bound = min(t_final, next_sample)
-    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-    h0 = min(h0, t_bound - t)
-    for i in range(NX):
-        ytmp[i] = y[i] + h0 * f[i]
-    _stage(rhs, dist, t + h0, ytmp, w, K, 1)
+    h_abs = initial_step(rhs, dist, t, t_bound, y, f, w, K, ytmp, rtol, atol, order)
     nfev += 1
-    d2 = 0.0
-    for i in range(NX):
-        sc = atol + abs(y[i]) * rtol
-        d2 += ((K[1, i] - f[i]) / sc) ** 2
-    d2 = np.sqrt(d2 / NX) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
-    h_abs = min(100.0 * h0, h1, t_bound - t)
     while t < t_final:
         if nsteps >= max_steps:
             status = 5
@@ -1265,10 +1278,7 @@ def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN, E5, E3):
         for lane in range(L):
             j = i * L + lane
             sc = atol + max(abs(Y[j]), abs(YNEW[j])) * rtol
-            a5 = (_E5[0] * K[0, j] + _E5[5] * K[5, j] + _E5[6] * K[6, j] + _E5[7] * K[7, j] + _E5[8] * K[8, j] +
-                  _E5[9] * K[9, j] + _E5[10] * K[10, j] + _E5[11] * K[11, j])
-            a3 = (_E3[0] * K[0, j] + _E3[5] * K[5, j] + _E3[6] * K[6, j] + _E3[7] * K[7, j] + _E3[8] * K[8, j] +
-                  _E3[9] * K[9, j] + _E3[10] * K[10, j] + _E3[11] * K[11, j])
+            a5, a3 = error_terms(K, j)
             e5 = a5 / sc
             e3 = a3 / sc
             E5[lane] += e5 * e5
@@ -1395,30 +1405,8 @@ def lane_start(rhs, observe, dist, nm, w0, THP, othp, b, x0, lo_slack, check_sla
         for i in range(NX):
             YS[lane, n_out, i] = y[i]
         n_out += 1
-    t_final = t_eval[t_eval.shape[0] - 1]
-    d0 = 0.0
-    d1 = 0.0
-    for i in range(NX):
-        sc = atol + abs(y[i]) * rtol
-        d0 += (y[i] / sc) ** 2
-        d1 += (f[i] / sc) ** 2
-    d0 = np.sqrt(d0 / NX)
-    d1 = np.sqrt(d1 / NX)
-    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-    h0 = min(h0, t_final - t)
-    for i in range(NX):
-        ytmp[i] = y[i] + h0 * f[i]
-    _stage(rhs, dist, t + h0, ytmp, w, K1, 1)
-    d2 = 0.0
-    for i in range(NX):
-        sc = atol + abs(y[i]) * rtol
-        d2 += ((K1[1, i] - f[i]) / sc) ** 2
-    d2 = np.sqrt(d2 / NX) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
-    return True, g_old, min(100.0 * h0, h1, t_final - t), n_out
+    h_abs = initial_step(rhs, dist, t, t_eval[t_eval.shape[0] - 1], y, f, w, K1, ytmp, rtol, atol, 7)
+    return True, g_old, h_abs, n_out
 
 
 @_jit(_I(LANE_T, LANE_OBS_T, RHS_T, OBS_T, DIST_T, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A, _F, _IA,

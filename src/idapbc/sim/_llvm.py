@@ -97,6 +97,22 @@ def _constant(v: float | bool) -> _Value:
     return _Value(_hex(v), "double", float(v))
 
 
+def _merged(env_a: dict[str, _Value], env_b: dict[str, _Value],
+            join: Callable[[str, _Value | None, _Value | None], _Value]) -> dict[str, _Value]:
+    """The names bound after an ``if``/``else``: those the two sides left alone as they were, the others joined
+    (a phi node, or a per-lane select)."""
+    merged: dict[str, _Value] = {}
+    for k in list(env_a) + [k for k in env_b if k not in env_a]:
+        a, b = env_a.get(k), env_b.get(k)
+        if a is b and a is not None:
+            merged[k] = a
+            continue
+        if a is not None and b is not None and a.kind != b.kind:
+            raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
+        merged[k] = join(k, a, b)
+    return merged
+
+
 class _Function:
     """One function's body: Python statements -> LLVM instructions (SSA, program order)."""
 
@@ -126,6 +142,7 @@ class _Function:
 
     # the IR types and operands of one value: scalars here, vectors of lanes in _LaneFunction
     D, I1 = "double", "i1"
+    stride = 1  # of an array's entries (lanes: one entry of every lane)
 
     def ty(self, kind: str) -> str:
         return self.D if kind == "double" else self.I1
@@ -186,7 +203,7 @@ class _Function:
         idx = node.slice
         if not (isinstance(idx, ast.Constant) and type(idx.value) is int and idx.value >= 0):
             raise Unsupported("non-constant index")
-        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value}")
+        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value * self.stride}")
 
     # ---------------------------------------------------------------- expressions
     def expr(self, node: ast.expr) -> _Value:  # noqa: C901 - one dispatch over the node kinds
@@ -386,19 +403,14 @@ class _Function:
         self.lines.append(f"{end_l}:")
         self.label = end_l
         (env_a, end_a), (env_b, end_b) = ends
-        merged: dict[str, _Value] = {}
-        for k in list(env_a) + [k for k in env_b if k not in env_a]:
-            a, b = env_a.get(k), env_b.get(k)
-            if a is b and a is not None:
-                merged[k] = a
-                continue
+
+        def phi(k: str, a: _Value | None, b: _Value | None) -> _Value:
             kind = (a or b).kind  # type: ignore[union-attr]
-            if a is not None and b is not None and a.kind != b.kind:
-                raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
             ra = a.ref if a is not None else "undef"  # bound on one branch only: Python would not read it after
             rb = b.ref if b is not None else "undef"
-            merged[k] = _Value(self.emit(f"phi {kind} [{ra}, %{end_a}], [{rb}, %{end_b}]"), kind)
-        self.env = merged
+            return _Value(self.emit(f"phi {kind} [{ra}, %{end_a}], [{rb}, %{end_b}]"), kind)
+
+        self.env = _merged(env_a, env_b, phi)
 
     def call_function_value(self, name: str, args: list[ast.expr]) -> None:
         """``dist(w, n, m, ...)``: a numba function value (void(array, int64 x 8)) called through its C address."""
@@ -455,6 +467,7 @@ class _LaneFunction(_Function):
         super().__init__(fn, arg_kinds, arr_ty)
         self.lanes = lanes
         self.D, self.I1 = f"<{lanes} x double>", f"<{lanes} x i1>"
+        self.stride = lanes
         self.mask: _Value | None = None  # the lanes that run the current branch (None: all)
         self.vector_intrinsics: set[str] = set()
 
@@ -471,14 +484,6 @@ class _LaneFunction(_Function):
         if self.mask is not None:  # the lanes outside the branch keep what they had
             value = self.select(self.mask, value, self.load(ptr))
         self.lines.append(f"  store {self.D} {self.r(value)}, ptr {ptr}, align 8")
-
-    def pointer(self, node: ast.Subscript) -> str:
-        if not (isinstance(node.value, ast.Name) and node.value.id in self.arrays):
-            raise Unsupported(f"subscript of {ast.dump(node.value)}")
-        idx = node.slice
-        if not (isinstance(idx, ast.Constant) and type(idx.value) is int and idx.value >= 0):
-            raise Unsupported("non-constant index")
-        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value * self.lanes}")
 
     def call(self, name: str, *args: _Value) -> _Value:
         if name in ("llvm.sqrt.f64", "llvm.fabs.f64"):  # exact per lane: one vector instruction
@@ -516,20 +521,13 @@ class _LaneFunction(_Function):
             ends.append(dict(self.env))
         self.depth -= 1
         self.mask = outer
-        env_a, env_b = ends
-        merged: dict[str, _Value] = {}
-        for k in list(env_a) + [k for k in env_b if k not in env_a]:
-            a, b = env_a.get(k), env_b.get(k)
-            if a is b and a is not None:
-                merged[k] = a
-                continue
+
+        def pick(k: str, a: _Value | None, b: _Value | None) -> _Value:
             if a is None or b is None:  # bound on one side only: Python would not read it after the other
-                merged[k] = a if a is not None else b  # type: ignore[assignment]
-                continue
-            if a.kind != b.kind:
-                raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
-            merged[k] = self.select(c, a, b)
-        self.env = merged
+                return a if a is not None else b  # type: ignore[return-value]
+            return self.select(c, a, b)
+
+        self.env = _merged(*ends, pick)
 
     def call_function_value(self, name: str, args: list[ast.expr]) -> None:
         raise Unsupported("the tension distribution in lanes")
