@@ -154,3 +154,16 @@ def test_the_lane_object_code_is_cached_beside_the_module():
     obj = loop.path.with_name(f"{loop.path.stem}.lanes{L}.{host}.o")
     assert obj.is_file() and obj.stat().st_size > 0
     assert set(_LLVM_LANES) == {"_rhs", "_rhs_full", "_observe"}
+
+
+def test_an_unwritable_cache_still_runs_in_lanes(tmp_path, monkeypatch):
+    loop = load_scenario("planar-ucdr").native
+    copy = tmp_path / loop.path.name  # the same module in a directory with no object code yet
+    copy.write_text(loop.path.read_text())
+
+    def refuse(*args, **kwargs):
+        raise OSError("read-only file system")
+
+    monkeypatch.setattr(_native, "atomic_write_bytes", refuse)
+    assert _native._lane_functions(copy, loop.backend) is not None
+    assert not list(tmp_path.glob("*.o"))

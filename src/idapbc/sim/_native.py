@@ -222,7 +222,10 @@ def _lane_functions(path: Path, backend: str) -> tuple[Any, Any, Any] | None:
                 obj = obj_path.read_bytes()
             else:
                 obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_LANES, lanes=k.LANES))
-                atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+                try:
+                    atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+                except OSError:
+                    pass  # a read-only cache: compiled again in the next process
             addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_LANES.values()])
             _LANES[key] = tuple(_llvm.Address(addresses[sym], k.LANE_OBS_SIG if ret == "double" else k.LANE_SIG,  # type: ignore[assignment]
                                               obj_path, sym) for sym, _, ret in _LLVM_LANES.values())
