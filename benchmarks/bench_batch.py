@@ -48,7 +48,7 @@ loop = sc.native
 out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}
 
 import os
-LANES = cfg.get("lanes_ab") and hasattr(__import__("idapbc.sim._native", fromlist=["x"]), "_lane_functions")
+LANES = bool(cfg.get("lanes_ab"))  # this checkout (a baseline may predate the lanes)
 
 def batch(lp, q0, T, params):
     # with lanes_ab (a checkout that has batches in lanes): each repeat runs the batch in lanes and one run at a

@@ -474,25 +474,33 @@ def dense853(y_old, F, s, out):
         out[i] = y_old[i] + acc
 
 
-@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
-def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
-    """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3)."""
+@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _I, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
+def event_margin(x, w, stride, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
+    """Smallest margin of the slack and box events (negative when one fired) and which (2 or 3), of the state and
+    work vector whose entry k is at ``k * stride + lane`` (one run: 1, 0; lanes: LANES, the lane)."""
     g = np.inf
     which = 0
     ou = W_LO + 3 * nm
     if check_slack:
         for a in range(nm):
-            m = w[ou + a] - lo_slack[a]
+            m = w[(ou + a) * stride + lane] - lo_slack[a]
             if m < g:
                 g = m
                 which = 2
     if use_box:
         for i in range(box_lo.shape[0]):
-            m = min(x[i] - box_lo[i], box_hi[i] - x[i])
+            xi = x[i * stride + lane]
+            m = min(xi - box_lo[i], box_hi[i] - xi)
             if m < g:
                 g = m
                 which = 3
     return g, which
+
+
+@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
+def event_value(x, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
+    """:func:`event_margin` of one run."""
+    return event_margin(x, w, 1, 0, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
 
 
 @_jit(nt.void(_A, _A2, _F, _F, _A), cache=True, error_model="numpy", **_LEAF)
@@ -573,12 +581,13 @@ A_E0, A_OUT, A_SETTLE, A_EF, A_UMIN, A_UMAX, A_UABS, A_VIOL, A_HD0, A_HDP, A_HIN
 NACC = 13
 
 
-@_jit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
-def accumulate(acc, t, x, w, nm, target, band, hd):
-    """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held)."""
+@_jit(nt.void(_A, _F, _A, _A, _I, _I, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
+def accumulate_at(acc, t, x, w, stride, lane, nm, target, band, hd):
+    """Add the point (t, x) to the running metrics (the law at x is in ``w``; the held input when held); entry k of
+    x and w at ``k * stride + lane`` (one run: 1, 0; lanes: LANES, the lane)."""
     e = 0.0
     for i in range(target.shape[0]):
-        e += (x[i] - target[i]) ** 2
+        e += (x[i * stride + lane] - target[i]) ** 2
     e = np.sqrt(e)
     first = acc[A_COUNT] == 0.0
     if first:
@@ -594,16 +603,16 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
     elif acc[A_OUT] != 0.0:
         acc[A_OUT] = 0.0
         acc[A_SETTLE] = t
-    held = w[W_HELD] != 0.0
+    held = w[W_HELD * stride + lane] != 0.0
     ouh = W_LO + 2 * nm
     per_input = acc.shape[0] >= NACC + 2 * nm  # the extremes of each input too (single runs)
     for a in range(nm):
-        u = w[ouh + a] if held else w[ouh + nm + a]
-        uu = w[ouh + 2 * nm + a]
+        u = w[(ouh + a) * stride + lane] if held else w[(ouh + nm + a) * stride + lane]
+        uu = w[(ouh + 2 * nm + a) * stride + lane]
         acc[A_UMIN] = min(acc[A_UMIN], u)
         acc[A_UMAX] = max(acc[A_UMAX], u)
         acc[A_UABS] = max(acc[A_UABS], abs(u))
-        acc[A_VIOL] = max(acc[A_VIOL], w[W_LO + a] - uu, uu - w[W_LO + nm + a])
+        acc[A_VIOL] = max(acc[A_VIOL], w[(W_LO + a) * stride + lane] - uu, uu - w[(W_LO + nm + a) * stride + lane])
         if per_input:
             if first:
                 acc[NACC + a] = u
@@ -615,6 +624,12 @@ def accumulate(acc, t, x, w, nm, target, band, hd):
     acc[A_EF] = e
     acc[A_T] = t
     acc[A_COUNT] += 1.0
+
+
+@_jit(nt.void(_A, _F, _A, _A, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
+def accumulate(acc, t, x, w, nm, target, band, hd):
+    """:func:`accumulate_at` of one run."""
+    accumulate_at(acc, t, x, w, 1, 0, nm, target, band, hd)
 
 
 @_jit(nt.void(_A, _I, _I, _A), cache=True, error_model="numpy", **_LEAF)
@@ -1011,14 +1026,10 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
 BATCH_CHUNK = 16  # runs per chunk of run_batch (one set of buffers; small enough to balance the threads)
 
 
-@_jit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
-                 _A, _F, _IA, _A3, _A2, _I, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
-def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack, check_slack,
-               box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, b, w,
-               acc, T, Y, U, UU, HD, L):
-    """Run ``b`` of :func:`run_batch` on the chunk's buffers (``w``, ``acc`` reset here; the outputs are
-    overwritten before they are read)."""
-    NX = X0.shape[1]
+@_jit(nt.void(_A, _A, _A2, _I, _I, _A), cache=True, error_model="numpy", **_LEAF)
+def start_run(w, w0, THP, othp, b, acc):
+    """Run ``b`` of a batch: its work vector (``w0`` with the plant parameters ``THP[b]`` at ``othp``, and whether
+    they are the controller's) and a cleared metrics accumulator."""
     for j in range(w0.shape[0]):
         w[j] = w0[j]
     same = 1.0
@@ -1029,6 +1040,17 @@ def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, T
     w[W_SAME] = same
     for j in range(NACC):
         acc[j] = 0.0
+
+
+@_jit(nt.void(_I, RHS_T, OBS_T, LEN_T, DIST_T, SW_T, SW_T, _I, _I, _A2, _A2, _A, _I, _A, _B, _A, _A, _B, _F, _A3, _A, _F, _F, _I,
+                 _A, _F, _IA, _A3, _A2, _I, _A, _A, _A, _A2, _A2, _A2, _A, _A2), cache=True, error_model="numpy")
+def _batch_run(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0, THP, w0, othp, lo_slack, check_slack,
+               box_lo, box_hi, use_box, period, NOISE, t_eval, rtol, atol, max_steps, target, band, keep, TRAJ, MET, b, w,
+               acc, T, Y, U, UU, HD, L):
+    """Run ``b`` of :func:`run_batch` on the chunk's buffers (``w``, ``acc`` reset here; the outputs are
+    overwritten before they are read)."""
+    NX = X0.shape[1]
+    start_run(w, w0, THP, othp, b, acc)
     noise = NOISE[b] if NOISE.shape[0] > 1 else NOISE[0]
     status, n_out, nfev, nsteps = run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, X0[b], w, lo_slack,
                                           check_slack, box_lo, box_hi, use_box, period, noise, t_eval, rtol, atol,
@@ -1294,66 +1316,6 @@ def lane_errors(K, Y, YNEW, H, rtol, atol, ERR, FIN, E5, E3):
             ERR[lane] = abs(H[lane]) * e5n / np.sqrt((e5n + 0.01 * e3n) * NX)
 
 
-@_jit(nt.Tuple((_F, _I))(_A, _A, _I, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy", **_LEAF)
-def lane_event(X, W, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box):
-    """:func:`event_value` of lane ``lane`` of the interleaved X, W."""
-    L = LANES
-    g = np.inf
-    which = 0
-    ou = W_LO + 3 * nm
-    if check_slack:
-        for a in range(nm):
-            m = W[(ou + a) * L + lane] - lo_slack[a]
-            if m < g:
-                g = m
-                which = 2
-    if use_box:
-        for i in range(box_lo.shape[0]):
-            m = min(X[i * L + lane] - box_lo[i], box_hi[i] - X[i * L + lane])
-            if m < g:
-                g = m
-                which = 3
-    return g, which
-
-
-@_jit(nt.void(_A2, _F, _A, _A, _I, _I, _A, _F, _F), cache=True, error_model="numpy", **_LEAF)
-def lane_accumulate(ACC, t, X, W, lane, nm, target, band, hd):
-    """:func:`accumulate` of lane ``lane`` of the interleaved X, W into row ``lane`` of ACC (a batch accumulator:
-    NACC entries; no row view is made per step)."""
-    L = LANES
-    e = 0.0
-    for i in range(target.shape[0]):
-        e += (X[i * L + lane] - target[i]) ** 2
-    e = np.sqrt(e)
-    first = ACC[lane, A_COUNT] == 0.0
-    if first:
-        ACC[lane, A_E0] = e
-        ACC[lane, A_SETTLE] = t
-        ACC[lane, A_HD0] = hd
-        ACC[lane, A_UMIN] = np.inf
-        ACC[lane, A_UMAX] = -np.inf
-    else:
-        ACC[lane, A_HINC] = max(ACC[lane, A_HINC], hd - ACC[lane, A_HDP])
-    if e > band * ACC[lane, A_E0]:
-        ACC[lane, A_OUT] = 1.0
-    elif ACC[lane, A_OUT] != 0.0:
-        ACC[lane, A_OUT] = 0.0
-        ACC[lane, A_SETTLE] = t
-    held = W[W_HELD * L + lane] != 0.0
-    ouh = W_LO + 2 * nm
-    for a in range(nm):
-        u = W[(ouh + a) * L + lane] if held else W[(ouh + nm + a) * L + lane]
-        uu = W[(ouh + 2 * nm + a) * L + lane]
-        ACC[lane, A_UMIN] = min(ACC[lane, A_UMIN], u)
-        ACC[lane, A_UMAX] = max(ACC[lane, A_UMAX], u)
-        ACC[lane, A_UABS] = max(ACC[lane, A_UABS], abs(u))
-        ACC[lane, A_VIOL] = max(ACC[lane, A_VIOL], W[(W_LO + a) * L + lane] - uu, uu - W[(W_LO + nm + a) * L + lane])
-    ACC[lane, A_HDP] = hd
-    ACC[lane, A_EF] = e
-    ACC[lane, A_T] = t
-    ACC[lane, A_COUNT] += 1.0
-
-
 @_jit(nt.void(_A, _I, _A), cache=True, error_model="numpy", **_LEAF)
 def lane_get(V, lane, v):
     """Lane ``lane`` of the interleaved V into v."""
@@ -1378,16 +1340,7 @@ def lane_start(rhs, observe, dist, nm, w0, THP, othp, b, x0, lo_slack, check_sla
     """The start of run ``b`` (what _batch_run and run_one do before the first step, without a held input) on the
     scalar buffers: ``(ok, g_old, h_abs, samples recorded)``; not ok: the scalar driver runs it."""
     NX = y.shape[0]
-    for j in range(w0.shape[0]):
-        w[j] = w0[j]
-    same = 1.0
-    for j in range(THP.shape[1]):
-        w[othp + j] = THP[b, j]
-        if THP[b, j] != w[othp + THP.shape[1] + j]:
-            same = 0.0
-    w[W_SAME] = same
-    for j in range(NACC):
-        acc[j] = 0.0
+    start_run(w, w0, THP, othp, b, acc)
     for i in range(NX):
         y[i] = x0[i]
     t = t_eval[0]
@@ -1544,13 +1497,13 @@ def lane_group(rhsv, obsv, rhs, observe, dist, nm, X0, THP, w0, othp, lo_slack, 
             t = TS[lane]
             t_new = TNEW[lane]
             h = H[lane]
-            g_new, which = lane_event(YNEW, W, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
+            g_new, which = event_margin(YNEW, W, L, lane, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
             if g_new < 0.0 <= gold[lane]:  # an event: located by the scalar driver
                 redo[nr] = b
                 nr += 1
                 run[lane] = -1
                 continue
-            lane_accumulate(ACC, t_new, YNEW, W, lane, nm, target, band, HDV[lane])
+            accumulate_at(ACC[lane], t_new, YNEW, W, L, lane, nm, target, band, HDV[lane])
             if jev[lane] < S and t_eval[jev[lane]] <= t_new:  # kept samples in the step: DOP853's dense output
                 lane_get(W, lane, w1)
                 lane_get(YNEW, lane, yn1)

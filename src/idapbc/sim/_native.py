@@ -138,8 +138,10 @@ def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple
 _LOADED: dict[str, tuple[str, str, tuple[Any, ...]]] = {}
 
 
-def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str) -> tuple[bytes, Path, str]:
-    """Object code of ``functions`` of the generated module at ``path`` (cached beside it, named by the host) and
+def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str,
+                 lanes: int = 0) -> tuple[bytes, Path, str]:
+    """Object code of ``functions`` of the generated module at ``path`` (``lanes``: for that many runs at once),
+    cached beside it (named by the host; a cache that cannot be written only costs the compile next time), and
     ``"cached"`` when it came from disk."""
     from idapbc.sim import _llvm
 
@@ -147,21 +149,27 @@ def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag:
     obj_path = path.with_name(f"{path.stem}{tag}.{host}.o")
     if obj_path.is_file():
         return obj_path.read_bytes(), obj_path, "cached"
-    obj = _llvm.compile_ir(_llvm.translate(path.read_text(), functions))
-    atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+    obj = _llvm.compile_ir(_llvm.translate(path.read_text(), functions, lanes=lanes))
+    try:
+        atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
+    except OSError:
+        pass  # a read-only cache: compiled again in the next process
     return obj, obj_path, ""
 
 
-def _llvm_load(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str) -> tuple[str, tuple[Any, ...]]:
-    """``(note, function values)`` of ``functions`` (in their order), translated and compiled by llvmlite."""
+def _llvm_load(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str,
+               lanes: int = 0) -> tuple[str, tuple[Any, ...]]:
+    """``(note, function values)`` of ``functions`` (in their order), translated and compiled by llvmlite
+    (``lanes``: the kernel's lane signatures)."""
     from idapbc.sim import _llvm
 
     k = _kernel
     sigs = {"_rhs": k.RHS_SIG, "_observe": k.OBS_SIG, "_lengths": k.LEN_SIG, "_rhs_full": k.RHS_SIG, "_switch": k.SW_SIG,
             "_jump": k.SW_SIG}
-    obj, obj_path, note = _llvm_object(path, functions, tag)
+    obj, obj_path, note = _llvm_object(path, functions, tag, lanes)
     addresses = _llvm.load_object(obj, [sym for sym, _, _ in functions.values()])
-    return note, tuple(_llvm.Address(addresses[sym], sigs[name], obj_path, sym) for name, (sym, _, _) in functions.items())
+    return note, tuple(_llvm.Address(addresses[sym], (k.LANE_OBS_SIG if ret == "double" else k.LANE_SIG) if lanes
+                                     else sigs[name], obj_path, sym) for name, (sym, _, ret) in functions.items())
 
 
 def _llvm_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple[Any, ...]]:
@@ -214,21 +222,8 @@ def _lane_functions(path: Path, backend: str) -> tuple[Any, Any, Any] | None:
     if key not in _LANES:
         from idapbc.sim import _llvm
 
-        k = _kernel
         try:
-            host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
-            obj_path = path.with_name(f"{path.stem}.lanes{k.LANES}.{host}.o")
-            if obj_path.is_file():
-                obj = obj_path.read_bytes()
-            else:
-                obj = _llvm.compile_ir(_llvm.translate(path.read_text(), _LLVM_LANES, lanes=k.LANES))
-                try:
-                    atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
-                except OSError:
-                    pass  # a read-only cache: compiled again in the next process
-            addresses = _llvm.load_object(obj, [sym for sym, _, _ in _LLVM_LANES.values()])
-            _LANES[key] = tuple(_llvm.Address(addresses[sym], k.LANE_OBS_SIG if ret == "double" else k.LANE_SIG,  # type: ignore[assignment]
-                                              obj_path, sym) for sym, _, ret in _LLVM_LANES.values())
+            _LANES[key] = _llvm_load(path, _LLVM_LANES, f".lanes{_kernel.LANES}", _kernel.LANES)[1]  # type: ignore[assignment]
         except (_llvm.Unsupported, AttributeError, RuntimeError, OSError):
             _LANES[key] = None
     return _LANES[key]
@@ -612,30 +607,32 @@ class NativeLoop:
         w = self.work(opts, np.asarray(model.param_values(), dtype=float))
         general = self._general(opts, theta)
         fns = self._functions(general)
-        args = (opts["method"], *fns, model.m, mod.NL, x0, theta, w, mod.LAYOUT["thp"], opts["lo_slack"],
-                opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"], opts["period"], NOISE,
-                np.ascontiguousarray(grid), opts["rtol"], opts["atol"], int(max_steps),
-                np.ascontiguousarray(self.controller.program.target, dtype=float), float(band), keep_pos, TRAJ, MET)
+        rhs, observe, _, dist = fns[:4]
+        target = np.ascontiguousarray(self.controller.program.target, dtype=float)
+        events = (opts["lo_slack"], opts["check_slack"], opts["box_lo"], opts["box_hi"], opts["use_box"])
+        steps = (np.ascontiguousarray(grid), opts["rtol"], opts["atol"], int(max_steps), target, float(band), keep_pos)
+        othp = mod.LAYOUT["thp"]
+
+        def one_at_a_time(x0: np.ndarray, theta: np.ndarray, traj: np.ndarray, met: np.ndarray) -> None:
+            _entry(1)(opts["method"], *fns, model.m, mod.NL, x0, theta, w, othp, *events, opts["period"], NOISE, *steps,
+                      traj, met)
+
         lane_fns = None
         if lanes and opts["method"] == _kernel.METHODS.index("dop853") and opts["period"] == 0.0 and fns[-1] == 0 \
                 and B >= _kernel.LANES:
             lane_fns = _lane_functions(self.path, self.backend)
         if lane_fns is None:
-            _entry(1)(*args)
+            one_at_a_time(x0, theta, TRAJ, MET)
             return MET, (TRAJ if keep else None)
         import numba  # SIMD across runs: the same numbers, run for run
 
         redo = np.zeros(B, dtype=np.int64)
-        rhs, observe, dist = fns[0], fns[1], fns[3]
         _lanes_entry()(lane_fns[1 if general else 0], lane_fns[2], int(numba.get_num_threads()), rhs, observe, dist,
-                       model.m, *args[10:19], *args[21:], redo)  # run_batch's arguments but NL, the hold and the noise
+                       model.m, x0, theta, w, othp, *events, *steps, TRAJ, MET, redo)
         again = np.flatnonzero(redo)
         if again.size:  # an event, a non-finite state or a limit: these runs again from their start, one at a time
             met, traj = np.zeros((again.size, MET.shape[1])), np.zeros((again.size, *TRAJ.shape[1:]))
-            sub = list(args)
-            sub[10], sub[11] = np.ascontiguousarray(x0[again]), np.ascontiguousarray(theta[again])
-            sub[-2], sub[-1] = traj, met
-            _entry(1)(*sub)
+            one_at_a_time(np.ascontiguousarray(x0[again]), np.ascontiguousarray(theta[again]), traj, met)
             MET[again], TRAJ[again] = met, traj
         return MET, (TRAJ if keep else None)
 
