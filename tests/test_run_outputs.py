@@ -146,3 +146,13 @@ def test_sweep_and_roa_refuse_a_scenario_with_legs(tmp_path, capsys):
     assert main(["sweep", str(path), "--vary", "plant.params.m=2.0:2.2:2"]) == 2
     assert main(["roa", str(path), "--grid", "x=3:5:3", "--grid", "y=-3:-2:3"]) == 2
     assert "simulation.legs is not supported" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["maglev", "mems-switch", "food-chain"])
+def test_sweep_and_roa_refuse_a_port_hamiltonian_scenario_with_the_reason(name, capsys):
+    from idapbc.cli import main
+
+    assert main(["sweep", name, "--sample", "simulation.q0[0]=normal(0,0.01)", "--samples", "4", "--no-progress"]) == 2
+    assert main(["roa", name, "--grid", "x=0:1:3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("port-Hamiltonian scenario: simulate it with idapbc run") == 2 and "internal error" not in err

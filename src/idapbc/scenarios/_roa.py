@@ -25,7 +25,7 @@ import numpy as np
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario
-from idapbc.scenarios._sweep import check_run_count, reject_legs
+from idapbc.scenarios._sweep import check_run_count, reject_unbatchable
 from idapbc.sim import SimOptions, simulate_batch
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
@@ -199,7 +199,7 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     >>> roa.summary()["converged"]
     9
     """
-    reject_legs(scenario, "roa")
+    reject_unbatchable(scenario, "roa")
     model = scenario.model
     if not grid:
         raise ScenarioError("--grid needs at least one coordinate, e.g. --grid x=2:6:21 --grid y=-5:-1:21")

@@ -51,8 +51,14 @@ _KEY = re.compile(r"^([A-Za-z_]\w*)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?(?:\[(\d
 _NUM = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
 
 
-def reject_legs(scenario: Scenario, verb: str) -> None:
-    """Batches run one design to one target: a scenario with ``simulation.legs`` is refused, not run without them."""
+def reject_unbatchable(scenario: Any, verb: str) -> None:
+    """What a batch cannot run is refused with the reason, not run otherwise: a port-Hamiltonian scenario (no
+    compiled mechanical closed loop; ``idapbc run`` simulates it) and a scenario with ``simulation.legs`` (a batch runs
+    one design to one target)."""
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"{getattr(scenario, 'source', scenario)}: idapbc {verb} runs batches of the compiled "
+                            "closed loop of a mechanical scenario; this is a port-Hamiltonian scenario: simulate it with "
+                            "idapbc run")
     if "legs" in scenario.config.get("simulation", {}):
         raise ScenarioError(f"{scenario.source}: simulation.legs is not supported by idapbc {verb} (a batch runs one "
                             "design to one target); remove simulation.legs from the file, or sweep each leg's target as "
@@ -466,7 +472,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         raise ScenarioError("give either --scheduler ADDRESS (an existing cluster) or --workers N (a local one), not both")
     keys, rows = sweep_runs([parse_vary(v) for v in vary], [parse_sample(s) for s in sample], samples, seed)
     base = _scenario(str(scenario), list(overrides), {})  # validates the scenario and the keys early
-    reject_legs(base, "sweep")
+    reject_unbatchable(base, "sweep")
     _validate_keys(base, keys, rows, overrides, str(scenario))
     tol = converged_tol if converged_tol is not None else float(base.config.get("expected", {}).get("final_error_max", 1e-3))
     outdir = Path(out) if out is not None else None
