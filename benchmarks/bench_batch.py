@@ -9,14 +9,19 @@ the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``,
 This checkout runs every batch twice, back to back in one process: in lanes (SIMD across runs, the default) and
 one run at a time (``IDAPBC_BATCH_LANES=0``): ``ratio_lanes`` and ``identical_metrics_lanes`` (the lanes must not
 change results).
+Every measurement runs once more with libm's functions called one value at a time (``IDAPBC_VECTOR_MATH=0``)
+instead of glibc's vector math: ``ratio_vector_math`` (its gain) and ``vector_math_max_rel_diff`` (how far the
+metrics of the same runs move: the functions differ from libm's by at most a few ulp; ``vector_math_agrees``
+when within 1e-6 relative with the same stop reasons).
 The same measurements run on a baseline checkout (``--baseline REV``, default the commit before the kernel
 work of issue 15; ``git archive`` of its ``src`` into a directory kept between runs, so that numba's cache of
 its kernel is reused) and on this checkout, each in its own process, alternating over ``--rounds`` rounds; the
 best wall time of each is kept and the ratio printed.  The metrics of every run are compared between the two
-(``identical_metrics``: the kernel work must not change results).
+(``identical_metrics``, against this checkout with libm's functions, as the baseline calls them: the kernel
+work must not change results).
 
-Prints one JSON object.  Exit codes: 0 ok, 1 the metrics differ from the baseline's (or ``--target`` runs/s not
-reached), 2 bad input (unknown revision, no git).
+Prints one JSON object.  Exit codes: 0 ok, 1 the metrics differ from the baseline's, the vector math's do not
+agree (or ``--target`` runs/s not reached), 2 bad input (unknown revision, no git).
 
     python benchmarks/bench_batch.py [--quick] [--rounds 3] [--baseline REV | --baseline none] [--cables]
 """
@@ -31,6 +36,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "0d93352"  # the last commit before the batch-kernel work (issue 15, item 3)
@@ -48,6 +55,7 @@ loop = sc.native
 out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}
 
 import os
+AGREE = ("Hd_final", "Hd_initial", "final_error", "max_abs_input", "min_input", "status", "rhs_evaluations")
 LANES = bool(cfg.get("lanes_ab"))  # this checkout (a baseline may predate the lanes)
 
 def batch(lp, q0, T, params):
@@ -71,7 +79,8 @@ def batch(lp, q0, T, params):
         met = np.stack([r.metrics[k] for k in sorted(r.metrics)], axis=1)
         return {"B": int(q0.shape[0]), "t_final": T, "wall_s": best[mode], "runs_per_s": q0.shape[0] / best[mode],
                 "cpu_s": cpu[mode], "rhs_evaluations_mean": float(np.mean(r.metrics["rhs_evaluations"])),
-                "converged": float(r.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest()}
+                "converged": float(r.converged.mean()), "metrics_sha256": hashlib.sha256(met.tobytes()).hexdigest(),
+                "metrics": {k: r.metrics[k].tolist() for k in AGREE} if cfg.get("metrics_out") else None}
     out = row(modes[0])
     if LANES:
         out["no_lanes"] = row("0")
@@ -171,6 +180,21 @@ def child(src: Path, cache: Path | None, cfg: dict, extra: dict | None = None) -
     return json.loads(lines[-1][len("RESULT "):])
 
 
+def agreement(a: dict, b: dict, tol: float = 1e-6) -> dict:
+    """How far the metrics of the same runs with the vector math (``a``) are from those with libm (``b``): the
+    largest difference of the continuous metrics relative to max(1, |value|), the largest change of the number of
+    right-hand-side evaluations (the step-size control sees last-bit differences), the same stop reason for all."""
+    rel = 0.0
+    for k in ("Hd_final", "Hd_initial", "final_error", "max_abs_input", "min_input"):
+        x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
+        rel = max(rel, float(np.max(np.abs(x - y) / np.maximum(1.0, np.maximum(np.abs(x), np.abs(y))), initial=0.0)))
+    ev_a, ev_b = np.asarray(a["rhs_evaluations"]), np.asarray(b["rhs_evaluations"])
+    status = bool(np.array_equal(np.asarray(a["status"]), np.asarray(b["status"])))
+    return {"vector_math_max_rel_diff": float(f"{rel:.3g}"),
+            "vector_math_rhs_evaluations_max_change": int(np.max(np.abs(ev_a - ev_b), initial=0)),
+            "vector_math_same_stop": status, "vector_math_agrees": status and rel <= tol}
+
+
 def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int, threads: int | None = None,
         sizes: list[int] | None = None) -> dict:
     if quick:
@@ -184,7 +208,11 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     if sizes:
         cfg["planar"], cfg["nominal"] = [[B, 20.0] for B in sizes], [[sizes[0], 20.0]]
     cfg["benchmarks"], cfg["threads"] = str(ROOT / "benchmarks"), threads
-    sides = {"current": (ROOT / "src", None, None)}
+    # this checkout twice: with glibc's vector math (the default) and with libm's functions one value at a time
+    # (IDAPBC_VECTOR_MATH=0): the gain of the vector math, its agreement with libm, and, with libm, the baseline's
+    # numbers bit for bit (the kernel work does not change results)
+    cfg["metrics_out"] = True
+    sides = {"current": (ROOT / "src", None, None), "libm": (ROOT / "src", None, {"IDAPBC_VECTOR_MATH": "0"})}
     if baseline is not None:
         tree = baseline_tree(baseline)
         sides["baseline"] = (tree / "src", tree / "native-cache", None)
@@ -193,7 +221,7 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     rhs_ns: dict[str, dict] = {}
     for _ in range(rounds):
         for side, (src, cache, extra) in sides.items():  # alternating: all see the same load on a shared machine
-            out = child(src, cache, dict(cfg, lanes_ab=side == "current"), extra)
+            out = child(src, cache, dict(cfg, lanes_ab=side != "baseline", metrics_out=side != "baseline"), extra)
             info[side] = {k: out[k] for k in ("threads", "backend", "load_s")}
             prev_rhs = rhs_ns.setdefault(side, {})
             for k, v in out["rhs_ns_per_call"].items():
@@ -209,7 +237,7 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
                     # plant's parameters the controller's) and general (they differ); beside cpu_ns_per_rhs_evaluation
                     # of the runs, the rest is the integrator's share
                     "rhs_ns_per_call_cpu": {side: {k: round(v, 1) for k, v in d.items()} for side, d in rhs_ns.items()}}
-    same = True
+    same = agree = True
     for key, row in best["current"].items():
         entry = {"B": row["B"], "t_final": row["t_final"], "runs_per_s": round(row["runs_per_s"], 1),
                  "wall_s": round(row["wall_s"], 4), "cpu_us_per_run": round(row["cpu_s"] / row["B"] * 1e6, 1),
@@ -225,15 +253,28 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
             entry["ratio_lanes_cpu"] = round(one["cpu_s"] / row["cpu_s"], 3)
             entry["identical_metrics_lanes"] = one["metrics_sha256"] == row["metrics_sha256"]
             same = same and entry["identical_metrics_lanes"]
+        libm = best.get("libm", {}).get(key)
+        if libm is not None:  # the vector math against libm's functions: this checkout, alternating processes
+            entry["libm_runs_per_s"] = round(libm["runs_per_s"], 1)
+            entry["ratio_vector_math"] = round(row["runs_per_s"] / libm["runs_per_s"], 3)
+            entry["ratio_vector_math_cpu"] = round(libm["cpu_s"] / row["cpu_s"], 3)
+            entry |= agreement(row["metrics"], libm["metrics"])
+            agree = agree and entry["vector_math_agrees"]
         base = best.get("baseline", {}).get(key)
         if base is not None:
             entry["baseline_runs_per_s"] = round(base["runs_per_s"], 1)
             entry["ratio"] = round(row["runs_per_s"] / base["runs_per_s"], 3)
             entry["baseline_cpu_us_per_run"] = round(base["cpu_s"] / base["B"] * 1e6, 1)
             entry["ratio_cpu"] = round(base["cpu_s"] / row["cpu_s"], 3)  # CPU time: less sensitive to other load
-            entry["identical_metrics"] = base["metrics_sha256"] == row["metrics_sha256"]
+            # with libm's functions, as the baseline calls them: the same numbers
+            entry["identical_metrics"] = base["metrics_sha256"] == (libm or row)["metrics_sha256"]
             same = same and entry["identical_metrics"]
         report["runs"][key] = entry
+    vm = [e["ratio_vector_math"] for e in report["runs"].values() if "ratio_vector_math" in e]
+    if vm:
+        report["ratio_vector_math_min"], report["ratio_vector_math_max"] = min(vm), max(vm)
+        report["vector_math_max_rel_diff"] = max(e["vector_math_max_rel_diff"] for e in report["runs"].values())
+        report["vector_math_agrees"] = agree
     lanes = [e["ratio_lanes"] for e in report["runs"].values() if "ratio_lanes" in e]
     if lanes:
         report["ratio_lanes_min"], report["ratio_lanes_max"] = min(lanes), max(lanes)
@@ -277,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(json.dumps(report, indent=2, allow_nan=False))
-    if report.get("identical_metrics") is False:
+    if report.get("identical_metrics") is False or report.get("vector_math_agrees") is False:
         return 1
     if args.target is not None and (report["planar_20s_runs_per_s_best"] or 0.0) < args.target:
         return 1

@@ -41,7 +41,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Address", "Unsupported", "compile_ir", "load_object", "target_id", "translate"]
+__all__ = ["Address", "Unsupported", "VectorMath", "compile_ir", "host_vector_math", "load_object", "target_id",
+           "translate"]
 
 
 class Unsupported(Exception):
@@ -54,6 +55,11 @@ _LIBM1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "
 _LIBM2 = ("atan2", "hypot", "copysign", "fmod")
 _LIBM_RENAME = {"gamma": "tgamma", "lgamma": "lgamma"}
 _INTRINSIC1 = {"sqrt": "llvm.sqrt.f64", "fabs": "llvm.fabs.f64", "abs": "llvm.fabs.f64"}
+# the functions glibc's vector math library (libmvec, glibc >= 2.35 on x86-64) has for doubles, by arity, under
+# their libm names (the power's intrinsic is libm's pow)
+_VECTOR1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "exp",
+            "expm1", "log", "log1p", "log2", "log10", "erfc", "cbrt")
+_VECTOR2 = {"atan2": "atan2", "hypot": "hypot", "llvm.pow.f64": "pow"}
 _CONST = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
 _CMP = {ast.Lt: "olt", ast.LtE: "ole", ast.Gt: "ogt", ast.GtE: "oge", ast.Eq: "oeq", ast.NotEq: "une"}
 
@@ -82,6 +88,33 @@ def _power_value(a: float, c: float) -> float:
         r = s if k == 0 else _power_value(a, float(k)) * s
         return r if c > 0 else 1.0 / r
     return math.pow(a, c)
+
+
+class VectorMath:
+    """Which of glibc's vector math functions the generated code calls instead of libm's.
+
+    One function of libmvec (``_ZGV<isa>N<width>v_<name>``, the x86-64 vector ABI) computes a value the same way
+    in every lane, so the scalar code (one value broadcast, lane 0 kept) and the lane code (``width`` values at
+    once) give bit-identical results with it, as they do with libm's; libmvec is 3-5 times faster than 8 calls of
+    libm's (8 values of exp: 10.3 ns in two AVX2 calls against 48 ns, of sin: 7.5 against 35 ns) and within
+    4 ulp of it (glibc's stated bound; 2 ulp seen in the tests).  ``isa`` and ``width`` name the variant: ``e``
+    8 (AVX-512), ``d`` 4 (AVX2), ``b`` 2 (SSE); lanes are cut into vectors of ``width``.
+    """
+
+    __slots__ = ("isa", "width", "names")
+
+    def __init__(self, isa: str, width: int, names: Iterable[str]) -> None:
+        self.isa, self.width, self.names = isa, width, frozenset(names)
+
+    def symbol(self, name: str) -> str:
+        arity = 2 if name in _VECTOR2 else 1
+        return f"_ZGV{self.isa}N{self.width}{'v' * arity}_{_VECTOR2.get(name, name)}"
+
+    def key(self) -> str:
+        return f"{self.isa}{self.width}:{','.join(sorted(self.names))}" if self.names else "libm"
+
+
+_NO_VECTOR_MATH = VectorMath("", 1, ())
 
 
 class _Value:
@@ -116,8 +149,10 @@ def _merged(env_a: dict[str, _Value], env_b: dict[str, _Value],
 class _Function:
     """One function's body: Python statements -> LLVM instructions (SSA, program order)."""
 
-    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str) -> None:
-        self.fn, self.arr_ty = fn, arr_ty
+    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str,
+                 vector_math: VectorMath = _NO_VECTOR_MATH) -> None:
+        self.fn, self.arr_ty, self.vmath = fn, arr_ty, vector_math
+        self.vector_calls: dict[str, str] = {}  # vector math symbol -> its declaration
         self.lines: list[str] = []
         self.count = 0
         self.env: dict[str, _Value] = {}
@@ -185,9 +220,27 @@ class _Function:
         return self.fcmp("une", v, _constant(0.0))
 
     def call(self, name: str, *args: _Value) -> _Value:
+        if name in self.vmath.names:  # one value broadcast to the vector function, lane 0 kept
+            vec = [self.splat(self.num(a)) for a in args]
+            out = self.vector_call(name, vec)
+            return _Value(self.emit(f"extractelement {self.vty()} {out}, i64 0"))
         self.externals.add(name)
         params = ", ".join(f"double {self.num(a).ref}" for a in args)
         return _Value(self.emit(f"call double @{name}({params})"))
+
+    def vty(self) -> str:
+        return f"<{self.vmath.width} x double>"
+
+    def splat(self, v: _Value) -> str:
+        vt = self.vty()
+        one = self.emit(f"insertelement {vt} poison, double {v.ref}, i64 0")
+        return self.emit(f"shufflevector {vt} {one}, {vt} poison, <{self.vmath.width} x i32> zeroinitializer")
+
+    def vector_call(self, name: str, args: list[str]) -> str:
+        """A call of the vector math function ``name`` on vectors of the library's width (IR references)."""
+        sym, vt = self.vmath.symbol(name), self.vty()
+        self.vector_calls[sym] = f"declare {vt} @{sym}({', '.join([vt] * len(args))}) nounwind willreturn memory(none)"
+        return self.emit(f"call {vt} @{sym}({', '.join(f'{vt} {a}' for a in args)})")
 
     def select(self, c: _Value, a: _Value, b: _Value) -> _Value:
         if c.const is not None:
@@ -463,8 +516,13 @@ class _LaneFunction(_Function):
     handled (:class:`Unsupported`: the caller runs the scalar code).
     """
 
-    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str, lanes: int) -> None:
-        super().__init__(fn, arg_kinds, arr_ty)
+    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str, lanes: int,
+                 vector_math: VectorMath = _NO_VECTOR_MATH) -> None:
+        k = lanes // max(vector_math.width, 1)
+        if vector_math.names and (lanes % vector_math.width or k & (k - 1)):
+            raise Unsupported(f"{lanes} lanes are not a power-of-two multiple of the vector math width "
+                              f"{vector_math.width}")
+        super().__init__(fn, arg_kinds, arr_ty, vector_math)
         self.lanes = lanes
         self.D, self.I1 = f"<{lanes} x double>", f"<{lanes} x i1>"
         self.stride = lanes
@@ -491,6 +549,8 @@ class _LaneFunction(_Function):
             self.vector_intrinsics.add(vname)
             params = ", ".join(f"{self.D} {self.r(self.num(a))}" for a in args)
             return _Value(self.emit(f"call {self.D} @{vname}({params})"))
+        if name in self.vmath.names:  # the lanes in vectors of the library's width
+            return self.lane_vector_call(name, [self.r(self.num(a)) for a in args])
         self.externals.add(name)
         # every lane's arguments taken out first, the lanes' calls one after the other, then the results put
         # together: no vector value is built across the calls (measured: 9 % faster than through a stack buffer,
@@ -502,6 +562,25 @@ class _LaneFunction(_Function):
         for lane, one in enumerate(outs):
             acc = self.emit(f"insertelement {self.D} {acc}, double {one}, i64 {lane}")
         return _Value(acc)
+
+    def lane_vector_call(self, name: str, vec: list[str]) -> _Value:
+        """The lanes cut into vectors of the library's width, one call each, the results put back together (pairs
+        of halves: the lanes are a power-of-two multiple of the width)."""
+        w = self.vmath.width
+        parts = []
+        for start in range(0, self.lanes, w):
+            if w == self.lanes:
+                chunk = vec
+            else:
+                idx = ", ".join(f"i32 {k}" for k in range(start, start + w))
+                chunk = [self.emit(f"shufflevector {self.D} {v}, {self.D} poison, <{w} x i32> <{idx}>") for v in vec]
+            parts.append(self.vector_call(name, chunk))
+        while len(parts) > 1:
+            idx = ", ".join(f"i32 {k}" for k in range(2 * w))
+            parts = [self.emit(f"shufflevector <{w} x double> {parts[k]}, <{w} x double> {parts[k + 1]}, "
+                               f"<{2 * w} x i32> <{idx}>") for k in range(0, len(parts), 2)]
+            w *= 2
+        return _Value(parts[0])
 
     def branch(self, st: ast.If) -> None:
         """Both sides, each storing only in its lanes; the names bound on either side selected per lane."""
@@ -605,29 +684,35 @@ def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionD
     return defs
 
 
-def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0) -> str:
+def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0,
+              vector_math: VectorMath | None = None) -> str:
     """LLVM IR of the named functions of a generated module.
 
     ``functions`` maps the Python function name to ``(symbol, argument kinds, return kind)``: kinds ``"double"``,
     ``"array"`` (float64[::1]), ``"function"`` (the tension distribution's function value); returns
     ``"double"`` or ``"void"``.  With ``lanes`` > 0, void functions evaluated for that many runs at once
     (:class:`_LaneFunction`: every argument but the function value an array, lane ``l`` of entry ``k`` at
-    ``k * lanes + l``).
+    ``k * lanes + l``).  ``vector_math`` (default: the host's, :func:`host_vector_math`) names the functions called
+    in glibc's vector math library.
     """
+    vmath = host_vector_math() if vector_math is None else vector_math
     defs = _function_defs(source, functions)
     arr_ty = _array_type()
-    bodies, externals, vector = [], set(), set()
+    bodies, externals, vector, vcalls = [], set(), set(), {}
     for pyname, (symbol, kinds, returns) in functions.items():
         if pyname not in defs:
             raise Unsupported(f"no function {pyname}")
-        fn = _Function(defs[pyname], kinds, arr_ty) if not lanes else _LaneFunction(defs[pyname], kinds, arr_ty, lanes)
+        fn = (_Function(defs[pyname], kinds, arr_ty, vmath) if not lanes
+              else _LaneFunction(defs[pyname], kinds, arr_ty, lanes, vmath))
         if set(fn.args) != set(kinds):
             raise Unsupported(f"{pyname} has arguments {fn.args}, expected {sorted(kinds)}")
         bodies.append(fn.translate(symbol, "double" if returns == "double" else "ptr"))
         externals |= fn.externals
         vector |= getattr(fn, "vector_intrinsics", set())
+        vcalls |= fn.vector_calls
     decls = [f"declare <{lanes} x double> @{name}(<{lanes} x double>) nounwind willreturn memory(none)"
              for name in sorted(vector)]
+    decls += [vcalls[k] for k in sorted(vcalls)]
     for name in sorted(externals):
         arity = 2 if name in _LIBM2 or name == "llvm.pow.f64" else 1
         # libm and the intrinsics only compute (errno is never read): declared so, LLVM merges repeated calls with
@@ -667,6 +752,37 @@ def _initialize() -> None:
                 continue
 
 
+_LIBMVEC = "libmvec.so.1"
+
+
+@cache
+def host_vector_math() -> VectorMath:
+    """The vector math this host's generated code calls: glibc's libmvec, 4 values per call (AVX2), for the
+    functions the library exports (:data:`_VECTOR1`, :data:`_VECTOR2`); none (libm's functions, called one value
+    at a time) off x86-64, without AVX2 or libmvec, or with ``IDAPBC_VECTOR_MATH=0``."""
+    import os
+    import platform
+
+    import llvmlite.binding as llvm
+
+    _initialize()
+    if os.environ.get("IDAPBC_VECTOR_MATH", "1").strip() in ("0", "off", "no", "false"):
+        return _NO_VECTOR_MATH
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return _NO_VECTOR_MATH
+    try:
+        llvm.load_library_permanently(_LIBMVEC)
+    except RuntimeError:
+        return _NO_VECTOR_MATH
+    if not llvm.get_host_cpu_features().get("avx2"):  # SSE's 2 values per call: no faster than libm in lanes
+        return _NO_VECTOR_MATH
+    # AVX2's 4 values per call, also where AVX-512 has 8 (measured on the planar right-hand side with AVX-512:
+    # 12.0 ns per lane against 11.0, but 52 ns against 61 ns in scalar code; libm's: 24.6 and 46 ns)
+    probe = VectorMath("d", 4, ())
+    names = [n for n in (*_VECTOR1, *_VECTOR2) if llvm.address_of_symbol(probe.symbol(n))]
+    return VectorMath(probe.isa, probe.width, names) if names else _NO_VECTOR_MATH
+
+
 @cache
 def _machine() -> Any:
     """The target machine that compiles (never handed to an engine)."""
@@ -683,7 +799,7 @@ def target_id() -> str:
     _machine()
     translator = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]  # a changed translator: new object code
     return (f"{llvmlite.__version__}|{llvm.get_process_triple()}|{llvm.get_host_cpu_name()}|"
-            f"{llvm.get_host_cpu_features().flatten()}|{translator}")
+            f"{llvm.get_host_cpu_features().flatten()}|{translator}|{host_vector_math().key()}")
 
 
 # LLVM's -O1 pipeline: on straight-line code already in SSA with its common subexpressions shared, -O3 added
@@ -712,6 +828,7 @@ def load_object(obj: bytes, symbols: Iterable[str]) -> dict[str, int]:
     """Load object code into this process; the addresses of ``symbols``."""
     import llvmlite.binding as llvm
 
+    host_vector_math()  # the vector math library the code calls, loaded
     with _LOCK:
         engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), _new_machine())
         engine.add_object_file(llvm.ObjectFileRef.from_data(obj))

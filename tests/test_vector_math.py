@@ -1,0 +1,170 @@
+"""glibc's vector math (libmvec) in the translated code (sim/_llvm.py, VectorMath): every function the host's
+library exports computes what libm's computes within a few ulp, at every width the CPU can run (the x86-64 vector
+ABI: 8 doubles with AVX-512, 4 with AVX2, 2 with SSE), and lane code and scalar code call the same function, so a
+run gives bit for bit the same numbers alone and in a batch."""
+
+import math
+import os
+import platform
+import subprocess
+import sys
+
+import numba as nb
+import numpy as np
+import pytest
+from numba import types as nt
+
+from idapbc.sim import _kernel as K
+from idapbc.sim import _llvm
+from idapbc.sim._native import _LLVM_FUNCTIONS
+
+L = K.LANES
+P = 24  # points per function
+_LEN_LANES_SIG = nt.void(K._A, K._A, K._A)
+_PY = {"llvm.pow.f64": math.pow}
+
+
+@nb.njit
+def _call3(f, a, b, c):
+    f(a, b, c)
+
+
+def _domain(name, rng, size):
+    """Arguments inside the function's domain (and a few at its edges)."""
+    if name in ("asin", "acos", "atanh"):
+        return rng.uniform(-0.999, 0.999, size)
+    if name == "acosh":
+        return 1.0 + rng.exponential(3.0, size)
+    if name in ("log", "log2", "log10"):
+        return np.exp(rng.uniform(-20, 20, size))
+    if name == "log1p":
+        return rng.uniform(-0.99, 5.0, size)
+    if name in ("exp", "expm1", "sinh", "cosh"):
+        return rng.uniform(-30, 30, size)
+    return rng.uniform(-8, 8, size)
+
+
+def _case(names, rng):
+    """Source computing every function at P points (x holds the arguments, out the values) and the arguments."""
+    lines, args = ["def _lengths(x, w, out):"], []
+    for j, name in enumerate(names):
+        two = name in _llvm._VECTOR2
+        a = _domain(name, rng, P)
+        b = rng.uniform(-3, 3, P) if two else None
+        if name == "llvm.pow.f64":
+            a = np.abs(a) + 1e-3
+        fn = "math.pow" if name == "llvm.pow.f64" else f"math.{name}"
+        for k in range(P):
+            i = len(args)
+            args.append(a[k])
+            if two:
+                args.append(b[k])
+                lines.append(f"    out[{j * P + k}] = {fn}(x[{i}], x[{i + 1}])")
+            else:
+                lines.append(f"    out[{j * P + k}] = {fn}(x[{i}])")
+    return "\n".join(lines) + "\n", np.array(args)
+
+
+def _compiled(src, vmath, lanes=0):
+    ir = _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]}, lanes=lanes, vector_math=vmath)
+    addr = _llvm.load_object(_llvm.compile_ir(ir), ["idapbc_lengths"])["idapbc_lengths"]
+    return _llvm.Address(addr, _LEN_LANES_SIG if lanes else K.LEN_SIG, "", "idapbc_lengths"), ir
+
+
+def _widths():
+    host = _llvm.host_vector_math()
+    if not host.names:
+        return []
+    out = [("b", 2)]
+    feats = _import_features()
+    if feats.get("avx2"):
+        out.append(("d", 4))
+    if feats.get("avx512f"):
+        out.append(("e", 8))
+    return out
+
+
+def _import_features():
+    import llvmlite.binding as llvm
+
+    _llvm._initialize()
+    return llvm.get_host_cpu_features()
+
+
+def _ulps(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    spacing = np.spacing(np.maximum(np.abs(a), np.abs(b)))
+    return np.where(a == b, 0.0, np.abs(a - b) / np.maximum(spacing, np.finfo(float).tiny))
+
+
+@pytest.mark.skipif(not _llvm.host_vector_math().names, reason="no glibc vector math on this host")
+@pytest.mark.parametrize("isa, width", _widths())
+def test_every_vector_function_is_within_a_few_ulp_of_libm_and_lanes_equal_scalar(isa, width):
+    host = _llvm.host_vector_math()
+    vmath = _llvm.VectorMath(isa, width, host.names)
+    names = sorted(host.names)
+    rng = np.random.default_rng(7)
+    src, x = _case(names, rng)
+    scalar, ir = _compiled(src, vmath)
+    assert f"@_ZGV{isa}N{width}v_exp(" in ir and "@exp(" not in ir  # the library's function, not libm's
+    out = np.zeros(len(names) * P)
+    _call3(scalar, x, np.zeros(2), out)
+    ref = np.array([(_PY.get(n) or getattr(math, n))(*((x[i], x[i + 1]) if n in _llvm._VECTOR2 else (x[i],)))
+                    for n, i in _arg_index(names)])
+    worst = _ulps(out, ref).reshape(len(names), P).max(axis=1)
+    bad = {n: float(u) for n, u in zip(names, worst, strict=True) if u > 8}
+    assert not bad, f"more than 8 ulp from libm: {bad}"
+    # lanes: each lane its own arguments, bit for bit the scalar code's values
+    lanes, lane_ir = _compiled(src, vmath, lanes=L)
+    assert f"@_ZGV{isa}N{width}v_sin(" in lane_ir
+    xs = [x * (1.0 + 1e-3 * k) if k else x for k in range(L)]
+    xs = [np.where(np.isin(np.arange(x.size), _pow_bases(names)), np.abs(v), v) for v in xs]
+    X = np.ascontiguousarray(np.stack(xs, axis=1).reshape(-1))
+    OUT = np.zeros(out.size * L)
+    with np.errstate(all="ignore"):
+        _call3(lanes, X, np.zeros(2 * L), OUT)
+        for k in range(L):
+            one = np.zeros(out.size)
+            _call3(scalar, xs[k], np.zeros(2), one)
+            assert np.array_equal(OUT.reshape(-1, L)[:, k], one, equal_nan=True), (isa, k)
+
+
+def _arg_index(names):
+    i = 0
+    for n in names:
+        for _ in range(P):
+            yield n, i
+            i += 2 if n in _llvm._VECTOR2 else 1
+
+
+def _pow_bases(names):
+    return [i for n, i in _arg_index(names) if n == "llvm.pow.f64"]
+
+
+def test_without_vector_math_the_code_calls_libm_and_lanes_still_equal_scalar():
+    rng = np.random.default_rng(8)
+    src, x = _case(["exp", "sin", "llvm.pow.f64"], rng)
+    scalar, ir = _compiled(src, _llvm._NO_VECTOR_MATH)
+    lanes, lane_ir = _compiled(src, _llvm._NO_VECTOR_MATH, lanes=L)
+    assert "_ZGV" not in ir + lane_ir and "@exp(" in ir
+    out = np.zeros(3 * P)
+    _call3(scalar, x, np.zeros(2), out)
+    ref = np.array([(_PY.get(n) or getattr(math, n))(*((x[i], x[i + 1]) if n in _llvm._VECTOR2 else (x[i],)))
+                    for n, i in _arg_index(["exp", "sin", "llvm.pow.f64"])])
+    assert np.all(_ulps(out, ref) <= 1)
+    X = np.ascontiguousarray(np.repeat(x[:, None], L, axis=1).reshape(-1))
+    OUT = np.zeros(out.size * L)
+    _call3(lanes, X, np.zeros(2 * L), OUT)
+    assert all(np.array_equal(OUT.reshape(-1, L)[:, k], out) for k in range(L))
+
+
+def test_the_switch_and_the_host_choice_are_part_of_the_cache_key():
+    code = ("from idapbc.sim import _llvm; v = _llvm.host_vector_math(); "
+            "print(v.key()); print(_llvm.target_id().rsplit('|', 1)[1])")
+    env = dict(os.environ, IDAPBC_VECTOR_MATH="0")
+    off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert off.stdout.split() == ["libm", "libm"]
+    on = _llvm.host_vector_math()
+    if platform.machine().lower() in ("x86_64", "amd64") and on.names:
+        assert {"exp", "sin", "cos", "llvm.pow.f64"} <= on.names
+        assert _llvm.target_id().endswith("|" + on.key()) and on.key() != "libm"
