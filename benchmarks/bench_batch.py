@@ -11,8 +11,8 @@ one run at a time (``IDAPBC_BATCH_LANES=0``): ``ratio_lanes`` and ``identical_me
 change results).
 Every measurement runs once more with libm's functions called one value at a time (``IDAPBC_VECTOR_MATH=0``)
 instead of glibc's vector math: ``ratio_vector_math`` (its gain) and ``vector_math_max_rel_diff`` (how far the
-metrics of the same runs move: the functions differ from libm's by at most a few ulp; ``vector_math_agrees``
-when within 1e-6 relative with the same stop reasons).
+metrics of the same runs move: the functions differ from libm's by at most a few ulp; ``vector_math_agrees``,
+see :func:`agreement`).
 The same measurements run on a baseline checkout (``--baseline REV``, default the commit before the kernel
 work of issue 15; ``git archive`` of its ``src`` into a directory kept between runs, so that numba's cache of
 its kernel is reused) and on this checkout, each in its own process, alternating over ``--rounds`` rounds; the
@@ -180,19 +180,25 @@ def child(src: Path, cache: Path | None, cfg: dict, extra: dict | None = None) -
     return json.loads(lines[-1][len("RESULT "):])
 
 
-def agreement(a: dict, b: dict, tol: float = 1e-6) -> dict:
-    """How far the metrics of the same runs with the vector math (``a``) are from those with libm (``b``): the
-    largest difference of the continuous metrics relative to max(1, |value|), the largest change of the number of
-    right-hand-side evaluations (the step-size control sees last-bit differences), the same stop reason for all."""
-    rel = 0.0
+def agreement(a: dict, b: dict) -> dict:
+    """How far the metrics of the same runs with the vector math (``a``) are from those with libm (``b``), per
+    metric the largest difference relative to max(1, |value|); the largest change of the number of right-hand-side
+    evaluations (the step-size control sees last-bit differences); the same stop reason for every run.
+
+    They agree when the stop reasons are the same, the values at the ends of the runs (Hd at t = 0 and at the end,
+    the final error) within 1e-6 and the input's extremes within 1e-4: the extremes are taken over the accepted
+    steps, and where the steps fall moves by last-bit differences (a sampled maximum moves by ~h^2 |u''| / 8)."""
+    rel = {}
     for k in ("Hd_final", "Hd_initial", "final_error", "max_abs_input", "min_input"):
         x, y = np.asarray(a[k], dtype=float), np.asarray(b[k], dtype=float)
-        rel = max(rel, float(np.max(np.abs(x - y) / np.maximum(1.0, np.maximum(np.abs(x), np.abs(y))), initial=0.0)))
+        d = np.abs(x - y) / np.maximum(1.0, np.maximum(np.abs(x), np.abs(y)))
+        rel[k] = float(f"{float(np.max(d, initial=0.0)):.3g}")
     ev_a, ev_b = np.asarray(a["rhs_evaluations"]), np.asarray(b["rhs_evaluations"])
     status = bool(np.array_equal(np.asarray(a["status"]), np.asarray(b["status"])))
-    return {"vector_math_max_rel_diff": float(f"{rel:.3g}"),
-            "vector_math_rhs_evaluations_max_change": int(np.max(np.abs(ev_a - ev_b), initial=0)),
-            "vector_math_same_stop": status, "vector_math_agrees": status and rel <= tol}
+    ends = max(rel["Hd_final"], rel["Hd_initial"], rel["final_error"])
+    peaks = max(rel["max_abs_input"], rel["min_input"])
+    return {"vector_math_max_rel_diff": rel, "vector_math_rhs_evaluations_max_change": int(np.max(np.abs(ev_a - ev_b), initial=0)),
+            "vector_math_same_stop": status, "vector_math_agrees": status and ends <= 1e-6 and peaks <= 1e-4}
 
 
 def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: int, threads: int | None = None,
@@ -273,7 +279,10 @@ def run(quick: bool, rounds: int, baseline: str | None, cables: bool, repeat: in
     vm = [e["ratio_vector_math"] for e in report["runs"].values() if "ratio_vector_math" in e]
     if vm:
         report["ratio_vector_math_min"], report["ratio_vector_math_max"] = min(vm), max(vm)
-        report["vector_math_max_rel_diff"] = max(e["vector_math_max_rel_diff"] for e in report["runs"].values())
+        report["vector_math_max_rel_diff"] = {k: max(e["vector_math_max_rel_diff"][k] for e in report["runs"].values()
+                                                     if "vector_math_max_rel_diff" in e)
+                                              for k in ("Hd_final", "Hd_initial", "final_error", "max_abs_input",
+                                                        "min_input")}
         report["vector_math_agrees"] = agree
     lanes = [e["ratio_lanes"] for e in report["runs"].values() if "ratio_lanes" in e]
     if lanes:
