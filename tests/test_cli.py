@@ -1,4 +1,7 @@
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +146,16 @@ def test_matched_disturbance_from_formulas(tmp_path):
     bad = load_scenario("planar-ucdr", {"disturbance.matched": ["os.system(1)", "0"]})
     with pytest.raises(Exception, match="disturbance.matched\\[0\\].*only the functions"):
         bad.run()
+
+
+def test_the_command_sets_the_collectors_thresholds_for_its_own_process():
+    """``idapbc`` / ``python -m idapbc`` (``idapbc.__main__.entry``, the console script's target) collect the
+    youngest generation every 50,000 allocations; importing ``idapbc.cli`` as a library changes nothing."""
+    import tomllib
+
+    code = ("import gc; before = gc.get_threshold(); import idapbc.cli as c; assert gc.get_threshold() == before; "
+            "c.main = lambda: print(list(gc.get_threshold())) or 0; import idapbc.__main__ as m; raise SystemExit(m.entry())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout) == [50_000, 20, 10]
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["idapbc"] == "idapbc.__main__:entry"
