@@ -74,7 +74,7 @@ def test_every_lane_computes_what_the_scalar_translation_computes(pair, values, 
         assert np.array_equal(_lane(OUT, k), outs[k], equal_nan=True), (expr, k, _lane(OUT, k), outs[k])
 
 
-@pytest.mark.parametrize("name", ["planar-ucdr", "aras-ucdr-adaptive", "spidercam"])
+@pytest.mark.parametrize("name", ["planar-ucdr", "aras-ucdr-adaptive", "spidercam", "planar-point-3"])
 def test_lane_right_hand_sides_equal_the_scalar_ones_at_random_states(name):
     """Lean and general (plant parameters that differ in some lanes only): dx and the work vector, bit for bit."""
     loop = load_scenario(name).native
@@ -131,12 +131,46 @@ def test_a_batch_in_lanes_gives_every_run_the_scalar_drivers_numbers(name, B, T,
         assert {5.0} <= set(m_one[:, 0].tolist()), m_one[:, 0]
 
 
-def test_a_law_with_the_tension_distribution_runs_without_lanes_with_the_same_results():
-    loop, x0, theta, T, kw = _batch("planar-point-3", 16, 3.0, keep=2)
-    assert _native._lane_functions(loop.path, loop.backend) is None  # the distribution is not translated in lanes
-    m1, _ = loop.run_batch(x0, theta, T, lanes=True, **kw)
-    m2, _ = loop.run_batch(x0, theta, T, lanes=False, **kw)
-    assert np.array_equal(m1, m2, equal_nan=True) and np.all(m1[:, 0] == 0.0)
+def test_a_law_with_the_tension_distribution_runs_in_lanes_with_the_same_results():
+    """m > n: the generated code hands the wrench to the kernel's tension distribution, called once per lane on a
+    scalar copy of the lane's work vector (in the lanes of a branch only: the held-input branch of the general
+    right-hand side)."""
+    cases = [_batch("planar-point-3", 21, 3.0, keep=2), _batch("planar-point-3", 12, 3.0, keep=2, box=[[-1.0, 1.0], [-3.5, -1.0]]),
+             _spatial_point(5, 19)]
+    for loop, x0, theta, T, kw in cases:
+        assert "dist(w" in loop.path.read_text()
+        assert _native._lane_functions(loop.path, loop.backend) is not None
+        m1, tr1 = loop.run_batch(x0, theta, T, lanes=True, **kw)
+        m2, tr2 = loop.run_batch(x0, theta, T, lanes=False, **kw)
+        assert np.array_equal(m1, m2, equal_nan=True) and np.array_equal(tr1, tr2, equal_nan=True), loop.model.name
+        # completed (the lanes ran the whole runs), or left the box (handed back and run again by the scalar driver)
+        assert set(m1[:, 0].tolist()) == ({3.0} if "box" in kw else {0.0}), m1[:, 0]
+
+
+def _spatial_point(k, B):
+    """A point mass on k cables in space (k - 3 redundant cables; the thesis has none with more than four),
+    anchors around the target, tensions in [1, 200] N, the mass differing between runs."""
+    import sympy as sp
+
+    from idapbc.control import IDAPBCController, InputBounds
+    from idapbc.design import potential_shaping
+    from idapbc.model import CableRobot
+    from idapbc.numeric import compile_design
+    from idapbc.sim import compile_closed_loop
+
+    m, g = sp.symbols("m g", positive=True)
+    anchors = [(3 * math.cos(2 * math.pi * i / k), 2.5 if i % 2 == 0 else -1.5, 3 * math.sin(2 * math.pi * i / k))
+               for i in range(k)]
+    model = CableRobot(kind="spatial-point", anchors=anchors, attachments=None, mass=m, gravity=(0, -g, 0),
+                       parameters={"m": 3.0, "g": 9.81}, name=f"point-{k}").model()
+    d = potential_shaping(model, [0.0, 0.0, 0.0], gains=2.0, Kv=3.0)
+    loop = compile_closed_loop(IDAPBCController(compile_design(d), InputBounds.create(k, [1.0] * k, [200.0] * k,
+                                                                                      input_kind="tension")))
+    rng = np.random.default_rng(4)
+    x0 = np.concatenate([0.2 + rng.normal(0.0, 0.05, (B, 3)), np.zeros((B, 3))], axis=1)
+    theta = np.tile(np.array(loop.model.param_values(), dtype=float), (B, 1))
+    theta[::2, 0] *= rng.uniform(0.9, 1.1, theta[::2].shape[0])
+    return loop, x0, theta, 3.0, {"keep": 2}
 
 
 def test_lanes_can_be_switched_off_by_the_environment(monkeypatch):
@@ -150,7 +184,8 @@ def test_lanes_can_be_switched_off_by_the_environment(monkeypatch):
 def test_the_lane_object_code_is_cached_beside_the_module():
     loop = load_scenario("planar-ucdr").native
     assert _native._lane_functions(loop.path, loop.backend) is not None
-    host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]  # named by the host and the translator
+    host = _native.object_key(L)  # named by the host, the translator and the distribution's footprint
+    assert host != _native.object_key() == hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
     obj = loop.path.with_name(f"{loop.path.stem}.lanes{L}.{host}.o")
     assert obj.is_file() and obj.stat().st_size > 0
     assert set(_LLVM_LANES) == {"_rhs", "_rhs_full", "_observe"}
@@ -167,3 +202,29 @@ def test_an_unwritable_cache_still_runs_in_lanes(tmp_path, monkeypatch):
     monkeypatch.setattr(_native, "atomic_write_bytes", refuse)
     assert _native._lane_functions(copy, loop.backend) is not None
     assert not list(tmp_path.glob("*.o"))
+
+
+@pytest.mark.parametrize("n, m", [(2, 3), (3, 5), (2, 6), (6, 8)])
+def test_the_distributions_footprint_holds_what_it_reads_and_writes(n, m):
+    """distribute on a work vector whose entries outside the footprint's reads are NaN gives the numbers it gives
+    on a finite one, and changes no entry outside the footprint's writes (the lane code copies only these)."""
+    rng = np.random.default_rng(n * 10 + m)
+    oG, of, olo, ohi, ouu, os_ = 10, 10 + n * m, 10 + n * m + n, 10 + n * m + n + m, 10 + n * m + n + 2 * m, 10 + n * m + n + 3 * m
+    size = os_ + n * n + 2 * n + 2 * m + 7
+    reads, writes = K.distribute_footprint(n, m, oG, of, olo, ohi, ouu, os_)
+    for trial in range(20):
+        w = rng.normal(size=size)
+        w[2] = 0.5  # the margin
+        w[olo:olo + m], w[ohi:ohi + m] = rng.uniform(0.5, 2.0, m), rng.uniform(40.0, 80.0, m)
+        if trial % 4 == 3:
+            w[ohi + trial % m] = np.inf  # an unbounded cable
+        G = rng.normal(size=(n, m))
+        w[oG:oG + n * m] = G.reshape(-1)
+        w[of:of + n] = G @ rng.uniform(5.0, 30.0, m)
+        full, part = w.copy(), np.full(size, np.nan)
+        part[reads] = w[reads]
+        K.distribute(full, n, m, oG, of, olo, ohi, ouu, os_)
+        K.distribute(part, n, m, oG, of, olo, ohi, ouu, os_)
+        assert np.array_equal(full[writes], part[writes], equal_nan=True), trial
+        untouched = np.setdiff1d(np.arange(size), writes)
+        assert np.array_equal(full[untouched], w[untouched]), trial

@@ -223,6 +223,17 @@ def _solve_free(w, n, m, oG, of, ob, os_):
     return True
 
 
+def distribute_footprint(n: int, m: int, oG: int, of: int, olo: int, ohi: int, ouu: int,
+                         os_: int) -> tuple[list[int], list[int]]:
+    """The entries of ``w`` that :func:`distribute` (and ``_solve_free``) may read, and those they may write: the
+    lane code copies only these between a lane's entries and the scalar array it calls the function on
+    (tests/test_lanes.py checks both sets against the function)."""
+    scratch = range(os_, os_ + n * n + 2 * n + 2 * m)  # L D L^T, y, x, the free flags, the last solution
+    reads = {W_MARGIN, *range(olo, olo + m), *range(ohi, ohi + m), *range(oG, oG + n * m), *range(of, of + n),
+             *range(ouu, ouu + m), *scratch}
+    return sorted(reads), sorted({*range(ouu, ouu + m), *scratch})
+
+
 @_jit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)
 def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):
     """Tensions with ``G u = f`` nearest the reference, clamped (the algorithm of control/_redundant.py) into w[ouu:].

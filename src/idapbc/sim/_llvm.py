@@ -36,7 +36,7 @@ import math
 import re
 import struct
 import threading
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -115,6 +115,10 @@ class VectorMath:
 
 
 _NO_VECTOR_MATH = VectorMath("", 1, ())
+
+
+# what a function value reads and writes of its array argument, from its integer arguments
+Footprint = Callable[..., tuple[Sequence[int], Sequence[int]]]
 
 
 class _Value:
@@ -510,14 +514,16 @@ class _LaneFunction(_Function):
     Every value is a vector of ``lanes`` doubles (or truth values); an array argument holds entry ``k`` of lane
     ``l`` at ``k * lanes + l``, and the ``double`` arguments (``t``) become arrays of one entry per lane.  Each lane
     computes exactly what the scalar function computes: the same IEEE operations in the same order (arithmetic,
-    ``sqrt`` and ``fabs`` as vector instructions, which round as the scalar ones do), libm calls made lane by lane on
-    the same functions, and ``if``/``else`` evaluated on both sides with the result selected per lane (a store in a
-    branch keeps the old value in the lanes that did not take it).  A call of the tension distribution is not
-    handled (:class:`Unsupported`: the caller runs the scalar code).
+    ``sqrt`` and ``fabs`` as vector instructions, which round as the scalar ones do), the vector math functions
+    the scalar code calls (:class:`VectorMath`; without them, libm's lane by lane), and ``if``/``else`` evaluated
+    on both sides with the result selected per lane (a store in a branch keeps the old value in the lanes that did
+    not take it).  A call of the tension distribution runs once per lane on a scalar copy of the lane's entries
+    (:meth:`call_function_value`).
     """
 
     def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str, lanes: int,
-                 vector_math: VectorMath = _NO_VECTOR_MATH) -> None:
+                 vector_math: VectorMath = _NO_VECTOR_MATH, footprints: Mapping[str, Footprint] | None = None) -> None:
+        self.footprints = dict(footprints or {})
         k = lanes // max(vector_math.width, 1)
         if vector_math.names and (lanes % vector_math.width or k & (k - 1)):
             raise Unsupported(f"{lanes} lanes are not a power-of-two multiple of the vector math width "
@@ -609,7 +615,87 @@ class _LaneFunction(_Function):
         self.env = _merged(*ends, pick)
 
     def call_function_value(self, name: str, args: list[ast.expr]) -> None:
-        raise Unsupported("the tension distribution in lanes")
+        """``dist(w, ...)`` once per lane (in the lanes of the current branch): the lane's entries of ``w`` copied
+        into a scalar array on the stack, the function called on it as the scalar code calls it, and copied back
+        (with a footprint for the function: only the entries it reads, and back those it writes).  The function
+        reads and writes only ``w``: each lane computes exactly the scalar code's numbers."""
+        if not args or not (isinstance(args[0], ast.Name) and args[0].id in self.arrays):
+            raise Unsupported("function value call without an array first argument")
+        ints = []
+        for a in args[1:]:
+            if not (isinstance(a, ast.Constant) and type(a.value) is int):
+                raise Unsupported("function value call with non-constant integer arguments")
+            ints.append(f"i64 {a.value}")
+        arr = args[0].id
+        data, L = self.arrays[arr], self.lanes
+        footprint = None
+        if name in self.footprints:
+            reads, writes = self.footprints[name](*(int(a.value) for a in args[1:]))  # type: ignore[union-attr]
+            footprint = ([int(k) for k in reads], [int(k) for k in writes])
+        total = self.emit(f"extractvalue {self.arr_ty} %arg.{arr}, 2")
+        size = self.emit(f"udiv i64 {total}, {L}")
+        buf = self.emit(f"alloca double, i64 {size}, align 8")
+        one = self.emit(f"insertvalue {self.arr_ty} %arg.{arr}, i64 {size}, 2")  # the struct of a lane's array
+        one = self.emit(f"insertvalue {self.arr_ty} {one}, ptr {buf}, 4")
+        one = self.emit(f"insertvalue {self.arr_ty} {one}, i64 {size}, 5, 0")
+        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
+        self.blocks += 1
+        tag = f"dl{self.blocks}"
+        for lane in range(L):
+            go, done = f"{tag}.{lane}.go", f"{tag}.{lane}.done"
+            if self.mask is None:
+                self.lines.append(f"  br label %{go}")
+            else:
+                bit = self.emit(f"extractelement {self.I1} {self.r(self.mask)}, i64 {lane}")
+                self.lines.append(f"  br i1 {bit}, label %{go}, label %{done}")
+            self.lines.append(f"{go}:")
+            if footprint is None:  # the whole array, in loops
+                self.copy_loop(f"{tag}.{lane}.in", size, lambda k, lane=lane: (self.lane_ptr(data, k, lane), self.at(buf, k)))
+            else:  # the entries the function reads, one by one
+                for k in footprint[0]:
+                    self.copy(self.at(data, str(k * L + lane)), self.at(buf, str(k)))
+            self.lines.append(f"  call ptr {addr}({self.arr_ty} {one}, {', '.join(ints)})")
+            if footprint is None:
+                self.copy_loop(f"{tag}.{lane}.out", size, lambda k, lane=lane: (self.at(buf, k), self.lane_ptr(data, k, lane)))
+            else:
+                for k in footprint[1]:
+                    self.copy(self.at(buf, str(k)), self.at(data, str(k * L + lane)))
+            self.lines.append(f"  br label %{done}")
+            self.lines.append(f"{done}:")
+        self.label = f"{tag}.{L - 1}.done"
+
+    def copy(self, src: str, dst: str) -> None:
+        v = self.emit(f"load double, ptr {src}, align 8")
+        self.lines.append(f"  store double {v}, ptr {dst}, align 8")
+
+    def at(self, base: str, k: str) -> str:
+        return self.emit(f"getelementptr inbounds double, ptr {base}, i64 {k}")
+
+    def lane_ptr(self, data: str, k: str, lane: int) -> str:
+        idx = self.emit(f"mul i64 {k}, {self.lanes}")
+        idx = self.emit(f"add i64 {idx}, {lane}")
+        return self.at(data, idx)
+
+    def copy_loop(self, tag: str, size: str, ptrs: Callable[[str], tuple[str, str]]) -> None:
+        """``for k in range(size): *dst(k) = *src(k)`` as a loop (the entry block is the current one)."""
+        head, body, end = f"{tag}.head", f"{tag}.body", f"{tag}.end"
+        pre = f"{tag}.pre"  # a block of known name before the loop (the phi's first predecessor)
+        self.lines.append(f"  br label %{pre}")
+        self.lines.append(f"{pre}:")
+        self.lines.append(f"  br label %{head}")
+        self.lines.append(f"{head}:")
+        k = self.tmp()
+        nxt = self.tmp()
+        self.lines.append(f"  {k} = phi i64 [0, %{pre}], [{nxt}, %{body}]")
+        more = self.emit(f"icmp ult i64 {k}, {size}")
+        self.lines.append(f"  br i1 {more}, label %{body}, label %{end}")
+        self.lines.append(f"{body}:")
+        src, dst = ptrs(k)
+        v = self.emit(f"load double, ptr {src}, align 8")
+        self.lines.append(f"  store double {v}, ptr {dst}, align 8")
+        self.lines.append(f"  {nxt} = add i64 {k}, 1")
+        self.lines.append(f"  br label %{head}")
+        self.lines.append(f"{end}:")
 
     def translate(self, name: str, returns: str) -> str:
         """A void function; a function with a value gets one more array argument before the function value (or
@@ -685,7 +771,7 @@ def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionD
 
 
 def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0,
-              vector_math: VectorMath | None = None) -> str:
+              vector_math: VectorMath | None = None, footprints: Mapping[str, Footprint] | None = None) -> str:
     """LLVM IR of the named functions of a generated module.
 
     ``functions`` maps the Python function name to ``(symbol, argument kinds, return kind)``: kinds ``"double"``,
@@ -693,7 +779,8 @@ def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str],
     ``"double"`` or ``"void"``.  With ``lanes`` > 0, void functions evaluated for that many runs at once
     (:class:`_LaneFunction`: every argument but the function value an array, lane ``l`` of entry ``k`` at
     ``k * lanes + l``).  ``vector_math`` (default: the host's, :func:`host_vector_math`) names the functions called
-    in glibc's vector math library.
+    in glibc's vector math library.  ``footprints`` (lanes): for a function value, the entries of its array
+    argument it reads and writes, from its integer arguments (the others are not copied for it).
     """
     vmath = host_vector_math() if vector_math is None else vector_math
     defs = _function_defs(source, functions)
@@ -703,7 +790,7 @@ def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str],
         if pyname not in defs:
             raise Unsupported(f"no function {pyname}")
         fn = (_Function(defs[pyname], kinds, arr_ty, vmath) if not lanes
-              else _LaneFunction(defs[pyname], kinds, arr_ty, lanes, vmath))
+              else _LaneFunction(defs[pyname], kinds, arr_ty, lanes, vmath, footprints))
         if set(fn.args) != set(kinds):
             raise Unsupported(f"{pyname} has arguments {fn.args}, expected {sorted(kinds)}")
         bodies.append(fn.translate(symbol, "double" if returns == "double" else "ptr"))

@@ -138,6 +138,19 @@ def _compiled_functions(module: ModuleType, path: Path) -> tuple[str, str, tuple
 _LOADED: dict[str, tuple[str, str, tuple[Any, ...]]] = {}
 
 
+def object_key(lanes: int = 0) -> str:
+    """What the name of a generated module's object code carries: the host and the translator
+    (:func:`idapbc.sim._llvm.target_id`) and, for lanes, the tension distribution's footprint, which the lane
+    code copies."""
+    from idapbc.sim import _llvm
+
+    key = _llvm.target_id()
+    if lanes:
+        code = _kernel.distribute_footprint.__code__
+        key += f"|{code.co_code.hex()}|{code.co_consts!r}"
+    return hashlib.sha256(key.encode()).hexdigest()[:12]
+
+
 def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag: str,
                  lanes: int = 0) -> tuple[bytes, Path, str]:
     """Object code of ``functions`` of the generated module at ``path`` (``lanes``: for that many runs at once),
@@ -145,11 +158,11 @@ def _llvm_object(path: Path, functions: Mapping[str, tuple[str, Any, str]], tag:
     ``"cached"`` when it came from disk."""
     from idapbc.sim import _llvm
 
-    host = hashlib.sha256(_llvm.target_id().encode()).hexdigest()[:12]
-    obj_path = path.with_name(f"{path.stem}{tag}.{host}.o")
+    footprints = {"dist": _kernel.distribute_footprint} if lanes else None
+    obj_path = path.with_name(f"{path.stem}{tag}.{object_key(lanes)}.o")
     if obj_path.is_file():
         return obj_path.read_bytes(), obj_path, "cached"
-    obj = _llvm.compile_ir(_llvm.translate(path.read_text(), functions, lanes=lanes))
+    obj = _llvm.compile_ir(_llvm.translate(path.read_text(), functions, lanes=lanes, footprints=footprints))
     try:
         atomic_write_bytes(obj_path, lambda fh: fh.write(obj))
     except OSError:
@@ -215,7 +228,7 @@ _LLVM_LANES = {
 
 def _lane_functions(path: Path, backend: str) -> tuple[Any, Any, Any] | None:
     """``(lean rhs, general rhs, observe)`` in lanes as kernel function values, or None (the numba backend, or a
-    construct the lane translation does not handle, e.g. the tension distribution): batches then run lane-free."""
+    construct the lane translation does not handle): batches then run lane-free."""
     if backend != "llvm" or os.environ.get("IDAPBC_BATCH_LANES", "1").strip() == "0":
         return None
     key = str(path)
