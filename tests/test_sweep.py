@@ -40,7 +40,10 @@ def test_sweep_in_process_resume_and_formats(tmp_path):
     out = tmp_path / "sw"
     first = sweep("planar-ucdr", vary=VARY, sample=SAMPLE, samples=2, seed=5, overrides=SET, out=out, chunk_size=4)
     assert first["runs"] == 12 and first["chunks"] == 3 and first["resumed_chunks"] == 0
-    assert set(first) >= {"runs", "converged", "wall_s", "throughput_per_s", "metrics"}
+    assert set(first) >= {"runs", "converged", "wall_s", "setup_s", "throughput_per_s", "metrics"}
+    # the runs' rate: the time of building (or loading) the scenario's loop before the first chunk set apart
+    assert 0.0 <= first["setup_s"] < first["wall_s"]
+    assert first["throughput_per_s"] == pytest.approx(first["computed_runs"] / (first["wall_s"] - first["setup_s"]))
     assert set(first["metrics"]["final_error"]) == {"min", "median", "max"}
     table = pq.read_table(out / "results.parquet").to_pydict()
     assert table["run"] == list(range(12)) and len(table["plant.params.m"]) == 12

@@ -239,7 +239,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     else:
         print(f"sweep {args.scenario}: {summary['runs']} runs, {summary['converged']} converged "
               f"(|q(T) - q*| <= {summary['converged_tol']:g}), "
-              f"{summary['wall_s']:.3f} s ({summary['throughput_per_s'] or 0:.1f} runs/s), "
+              f"{summary['wall_s']:.3f} s (setup {summary['setup_s']:.3f} s, then {summary['throughput_per_s'] or 0:.1f} runs/s), "
               f"{summary['resumed_chunks']} of {summary['chunks']} chunks resumed")
         print("  stop reasons: " + ", ".join(f"{k} {v}" for k, v in summary.get("stop_reasons", {}).items()))
         for name, st in summary["metrics"].items():

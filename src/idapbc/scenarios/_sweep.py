@@ -405,11 +405,13 @@ def auto_chunk_size(runs: int) -> int:
     return int(min(MAX_CHUNK, max(MIN_CHUNK, 1 << (per.bit_length() - 1))))
 
 
-def _summary(table: Mapping[str, Any], wall: float, computed: int) -> dict[str, Any]:
+def _summary(table: Mapping[str, Any], wall: float, computed: int, setup: float = 0.0) -> dict[str, Any]:
     runs = int(len(table.get("run", ())))
     reasons = Counter(np.asarray(table.get("stop_reason", ()), dtype=object).tolist())
+    runs_s = wall - setup
     out: dict[str, Any] = {"runs": runs, "converged": int(np.count_nonzero(np.asarray(table.get("converged", ()), dtype=bool))),
-                           "wall_s": wall, "computed_runs": computed, "throughput_per_s": computed / wall if wall > 0 else None,
+                           "wall_s": wall, "setup_s": setup, "computed_runs": computed,
+                           "throughput_per_s": computed / runs_s if runs_s > 0 and computed else None,
                            "stop_reasons": {str(r): int(reasons[r]) for r in sorted(reasons)}, "metrics": {}}
     for m in METRICS:
         if m == "status" or m not in table:
@@ -426,7 +428,13 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
           chunk_size: int | None = None, scheduler: str | None = None, workers: int | None = None,
           progress: bool = False, submit_hook: Callable[[Any], None] | None = None,
           converged_tol: float | None = None) -> dict[str, Any]:
-    """Run a sweep; return its summary (``runs``, ``converged``, ``wall_s``, ``throughput_per_s``, metrics).
+    """Run a sweep; return its summary (``runs``, ``converged``, ``wall_s``, ``setup_s``, ``throughput_per_s``,
+    metrics).
+
+    ``wall_s`` is the whole sweep; ``setup_s`` the part of it spent, in process and before the first chunk,
+    building (or loading from the caches) the scenario's design, certificate and compiled loop when no key
+    changes the loop's structure (0 otherwise: the chunks build their loops); ``throughput_per_s`` is the
+    computed runs over the rest, the runs' own rate.
 
     Parameters
     ----------
@@ -509,6 +517,10 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
             atomic_write_bytes(outdir / "chunks" / f"chunk-{i:05d}.{fmt}", lambda fh: fh.write(data))
 
     start = time.perf_counter()
+    setup = 0.0
+    if specs and not (scheduler or workers) and all(_batched(k) for k in keys):
+        _ = compiled_scenario(_scenario(str(scenario), list(overrides), {})).native  # the loop every chunk runs on
+        setup = time.perf_counter() - start
     bar = tqdm(total=len(chunks), initial=len(done), disable=not progress, file=sys.stderr, unit="chunk", desc="sweep")
     try:
         if scheduler or workers:
@@ -520,7 +532,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     wall = time.perf_counter() - start
     cols = table_columns(keys)
     table = {c: np.concatenate([np.asarray(done[i][c]) for i in range(len(chunks))]) for c in cols}
-    summary = _summary(table, wall, int(sum(chunks[i].size for i in specs)))
+    summary = _summary(table, wall, int(sum(chunks[i].size for i in specs)), setup)
     summary.update({"chunks": len(chunks), "resumed_chunks": len(chunks) - len(specs), "keys": keys,
                     "converged_tol": tol, "table_format": fmt})
     if outdir is not None:
