@@ -76,10 +76,27 @@ def test_every_lane_computes_what_the_scalar_translation_computes(pair, values, 
 
 @pytest.mark.parametrize("name", ["planar-ucdr", "aras-ucdr-adaptive", "spidercam", "planar-point-3"])
 def test_lane_right_hand_sides_equal_the_scalar_ones_at_random_states(name):
-    """Lean and general (plant parameters that differ in some lanes only): dx and the work vector, bit for bit."""
+    """Lean and general (plant parameters that differ in some lanes only, a held input in others: the branches
+    differ between lanes, the distribution's call of planar-point-3 is in one of them): dx and the work vector,
+    bit for bit."""
     loop = load_scenario(name).native
     lanes = _native._lane_functions(loop.path, loop.backend)
     assert lanes is not None
+    _compare_lanes(loop, name, lanes)
+
+
+def test_the_distribution_copied_whole_without_a_footprint_gives_the_same_numbers():
+    """A function value without a footprint: the lane's whole work vector copied (in loops) around its call."""
+    loop = load_scenario("planar-point-3").native
+    fns = {k: _LLVM_LANES[k] for k in ("_rhs", "_rhs_full")}
+    ir = _llvm.translate(loop.path.read_text(), fns, lanes=L)
+    assert ".in.head:" in ir and ".out.head:" in ir  # the copy loops
+    addr = _llvm.load_object(_llvm.compile_ir(ir), [fns["_rhs"][0], fns["_rhs_full"][0]])
+    lanes = tuple(_llvm.Address(addr[fns[k][0]], K.LANE_SIG, "", fns[k][0]) for k in ("_rhs", "_rhs_full"))
+    _compare_lanes(loop, "planar-point-3", lanes)
+
+
+def _compare_lanes(loop, name, lanes):
     rng = np.random.default_rng(3)
     opts = loop._options(5.0, None, None, None, None, None, True, 1e-8, 1e-10, "dop853")
     theta = np.array(loop.model.param_values(), dtype=float)
@@ -89,6 +106,11 @@ def test_lane_right_hand_sides_equal_the_scalar_ones_at_random_states(name):
         rhs, dist = loop._functions(general)[0], loop._functions(general)[3]
         ws = [loop.work(opts, theta * (1 + 0.03 * rng.normal(size=theta.size)) if general and k % 3 else theta)
               for k in range(L)]
+        if general:  # a held input in some lanes (its value the lane's own)
+            held, uheld = loop.module.LAYOUT["held"], loop.module.LAYOUT["uheld"]
+            for k in range(1, L, 3):
+                ws[k][held] = 1.0
+                ws[k][uheld:uheld + loop.module.NM] = rng.uniform(1.0, 20.0, loop.module.NM)
         xs = [x_ref + 0.1 * rng.normal(size=nx) for _ in range(L)]
         ts = rng.uniform(0.0, 5.0, L)
         W, X, DX = _interleave(ws), _interleave(xs), np.zeros(nx * L)
