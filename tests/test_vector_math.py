@@ -168,3 +168,28 @@ def test_the_switch_and_the_host_choice_are_part_of_the_cache_key():
     if platform.machine().lower() in ("x86_64", "amd64") and on.names:
         assert {"exp", "sin", "cos", "llvm.pow.f64"} <= on.names
         assert _llvm.target_id().endswith("|" + on.key()) and on.key() != "libm"
+
+
+@pytest.mark.skipif(not _llvm.host_vector_math().names, reason="no glibc vector math on this host")
+def test_object_code_that_calls_the_vector_math_loads_in_a_process_with_it_switched_off(tmp_path):
+    """A process with ``IDAPBC_VECTOR_MATH=0`` still loads glibc's vector math library: object code compiled with
+    it elsewhere (a Dask worker's copy of a loop) finds its functions there."""
+    src = "def _lengths(x, w, out):\n    out[0] = math.exp(x[0])\n    return\n"
+    ir = _llvm.translate(src, {"_lengths": _LLVM_FUNCTIONS["_lengths"]})
+    assert "_ZGV" in ir
+    obj = tmp_path / "f.o"
+    obj.write_bytes(_llvm.compile_ir(ir))
+    code = ("import numpy as np, numba as nb\n"
+            "from idapbc.sim import _llvm, _kernel as K\n"
+            "assert _llvm.host_vector_math().key() == 'libm'\n"
+            f"f = _llvm._reload({str(obj)!r}, 'idapbc_lengths', K.LEN_SIG)\n"
+            "@nb.njit\n"
+            "def call(f, x, w, o):\n"
+            "    f(x, w, o)\n"
+            "out = np.zeros(1)\n"
+            "call(f, np.array([0.5, 0.0, 0.0]), np.zeros(2), out)\n"
+            "print(repr(float(out[0])))\n")
+    env = dict(os.environ, IDAPBC_VECTOR_MATH="0")
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert abs(float(res.stdout) - math.exp(0.5)) <= 4 * math.ulp(math.exp(0.5))

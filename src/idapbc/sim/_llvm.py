@@ -835,9 +835,27 @@ def _initialize() -> None:
                 break
             except RuntimeError:
                 continue
+    _LIBMVEC_LOADED.append(_load_libmvec())
 
 
 _LIBMVEC = "libmvec.so.1"
+_LIBMVEC_LOADED: list[bool] = []
+
+
+def _load_libmvec() -> bool:
+    """glibc's vector math library loaded into the process (whatever ``IDAPBC_VECTOR_MATH`` says: object code
+    that calls it, e.g. shipped to a Dask worker, then always finds its functions)."""
+    import platform
+
+    import llvmlite.binding as llvm
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
+    try:
+        llvm.load_library_permanently(_LIBMVEC)
+    except RuntimeError:
+        return False
+    return True
 
 
 @cache
@@ -846,18 +864,13 @@ def host_vector_math() -> VectorMath:
     functions the library exports (:data:`_VECTOR1`, :data:`_VECTOR2`); none (libm's functions, called one value
     at a time) off x86-64, without AVX2 or libmvec, or with ``IDAPBC_VECTOR_MATH=0``."""
     import os
-    import platform
 
     import llvmlite.binding as llvm
 
     _initialize()
     if os.environ.get("IDAPBC_VECTOR_MATH", "1").strip() in ("0", "off", "no", "false"):
         return _NO_VECTOR_MATH
-    if platform.machine().lower() not in ("x86_64", "amd64"):
-        return _NO_VECTOR_MATH
-    try:
-        llvm.load_library_permanently(_LIBMVEC)
-    except RuntimeError:
+    if not _LIBMVEC_LOADED[0]:  # not x86-64, or no libmvec
         return _NO_VECTOR_MATH
     if not llvm.get_host_cpu_features().get("avx2"):  # SSE's 2 values per call: no faster than libm in lanes
         return _NO_VECTOR_MATH
@@ -913,7 +926,7 @@ def load_object(obj: bytes, symbols: Iterable[str]) -> dict[str, int]:
     """Load object code into this process; the addresses of ``symbols``."""
     import llvmlite.binding as llvm
 
-    host_vector_math()  # the vector math library the code calls, loaded
+    _initialize()  # libm and the vector math library the code calls, loaded
     with _LOCK:
         engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), _new_machine())
         engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
