@@ -313,3 +313,32 @@ def test_kernel_functions_keep_their_declared_signatures():
     k.ready(k.observe_at)
     assert len(k.observe_at.signatures) == 1 and not k.observe_at._can_compile  # like an eager declaration
     assert k.ready_all() == len(k._DECLARED) and all(len(d.signatures) >= 1 for d, _ in k._DECLARED.values())
+
+
+def test_the_kernel_warmup_shows_its_progress_every_second(monkeypatch):
+    """``idapbc warmup`` on a fresh installation: a bar over the kernel's functions, the one being compiled beside
+    it, redrawn every second while one function takes long (here: one that takes 2.5 s)."""
+    import io
+
+    from idapbc.sim import _kernel as K
+    from idapbc.sim import _warmup
+
+    slow = next(iter(K._DECLARED.values()))[0]
+    real = K.ready
+
+    def ready(d):
+        if d is slow:
+            import time
+
+            time.sleep(2.5)
+        return real(d)
+
+    monkeypatch.setattr(K, "ready", ready)
+    out = io.StringIO()
+    info = _warmup.warm_kernel(out, progress=True)
+    text = out.getvalue()
+    total = len(K._DECLARED)
+    assert f"{total}/{total} functions" in text and f"compiling {slow.py_func.__name__}" in text
+    frames = [f for f in text.split("\r") if f"compiling {slow.py_func.__name__}" in f]
+    assert len(frames) >= 3, frames  # redrawn while the slow function ran: 00:00, 00:01, 00:02
+    assert info["seconds"] >= 2.5

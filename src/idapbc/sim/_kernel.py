@@ -37,6 +37,7 @@ many steps.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import numba as nb
@@ -110,10 +111,16 @@ def ready(dispatcher: Any) -> Any:
     return dispatcher
 
 
-def ready_all() -> int:
-    """Compile (or load) every kernel function, callees first (``idapbc warmup``); returns how many."""
+def ready_all(progress: Callable[[str | None], None] | None = None) -> int:
+    """Compile (or load) every kernel function, callees first (``idapbc warmup``); returns how many.
+
+    ``progress(name)`` is called before each function, ``progress(None)`` after it."""
     for dispatcher, _ in list(_DECLARED.values()):
+        if progress is not None:
+            progress(dispatcher.py_func.__name__)
         ready(dispatcher)
+        if progress is not None:
+            progress(None)
     return len(_DECLARED)
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import sys
+import threading
 import time
 from importlib import metadata
 from pathlib import Path
@@ -54,8 +55,12 @@ def announce_kernel(stream: TextIO | None = None, force: bool = False) -> bool:
     return True
 
 
-def warm_kernel(stream: TextIO | None = None) -> dict[str, Any]:
-    """Compile (or load from numba's cache) the single-run and batch integrators now; returns what it did."""
+def warm_kernel(stream: TextIO | None = None, progress: bool | None = None) -> dict[str, Any]:
+    """Compile (or load from numba's cache) the single-run and batch integrators now; returns what it did.
+
+    ``progress`` (default: when the kernel is not known to be compiled): a progress bar on ``stream``, the
+    function being compiled beside it and the elapsed time refreshed every second (the largest functions take
+    7-8 s each; 38 in all)."""
     out = sys.stderr if stream is None else stream
     stamp = kernel_stamp()
     known = stamp.is_file()
@@ -64,7 +69,9 @@ def warm_kernel(stream: TextIO | None = None) -> dict[str, Any]:
     start = time.perf_counter()
     from idapbc.sim import _kernel, _native
 
-    _kernel.ready_all()  # every kernel function, callees first (a process later loads only those it calls)
+    show = (not known and not was_loaded) if progress is None else progress
+    with _Progress(len(_kernel._DECLARED), out, show) as bar:
+        _kernel.ready_all(bar.step)  # every kernel function, callees first (a process later loads only those it calls)
     _native._entries()
     seconds = time.perf_counter() - start
     try:
@@ -74,3 +81,39 @@ def warm_kernel(stream: TextIO | None = None) -> dict[str, Any]:
     state = ("in this process already" if was_loaded else "loaded from numba's cache" if known
              else "first warm-up of this installation")
     return {"kernel": str(_KERNEL), "state": state, "seconds": seconds, "stamp": str(stamp)}
+
+
+class _Progress:
+    """A tqdm bar over the kernel's functions, redrawn every ``tick`` seconds by a thread of its own (numba holds
+    the interpreter for seconds on one function, but lets other threads run between its Python steps)."""
+
+    def __init__(self, total: int, out: TextIO, show: bool, tick: float = 1.0) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, file=out, disable=not show, desc="idapbc: simulation kernel", unit="function",
+                        mininterval=0.2, bar_format="{desc} {n_fmt}/{total_fmt} functions [{elapsed}]{postfix}")
+        self.tick, self.show = tick, show
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True, name="idapbc-kernel-progress")
+
+    def _run(self) -> None:
+        while not self.stop.wait(self.tick):
+            self.bar.refresh()
+
+    def step(self, name: str | None) -> None:
+        if name is None:
+            self.bar.update(1)
+        else:
+            self.bar.set_postfix_str(f"compiling {name}", refresh=True)
+
+    def __enter__(self) -> _Progress:
+        if self.show:
+            self.thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        if self.thread.is_alive():
+            self.thread.join()
+        self.bar.set_postfix_str("", refresh=False)
+        self.bar.close()
