@@ -159,3 +159,21 @@ def test_the_command_sets_the_collectors_thresholds_for_its_own_process():
     assert json.loads(out.stdout) == [50_000, 20, 10]
     project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
     assert project["project"]["scripts"]["idapbc"] == "idapbc.__main__:entry"
+
+
+def test_run_shows_its_stages_on_a_terminal_only(tmp_path, monkeypatch, capsys):
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert main(["run", "planar-ucdr", "--out", str(tmp_path / "o")]) == 0
+    lines = err.getvalue().splitlines()
+    assert lines[0].startswith("idapbc: planar-ucdr: model, design, certificate")
+    assert any("writing the trajectory" in ln for ln in lines[1:]), lines
+    monkeypatch.undo()
+    assert main(["run", "planar-ucdr"]) == 0
+    assert "idapbc:" not in capsys.readouterr().err  # a pipe or captured stderr: results only

@@ -136,12 +136,24 @@ def _scenario_overrides(args: argparse.Namespace) -> list[str] | None:
     return sets or None
 
 
+def _stage(text: str) -> None:
+    """A progress line on a terminal's stderr (pipes and captured output get only the results)."""
+    if getattr(sys.stderr, "isatty", lambda: False)():
+        print(f"idapbc: {text}", file=sys.stderr, flush=True)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    import time
+
     out = _check_out(args.out)
     scenario = load_scenario(args.scenario, _scenario_overrides(args))
+    _stage(f"{args.scenario}: model, design, certificate, compiled loop, simulation ...")
+    start = time.perf_counter()
     traj = scenario.run()
     written: list[str] = []
     if out is not None:
+        _stage(f"{args.scenario}: done in {time.perf_counter() - start:.1f} s; writing the trajectory, report and "
+               f"plots to {out} ...")
         traj.save(out / "trajectory.npz")
         written += ["trajectory.npz", "report.json"]
         written += [p.name for p in _write_plots(traj, scenario.model, out)]
