@@ -471,15 +471,20 @@ class _Function:
 
     def call_function_value(self, name: str, args: list[ast.expr]) -> None:
         """``dist(w, n, m, ...)``: a numba function value (void(array, int64 x 8)) called through its C address."""
+        arr, ints = self.value_call_arguments(args)
+        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
+        self.lines.append(f"  call ptr {addr}({self.arr_ty} %arg.{arr}, {', '.join(f'i64 {k}' for k in ints)})")
+
+    def value_call_arguments(self, args: list[ast.expr]) -> tuple[str, list[int]]:
+        """A function value's arguments: an array argument of this function, then integer constants."""
         if not args or not (isinstance(args[0], ast.Name) and args[0].id in self.arrays):
             raise Unsupported("function value call without an array first argument")
         ints = []
         for a in args[1:]:
             if not (isinstance(a, ast.Constant) and type(a.value) is int):
                 raise Unsupported("function value call with non-constant integer arguments")
-            ints.append(f"i64 {a.value}")
-        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
-        self.lines.append(f"  call ptr {addr}({self.arr_ty} %arg.{args[0].id}, {', '.join(ints)})")
+            ints.append(int(a.value))
+        return args[0].id, ints
 
     # ---------------------------------------------------------------- the function
     def translate(self, name: str, returns: str) -> str:
@@ -619,18 +624,12 @@ class _LaneFunction(_Function):
         into a scalar array on the stack, the function called on it as the scalar code calls it, and copied back
         (with a footprint for the function: only the entries it reads, and back those it writes).  The function
         reads and writes only ``w``: each lane computes exactly the scalar code's numbers."""
-        if not args or not (isinstance(args[0], ast.Name) and args[0].id in self.arrays):
-            raise Unsupported("function value call without an array first argument")
-        ints = []
-        for a in args[1:]:
-            if not (isinstance(a, ast.Constant) and type(a.value) is int):
-                raise Unsupported("function value call with non-constant integer arguments")
-            ints.append(f"i64 {a.value}")
-        arr = args[0].id
+        arr, values = self.value_call_arguments(args)
+        ints = [f"i64 {k}" for k in values]
         data, L = self.arrays[arr], self.lanes
         footprint = None
         if name in self.footprints:
-            reads, writes = self.footprints[name](*(int(a.value) for a in args[1:]))  # type: ignore[union-attr]
+            reads, writes = self.footprints[name](*values)
             footprint = ([int(k) for k in reads], [int(k) for k in writes])
         total = self.emit(f"extractvalue {self.arr_ty} %arg.{arr}, 2")
         size = self.emit(f"udiv i64 {total}, {L}")
