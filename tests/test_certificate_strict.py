@@ -132,3 +132,18 @@ def test_cli_unproved_needs_accept_unproved_and_says_so(tmp_path, capsys, monkey
     assert main([*args, "--accept-unproved", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["certificate"]["ok"] and rep["certificate"]["status"] == "accepted unproved"
+
+
+def test_a_cached_certificate_is_read_back_without_running_the_checks(tmp_path, monkeypatch):
+    """certify(cache=True): proved once (on_start called: the progress line), read back the second time (not
+    called, ``cached``), the same checks; another design is proved again."""
+    monkeypatch.setenv("IDAPBC_CACHE_DIR", str(tmp_path))
+    d = potential_shaping(get_model("planar-ucdr"), [4.0, -2.0, 0.0], gains=0.1, Kv=3.0)
+    starts = []
+    first = certify(d, cache=True, on_start=lambda: starts.append(1))
+    again = certify(d, cache=True, on_start=lambda: starts.append(2))
+    assert starts == [1] and first.ok and again.ok and again.cached and not first.cached
+    assert [(c.name, c.ok) for c in again.checks] == [(c.name, c.ok) for c in first.checks]
+    other = potential_shaping(get_model("planar-ucdr"), [4.0, -2.0, 0.0], gains=0.2, Kv=3.0)
+    certify(other, cache=True, on_start=lambda: starts.append(3))
+    assert starts == [1, 3]

@@ -33,7 +33,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -488,7 +488,8 @@ def _store_certificate(path: Path, cert: Certificate) -> None:
 
 def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | None = 20.0, dps: int = 30,
             raise_on_failure: bool = True, accept_unproved: bool = False,
-            tension_bounds: tuple[Any, Any] | None = None, cache: bool = False) -> Certificate:
+            tension_bounds: tuple[Any, Any] | None = None, cache: bool = False,
+            on_start: Callable[[], None] | None = None) -> Certificate:
     """Check a design; raise :class:`CertificateError` naming each failed condition.
 
     Parameters
@@ -514,6 +515,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
         Reuse a certificate proved before for the same design (:func:`idapbc._io.cache_dir`, keyed by the design's
         expressions, its model, these options and the source of the code that proves it), and keep a new one
         whose every check is proved.  The proofs are not weakened: a cached certificate is one that was proved.
+    on_start : callable, optional
+        Called once before the checks run (not when the certificate comes from the cache): a progress line.
 
     Examples
     --------
@@ -533,6 +536,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: float | 
         found = _cached_certificate(path, design, accept_unproved, start)
         if found is not None:
             return found
+    if on_start is not None:
+        on_start()
     model = design.model
     ev = _Evaluator(design, seed, points, dps)
     checks: list[Check] = []

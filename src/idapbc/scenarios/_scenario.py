@@ -144,10 +144,13 @@ class Scenario:
         design = self.design
         start = time.perf_counter()
         opts = self.certify_options()
-        if sys.stderr.isatty():  # a progress line for people, not for scripts
-            print(f"idapbc: certifying the design (symbolic budget {opts['budget']:g} s per residual, "
-                  "certificate.budget) ...", file=sys.stderr, flush=True)
-        cert = certify(design, **opts, cache=True)
+
+        def announce() -> None:  # a progress line for people, not for scripts; none for a certificate from the cache
+            if sys.stderr.isatty():
+                print(f"idapbc: certifying the design (symbolic budget {opts['budget']:g} s per residual, "
+                      "certificate.budget) ...", file=sys.stderr, flush=True)
+
+        cert = certify(design, **opts, cache=True, on_start=announce)
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
