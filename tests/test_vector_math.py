@@ -193,3 +193,47 @@ def test_object_code_that_calls_the_vector_math_loads_in_a_process_with_it_switc
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
     assert abs(float(res.stdout) - math.exp(0.5)) <= 4 * math.ulp(math.exp(0.5))
+
+
+@pytest.mark.skipif(not _llvm.host_vector_math().names, reason="no glibc vector math on this host")
+def test_independent_calls_share_one_vector_call_in_scalar_code_with_the_same_numbers():
+    """Scalar code packs calls of one function whose arguments are ready together (up to the width) into one
+    vector call; a name assigned again between two calls, an array read, or a call inside another call's argument
+    keeps them apart.  Every value is the one the lanes (one call per function and lane group) compute."""
+    src = ("def _lengths(x, w, out):\n"
+           "    a = x[0]\n    b = x[1]\n    c = x[2]\n"
+           "    e1 = math.exp(a)\n"
+           "    e2 = math.exp(b) + math.exp(a * b)\n"  # packed with e1
+           "    s1 = math.sin(a)\n"
+           "    s5 = math.sin(b)\n"  # packed with s1
+           "    a = a + 1.0\n"  # a assigned again: the next sin(a) is another value, not ready at s1
+           "    s2 = math.sin(a)\n"
+           "    s6 = math.sin(c)\n"  # packed with s2
+           "    s3 = math.sin(math.exp(c))\n"  # the outer sin waits for the inner exp (the 4th value of e1's call)
+           "    s4 = math.sin(x[0])\n"  # an array read: a call of its own
+           "    out[0] = e1 + e2\n    out[1] = s1 - s2 + s3 + s4 + s5 * s6\n    return\n")
+    vmath = _llvm.host_vector_math()
+    fns = {"_lengths": _LLVM_FUNCTIONS["_lengths"]}
+    ir = _llvm.translate(src, fns, vector_math=vmath)
+
+    def calls(f):
+        return ir.count(f"call <{vmath.width} x double> @{vmath.symbol(f)}(")
+
+    if vmath.width >= 4:
+        assert calls("exp") == 1  # e1, e2's two and s3's inner exp: 4 values
+    assert calls("sin") == 4  # {s1, s5}, {s2, s6}, s3, s4
+    scalar, _ = _compiled(src, vmath)
+    lanes, _ = _compiled(src, vmath, lanes=L)
+    rng = np.random.default_rng(9)
+    xs = [rng.uniform(-2, 2, 3) for _ in range(L)]
+    X = np.ascontiguousarray(np.stack(xs, axis=1).reshape(-1))
+    OUT = np.zeros(2 * L)
+    _call3(lanes, X, np.zeros(2 * L), OUT)
+    for k in range(L):
+        out = np.zeros(2)
+        _call3(scalar, xs[k], np.zeros(2), out)
+        assert np.array_equal(OUT.reshape(-1, L)[:, k], out), k
+        a, b, c = xs[k]
+        ref = [math.exp(a) + math.exp(b) + math.exp(a * b),
+               math.sin(a) - math.sin(a + 1.0) + math.sin(math.exp(c)) + math.sin(a) + math.sin(b) * math.sin(c)]
+        assert np.allclose(out, ref, rtol=0, atol=1e-14), (out, ref)  # sums of values within a few ulp

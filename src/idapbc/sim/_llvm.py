@@ -150,6 +150,16 @@ def _merged(env_a: dict[str, _Value], env_b: dict[str, _Value],
     return merged
 
 
+def _vector_call_name(node: ast.AST, vmath: VectorMath) -> str | None:
+    """``math.<f>(x)`` with ``f`` one of the vector math functions: the function's name, else None."""
+    if not (isinstance(node, ast.Call) and not node.keywords and len(node.args) == 1):
+        return None
+    f = node.func
+    if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math" and f.attr in vmath.names:
+        return f.attr
+    return None
+
+
 class _Function:
     """One function's body: Python statements -> LLVM instructions (SSA, program order)."""
 
@@ -157,6 +167,7 @@ class _Function:
                  vector_math: VectorMath = _NO_VECTOR_MATH) -> None:
         self.fn, self.arr_ty, self.vmath = fn, arr_ty, vector_math
         self.vector_calls: dict[str, str] = {}  # vector math symbol -> its declaration
+        self.packed: dict[int, _Value] = {}  # call node -> its value from a packed vector call
         self.lines: list[str] = []
         self.count = 0
         self.env: dict[str, _Value] = {}
@@ -381,6 +392,9 @@ class _Function:
     def function(self, node: ast.Call) -> _Value:
         if node.keywords:
             raise Unsupported("keyword arguments")
+        done = self.packed.get(id(node))
+        if done is not None:  # computed in one vector call with others (pack_calls)
+            return done
         f = node.func
         args = [self.expr(a) for a in node.args]
         if isinstance(f, ast.Name) and f.id in ("min", "max") and len(args) >= 2:
@@ -406,6 +420,57 @@ class _Function:
             if name in _LIBM2 and len(args) == 2:
                 return self.call(name, *args)
         raise Unsupported(f"call {ast.unparse(node)}")
+
+    # ---------------------------------------------------------------- vector calls packed (scalar code)
+    def plan_packs(self, body: list[ast.stmt]) -> dict[int, list[list[ast.Call]]]:
+        """Calls of the same vector math function (one argument) in the top-level statements, grouped up to the
+        library's width: a call joins a group when its argument can be computed where the group's first call is
+        (it reads only names no statement between the two assigns, and no array).  Statement index -> the groups
+        computed just before it.  Each value is the function of its own argument in its own lane, exactly what
+        a call of its own gives."""
+        assigned: dict[str, list[int]] = {}
+        for i, st in enumerate(body):
+            for node in ast.walk(st):
+                if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+                    assigned.setdefault(node.id, []).append(i)
+        open_groups: dict[str, tuple[int, list[ast.Call]]] = {}
+        plan: dict[int, list[list[ast.Call]]] = {}
+        for i, st in enumerate(body):
+            if not isinstance(st, ast.Assign):
+                continue
+            for node in ast.walk(st.value):
+                fname = _vector_call_name(node, self.vmath)
+                if fname is None:
+                    continue
+                arg = node.args[0]  # type: ignore[attr-defined]
+                inner = list(ast.walk(arg))
+                if any(isinstance(n, ast.Subscript) or _vector_call_name(n, self.vmath) for n in inner):
+                    continue  # reads an array, or waits for another call
+                names = {n.id for n in inner if isinstance(n, ast.Name)}
+                group = open_groups.get(fname)
+                if group is not None:
+                    at, members = group
+                    if len(members) < self.vmath.width and all(
+                            not any(at <= k < i for k in assigned.get(n, ())) for n in names):
+                        members.append(node)  # type: ignore[arg-type]
+                        continue
+                members = [node]  # type: ignore[list-item]
+                open_groups[fname] = (i, members)
+                plan.setdefault(i, []).append(members)
+        return {i: [g for g in groups if len(g) > 1] for i, groups in plan.items() if any(len(g) > 1 for g in groups)}
+
+    def pack(self, group: list[ast.Call]) -> None:
+        """One vector call for the group's calls (their arguments computed here), each result kept for its call."""
+        fname = _vector_call_name(group[0], self.vmath)
+        assert fname is not None
+        values = [self.num(self.expr(c.args[0])) for c in group]
+        vt = self.vty()
+        vec = self.splat(values[0])
+        for lane, v in enumerate(values[1:], start=1):
+            vec = self.emit(f"insertelement {vt} {vec}, double {v.ref}, i64 {lane}")
+        out = self.vector_call(fname, [vec])
+        for lane, c in enumerate(group):
+            self.packed[id(c)] = _Value(self.emit(f"extractelement {vt} {out}, i64 {lane}"))
 
     # ---------------------------------------------------------------- statements
     def block(self, body: Iterable[ast.stmt]) -> None:
@@ -503,7 +568,11 @@ class _Function:
         for a in self.args:
             if self.arg_kinds[a] == "array":
                 self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
-        self.block(self.fn.body)
+        plan = self.plan_packs(self.fn.body) if self.vmath.names else {}
+        for i, st in enumerate(self.fn.body):
+            for group in plan.get(i, ()):
+                self.pack(group)
+            self.statement(st)
         if returns == "double":
             if self.returned is None:
                 raise Unsupported(f"{self.fn.name} returns no value")
