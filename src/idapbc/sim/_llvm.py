@@ -903,13 +903,13 @@ def _initialize() -> None:
                 break
             except RuntimeError:
                 continue
-    _LIBMVEC_LOADED.append(_load_libmvec())
+    _load_libmvec()
 
 
 _LIBMVEC = "libmvec.so.1"
-_LIBMVEC_LOADED: list[bool] = []
 
 
+@cache
 def _load_libmvec() -> bool:
     """glibc's vector math library loaded into the process (whatever ``IDAPBC_VECTOR_MATH`` says: object code
     that calls it, e.g. shipped to a Dask worker, then always finds its functions)."""
@@ -938,7 +938,7 @@ def host_vector_math() -> VectorMath:
     _initialize()
     if os.environ.get("IDAPBC_VECTOR_MATH", "1").strip() in ("0", "off", "no", "false"):
         return _NO_VECTOR_MATH
-    if not _LIBMVEC_LOADED[0]:  # not x86-64, or no libmvec
+    if not _load_libmvec():  # not x86-64, or no libmvec
         return _NO_VECTOR_MATH
     if not llvm.get_host_cpu_features().get("avx2"):  # SSE's 2 values per call: no faster than libm in lanes
         return _NO_VECTOR_MATH
