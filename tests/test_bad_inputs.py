@@ -335,6 +335,8 @@ def test_unwritable_cache_directory_compiles_elsewhere(capsys, tmp_path, monkeyp
     (["x=2:6:100000", "y=-5:-1:100000"], "10,000,000,000 runs"),
     (["simulation.q0[7]=2:6:3"], "the index must be 0 to 2"),
     (["simulation.q0[a]=2:6:3"], "the index must be 0 to 2"),
+    (["x=1:2"], "--grid 'x=1:2': expected name=start:stop:count"),  # in --grid's words, not --vary's
+    (["x=1:2:0"], "count must be at least 1"),
 ])
 def test_roa_grid_is_checked_before_it_is_built(capsys, grid, message):
     _, err = _error(capsys, ["roa", "planar-ucdr", *sum([["--grid", g] for g in grid], [])])

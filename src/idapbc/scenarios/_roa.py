@@ -158,7 +158,12 @@ def _parse_grid(model: Any, grid: list[str]) -> list[tuple[int, np.ndarray]]:
     for g in grid:
         name, _, rng = g.partition("=")
         idx = _coord(names, name)
-        _, values = parse_vary(f"simulation.q0[{idx}]={rng}")
+        try:
+            _, values = parse_vary(f"simulation.q0[{idx}]={rng}")
+        except ScenarioError as exc:  # the sweep's parser names --vary and the key it was given
+            why = str(exc).split(": ", 1)[-1]
+            raise ScenarioError(f"--grid {g!r}: expected name=start:stop:count, e.g. --grid x=2:6:21"
+                                + ("" if why.startswith("expected") else f" ({why})")) from None
         out.append((idx, values))
     if len({i for i, _ in out}) != len(out):
         raise ScenarioError(f"--grid names a coordinate twice: {grid}")
