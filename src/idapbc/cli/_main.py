@@ -417,15 +417,23 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     held = res.get("simulated", {}).get("holds", True)
     return 0 if res["proved"] and held else 1
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from idapbc.scenarios import compare
+    from idapbc.scenarios import compare, parse_override
 
+    out = _check_out(args.out)
     rows, trajs = compare(args.scenarios, _scenario_overrides(args))
-    if args.out:
-        out = Path(args.out)
+    written: list[str] = []
+    if out is not None:
+        from idapbc.viz import plot_comparison
+
         for k, tr in enumerate(trajs):
             tr.save(out / f"run{k}.npz")
         text = dumps(rows).encode()
         atomic_write_bytes(out / "compare.json", lambda fh: fh.write(text))
+        laws = [s for s in args.set or [] if parse_override(s)[0] == ["controller", "law"]]
+        common = [s for s in args.set or [] if s not in laws or len(laws) == 1]  # several laws: in the run labels
+        title = " vs ".join(dict.fromkeys(args.scenarios)) + (f" (--set {', '.join(common)})" if common else "")
+        plots = plot_comparison(trajs, [r["run"] for r in rows], out, title=title)
+        written = [f"run{k}.npz" for k in range(len(trajs))] + ["compare.json"] + [p.name for p in plots.values()]
     if args.json:
         print(dumps(rows))
         return 0
@@ -442,6 +450,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if rows and not rows[0]["same_plant_and_start"]:
         print("note: the runs differ in plant or start q0: " + "; ".join(
             f"{r['run']}: {r['model']} {r['plant']} q0 = {r['q0']}" for r in rows))
+    if written:
+        print(f"wrote {out}/: {', '.join(written)}")
     return 0
 
 
@@ -522,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override for every run; controller.law=... given more than once makes one run per law")
     p_cmp.add_argument("--json", action="store_true", help="print the table as a list of rows")
-    p_cmp.add_argument("--out", metavar="DIR", help="write run<k>.npz and compare.json to DIR")
+    p_cmp.add_argument("--out", metavar="DIR", help="write run<k>.npz, compare.json and the overlay plots compare_q.png, compare_u.png to DIR")
     _add_certificate_options(p_cmp)
     p_cmp.set_defaults(func=_cmd_compare)
     p_des = sub.add_parser("design", help="design and certify IDA-PBC for a catalog model or a model file")

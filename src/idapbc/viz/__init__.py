@@ -1,5 +1,6 @@
 """Plots, geometry pictures and animations (kept out of the numerical modules)."""
 
+from idapbc.viz._compare import plot_comparison
 from idapbc.viz._geometry import animate, plot_geometry
 from idapbc.viz._mechanism import Mechanism, mechanism_for
 from idapbc.viz._plots import (
@@ -16,6 +17,6 @@ from idapbc.viz._roa import plot_roa
 from idapbc.viz._units import SignalUnits, quantity_label, signal_units
 from idapbc.viz._workspace import plot_equilibrium_manifold, plot_workspace
 
-__all__ = ["PANELS", "Mechanism", "SignalUnits", "animate", "hd_behaviour", "mechanism_for", "plot_equilibrium_manifold",
+__all__ = ["PANELS", "Mechanism", "SignalUnits", "animate", "hd_behaviour", "mechanism_for", "plot_comparison", "plot_equilibrium_manifold",
            "plot_geometry", "plot_overview", "plot_roa", "plot_trajectory", "plot_workspace", "quantity_label", "resolve_model", "save_figure",
            "signal_units", "target_segments", "trajectory_velocities"]
