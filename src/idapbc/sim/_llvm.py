@@ -1,821 +1,161 @@
-"""Straight-line closed-loop functions compiled to machine code with llvmlite, bypassing numba's front end.
+"""The generated module's Python functions as statement IR, and the kernel's side of the LLVM printer.
 
-The generated closed loop (:mod:`idapbc.sim._native`) is a few hundred to a
-few thousand scalar assignments.  numba's type inference and lowering cost
-about 0.7 ms per arithmetic operation (measured: the spidercam's lean
-right-hand side, ~800 operations, takes 1.3-1.9 s), while LLVM itself needs
-a small fraction of that.  This module translates the three straight-line
-functions of a generated module (``_rhs``, ``_observe``, ``_lengths``) from
-their Python syntax tree directly to LLVM IR, optimises and compiles it with
-llvmlite (numba's own LLVM binding) and caches the object code on disk.
-
-The functions have exactly the C ABI numba uses for first-class function
-values of the kernel's signatures (``RHS_SIG``, ``OBS_SIG``, ``LEN_SIG`` in
-:mod:`idapbc.sim._kernel`): arrays are passed as numba's array structs by
-value, the ``dist`` function value as numba's function struct, a ``void``
-result as a null pointer.  The argument types are taken from numba's data
-model at translation time, so the kernel calls them like numba-compiled
-functions.
-
-Semantics follow numba's ``error_model="numpy"`` (IEEE floats, no Python
-exceptions): ``min``/``max`` of two values as Python (the first unless the
-second is strictly smaller/larger), comparisons ordered except ``!=``,
-``if``/``else`` as branches, integer powers by repeated squaring and
-half-integer ones through ``sqrt``.  Any construct outside this subset
-(loops, ``//``, non-constant indices, ...) raises :class:`Unsupported` and the
-caller falls back to numba.
+The printer itself (:mod:`idapbc.numeric._llvm`) works on the statement IR of
+:mod:`idapbc.numeric._ir`.  :func:`translate` reads the IR of a generated
+module's functions from their Python text (the module on disk is what the
+cache holds) and prints it with the argument types numba passes to first-class
+function values of the kernel's signatures (``RHS_SIG``, ``OBS_SIG``,
+``LEN_SIG`` in :mod:`idapbc.sim._kernel`): arrays as numba's array structs by
+value, the ``dist`` function value as numba's function struct.  :class:`Address`
+hands a loaded function to the kernel.
 """
 
 from __future__ import annotations
 
 import ast
-import ctypes
-import ctypes.util
 import hashlib
 import math
 import re
-import struct
-import threading
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from functools import cache
 from pathlib import Path
 from typing import Any
 
-from idapbc.errors import IdapbcError
+from idapbc.numeric import _llvm as _printer
+from idapbc.numeric._llvm import (  # noqa: F401  (the printer's names, for the native loop and its tests)
+    _NO_VECTOR_MATH,
+    _VECTOR1,
+    _VECTOR2,
+    VECTOR_MATH_ENV,
+    Footprint,
+    Unsupported,
+    VectorMath,
+    VectorMathUnavailable,
+    _initialize,
+    _load_libmvec,
+    available_vector_math,
+    compile_ir,
+    fold_power,
+    host_vector_math,
+    load_object,
+)
 
 __all__ = ["Address", "Unsupported", "VectorMath", "VectorMathUnavailable", "available_vector_math", "compile_ir",
            "host_vector_math", "load_object", "target_id", "translate"]
 
+_power_value = fold_power
+_ENGINES = _printer._ENGINES
 
-class Unsupported(Exception):
-    """A construct the translator does not handle (the caller falls back to numba)."""
-
-
-# libm functions of SymPy's Python printer (math.<name>), by arity
-_LIBM1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "exp",
-          "expm1", "log", "log1p", "log2", "log10", "erf", "erfc", "floor", "ceil", "cbrt")
-_LIBM2 = ("atan2", "hypot", "copysign", "fmod")
-_LIBM_RENAME = {"gamma": "tgamma", "lgamma": "lgamma"}
-_INTRINSIC1 = {"sqrt": "llvm.sqrt.f64", "fabs": "llvm.fabs.f64", "abs": "llvm.fabs.f64"}
-# the functions glibc's vector math library (libmvec, glibc >= 2.35 on x86-64) has for doubles, by arity, under
-# their libm names (the power's intrinsic is libm's pow)
-_VECTOR1 = ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "exp",
-            "expm1", "log", "log1p", "log2", "log10", "erfc", "cbrt")
-_VECTOR2 = {"atan2": "atan2", "hypot": "hypot", "llvm.pow.f64": "pow"}
+_OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.Mod: "%"}
+_CMPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
 _CONST = {"pi": math.pi, "e": math.e, "tau": math.tau, "inf": math.inf, "nan": math.nan}
-_CMP = {ast.Lt: "olt", ast.LtE: "ole", ast.Gt: "ogt", ast.GtE: "oge", ast.Eq: "oeq", ast.NotEq: "une"}
 
 
-def _hex(v: float) -> str:
-    return f"0x{struct.unpack('<Q', struct.pack('<d', float(v)))[0]:016X}"
-
-
-def _power_value(a: float, c: float) -> float:
-    """``a ** c`` as the generated code computes it (see :meth:`_Function.power`)."""
-    if c == 0.0:
-        return 1.0
-    if c.is_integer() and abs(c) <= 64:
-        k, r, base = int(abs(c)), None, a
-        while k:
-            if k & 1:
-                r = base if r is None else r * base
-            k >>= 1
-            if k:
-                base = base * base
-        assert r is not None
-        return r if c > 0 else 1.0 / r
-    if (2 * c).is_integer() and abs(c) <= 64:
-        k = int(abs(c) - 0.5)
-        s = math.sqrt(a)
-        r = s if k == 0 else _power_value(a, float(k)) * s
-        return r if c > 0 else 1.0 / r
-    return math.pow(a, c)
-
-
-class VectorMath:
-    """Which of glibc's vector math functions the generated code calls instead of libm's.
-
-    One function of libmvec (``_ZGV<isa>N<width>v_<name>``, the x86-64 vector ABI) computes a value the same way
-    in every lane, so the scalar code (one value broadcast, lane 0 kept) and the lane code (``width`` values at
-    once) give bit-identical results with it, as they do with libm's; libmvec is 3-5 times faster than 8 calls of
-    libm's (8 values of exp: 10.3 ns in two AVX2 calls against 48 ns, of sin: 7.5 against 35 ns) and within
-    4 ulp of it (glibc's stated bound; 2 ulp seen in the tests).  ``isa`` and ``width`` name the variant: ``e``
-    8 (AVX-512), ``d`` 4 (AVX2), ``b`` 2 (SSE); lanes are cut into vectors of ``width``.
-    """
-
-    __slots__ = ("isa", "width", "names")
-
-    def __init__(self, isa: str, width: int, names: Iterable[str]) -> None:
-        self.isa, self.width, self.names = isa, width, frozenset(names)
-
-    def symbol(self, name: str) -> str:
-        arity = 2 if name in _VECTOR2 else 1
-        return f"_ZGV{self.isa}N{self.width}{'v' * arity}_{_VECTOR2.get(name, name)}"
-
-    def key(self) -> str:
-        return f"{self.isa}{self.width}:{','.join(sorted(self.names))}" if self.names else "libm"
-
-
-_NO_VECTOR_MATH = VectorMath("", 1, ())
-
-
-# what a function value reads and writes of its array argument, from its integer arguments
-Footprint = Callable[..., tuple[Sequence[int], Sequence[int]]]
-
-
-class _Value:
-    __slots__ = ("ref", "kind", "const")
-
-    def __init__(self, ref: str, kind: str = "double", const: float | bool | None = None) -> None:
-        self.ref, self.kind, self.const = ref, kind, const
-
-
-def _constant(v: float | bool) -> _Value:
-    if isinstance(v, bool):
-        return _Value("true" if v else "false", "i1", v)
-    return _Value(_hex(v), "double", float(v))
-
-
-def _merged(env_a: dict[str, _Value], env_b: dict[str, _Value],
-            join: Callable[[str, _Value | None, _Value | None], _Value]) -> dict[str, _Value]:
-    """The names bound after an ``if``/``else``: those the two sides left alone as they were, the others joined
-    (a phi node, or a per-lane select)."""
-    merged: dict[str, _Value] = {}
-    for k in list(env_a) + [k for k in env_b if k not in env_a]:
-        a, b = env_a.get(k), env_b.get(k)
-        if a is b and a is not None:
-            merged[k] = a
-            continue
-        if a is not None and b is not None and a.kind != b.kind:
-            raise Unsupported(f"{k} is a number on one branch and a truth value on the other")
-        merged[k] = join(k, a, b)
-    return merged
-
-
-def _vector_call_name(node: ast.AST, vmath: VectorMath) -> str | None:
-    """``math.<f>(x)`` with ``f`` one of the vector math functions: the function's name, else None."""
-    if not (isinstance(node, ast.Call) and not node.keywords and len(node.args) == 1):
-        return None
-    f = node.func
-    if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math" and f.attr in vmath.names:
-        return f.attr
-    return None
-
-
-class _Function:
-    """One function's body: Python statements -> LLVM instructions (SSA, program order)."""
-
-    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str,
-                 vector_math: VectorMath = _NO_VECTOR_MATH) -> None:
-        self.fn, self.arr_ty, self.vmath = fn, arr_ty, vector_math
-        self.vector_calls: dict[str, str] = {}  # vector math symbol -> its declaration
-        self.packed: dict[int, _Value] = {}  # call node -> its value from a packed vector call
-        self.lines: list[str] = []
-        self.count = 0
-        self.env: dict[str, _Value] = {}
-        self.arrays: dict[str, str] = {}  # array argument -> its data pointer
-        self.externals: set[str] = set()
-        self.args = [a.arg for a in fn.args.args]
-        self.arg_kinds = arg_kinds
-        self.returned: _Value | None = None
-        self.label = "entry"  # the current basic block
-        self.blocks = 0  # if statements translated so far (block names)
-        self.depth = 0  # nesting of if statements
-
-    # ---------------------------------------------------------------- helpers
-    def tmp(self) -> str:
-        self.count += 1
-        return f"%v{self.count}"
-
-    def emit(self, text: str) -> str:
-        ref = self.tmp()
-        self.lines.append(f"  {ref} = {text}")
-        return ref
-
-    # the IR types and operands of one value: scalars here, vectors of lanes in _LaneFunction
-    D, I1 = "double", "i1"
-    stride = 1  # of an array's entries (lanes: one entry of every lane)
-
-    def ty(self, kind: str) -> str:
-        return self.D if kind == "double" else self.I1
-
-    def r(self, v: _Value) -> str:
-        return v.ref
-
-    def fcmp(self, code: str, a: _Value, b: _Value) -> _Value:
-        return _Value(self.emit(f"fcmp {code} {self.D} {self.r(self.num(a))}, {self.r(self.num(b))}"), "i1")
-
-    def logic(self, code: str, a: _Value, b: _Value) -> _Value:
-        return _Value(self.emit(f"{code} {self.I1} {self.r(a)}, {self.r(b)}"), "i1")
-
-    def load(self, ptr: str) -> _Value:
-        return _Value(self.emit(f"load double, ptr {ptr}"))
-
-    def store(self, value: _Value, ptr: str) -> None:
-        self.lines.append(f"  store double {value.ref}, ptr {ptr}")
-
-    def op(self, code: str, a: _Value, b: _Value, fold: Callable[[float, float], float] | None = None) -> _Value:
-        if fold is not None and a.const is not None and b.const is not None and a.kind == b.kind == "double":
-            try:
-                return _constant(fold(a.const, b.const))
-            except (ArithmeticError, ValueError):
-                pass
-        return _Value(self.emit(f"{code} {self.D} {self.r(self.num(a))}, {self.r(self.num(b))}"))
-
-    def num(self, v: _Value) -> _Value:
-        if v.kind == "double":
-            return v
-        if v.const is not None:
-            return _constant(float(v.const))
-        return _Value(self.emit(f"uitofp {self.I1} {v.ref} to {self.D}"))
-
-    def boolean(self, v: _Value) -> _Value:
-        if v.kind == "i1":
-            return v
-        if v.const is not None:
-            return _constant(bool(v.const))
-        return self.fcmp("une", v, _constant(0.0))
-
-    def call(self, name: str, *args: _Value) -> _Value:
-        if name in self.vmath.names:  # one value broadcast to the vector function, lane 0 kept
-            vec = [self.splat(self.num(a)) for a in args]
-            out = self.vector_call(name, vec)
-            return _Value(self.emit(f"extractelement {self.vty()} {out}, i64 0"))
-        self.externals.add(name)
-        params = ", ".join(f"double {self.num(a).ref}" for a in args)
-        return _Value(self.emit(f"call double @{name}({params})"))
-
-    def vty(self) -> str:
-        return f"<{self.vmath.width} x double>"
-
-    def splat(self, v: _Value) -> str:
-        vt = self.vty()
-        one = self.emit(f"insertelement {vt} poison, double {v.ref}, i64 0")
-        return self.emit(f"shufflevector {vt} {one}, {vt} poison, <{self.vmath.width} x i32> zeroinitializer")
-
-    def vector_call(self, name: str, args: list[str]) -> str:
-        """A call of the vector math function ``name`` on vectors of the library's width (IR references)."""
-        sym, vt = self.vmath.symbol(name), self.vty()
-        self.vector_calls[sym] = f"declare {vt} @{sym}({', '.join([vt] * len(args))}) nounwind willreturn memory(none)"
-        return self.emit(f"call {vt} @{sym}({', '.join(f'{vt} {a}' for a in args)})")
-
-    def select(self, c: _Value, a: _Value, b: _Value) -> _Value:
-        if c.const is not None:
-            return a if c.const else b
-        if a.kind != b.kind:
-            a, b = self.num(a), self.num(b)
-        return _Value(self.emit(f"select {self.I1} {self.r(c)}, {self.ty(a.kind)} {self.r(a)}, {self.ty(b.kind)} {self.r(b)}"),
-                      a.kind)
-
-    def pointer(self, node: ast.Subscript) -> str:
-        if not (isinstance(node.value, ast.Name) and node.value.id in self.arrays):
+def _expr(node: ast.expr) -> tuple[Any, ...]:  # noqa: C901 - one dispatch over the node kinds
+    if isinstance(node, ast.Constant):
+        return ("c", node.value)
+    if isinstance(node, ast.Name):
+        if node.id in ("True", "False"):
+            return ("c", node.id == "True")
+        return ("n", node.id)
+    if isinstance(node, ast.Subscript):
+        if not isinstance(node.value, ast.Name):
             raise Unsupported(f"subscript of {ast.dump(node.value)}")
         idx = node.slice
-        if not (isinstance(idx, ast.Constant) and type(idx.value) is int and idx.value >= 0):
+        if not (isinstance(idx, ast.Constant) and type(idx.value) is int):
             raise Unsupported("non-constant index")
-        return self.emit(f"getelementptr inbounds double, ptr {self.arrays[node.value.id]}, i64 {idx.value * self.stride}")
-
-    # ---------------------------------------------------------------- expressions
-    def expr(self, node: ast.expr) -> _Value:  # noqa: C901 - one dispatch over the node kinds
-        if isinstance(node, ast.Constant):
-            if type(node.value) in (int, float, bool):
-                return _constant(node.value)
-            raise Unsupported(f"constant {node.value!r}")
-        if isinstance(node, ast.Name):
-            if node.id in self.env:
-                return self.env[node.id]
-            if node.id in ("True", "False"):
-                return _constant(node.id == "True")
-            raise Unsupported(f"name {node.id}")
-        if isinstance(node, ast.Subscript):
-            return self.load(self.pointer(node))
-        if isinstance(node, ast.Attribute):
-            if isinstance(node.value, ast.Name) and node.value.id == "math" and node.attr in _CONST:
-                return _constant(_CONST[node.attr])
-            raise Unsupported(f"attribute {node.attr}")
-        if isinstance(node, ast.UnaryOp):
-            a = self.expr(node.operand)
-            if isinstance(node.op, ast.USub):
-                if a.const is not None and a.kind == "double":
-                    return _constant(-a.const)
-                return _Value(self.emit(f"fneg {self.D} {self.r(self.num(a))}"))
-            if isinstance(node.op, ast.UAdd):
-                return self.num(a)
-            if isinstance(node.op, ast.Not):
-                b = self.boolean(a)
-                return _constant(not b.const) if b.const is not None else self.logic("xor", b, _constant(True))
+        return ("l", node.value.id, idx.value)
+    if isinstance(node, ast.Attribute):
+        if isinstance(node.value, ast.Name) and node.value.id == "math" and node.attr in _CONST:
+            return ("c", _CONST[node.attr])
+        raise Unsupported(f"attribute {node.attr}")
+    if isinstance(node, ast.UnaryOp):
+        a = _expr(node.operand)
+        if isinstance(node.op, ast.USub):
+            return ("u", "-", a)
+        if isinstance(node.op, ast.UAdd):
+            return ("call", "float", (a,))
+        if isinstance(node.op, ast.Not):
+            return ("u", "not", a)
+        raise Unsupported(type(node.op).__name__)
+    if isinstance(node, ast.BinOp):
+        op = _OPS.get(type(node.op))
+        if op is None:
             raise Unsupported(type(node.op).__name__)
-        if isinstance(node, ast.BinOp):
-            a, b = self.expr(node.left), self.expr(node.right)
-            if isinstance(node.op, ast.Add):
-                return self.op("fadd", a, b, lambda x, y: x + y)
-            if isinstance(node.op, ast.Sub):
-                return self.op("fsub", a, b, lambda x, y: x - y)
-            if isinstance(node.op, ast.Mult):
-                return self.op("fmul", a, b, lambda x, y: x * y)
-            if isinstance(node.op, ast.Div):
-                return self.op("fdiv", a, b, lambda x, y: x / y)
-            if isinstance(node.op, ast.Pow):
-                return self.power(a, b)
-            if isinstance(node.op, ast.Mod):
-                return self.modulo(a, b)
-            raise Unsupported(type(node.op).__name__)
-        if isinstance(node, ast.Compare):
-            left = self.expr(node.left)
-            out: _Value | None = None
-            for cmp_op, right_node in zip(node.ops, node.comparators, strict=True):
-                code = _CMP.get(type(cmp_op))
-                if code is None:
-                    raise Unsupported(type(cmp_op).__name__)
-                right = self.expr(right_node)
-                c = self.fcmp(code, left, right)
-                out = c if out is None else self.logic("and", out, c)
-                left = right
-            assert out is not None
-            return out
-        if isinstance(node, ast.BoolOp):
-            vals = [self.boolean(self.expr(v)) for v in node.values]
-            code = "and" if isinstance(node.op, ast.And) else "or"
-            acc = vals[0]
-            for v in vals[1:]:
-                acc = self.logic(code, acc, v)
-            return acc
-        if isinstance(node, ast.IfExp):
-            return self.select(self.boolean(self.expr(node.test)), self.expr(node.body), self.expr(node.orelse))
-        if isinstance(node, ast.Call):
-            return self.function(node)
-        raise Unsupported(type(node).__name__)
-
-    def power(self, a: _Value, b: _Value) -> _Value:
-        if a.const is not None and b.const is not None:
-            try:  # folded with the same algorithm the generated code runs
-                return _constant(_power_value(float(a.const), float(b.const)))
-            except (ArithmeticError, ValueError):
-                pass
-        if b.const is not None:
-            c = float(b.const)
-            if c == 0.0:
-                return _constant(1.0)
-            if c.is_integer() and abs(c) <= 64:
-                r = self.integer_power(a, int(abs(c)))
-                return r if c > 0 else self.op("fdiv", _constant(1.0), r)
-            if (2 * c).is_integer() and abs(c) <= 64:  # x**(k + 1/2) = x**k * sqrt(x)
-                k = int(abs(c) - 0.5)
-                s = self.call("llvm.sqrt.f64", a)
-                r = s if k == 0 else self.op("fmul", self.integer_power(a, k), s)
-                return r if c > 0 else self.op("fdiv", _constant(1.0), r)
-        return self.call("llvm.pow.f64", a, b)
-
-    def modulo(self, a: _Value, b: _Value) -> _Value:
-        """Python's float ``a % b``: C's fmod moved to the sign of ``b`` (a zero takes the sign of ``b``)."""
-        a, b = self.num(a), self.num(b)
-        r = self.call("fmod", a, b)
-        zero = _constant(0.0)
-        nonzero = self.fcmp("une", r, zero)
-        r_neg = self.fcmp("olt", r, zero)
-        b_neg = self.fcmp("olt", b, zero)
-        differ = self.logic("xor", r_neg, b_neg)
-        adjust = self.logic("and", nonzero, differ)
-        r = self.select(adjust, self.op("fadd", r, b), r)
-        return self.select(nonzero, r, self.call("copysign", zero, b))
-
-    def integer_power(self, a: _Value, k: int) -> _Value:
-        result: _Value | None = None
-        base = self.num(a)
-        while k:
-            if k & 1:
-                result = base if result is None else self.op("fmul", result, base)
-            k >>= 1
-            if k:
-                base = self.op("fmul", base, base)
-        assert result is not None
-        return result
-
-    def function(self, node: ast.Call) -> _Value:
+        return ("b", op, _expr(node.left), _expr(node.right))
+    if isinstance(node, ast.Compare):
+        left, out = _expr(node.left), None
+        for cmp_op, right_node in zip(node.ops, node.comparators, strict=True):
+            op = _CMPS.get(type(cmp_op))
+            if op is None:
+                raise Unsupported(type(cmp_op).__name__)
+            right = _expr(right_node)
+            c = ("cmp", op, left, right)
+            out = c if out is None else ("bool", "and", (out, c))
+            left = right
+        assert out is not None
+        return out
+    if isinstance(node, ast.BoolOp):
+        return ("bool", "and" if isinstance(node.op, ast.And) else "or", tuple(_expr(v) for v in node.values))
+    if isinstance(node, ast.IfExp):
+        return ("ifx", _expr(node.test), _expr(node.body), _expr(node.orelse))
+    if isinstance(node, ast.Call):
         if node.keywords:
             raise Unsupported("keyword arguments")
-        done = self.packed.get(id(node))
-        if done is not None:  # computed in one vector call with others (pack_calls)
-            return done
         f = node.func
-        args = [self.expr(a) for a in node.args]
-        if isinstance(f, ast.Name) and f.id in ("min", "max") and len(args) >= 2:
-            acc = self.num(args[0])
-            for nxt in args[1:]:
-                nxt = self.num(nxt)
-                code = "olt" if f.id == "min" else "ogt"
-                c = self.fcmp(code, nxt, acc)
-                acc = self.select(c, nxt, acc)
-            return acc
-        if isinstance(f, ast.Name) and f.id == "abs" and len(args) == 1:
-            return self.call("llvm.fabs.f64", *args)
-        if isinstance(f, ast.Name) and f.id == "float" and len(args) == 1:
-            return self.num(args[0])
-        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math":
-            name = f.attr
-            if name in _INTRINSIC1 and len(args) == 1:
-                return self.call(_INTRINSIC1[name], *args)
-            if name == "pow" and len(args) == 2:
-                return self.power(args[0], args[1])
-            if (name in _LIBM1 or name in _LIBM_RENAME) and len(args) == 1:
-                return self.call(_LIBM_RENAME.get(name, name), *args)
-            if name in _LIBM2 and len(args) == 2:
-                return self.call(name, *args)
-        raise Unsupported(f"call {ast.unparse(node)}")
-
-    # ---------------------------------------------------------------- vector calls packed (scalar code)
-    def plan_packs(self, body: list[ast.stmt]) -> dict[int, list[list[ast.Call]]]:
-        """Calls of the same vector math function (one argument) in the top-level statements, grouped up to the
-        library's width: a call joins a group when its argument can be computed where the group's first call is
-        (it reads only names no statement between the two assigns, and no array).  Statement index -> the groups
-        computed just before it.  Each value is the function of its own argument in its own lane, exactly what
-        a call of its own gives."""
-        assigned: dict[str, list[int]] = {}
-        for i, st in enumerate(body):
-            for node in ast.walk(st):
-                if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
-                    assigned.setdefault(node.id, []).append(i)
-        open_groups: dict[str, tuple[int, list[ast.Call]]] = {}
-        plan: dict[int, list[list[ast.Call]]] = {}
-        for i, st in enumerate(body):
-            if not isinstance(st, ast.Assign):
-                continue
-            for node in ast.walk(st.value):
-                fname = _vector_call_name(node, self.vmath)
-                if fname is None:
-                    continue
-                arg = node.args[0]  # type: ignore[attr-defined]
-                inner = list(ast.walk(arg))
-                if any(isinstance(n, ast.Subscript) or _vector_call_name(n, self.vmath) for n in inner):
-                    continue  # reads an array, or waits for another call
-                names = {n.id for n in inner if isinstance(n, ast.Name)}
-                group = open_groups.get(fname)
-                if group is not None:
-                    at, members = group
-                    if len(members) < self.vmath.width and all(
-                            not any(at <= k < i for k in assigned.get(n, ())) for n in names):
-                        members.append(node)  # type: ignore[arg-type]
-                        continue
-                members = [node]  # type: ignore[list-item]
-                open_groups[fname] = (i, members)
-                plan.setdefault(i, []).append(members)
-        return {i: [g for g in groups if len(g) > 1] for i, groups in plan.items() if any(len(g) > 1 for g in groups)}
-
-    def pack(self, group: list[ast.Call]) -> None:
-        """One vector call for the group's calls (their arguments computed here), each result kept for its call."""
-        fname = _vector_call_name(group[0], self.vmath)
-        assert fname is not None
-        values = [self.num(self.expr(c.args[0])) for c in group]
-        vt = self.vty()
-        vec = self.splat(values[0])
-        for lane, v in enumerate(values[1:], start=1):
-            vec = self.emit(f"insertelement {vt} {vec}, double {v.ref}, i64 {lane}")
-        out = self.vector_call(fname, [vec])
-        for lane, c in enumerate(group):
-            self.packed[id(c)] = _Value(self.emit(f"extractelement {vt} {out}, i64 {lane}"))
-
-    # ---------------------------------------------------------------- statements
-    def block(self, body: Iterable[ast.stmt]) -> None:
-        for st in body:
-            self.statement(st)
-
-    def statement(self, st: ast.stmt) -> None:  # noqa: C901
-        if isinstance(st, ast.Pass) or (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant)):
-            return
-        if isinstance(st, ast.Assign) and len(st.targets) == 1:
-            value = self.expr(st.value)
-            target = st.targets[0]
-            if isinstance(target, ast.Name):
-                self.env[target.id] = value
-                return
-            if isinstance(target, ast.Subscript):
-                self.store(self.num(value), self.pointer(target))
-                return
-        if isinstance(st, ast.If):
-            self.branch(st)
-            return
-        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call) and isinstance(st.value.func, ast.Name):
-            name = st.value.func.id
-            if self.arg_kinds.get(name) == "function":
-                self.call_function_value(name, st.value.args)
-                return
-        if isinstance(st, ast.Return) and self.depth == 0:
-            self.returned = None if st.value is None else self.num(self.expr(st.value))
-            return
-        raise Unsupported(f"statement {ast.unparse(st)[:80]}")
-
-    def branch(self, st: ast.If) -> None:
-        """``if``/``else`` as two blocks and phi nodes (LLVM turns short ones into selects)."""
-        c = self.boolean(self.expr(st.test))
-        if c.const is not None:
-            self.block(st.body if c.const else st.orelse)
-            return
-        self.blocks += 1
-        then_l, else_l, end_l = (f"{kind}{self.blocks}" for kind in ("then", "else", "end"))
-        self.lines.append(f"  br i1 {c.ref}, label %{then_l}, label %{else_l}")
-        before = dict(self.env)
-        self.depth += 1
-        ends = []
-        for label, body in ((then_l, st.body), (else_l, st.orelse)):
-            self.env = dict(before)
-            self.lines.append(f"{label}:")
-            self.label = label
-            self.block(body)
-            ends.append((dict(self.env), self.label))
-            self.lines.append(f"  br label %{end_l}")
-        self.depth -= 1
-        self.lines.append(f"{end_l}:")
-        self.label = end_l
-        (env_a, end_a), (env_b, end_b) = ends
-
-        def phi(k: str, a: _Value | None, b: _Value | None) -> _Value:
-            kind = (a or b).kind  # type: ignore[union-attr]
-            ra = a.ref if a is not None else "undef"  # bound on one branch only: Python would not read it after
-            rb = b.ref if b is not None else "undef"
-            return _Value(self.emit(f"phi {kind} [{ra}, %{end_a}], [{rb}, %{end_b}]"), kind)
-
-        self.env = _merged(env_a, env_b, phi)
-
-    def call_function_value(self, name: str, args: list[ast.expr]) -> None:
-        """``dist(w, n, m, ...)``: a numba function value (void(array, int64 x 8)) called through its C address."""
-        arr, ints = self.value_call_arguments(args)
-        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
-        self.lines.append(f"  call ptr {addr}({self.arr_ty} %arg.{arr}, {', '.join(f'i64 {k}' for k in ints)})")
-
-    def value_call_arguments(self, args: list[ast.expr]) -> tuple[str, list[int]]:
-        """A function value's arguments: an array argument of this function, then integer constants."""
-        if not args or not (isinstance(args[0], ast.Name) and args[0].id in self.arrays):
-            raise Unsupported("function value call without an array first argument")
-        ints = []
-        for a in args[1:]:
-            if not (isinstance(a, ast.Constant) and type(a.value) is int):
-                raise Unsupported("function value call with non-constant integer arguments")
-            ints.append(int(a.value))
-        return args[0].id, ints
-
-    # ---------------------------------------------------------------- the function
-    def translate(self, name: str, returns: str) -> str:
-        params = []
-        for a in self.args:
-            kind = self.arg_kinds[a]
-            if kind == "double":
-                params.append(f"double %arg.{a}")
-                self.env[a] = _Value(f"%arg.{a}")
-            elif kind == "array":
-                params.append(f"{self.arr_ty} %arg.{a}")
-            elif kind == "function":
-                params.append(f"{{ptr, ptr, ptr}} %arg.{a}")
-            else:  # pragma: no cover - a signature this module does not know
-                raise Unsupported(f"argument kind {kind}")
-        for a in self.args:
-            if self.arg_kinds[a] == "array":
-                self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
-        plan = self.plan_packs(self.fn.body) if self.vmath.names else {}
-        for i, st in enumerate(self.fn.body):
-            for group in plan.get(i, ()):
-                self.pack(group)
-            self.statement(st)
-        if returns == "double":
-            if self.returned is None:
-                raise Unsupported(f"{self.fn.name} returns no value")
-            ret = f"  ret double {self.returned.ref}"
+        if isinstance(f, ast.Name):
+            name = f.id
+        elif isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "math":
+            name = f"math.{f.attr}"
         else:
-            ret = "  ret ptr null"
-        return "\n".join([f"define {returns} @{name}({', '.join(params)}) nounwind {{", "entry:", *self.lines, ret, "}"])
+            raise Unsupported(f"call {ast.unparse(node)}")
+        return ("call", name, tuple(_expr(a) for a in node.args))
+    raise Unsupported(type(node).__name__)
 
 
-class _LaneFunction(_Function):
-    """The same statements evaluated for ``lanes`` closed loops at once (SIMD across runs).
-
-    Every value is a vector of ``lanes`` doubles (or truth values); an array argument holds entry ``k`` of lane
-    ``l`` at ``k * lanes + l``, and the ``double`` arguments (``t``) become arrays of one entry per lane.  Each lane
-    computes exactly what the scalar function computes: the same IEEE operations in the same order (arithmetic,
-    ``sqrt`` and ``fabs`` as vector instructions, which round as the scalar ones do), the vector math functions
-    the scalar code calls (:class:`VectorMath`; without them, libm's lane by lane), and ``if``/``else`` evaluated
-    on both sides with the result selected per lane (a store in a branch keeps the old value in the lanes that did
-    not take it).  A call of the tension distribution runs once per lane on a scalar copy of the lane's entries
-    (:meth:`call_function_value`).
-    """
-
-    def __init__(self, fn: ast.FunctionDef, arg_kinds: Mapping[str, str], arr_ty: str, lanes: int,
-                 vector_math: VectorMath = _NO_VECTOR_MATH, footprints: Mapping[str, Footprint] | None = None) -> None:
-        self.footprints = dict(footprints or {})
-        k = lanes // max(vector_math.width, 1)
-        if vector_math.names and (lanes % vector_math.width or k & (k - 1)):
-            raise Unsupported(f"{lanes} lanes are not a power-of-two multiple of the vector math width "
-                              f"{vector_math.width}")
-        super().__init__(fn, arg_kinds, arr_ty, vector_math)
-        self.lanes = lanes
-        self.D, self.I1 = f"<{lanes} x double>", f"<{lanes} x i1>"
-        self.stride = lanes
-        self.mask: _Value | None = None  # the lanes that run the current branch (None: all)
-        self.vector_intrinsics: set[str] = set()
-
-    def r(self, v: _Value) -> str:
-        if v.const is None:
-            return v.ref
-        item = f"i1 {v.ref}" if v.kind == "i1" else f"double {v.ref}"
-        return "<" + ", ".join([item] * self.lanes) + ">"
-
-    def load(self, ptr: str) -> _Value:
-        return _Value(self.emit(f"load {self.D}, ptr {ptr}, align 8"))
-
-    def store(self, value: _Value, ptr: str) -> None:
-        if self.mask is not None:  # the lanes outside the branch keep what they had
-            value = self.select(self.mask, value, self.load(ptr))
-        self.lines.append(f"  store {self.D} {self.r(value)}, ptr {ptr}, align 8")
-
-    def call(self, name: str, *args: _Value) -> _Value:
-        if name in ("llvm.sqrt.f64", "llvm.fabs.f64"):  # exact per lane: one vector instruction
-            vname = name.replace(".f64", f".v{self.lanes}f64")
-            self.vector_intrinsics.add(vname)
-            params = ", ".join(f"{self.D} {self.r(self.num(a))}" for a in args)
-            return _Value(self.emit(f"call {self.D} @{vname}({params})"))
-        if name in self.vmath.names:  # the lanes in vectors of the library's width
-            return self.lane_vector_call(name, [self.r(self.num(a)) for a in args])
-        self.externals.add(name)
-        # every lane's arguments taken out first, the lanes' calls one after the other, then the results put
-        # together: no vector value is built across the calls (measured: 9 % faster than through a stack buffer,
-        # 25 % faster than extracting and inserting around each call)
-        vec = [self.r(self.num(a)) for a in args]
-        items = [[self.emit(f"extractelement {self.D} {v}, i64 {lane}") for v in vec] for lane in range(self.lanes)]
-        outs = [self.emit(f"call double @{name}({', '.join(f'double {x}' for x in it)})") for it in items]
-        acc = "poison"
-        for lane, one in enumerate(outs):
-            acc = self.emit(f"insertelement {self.D} {acc}, double {one}, i64 {lane}")
-        return _Value(acc)
-
-    def lane_vector_call(self, name: str, vec: list[str]) -> _Value:
-        """The lanes cut into vectors of the library's width, one call each, the results put back together (pairs
-        of halves: the lanes are a power-of-two multiple of the width)."""
-        w = self.vmath.width
-        parts = []
-        for start in range(0, self.lanes, w):
-            if w == self.lanes:
-                chunk = vec
-            else:
-                idx = ", ".join(f"i32 {k}" for k in range(start, start + w))
-                chunk = [self.emit(f"shufflevector {self.D} {v}, {self.D} poison, <{w} x i32> <{idx}>") for v in vec]
-            parts.append(self.vector_call(name, chunk))
-        while len(parts) > 1:
-            idx = ", ".join(f"i32 {k}" for k in range(2 * w))
-            parts = [self.emit(f"shufflevector <{w} x double> {parts[k]}, <{w} x double> {parts[k + 1]}, "
-                               f"<{2 * w} x i32> <{idx}>") for k in range(0, len(parts), 2)]
-            w *= 2
-        return _Value(parts[0])
-
-    def branch(self, st: ast.If) -> None:
-        """Both sides, each storing only in its lanes; the names bound on either side selected per lane."""
-        c = self.boolean(self.expr(st.test))
-        if c.const is not None:
-            self.block(st.body if c.const else st.orelse)
-            return
-        outer = self.mask
-        not_c = self.logic("xor", c, _constant(True))
-        before = dict(self.env)
-        ends = []
-        self.depth += 1
-        for side, body in ((c, st.body), (not_c, st.orelse)):
-            self.env = dict(before)
-            self.mask = side if outer is None else self.logic("and", outer, side)
-            self.block(body)
-            ends.append(dict(self.env))
-        self.depth -= 1
-        self.mask = outer
-
-        def pick(k: str, a: _Value | None, b: _Value | None) -> _Value:
-            if a is None or b is None:  # bound on one side only: Python would not read it after the other
-                return a if a is not None else b  # type: ignore[return-value]
-            return self.select(c, a, b)
-
-        self.env = _merged(*ends, pick)
-
-    def call_function_value(self, name: str, args: list[ast.expr]) -> None:
-        """``dist(w, ...)`` once per lane (in the lanes of the current branch): the lane's entries of ``w`` copied
-        into a scalar array on the stack, the function called on it as the scalar code calls it, and copied back
-        (with a footprint for the function: only the entries it reads, and back those it writes).  The function
-        reads and writes only ``w``: each lane computes exactly the scalar code's numbers."""
-        arr, values = self.value_call_arguments(args)
-        ints = [f"i64 {k}" for k in values]
-        data, L = self.arrays[arr], self.lanes
-        footprint = None
-        if name in self.footprints:
-            reads, writes = self.footprints[name](*values)
-            footprint = ([int(k) for k in reads], [int(k) for k in writes])
-        total = self.emit(f"extractvalue {self.arr_ty} %arg.{arr}, 2")
-        size = self.emit(f"udiv i64 {total}, {L}")
-        buf = self.emit(f"alloca double, i64 {size}, align 8")
-        one = self.emit(f"insertvalue {self.arr_ty} %arg.{arr}, i64 {size}, 2")  # the struct of a lane's array
-        one = self.emit(f"insertvalue {self.arr_ty} {one}, ptr {buf}, 4")
-        one = self.emit(f"insertvalue {self.arr_ty} {one}, i64 {size}, 5, 0")
-        addr = self.emit(f"extractvalue {{ptr, ptr, ptr}} %arg.{name}, 0")
-        self.blocks += 1
-        tag = f"dl{self.blocks}"
-        for lane in range(L):
-            go, done = f"{tag}.{lane}.go", f"{tag}.{lane}.done"
-            if self.mask is None:
-                self.lines.append(f"  br label %{go}")
-            else:
-                bit = self.emit(f"extractelement {self.I1} {self.r(self.mask)}, i64 {lane}")
-                self.lines.append(f"  br i1 {bit}, label %{go}, label %{done}")
-            self.lines.append(f"{go}:")
-            if footprint is None:  # the whole array, in loops
-                self.copy_loop(f"{tag}.{lane}.in", size, lambda k, lane=lane: (self.lane_ptr(data, k, lane), self.at(buf, k)))
-            else:  # the entries the function reads, one by one
-                for k in footprint[0]:
-                    self.copy(self.at(data, str(k * L + lane)), self.at(buf, str(k)))
-            self.lines.append(f"  call ptr {addr}({self.arr_ty} {one}, {', '.join(ints)})")
-            if footprint is None:
-                self.copy_loop(f"{tag}.{lane}.out", size, lambda k, lane=lane: (self.at(buf, k), self.lane_ptr(data, k, lane)))
-            else:
-                for k in footprint[1]:
-                    self.copy(self.at(buf, str(k)), self.at(data, str(k * L + lane)))
-            self.lines.append(f"  br label %{done}")
-            self.lines.append(f"{done}:")
-        self.label = f"{tag}.{L - 1}.done"
-
-    def copy(self, src: str, dst: str) -> None:
-        v = self.emit(f"load double, ptr {src}, align 8")
-        self.lines.append(f"  store double {v}, ptr {dst}, align 8")
-
-    def at(self, base: str, k: str) -> str:
-        return self.emit(f"getelementptr inbounds double, ptr {base}, i64 {k}")
-
-    def lane_ptr(self, data: str, k: str, lane: int) -> str:
-        idx = self.emit(f"mul i64 {k}, {self.lanes}")
-        idx = self.emit(f"add i64 {idx}, {lane}")
-        return self.at(data, idx)
-
-    def copy_loop(self, tag: str, size: str, ptrs: Callable[[str], tuple[str, str]]) -> None:
-        """``for k in range(size): *dst(k) = *src(k)`` as a loop (the entry block is the current one)."""
-        head, body, end = f"{tag}.head", f"{tag}.body", f"{tag}.end"
-        pre = f"{tag}.pre"  # a block of known name before the loop (the phi's first predecessor)
-        self.lines.append(f"  br label %{pre}")
-        self.lines.append(f"{pre}:")
-        self.lines.append(f"  br label %{head}")
-        self.lines.append(f"{head}:")
-        k = self.tmp()
-        nxt = self.tmp()
-        self.lines.append(f"  {k} = phi i64 [0, %{pre}], [{nxt}, %{body}]")
-        more = self.emit(f"icmp ult i64 {k}, {size}")
-        self.lines.append(f"  br i1 {more}, label %{body}, label %{end}")
-        self.lines.append(f"{body}:")
-        self.copy(*ptrs(k))
-        self.lines.append(f"  {nxt} = add i64 {k}, 1")
-        self.lines.append(f"  br label %{head}")
-        self.lines.append(f"{end}:")
-
-    def translate(self, name: str, returns: str) -> str:
-        """A void function; a function with a value gets one more array argument before the function value (or
-        last), ``out``, where lane l's value is stored at entry l."""
-        params = []
-        for a in self.args:
-            kind = self.arg_kinds[a]
-            if kind in ("double", "array"):  # a double argument: one entry per lane
-                params.append(f"{self.arr_ty} %arg.{a}")
-            elif kind == "function":
-                params.append(f"{{ptr, ptr, ptr}} %arg.{a}")
-            else:  # pragma: no cover - a signature this module does not know
-                raise Unsupported(f"argument kind {kind}")
-        if returns == "double":
-            at = next((k for k, a in enumerate(self.args) if self.arg_kinds[a] == "function"), len(params))
-            params.insert(at, f"{self.arr_ty} %arg.out_")
-        for a in self.args:
-            if self.arg_kinds[a] in ("double", "array"):
-                self.arrays[a] = self.emit(f"extractvalue {self.arr_ty} %arg.{a}, 4")
-        for a in self.args:
-            if self.arg_kinds[a] == "double":
-                self.env[a] = self.load(self.arrays[a])
-        self.block(self.fn.body)
-        if returns == "double":
-            if self.returned is None:
-                raise Unsupported(f"{self.fn.name} returns no value")
-            out = self.emit(f"extractvalue {self.arr_ty} %arg.out_, 4")
-            self.lines.append(f"  store {self.D} {self.r(self.num(self.returned))}, ptr {out}, align 8")
-        return "\n".join([f"define ptr @{name}({', '.join(params)}) nounwind {{", "entry:", *self.lines, "  ret ptr null",
-                          "}"])
-
-
-@cache
-def _array_type() -> str:
-    """numba's array struct for ``float64[::1]`` (its data model), with opaque pointers."""
-    from numba import types as nt
-    from numba.core.registry import cpu_target
-
-    ty = str(cpu_target.target_context.data_model_manager.lookup(nt.float64[::1]).get_value_type())
-    return re.sub(r"i8\*|double\*", "ptr", ty)
+def _statements(body: Iterable[ast.stmt], depth: int = 0) -> list[tuple[Any, ...]]:
+    out: list[tuple[Any, ...]] = []
+    for st in body:
+        if isinstance(st, ast.Pass) or (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant)):
+            continue
+        if isinstance(st, ast.Assign) and len(st.targets) == 1:
+            target, value = st.targets[0], _expr(st.value)
+            if isinstance(target, ast.Name):
+                out.append(("=", target.id, value))
+                continue
+            if isinstance(target, ast.Subscript):
+                _, array, k = _expr(target)
+                out.append(("st", array, k, value))
+                continue
+        if isinstance(st, ast.If):
+            out.append(("if", _expr(st.test), tuple(_statements(st.body, depth + 1)),
+                        tuple(_statements(st.orelse, depth + 1))))
+            continue
+        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call) and isinstance(st.value.func, ast.Name) \
+                and st.value.func.id == "dist":
+            args = st.value.args
+            if not args or not isinstance(args[0], ast.Name):
+                raise Unsupported("function value call without an array first argument")
+            ints = []
+            for a in args[1:]:
+                if not (isinstance(a, ast.Constant) and type(a.value) is int):
+                    raise Unsupported("function value call with non-constant integer arguments")
+                ints.append(int(a.value))
+            out.append(("dist", args[0].id, tuple(ints)))
+            continue
+        if isinstance(st, ast.Return) and depth == 0:
+            out.append(("ret", None if st.value is None else _expr(st.value)))
+            continue
+        raise Unsupported(f"statement {ast.unparse(st)[:80]}")
+    return out
 
 
 _TOP_DEF = re.compile(r"^def (\w+)\(", re.MULTILINE)
 
 
 def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionDef]:
-    """The syntax trees of the module-level functions ``names`` of ``source``.
-
-    Only their own text is parsed (a function runs from its ``def`` to the next line that starts in column 0):
-    a generated module also holds the law alone, the monitors and the numba fallback, and parsing all of it was
-    half of the translation time.  Whatever the split does not find is looked up in the whole module's tree.
-    """
+    """The syntax trees of the module-level functions ``names`` of ``source`` (only their own text is parsed: a
+    function runs from its ``def`` to the next line that starts in column 0)."""
     wanted, defs = set(names), {}
     starts = [(m.start(), m.group(1)) for m in _TOP_DEF.finditer(source)]
     for k, (start, name) in enumerate(starts):
@@ -838,228 +178,36 @@ def _function_defs(source: str, names: Iterable[str]) -> dict[str, ast.FunctionD
     return defs
 
 
+def module_ir(source: str, names: Iterable[str]) -> dict[str, tuple[list[str], list[tuple[Any, ...]]]]:
+    """The statement IR of the functions ``names`` of a generated module's text."""
+    return {name: ([a.arg for a in fn.args.args], _statements(fn.body))
+            for name, fn in _function_defs(source, names).items()}
+
+
+@cache
+def _array_type() -> str:
+    """numba's array struct for ``float64[::1]`` (its data model), with opaque pointers."""
+    from numba import types as nt
+    from numba.core.registry import cpu_target
+
+    ty = str(cpu_target.target_context.data_model_manager.lookup(nt.float64[::1]).get_value_type())
+    return re.sub(r"i8\*|double\*", "ptr", ty)
+
+
 def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0,
               vector_math: VectorMath | None = None, footprints: Mapping[str, Footprint] | None = None) -> str:
-    """LLVM IR of the named functions of a generated module.
-
-    ``functions`` maps the Python function name to ``(symbol, argument kinds, return kind)``: kinds ``"double"``,
-    ``"array"`` (float64[::1]), ``"function"`` (the tension distribution's function value); returns
-    ``"double"`` or ``"void"``.  With ``lanes`` > 0, void functions evaluated for that many runs at once
-    (:class:`_LaneFunction`: every argument but the function value an array, lane ``l`` of entry ``k`` at
-    ``k * lanes + l``).  ``vector_math`` (default: the host's, :func:`host_vector_math`) names the functions called
-    in glibc's vector math library.  ``footprints`` (lanes): for a function value, the entries of its array
-    argument it reads and writes, from its integer arguments (the others are not copied for it).
-    """
-    vmath = host_vector_math() if vector_math is None else vector_math
-    defs = _function_defs(source, functions)
-    arr_ty = _array_type()
-    bodies, externals, vector, vcalls = [], set(), set(), {}
-    for pyname, (symbol, kinds, returns) in functions.items():
-        if pyname not in defs:
-            raise Unsupported(f"no function {pyname}")
-        fn = (_Function(defs[pyname], kinds, arr_ty, vmath) if not lanes
-              else _LaneFunction(defs[pyname], kinds, arr_ty, lanes, vmath, footprints))
-        if set(fn.args) != set(kinds):
-            raise Unsupported(f"{pyname} has arguments {fn.args}, expected {sorted(kinds)}")
-        bodies.append(fn.translate(symbol, "double" if returns == "double" else "ptr"))
-        externals |= fn.externals
-        vector |= getattr(fn, "vector_intrinsics", set())
-        vcalls |= fn.vector_calls
-    decls = [f"declare <{lanes} x double> @{name}(<{lanes} x double>) nounwind willreturn memory(none)"
-             for name in sorted(vector)]
-    decls += [vcalls[k] for k in sorted(vcalls)]
-    for name in sorted(externals):
-        arity = 2 if name in _LIBM2 or name == "llvm.pow.f64" else 1
-        # libm and the intrinsics only compute (errno is never read): declared so, LLVM merges repeated calls with
-        # the same argument (the plant's cos(q) after the law's) and pairs sin and cos into one sincos
-        decls.append(f"declare double @{name}({', '.join(['double'] * arity)}) nounwind willreturn memory(none)")
-    return "\n".join(["; generated by idapbc.sim._llvm from the closed loop's Python source", *decls, "", *bodies, ""])
-
-
-# ---------------------------------------------------------------------------- compile and load
-_LOCK = threading.Lock()
-_ENGINES: list[Any] = []  # loaded code lives as long as the process
-
-
-def _new_machine() -> Any:
-    """A target machine for this host (an execution engine takes ownership of the one it is given)."""
-    import llvmlite.binding as llvm
-
-    _initialize()
-    target = llvm.Target.from_default_triple()
-    return target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(),
-                                        opt=3, codemodel="jitdefault")
-
-
-@cache
-def _initialize() -> None:
-    import llvmlite.binding as llvm
-
-    llvm.initialize_native_target()
-    llvm.initialize_native_asmprinter()
-    for name in ("libm.so.6", None):  # sin, atan2, ... of the generated code; glibc's soname first: find_library
-        libm = name or ctypes.util.find_library("m")  # runs ldconfig in a subprocess (4 ms of every first compile)
-        if libm:
-            try:
-                llvm.load_library_permanently(libm)
-                break
-            except RuntimeError:
-                continue
-    _load_libmvec()
-
-
-_LIBMVEC = "libmvec.so.1"
-
-
-@cache
-def _load_libmvec() -> bool:
-    """glibc's vector math library loaded into the process (whatever ``IDAPBC_VECTOR_MATH`` says: object code
-    that calls it, e.g. shipped to a Dask worker, then always finds its functions)."""
-    import platform
-
-    import llvmlite.binding as llvm
-
-    if platform.machine().lower() not in ("x86_64", "amd64"):
-        return False
-    try:
-        llvm.load_library_permanently(_LIBMVEC)
-    except RuntimeError:
-        return False
-    return True
-
-
-# the variants of the x86-64 vector ABI by width: (isa letter, the CPU feature it needs)
-_VECTOR_ISA = {2: ("b", "sse2"), 4: ("d", "avx2"), 8: ("e", "avx512f")}
-VECTOR_MATH_ENV = "IDAPBC_VECTOR_MATH"
-_OFF = ("0", "off", "no", "false", "libm")
-_AUTO = ("", "auto", "1", "on", "yes", "true")
-
-
-class VectorMathUnavailable(IdapbcError):
-    """``IDAPBC_VECTOR_MATH`` asks for a width this host cannot run (or is not a known value): bad input (the
-    command line's exit status 2, one line)."""
-
-
-def _vector_math_of_width(width: int) -> VectorMath | None:
-    """glibc's vector math at ``width`` doubles per call, for the functions the library exports at that width;
-    ``None`` where the process has no libmvec, the CPU lacks the width's instruction set or the library has none
-    of the functions."""
-    import llvmlite.binding as llvm
-
-    _initialize()
-    isa, feature = _VECTOR_ISA[width]
-    if not _load_libmvec() or not llvm.get_host_cpu_features().get(feature):
-        return None
-    probe = VectorMath(isa, width, ())
-    names = [n for n in (*_VECTOR1, *_VECTOR2) if llvm.address_of_symbol(probe.symbol(n))]
-    return VectorMath(isa, width, names) if names else None
-
-
-def available_vector_math() -> dict[int, VectorMath]:
-    """Every choice ``IDAPBC_VECTOR_MATH`` can make on this host, by width: 0 (libm's functions, always) and
-    each of 2 (SSE), 4 (AVX2), 8 (AVX-512) whose instruction set the CPU has and whose entry points glibc's
-    libmvec exports."""
-    out = {0: _NO_VECTOR_MATH}
-    for width in sorted(_VECTOR_ISA):
-        vm = _vector_math_of_width(width)
-        if vm is not None:
-            out[width] = vm
-    return out
-
-
-@cache
-def host_vector_math() -> VectorMath:
-    """The vector math this host's generated code calls, chosen by ``IDAPBC_VECTOR_MATH``:
-
-    * ``auto`` (or unset, the default): glibc's libmvec, 4 values per call (AVX2), for the functions the library
-      exports (:data:`_VECTOR1`, :data:`_VECTOR2`); none (libm's functions, called one value at a time) off
-      x86-64, without AVX2 or without libmvec (SSE's 2 values per call are no faster than libm's in lanes);
-    * ``0`` (``off``): libm's functions;
-    * ``2``, ``4``, ``8``: libmvec's SSE, AVX2 or AVX-512 variants; a width this host cannot run (the CPU lacks
-      the instruction set, or glibc the entry points) is an error (:class:`VectorMathUnavailable`, naming the
-      widths it offers) rather than a silent other choice, so a test or benchmark run at a width really ran it.
-
-    The choice is part of :func:`target_id`, so cached object code of one choice is never loaded under another.
-    """
-    import os
-
-    raw = os.environ.get(VECTOR_MATH_ENV, "auto").strip().lower()
-    _initialize()
-    if raw in _OFF:
-        return _NO_VECTOR_MATH
-    if raw in _AUTO:
-        # AVX2's 4 values per call, also where AVX-512 has 8 (measured on the planar right-hand side with
-        # AVX-512: 12.0 ns per lane against 11.0, but 52 ns against 61 ns in scalar code; libm's: 24.6 and 46 ns)
-        return _vector_math_of_width(4) or _NO_VECTOR_MATH
-    offered = available_vector_math()
-    choices = ", ".join(["0 (libm)", *(f"{w}" for w in offered if w), "auto"])
-    if raw not in {str(w) for w in _VECTOR_ISA}:
-        raise VectorMathUnavailable(f"{VECTOR_MATH_ENV}={raw!r} is not a choice: use one of {choices}")
-    width = int(raw)
-    if width not in offered:
-        isa_name = {2: "SSE2", 4: "AVX2", 8: "AVX-512"}[width]
-        raise VectorMathUnavailable(
-            f"{VECTOR_MATH_ENV}={width}: this host cannot call glibc's vector math {width} values at a time (it "
-            f"needs x86-64, {isa_name} and libmvec's entry points); this host offers {choices}")
-    return offered[width]
-
-
-@cache
-def _machine() -> Any:
-    """The target machine that compiles (never handed to an engine)."""
-    return _new_machine()
+    """LLVM IR of the named functions of a generated module (:func:`idapbc.numeric._llvm.translate` of their
+    statement IR, with the kernel's argument types)."""
+    return _printer.translate(module_ir(source, functions), functions, _array_type(), lanes=lanes,
+                              vector_math=vector_math, footprints=footprints)
 
 
 @cache
 def target_id() -> str:
-    """What compiled object code depends on: llvmlite, the host CPU and its features, this translator (part of the
-    cache key)."""
-    import llvmlite
-    import llvmlite.binding as llvm
-
-    _machine()
-    translator = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]  # a changed translator: new object code
-    return (f"{llvmlite.__version__}|{llvm.get_process_triple()}|{llvm.get_host_cpu_name()}|"
-            f"{llvm.get_host_cpu_features().flatten()}|{translator}|{host_vector_math().key()}")
-
-
-# LLVM's -O1 pipeline: on straight-line code already in SSA with its common subexpressions shared, -O3 added
-# nothing measurable (benchmarks: the same run time on planar-ucdr, planar-point-3, aras-ucdr-adaptive,
-# vtol-two-phase and spidercam, bit-identical trajectories: no fast-math either way) and cost a third more
-# compile time on the spidercam (0.135 -> 0.088 s)
-SPEED_LEVEL = 1
-
-
-def compile_ir(ir_text: str) -> bytes:
-    """Verify, optimise (LLVM's pass pipeline at :data:`SPEED_LEVEL`, no fast-math) and compile IR to object code
-    for this host."""
-    import llvmlite.binding as llvm
-
-    with _LOCK:
-        tm = _machine()
-        mod = llvm.parse_assembly(ir_text)
-        mod.verify()
-        pto = llvm.create_pipeline_tuning_options(speed_level=SPEED_LEVEL)
-        pb = llvm.create_pass_builder(tm, pto)
-        pb.getModulePassManager().run(mod, pb)
-        return bytes(tm.emit_object(mod))
-
-
-def load_object(obj: bytes, symbols: Iterable[str]) -> dict[str, int]:
-    """Load object code into this process; the addresses of ``symbols``."""
-    import llvmlite.binding as llvm
-
-    _initialize()  # libm and the vector math library the code calls, loaded
-    with _LOCK:
-        engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), _new_machine())
-        engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
-        engine.finalize_object()
-        _ENGINES.append(engine)
-        out = {s: engine.get_function_address(s) for s in symbols}
-    missing = [s for s, a in out.items() if not a]
-    if missing:
-        raise Unsupported(f"symbols {missing} not found in the object code")
-    return out
+    """What compiled object code depends on: the printer's :func:`idapbc.numeric._llvm.target_id` and this
+    module's reading of the generated text."""
+    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
+    return f"{own}|{_printer.target_id()}"
 
 
 def _reload(path: str, symbol: str, sig: Any) -> Address:
