@@ -354,25 +354,37 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    """``idapbc export NAME|FILE --lang c --out DIR``: the scenario's applied law as idapbc_law.h / idapbc_law.c."""
-    from idapbc.interop import check_writable_dir, export_c
+    """``idapbc export NAME|FILE --lang c|fmu --out DIR``: the scenario's applied law as idapbc_law.h / idapbc_law.c,
+    or as an FMI 2.0 Co-Simulation FMU (``--closed-loop``: of plant + law)."""
+    from idapbc.interop import c_compiler, check_writable_dir, export_c, export_fmu
 
+    if args.closed_loop and args.lang != "fmu":
+        raise IdapbcError(f"--closed-loop exports an FMU of plant + law; it needs --lang fmu (got --lang {args.lang})")
     check_writable_dir(args.out)  # before the design and compile work
+    if args.lang == "fmu":
+        c_compiler()  # a missing C compiler is known before the design work
     scenario = load_scenario(args.scenario, _scenario_overrides(args))
     legs = scenario.config.get("simulation", {}).get("legs")
     if legs:
         scenario = _leg_scenario(scenario, 0 if args.leg is None else args.leg)
     elif args.leg is not None:
         raise ScenarioError(f"--leg {args.leg}: scenario {scenario.name!r} has no simulation.legs; drop --leg")
-    info = export_c(scenario, args.out)
+    if args.lang == "fmu":
+        info = export_fmu(scenario, args.out, closed_loop=args.closed_loop)
+    else:
+        info = export_c(scenario, args.out)
     if legs:
         info["leg"] = 0 if args.leg is None else args.leg
+    leg_note = f"; the controller of leg {info['leg']} of {len(legs)} (--leg N for another)" if legs else ""
     if args.json:
         print(dumps(info))
+    elif args.lang == "fmu":
+        print(f"wrote {info['file']} (FMI 2.0 Co-Simulation, {info['kind']} of law {info['law']}: inputs "
+              f"{', '.join(info['inputs']) or '(none)'}; outputs {', '.join(info['outputs'])}; "
+              f"{len(info['parameters'])} parameters)" + leg_note)
     else:
         print(f"wrote {', '.join(info['files'])} (law {info['law']}: IDAPBC_NQ = {info['nq']}, "
-              f"IDAPBC_NU = {info['nu']}, IDAPBC_NZ = {info['nz']})"
-              + (f"; the controller of leg {info['leg']} of {len(legs)} (--leg N for another)" if legs else ""))
+              f"IDAPBC_NU = {info['nu']}, IDAPBC_NZ = {info['nz']})" + leg_note)
     return 0
 
 
@@ -542,10 +554,16 @@ def build_parser() -> argparse.ArgumentParser:
     p_des.add_argument("--json", action="store_true", help="print one JSON object")
     _add_certificate_options(p_des)
     p_des.set_defaults(func=_cmd_design)
-    p_exp = sub.add_parser("export", help="write a scenario's controller as C99 (idapbc_law.h, idapbc_law.c; libm only)")
+    p_exp = sub.add_parser("export", help="write a scenario's controller as C99 (idapbc_law.h, idapbc_law.c; libm only) "
+                           "or as an FMI 2.0 Co-Simulation FMU (of the controller, or --closed-loop of plant + law)")
     p_exp.add_argument("scenario", help="built-in scenario name (see 'idapbc list') or path to a .toml file")
-    p_exp.add_argument("--lang", choices=["c"], required=True, help="target language (c: C99)")
-    p_exp.add_argument("--out", metavar="DIR", required=True, help="directory for idapbc_law.h and idapbc_law.c")
+    p_exp.add_argument("--lang", choices=["c", "fmu"], required=True,
+                       help="target (c: C99; fmu: FMI 2.0 Co-Simulation FMU, compiled with the system C compiler)")
+    p_exp.add_argument("--out", metavar="DIR", required=True,
+                       help="directory for idapbc_law.h and idapbc_law.c, or for <modelIdentifier>.fmu")
+    p_exp.add_argument("--closed-loop", action="store_true",
+                       help="--lang fmu: the closed loop (plant + law, fixed-step RK4 in fmi2DoStep; outputs q, p, u) "
+                       "instead of the controller")
     p_exp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry first (repeatable)")
     p_exp.add_argument("--json", action="store_true", help="print the file names and IDAPBC_NQ/NU/NZ as JSON")
     p_exp.add_argument("--leg", type=int, metavar="N", help="a scenario with simulation.legs: the controller of leg N "
