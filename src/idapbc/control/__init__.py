@@ -1,11 +1,28 @@
-"""Controllers: laws as programs (IDA-PBC (2.15), the observer of Prop. 3, PD with gravity compensation), bounds."""
+"""Controllers: laws as programs (IDA-PBC (2.15), the observer of Prop. 3, PD with gravity compensation), bounds.
 
-from idapbc.control import _laws_ch5  # noqa: F401,E402  (registers theorem3, theorem4, ida-pbc-tanh, two-phase)
+Each law declares itself with :func:`law` (parameters, whether it needs a design, its storage function) next to
+its builder; :data:`LAWS` holds the declarations, in the order the law modules define them."""
+
 from idapbc.control._bounds import InputBounds
 from idapbc.control._idapbc import Controller, IDAPBCController
-from idapbc.control._laws import LAWS, law_names, make_program
-from idapbc.control._laws_ch6 import l2_gain_check, prop7_condition  # registers the Chapter 6/7 laws in LAWS
+from idapbc.control._law_spec import (
+    DESIGN_KV,
+    LAWS,
+    REQUIRED,
+    LawBasis,
+    LawSpec,
+    Param,
+    law,
+    law_names,
+    law_spec,
+    make_program,
+)
+from idapbc.control._laws import gain_matrix
+from idapbc.control._laws_ch5 import assumption5  # the Chapter 5 laws (theorem3, theorem4, ida-pbc-tanh, two-phase)
+from idapbc.control._laws_ch6 import l2_gain_check, prop7_condition  # the Chapter 6/7 laws and comparators
 from idapbc.control._ph import PHController
 from idapbc.control._redundant import distribute_tensions
 
-__all__ = ["LAWS", "l2_gain_check", "prop7_condition", "Controller", "IDAPBCController", "law_names", "make_program", "InputBounds", "PHController", "distribute_tensions"]
+__all__ = ["DESIGN_KV", "LAWS", "REQUIRED", "Controller", "IDAPBCController", "InputBounds", "LawBasis", "LawSpec",
+           "PHController", "Param", "assumption5", "distribute_tensions", "gain_matrix", "l2_gain_check", "law",
+           "law_names", "law_spec", "make_program", "prop7_condition"]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from idapbc.control._bounds import InputBounds
-from idapbc.control._laws import make_program
+from idapbc.control._law_spec import LawBasis, make_program
 from idapbc.numeric import (
     CompiledDesign,
     ControllerProgram,
@@ -178,9 +178,12 @@ class IDAPBCController(Controller):
     """The controller of a compiled design: IDA-PBC (2.15) by default, or another law built on the design.
 
     ``IDAPBCController(compiled, bounds=None, margin=1.0, law="ida-pbc", params=None)``; ``params`` are the law's
-    (e.g. ``{"A": 10.0}`` for ``law="observer"``; ``Kv`` defaults to the design's).
+    (e.g. ``{"A": 10.0}`` for ``law="observer"``; ``Kv`` defaults to the design's).  A law that needs no design
+    (``idapbc.control.LAWS[law].needs_design`` false) may be built on a :class:`~idapbc.control.LawBasis` (a model
+    and a target) instead; its controller then has no ``compiled`` design.
     """
 
-    def __init__(self, compiled: CompiledDesign, bounds: InputBounds | None = None, margin: float = 1.0, *,
+    def __init__(self, compiled: CompiledDesign | LawBasis, bounds: InputBounds | None = None, margin: float = 1.0, *,
                  law: str = "ida-pbc", params: Mapping[str, Any] | None = None) -> None:
-        super().__init__(make_program(law, compiled, params), bounds, margin, compiled)
+        super().__init__(make_program(law, compiled, params), bounds, margin,
+                         compiled if isinstance(compiled, CompiledDesign) else None)

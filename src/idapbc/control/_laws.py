@@ -23,14 +23,18 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc.control._law_spec import DESIGN_KV, Param, law
 from idapbc.errors import DesignError
 from idapbc.numeric import ControllerProgram, LawContext, LawOutput
 
-__all__ = ["LAWS", "law_names", "make_program"]
+__all__ = ["KV", "gain_matrix"]
+
+KV = Param("Kv", "matrix", "m x m", DESIGN_KV, "symmetric", "damping injection -Kv G^T Md^-1 p")
 
 
-def _matrix(value: Any, size: int, label: str) -> np.ndarray:
-    """A gain as a (size, size) matrix: a number (times I), a diagonal list or a matrix; symmetric."""
+def gain_matrix(value: Any, size: int, label: str) -> np.ndarray:
+    """A gain as a (size, size) matrix: a number (times I), a diagonal list or a matrix; symmetric (``label`` names it
+    in the error)."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(size)
@@ -167,47 +171,44 @@ def pd_gravity_storage(ctx: LawContext) -> sp.Expr:
             + sp.Rational(1, 2) * sum(e[a] * Kp[a, b] * e[b] for a in range(k) for b in range(k)))
 
 
+@law("ida-pbc", KV, summary="IDA-PBC (2.15) with damping injection")
 def _ida(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    unknown = sorted(set(params) - {"Kv"})
-    if unknown:
-        raise DesignError(f"law 'ida-pbc' has no parameter(s) {unknown}; it takes Kv (the design's by default)")
     d = compiled.design
     m = d.model.m
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     return ControllerProgram("ida-pbc", d.model, compiled.target, ida_pbc_law, design=d, params={"Kv": Kv},
                              description="IDA-PBC (2.15) with damping injection")
 
 
+@law("observer", Param("A", "matrix", "n x n", range="positive definite", doc="filter nu' = -A nu + ..."), KV,
+     Param("nu0", "vector", "n", "zeros", doc="initial filter state"), storage=observer_storage,
+     summary="IDA-PBC with the dirty-derivative observer (Prop. 3)")
 def _observer(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    unknown = sorted(set(params) - {"Kv", "A", "nu0"})
-    if unknown:
-        raise DesignError(f"law 'observer' has no parameter(s) {unknown}; it takes A (n x n, positive definite), "
-                          "Kv and nu0")
     d = compiled.design
     n, m = d.model.n, d.model.m
     if "A" not in params:
         raise DesignError("law 'observer' needs A (a positive number, n diagonal entries or an n x n matrix), "
                           "e.g. [controller] A = 10.0")
-    A = _matrix(params["A"], n, "A")
+    A = gain_matrix(params["A"], n, "A")
     if np.min(np.linalg.eigvalsh(A)) <= 0:
         raise DesignError(f"A must be positive definite (eigenvalues {np.round(np.linalg.eigvalsh(A), 6).tolist()}):"
                           " Hd_new' = -nu^T A nu")
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     nu0 = np.zeros(n) if params.get("nu0") is None else np.asarray(params["nu0"], dtype=float).reshape(-1)
     if nu0.shape != (n,) or not np.all(np.isfinite(nu0)):
         raise DesignError(f"nu0 must be {n} finite numbers")
     names = tuple(f"nu_{c}" for c in d.model.coordinate_names)
-    return ControllerProgram("observer", d.model, compiled.target, observer_monitors, observer_storage, design=d,
+    return ControllerProgram("observer", d.model, compiled.target, observer_monitors, design=d,
                              z_names=names, z0=nu0, params={"Kv": Kv, "A": A}, monitors=("Hd", "nu_norm"),
                              description="IDA-PBC with the dirty-derivative observer (Prop. 3)")
 
 
-def _pd_gravity(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    unknown = sorted(set(params) - {"Kp", "Kd", "coordinates"})
-    if unknown:
-        raise DesignError(f"law 'pd-gravity' has no parameter(s) {unknown}; it takes Kp, Kd, coordinates")
-    model = compiled.design.model if hasattr(compiled, "design") else compiled.model
-    target = np.asarray(compiled.target, dtype=float)
+@law("pd-gravity", Param("Kp", "matrix", "k x k (k coordinates)"), Param("Kd", "matrix", "k x k"),
+     Param("coordinates", "names", "1 to m coordinate names", "the first m coordinates"), needs_design=False,
+     storage=pd_gravity_storage, summary="PD with gravity compensation on chosen coordinates (Sec. 7.2.1)")
+def _pd_gravity(basis: Any, params: Mapping[str, Any]) -> ControllerProgram:
+    model = basis.model
+    target = np.asarray(basis.target, dtype=float)
     names = list(model.coordinate_names)
     coords = params.get("coordinates", names[:model.m])
     if isinstance(coords, str) or not all(isinstance(c, str) for c in coords):
@@ -219,23 +220,9 @@ def _pd_gravity(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     for key in ("Kp", "Kd"):
         if key not in params:
             raise DesignError(f"law 'pd-gravity' needs {key} (the thesis gives no PD gains: choose them)")
-    Kp, Kd = _matrix(params["Kp"], k, "Kp"), _matrix(params["Kd"], k, "Kd")
+    Kp, Kd = gain_matrix(params["Kp"], k, "Kp"), gain_matrix(params["Kd"], k, "Kd")
     select = tuple(names.index(c) for c in coords)
-    return ControllerProgram("pd-gravity", model, target, pd_gravity_law, pd_gravity_storage,
+    return ControllerProgram("pd-gravity", model, target, pd_gravity_law,
                              params={"Kp": Kp, "Kd": Kd, "qstar": target}, options={"select": select},
                              dense=("qstar",),
                              description=f"PD with gravity compensation on {', '.join(coords)}")
-
-
-LAWS = {"ida-pbc": _ida, "observer": _observer, "pd-gravity": _pd_gravity}
-
-
-def law_names() -> tuple[str, ...]:
-    return tuple(LAWS)
-
-
-def make_program(law: str, compiled: Any, params: Mapping[str, Any] | None = None) -> ControllerProgram:
-    """The program of ``law`` for a compiled design (its model, target, Kv) and the law's parameters."""
-    if law not in LAWS:
-        raise DesignError(f"unknown controller law {law!r}; the laws are {list(LAWS)}")
-    return LAWS[law](compiled, dict(params or {}))

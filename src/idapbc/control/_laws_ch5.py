@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.control._laws import LAWS, _es_force, _least_squares, _matrix
+from idapbc.control._law_spec import Param, law
+from idapbc.control._laws import KV, _es_force, _least_squares, gain_matrix
 from idapbc.errors import DesignError
 from idapbc.numeric import ControllerProgram, LawContext, LawOutput, Switch, default_storage
 
@@ -71,10 +72,11 @@ def _limits(params: Mapping[str, Any], m: int, law: str) -> tuple[np.ndarray, np
     return lo, hi
 
 
-def _unknown(params: Mapping[str, Any], allowed: set[str], law: str) -> None:
-    unknown = sorted(set(params) - allowed)
-    if unknown:
-        raise DesignError(f"law {law!r} has no parameter(s) {unknown}; it takes {sorted(allowed)}")
+# the parameters of Theorems 3 and 4: the input limits of (5.18) and how Theorem 3's u_J* is applied
+LIMITS = (Param("u_min", "vector_or_number", "m or 1", doc="input limits of (5.18)"),
+          Param("u_max", "vector_or_number", "m or 1", range="> u_min"),
+          Param("delta", "number", "1", 0.0, ">= 0", "width of the smoothed sign (0: exact)"),
+          Param("ju", "str", "\"optimal\" or \"minimal\"", "optimal", doc="u_J* in full or its least part"))
 
 
 def _ju(params: Mapping[str, Any]) -> str:
@@ -136,7 +138,7 @@ def smoothed_uj(y_d: Sequence[Any], b: Sequence[Any], delta: float,
 def _optimum(ctx: LawContext, y: Sequence[sp.Expr], b: Sequence[sp.Expr], delta: float) -> tuple[list[sp.Expr], sp.Expr]:
     """``(u_J*, sigma*)`` of Theorem 3 (exact for ``delta = 0``), as program values."""
     if delta == 0.0:
-        from idapbc.bounds import optimal_ju_expressions  # lazy: bounds sits above control (DESIGN.md layering)
+        from idapbc.bounds import optimal_ju_expressions  # lazy: bounds loads SciPy's optimisers
 
         opt = optimal_ju_expressions(y, b)
         return [ctx.prog.let(e, "uj") for e in opt["u_J"]], ctx.prog.let(opt["sigma"], "sg")
@@ -182,8 +184,8 @@ def theorem3_law(ctx: LawContext) -> LawOutput:
     return LawOutput(u=u, monitors=mons, shared=shared)
 
 
+@law("theorem3", KV, *LIMITS, summary="IDA-PBC with Theorem 3's optimal J_u (5.41)")
 def _theorem3(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    _unknown(params, {"Kv", "u_min", "u_max", "delta", "ju"}, "theorem3")
     d = compiled.design
     m, n = d.model.m, d.model.n
     if m > n:
@@ -192,7 +194,7 @@ def _theorem3(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     if m < 2:
         raise DesignError("Theorem 3 needs m >= 2 inputs (Assumption 4): a 1 x 1 skew J_u is zero")
     lo, hi = _limits(params, m, "theorem3")
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     delta = _delta(params)
     mons = ("Hd", "sigma", "sigma_minus_rho", "lambda", *(f"u_I_{k + 1}" for k in range(m)))
     ju = _ju(params)
@@ -237,7 +239,7 @@ def theorem4_law(ctx: LawContext) -> LawOutput:
     lo, hi = ctx.program.options["lower"], ctx.program.options["upper"]
     delta = float(ctx.program.options["delta"])
     if delta == 0.0 and ctx.program.options["ju"] == "optimal":
-        from idapbc.bounds import kbar_expressions  # lazy: bounds sits above control (DESIGN.md layering)
+        from idapbc.bounds import kbar_expressions  # lazy: bounds loads SciPy's optimisers
 
         k = kbar_expressions(u_A, u_B, y, lo, hi)
         kbar, sigma, rho_p = prog.let(k["kbar"], "kb"), prog.let(k["sigma"], "sg"), prog.let(k["rho_prime"], "rp")
@@ -293,8 +295,8 @@ def assumption5(design: Any, samples: int = 6, seed: int = 0) -> str | None:
     return None
 
 
+@law("theorem4", KV, *LIMITS, summary="Theorem 4: k-bar scaling (5.43)-(5.46) with Theorem 3's J_u")
 def _theorem4(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    _unknown(params, {"Kv", "u_min", "u_max", "delta", "ju"}, "theorem4")
     d = compiled.design
     m, n = d.model.m, d.model.n
     if m > n:
@@ -303,7 +305,7 @@ def _theorem4(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     if why:
         raise DesignError(f"law 'theorem4' rejects the design: {why}")
     lo, hi = _limits(params, m, "theorem4")
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     delta = _delta(params)
     mons = ("Hd", "kbar", "sigma", "rho_prime", *(f"u_plain_{a + 1}" for a in range(m)))
     ju = _ju(params)
@@ -333,14 +335,17 @@ def ida_pbc_tanh_law(ctx: LawContext) -> LawOutput:
 
 
 def _diag_kv(params: Mapping[str, Any], compiled: Any, m: int) -> np.ndarray:
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     if np.any(Kv != np.diag(np.diag(Kv))) or np.any(np.diag(Kv) <= 0):
         raise DesignError(f"tanh damping needs a diagonal Kv > 0 (Hd' = -y^T Kv tanh(y) <= 0), got {Kv.tolist()}")
     return Kv
 
 
+KV_DIAGONAL = Param("Kv", "matrix", "m x m", KV.default, "diagonal > 0", "saturated damping -Kv tanh(G^T Md^-1 p)")
+
+
+@law("ida-pbc-tanh", KV_DIAGONAL, summary="IDA-PBC with saturated damping -Kv tanh(G^T Md^-1 p) (Sec. 7.1.4)")
 def _ida_tanh(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    _unknown(params, {"Kv"}, "ida-pbc-tanh")
     d = compiled.design
     Kv = _diag_kv(params, compiled, d.model.m)
     return ControllerProgram("ida-pbc-tanh", d.model, compiled.target, ida_pbc_tanh_law, design=d, params={"Kv": Kv},
@@ -387,9 +392,14 @@ def _vec(params: Mapping[str, Any], key: str, m: int) -> np.ndarray:
     return arr
 
 
+@law("two-phase", KV_DIAGONAL, Param("coordinates", "names", "m coordinate names", doc="phase 1's PD coordinates"),
+     Param("u0", "vector", "m", "G^+ grad V(q*)"), Param("theta", "vector_or_number", "m or 1", range="> 0"),
+     Param("kp", "vector_or_number", "m or 1", range="> 0"), Param("kd", "vector_or_number", "m or 1", range="> 0"),
+     Param("switch_q", "params", "coordinate = largest |q - q*|", "none"),
+     Param("switch_v", "params", "coordinate = largest |q'|", "none"),
+     Param("H_switch", "positive", "1", range="> 0", doc="switch once Hd < H_switch"),
+     summary="two-phase control (Remark 7): saturated PD, then IDA-PBC with tanh damping")
 def _two_phase(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-    allowed = {"Kv", "coordinates", "u0", "theta", "kp", "kd", "switch_q", "switch_v", "H_switch"}
-    _unknown(params, allowed, "two-phase")
     d = compiled.design
     model = d.model
     m = model.m
@@ -434,6 +444,3 @@ def _two_phase(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
                                      "ellipse": np.array(maxima), "H_switch": [float(params["H_switch"])]},
                              options={"select": select, "ellipse": tuple(spec)}, dense=("qstar", "u0"),
                              description="two-phase control (Remark 7): saturated PD, then IDA-PBC with tanh damping")
-
-
-LAWS.update({"theorem3": _theorem3, "theorem4": _theorem4, "ida-pbc-tanh": _ida_tanh, "two-phase": _two_phase})

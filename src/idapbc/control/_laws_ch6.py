@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.control._laws import LAWS, _damping, _es_force, _least_squares, _matrix, _shaped, ida_pbc_law
+from idapbc.control._law_spec import Param, law
+from idapbc.control._laws import KV, _damping, _es_force, _least_squares, _shaped, gain_matrix, ida_pbc_law
 from idapbc.errors import DesignError
 from idapbc.numeric import ControllerProgram, LawContext, LawOutput, default_storage
 
@@ -49,18 +50,9 @@ __all__ = ["adaptive_mass_law", "adaptive_mb_law", "gravity_free_law", "joint_pd
 
 # ------------------------------------------------------------------------------------------------ helpers
 
-def _check_params(law: str, params: Mapping[str, Any], allowed: Sequence[str]) -> None:
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise DesignError(f"law {law!r} has no parameter(s) {unknown}; it takes {sorted(allowed)}")
-
-
-def _plant_keys(law: str, params: Mapping[str, Any]) -> None:
-    """``m_plant`` / ``b_plant`` were analysis-only law parameters; the storage now reads the plant's own values."""
-    given = sorted(k for k in ("m_plant", "b_plant") if k in params)
-    if given:
-        raise DesignError(f"law {law!r}: {given} are not law parameters: the storage reads the plant's "
-                          f"{'/'.join(k[0] for k in given)} (pass them as plant_params, or plant.params in a scenario)")
+# ``m_plant`` / ``b_plant`` were analysis-only law parameters; the storage now reads the plant's own values
+PLANT_KEYS = {f"{k}_plant": f"the storage reads the plant's {k} (pass it in plant_params, or plant.params in a scenario)"
+              for k in ("m", "b")}
 
 
 def _number(params: Mapping[str, Any], key: str, law: str, default: float | None = None, *, positive: bool = False,
@@ -211,10 +203,13 @@ def _design_split(compiled: Any, law: str) -> tuple[Any, list[sp.Expr], str, np.
     return d, funcs, shape, c, k, fstar
 
 
+@law("adaptive-mass", KV, Param("gamma", "number", "1", range="> 0", doc="adaptation gain"),
+     Param("kappa", "number", "1", range=">= 0", doc="cross term kappa tanh(y - y*) p_y"),
+     Param("m_low", "positive", "1"), Param("m_up", "positive", "1", doc="projection box of m^"),
+     Param("m_hat0", "positive", "1", "the model's m", "in [m_low, m_up]"), storage=adaptive_mass_storage,
+     rejected=PLANT_KEYS, summary="Theorem 5 adaptive mass (6.13)-(6.17)")
 def _adaptive_mass(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "adaptive-mass"
-    _plant_keys(law, params)
-    _check_params(law, params, ("Kv", "gamma", "kappa", "m_low", "m_up", "m_hat0"))
     d, funcs, shape, c, k, fstar = _design_split(compiled, law)
     model = d.model
     _mass_symbol(model, law)  # V must be proportional to the mass parameter m
@@ -225,9 +220,9 @@ def _adaptive_mass(compiled: Any, params: Mapping[str, Any]) -> ControllerProgra
     mh0 = _number(params, "m_hat0", law, m0, positive=True)
     if not lo <= mh0 <= hi:
         raise DesignError(f"law {law!r}: m_hat0 = {mh0} must lie in [m_low, m_up] = [{lo}, {hi}]")
-    Kv = _matrix(params.get("Kv", compiled.Kv), model.m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), model.m, "Kv")
     return ControllerProgram(
-        law, model, compiled.target, adaptive_mass_law, adaptive_mass_storage, design=None, z_names=("m_hat",),
+        law, model, compiled.target, adaptive_mass_law, design=None, z_names=("m_hat",),
         z0=[mh0], z_box=[[lo, hi]],
         params={"Kv": Kv, "cbar": c / m0, "k": k, "fstar": fstar, "gamma": gamma, "kappa": kappa,
                 "qstar": compiled.target},
@@ -254,18 +249,20 @@ def robust_law(ctx: LawContext) -> LawOutput:
     return out
 
 
+@law("robust", KV, Param("K", "matrix", "m x m", range="positive semi-definite, lambda_min(K) >= sup |d|"),
+     Param("eps", "positive", "1", range="> 0", doc="width of the smoothed sign"),
+     summary="robust IDA-PBC (Prop. 5, (6.28))")
 def _robust(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "robust"
-    _check_params(law, params, ("Kv", "K", "eps"))
     d = compiled.design
     m = d.model.m
     if "K" not in params:
         raise DesignError("law 'robust' needs K (lambda_min(K) >= sup_t |d(t)|, (6.28)), e.g. [controller] K = 1.5")
-    K = _matrix(params["K"], m, "K")
+    K = gain_matrix(params["K"], m, "K")
     if np.min(np.linalg.eigvalsh(K)) < 0:
         raise DesignError("K of law 'robust' must be positive semi-definite")
     eps = _number(params, "eps", law, positive=True)
-    Kv = _matrix(params.get("Kv", compiled.Kv), m, "Kv")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), m, "Kv")
     return ControllerProgram(law, d.model, compiled.target, robust_law, design=d,
                              params={"Kv": Kv, "K": K, "eps": eps}, monitors=("yd_sq",), dense=("K",),
                              description=f"robust IDA-PBC (Prop. 5), sign smoothed as tanh(./{eps})")
@@ -350,15 +347,15 @@ def prop7_condition(design: Any) -> dict[str, Any]:
             "curl_at_target": np.array(curl.evalf(), dtype=float).tolist(), "F": F}
 
 
+@law("gravity-free", KV, storage=gravity_free_storage, summary="IDA-PBC with desired gravity compensation (Prop. 7)")
 def _gravity_free(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "gravity-free"
-    _check_params(law, params, ("Kv",))
     d = compiled.design
     model = d.model
     gv = sp.lambdify(list(model.coordinates) + list(model.parameter_symbols), list(model.grad_V), modules="numpy")
     gVs = np.asarray(gv(*compiled.target, *model.param_values()), dtype=float).reshape(-1)
-    Kv = _matrix(params.get("Kv", compiled.Kv), model.m, "Kv")
-    return ControllerProgram(law, model, compiled.target, gravity_free_law, gravity_free_storage, design=d,
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), model.m, "Kv")
+    return ControllerProgram(law, model, compiled.target, gravity_free_law, design=d,
                              z_names=("gravity_integral",), z0=[0.0], params={"Kv": Kv, "gVstar": gVs},
                              dense=("gVstar",), monitors=("Md_min_eig", "Hd") if model.n == 2 else ("Hd",),
                              description="IDA-PBC with desired gravity compensation (Prop. 7)")
@@ -437,9 +434,8 @@ def smc_storage(ctx: LawContext) -> sp.Expr:
 
 
 def _smc(law: str, emit: Any, sliding: tuple[int, ...], kind: str) -> Any:
-    def build(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
-        _check_params(law, params, ("K", "Gamma", "gamma", "eps"))
-        model = compiled.design.model
+    def build(basis: Any, params: Mapping[str, Any]) -> ControllerProgram:
+        model = basis.model
         coords = ("x", "y", "theta") if kind == "planar" else ("x", "y", "z")
         if tuple(model.coordinate_names) != coords or model.m != 2:
             raise DesignError(f"law {law!r} is (7.{'5' if kind == 'planar' else '12'}) for the {kind} two-cable robot "
@@ -447,17 +443,25 @@ def _smc(law: str, emit: Any, sliding: tuple[int, ...], kind: str) -> Any:
         for key in ("K", "Gamma", "gamma"):
             if key not in params:
                 raise DesignError(f"law {law!r} needs {key}")
-        K, Gam = _matrix(params["K"], 2, "K"), _matrix(params["Gamma"], 2, "Gamma")
+        K, Gam = gain_matrix(params["K"], 2, "K"), gain_matrix(params["Gamma"], 2, "Gamma")
         if np.min(np.linalg.eigvalsh(K)) <= 0 or np.min(np.linalg.eigvalsh(Gam)) <= 0:
             raise DesignError(f"K and Gamma of law {law!r} must be positive definite")
         gam = _number(params, "gamma", law, positive=True)
         eps = _number(params, "eps", law, positive=True)
-        return ControllerProgram(law, model, compiled.target, emit, smc_storage,
-                                 params={"K": K, "Gamma": Gam, "gamma": gam, "eps": eps, "qstar": compiled.target},
+        return ControllerProgram(law, model, basis.target, emit,
+                                 params={"K": K, "Gamma": Gam, "gamma": gam, "eps": eps, "qstar": basis.target},
                                  dense=("qstar",), monitors=("s_norm", "kappa"), options={"sliding": sliding},
                                  description=f"sliding mode ({'7.5' if kind == 'planar' else '7.12'}), sign as tanh(s/{eps})")
 
     return build
+
+
+SMC = (Param("K", "matrix", "2 x 2", range="positive definite"), Param("Gamma", "matrix", "2 x 2", range="positive definite"),
+       Param("gamma", "number", "1", range="> 0"), Param("eps", "positive", "1", doc="width of tanh(s/eps)"))
+law("smc-planar", *SMC, needs_design=False, storage=smc_storage,
+    summary="sliding mode (7.5), planar two-cable robot")(_smc("smc-planar", smc_planar_law, (1, 2), "planar"))
+law("smc-spatial", *SMC, needs_design=False, storage=smc_storage,
+    summary="sliding mode (7.12), spatial two-cable robot")(_smc("smc-spatial", smc_spatial_law, (0, 1), "spatial"))
 
 
 # ------------------------------------------------------------------------------------ joint-space PD
@@ -490,10 +494,11 @@ def joint_pd_storage(ctx: LawContext) -> sp.Expr:
             + sp.Rational(1, 2) * sum(e[a] * Kp[a, b] * e[b] for a in range(m) for b in range(m)))
 
 
-def _joint_pd(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
+@law("joint-pd", Param("Kp", "matrix", "m x m"), Param("Kd", "matrix", "m x m"), needs_design=False,
+     storage=joint_pd_storage, summary="PD on the cable lengths with the static tensions at q* as feed-forward")
+def _joint_pd(basis: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "joint-pd"
-    _check_params(law, params, ("Kp", "Kd"))
-    model = compiled.design.model
+    model = basis.model
     lens = model.outputs.get("cable_lengths")
     if lens is None:
         raise DesignError(f"law {law!r} needs cable lengths; model {model.name!r} is not a cable robot")
@@ -501,9 +506,9 @@ def _joint_pd(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
         if key not in params:
             raise DesignError(f"law {law!r} needs {key} (the thesis gives no gains: choose them)")
     m = model.m
-    Kp, Kd = _matrix(params["Kp"], m, "Kp"), _matrix(params["Kd"], m, "Kd")
+    Kp, Kd = gain_matrix(params["Kp"], m, "Kp"), gain_matrix(params["Kd"], m, "Kd")
     args = list(model.coordinates) + list(model.parameter_symbols)
-    qs = np.asarray(compiled.target, dtype=float)
+    qs = np.asarray(basis.target, dtype=float)
     pv = model.param_values()
     lstar = np.asarray(sp.lambdify(args, list(lens), modules="numpy")(*qs, *pv), dtype=float).reshape(-1)
     G = np.asarray(sp.lambdify(args, sp.Matrix(model.G), modules="numpy")(*qs, *pv), dtype=float)
@@ -511,7 +516,7 @@ def _joint_pd(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     uff, *_ = np.linalg.lstsq(G, gV, rcond=None)
     if np.linalg.norm(G @ uff - gV) > 1e-8 * max(1.0, np.linalg.norm(gV)):
         raise DesignError(f"law {law!r}: q* = {qs.tolist()} is not an equilibrium (G u = grad V has no solution)")
-    return ControllerProgram(law, model, compiled.target, joint_pd_law, joint_pd_storage,
+    return ControllerProgram(law, model, basis.target, joint_pd_law,
                              params={"Kp": Kp, "Kd": Kd, "lstar": lstar, "uff": uff}, dense=("lstar", "uff"),
                              description="PD on the cable lengths with the static tensions at q* as feed-forward")
 
@@ -589,12 +594,16 @@ def adaptive_mb_storage(ctx: LawContext) -> sp.Expr:
     return H
 
 
+@law("adaptive-mb", Param("Kv", "matrix", "2 x 2", KV.default), Param("A", "matrix", "3 x 3", 1.0, doc="filter of nu"),
+     Param("k1", "positive", "1"), Param("k2", "positive", "1"), Param("mbar", "positive", "1", doc="beta = m/mbar"),
+     Param("kappa", "number", "1", range=">= 0"), Param("gamma1", "number", "1", range=">= 0 (0: m not adapted)"),
+     Param("gamma2", "number", "1", range=">= 0 (0: b not adapted)"),
+     Param("m_low", "positive", "1", "m/2"), Param("m_up", "positive", "1", "2 m"),
+     Param("b_low", "positive", "1", "0.9 b"), Param("b_up", "positive", "1", "1.1 b"),
+     Param("m_hat0", "positive", "1", "the model's m"), Param("b_hat0", "positive", "1", "the model's b"),
+     storage=adaptive_mb_storage, rejected=PLANT_KEYS, summary="Prop. 4 adaptive m and b (spatial UCDR)")
 def _adaptive_mb(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     law = "adaptive-mb"
-    keys = ("Kv", "A", "k1", "k2", "mbar", "kappa", "gamma1", "gamma2", "m_low", "m_up", "b_low", "b_up", "m_hat0",
-            "b_hat0")
-    _plant_keys(law, params)
-    _check_params(law, params, keys)
     model = compiled.design.model
     if not model.name.startswith("spatial-ucdr") or model.n != 3 or model.m != 2:
         raise DesignError(f"law {law!r} is Prop. 4 for the spatial UCDR; got model {model.name!r}")
@@ -612,11 +621,11 @@ def _adaptive_mb(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
     bh0 = _number(params, "b_hat0", law, b0, positive=True)
     if not (lims["m_low"] <= mh0 <= lims["m_up"] and lims["b_low"] <= bh0 <= lims["b_up"]):
         raise DesignError(f"law {law!r}: the initial estimates must lie in their boxes, got m^ = {mh0}, b^ = {bh0}")
-    A = _matrix(params.get("A", 1.0), 3, "A")
-    Kv = _matrix(params.get("Kv", compiled.Kv), 2, "Kv")
+    A = gain_matrix(params.get("A", 1.0), 3, "A")
+    Kv = gain_matrix(params.get("Kv", compiled.Kv), 2, "Kv")
     inf = np.inf
     return ControllerProgram(
-        law, model, qs, adaptive_mb_law, adaptive_mb_storage, design=None,
+        law, model, qs, adaptive_mb_law, design=None,
         z_names=("nu1", "nu2", "nu3", "m_hat", "b_hat"),
         z0=[0.0, 0.0, 0.0, mh0, bh0],
         z_box=[[-inf, inf]] * 3 + [[lims["m_low"], lims["m_up"]], [lims["b_low"], lims["b_up"]]],
@@ -627,14 +636,3 @@ def _adaptive_mb(compiled: Any, params: Mapping[str, Any]) -> ControllerProgram:
         options={"adapt_m": _number(params, "gamma1", law, nonneg=True) > 0,
                  "adapt_b": _number(params, "gamma2", law, nonneg=True) > 0},
         description="Prop. 4 adaptive m and b (spatial UCDR)")
-
-
-LAWS.update({
-    "adaptive-mass": _adaptive_mass,
-    "adaptive-mb": _adaptive_mb,
-    "robust": _robust,
-    "gravity-free": _gravity_free,
-    "smc-planar": _smc("smc-planar", smc_planar_law, (1, 2), "planar"),
-    "smc-spatial": _smc("smc-spatial", smc_spatial_law, (0, 1), "spatial"),
-    "joint-pd": _joint_pd,
-})

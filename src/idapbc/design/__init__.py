@@ -1,8 +1,9 @@
 """Designs (Md, Vd, J2, Kv), their matching equations and certificates."""
 
 from idapbc.design._benchmarks import benchmark_design, benchmark_variants, pendubot_A4, pendubot_A4_defects
-from idapbc.design._cable_designs import prop6_design, stiffness_6_30, target_from_lengths, theorem1_design
+from idapbc.design._cable_designs import prop6_design, target_from_lengths, theorem1_design
 from idapbc.design._certificate import Certificate, Check, certify
+from idapbc.design._checks import stiffness_6_30
 from idapbc.design._design import Design, as_gain_matrix
 from idapbc.design._j2 import J2_from_alphas, J2Solution, damping_J2, skew_basis, solve_J2
 from idapbc.design._kinetic import KineticResult, Proposition1, check_proposition1, constant_Md_possible, kinetic_procedure, proposition1

@@ -49,14 +49,14 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.design._certificate import Check
+from idapbc.design._check import Check
+from idapbc.design._checks import cable_equilibrium, linearised_prop6
 from idapbc.design._design import Design, compose
 from idapbc.design._potential import potential_shaping, resolve_target
 from idapbc.errors import DesignError
-from idapbc.expr import numpy_function
 from idapbc.model import MechanicalModel, statics
 
-__all__ = ["prop6_design", "stiffness_6_30", "target_from_lengths", "theorem1_design", "uses_projection"]
+__all__ = ["prop6_design", "target_from_lengths", "theorem1_design", "uses_projection"]
 
 
 def uses_projection(model: MechanicalModel) -> bool:
@@ -119,30 +119,8 @@ def theorem1_design(model: MechanicalModel, target: Sequence[float | None] | Non
     return d
 
 
-def stiffness_6_30(design: Design) -> tuple[np.ndarray, np.ndarray]:
-    """``K`` of (6.30) at q* and the linearised closed loop (6.31) (see the module docstring)."""
-    model = design.model
-    st = statics(model)
-    q = np.asarray(design.target, dtype=float)
-    args = list(model.coordinates) + list(model.parameters)
-    pv = model.param_values()
-    # evaluated from Vd by symengine (a symbolic Hessian is not needed for one number)
-    HVd = numpy_function(args, design.Vd, hessian_of=list(model.coordinates))(*q, *pv).reshape(model.n, model.n)
-    G = st.G(q)
-    P = np.eye(model.n) - G @ np.linalg.pinv(G)
-    K = HVd + P @ st.stiffness(q)
-    M = numpy_function(args, model.M)(*q, *pv).reshape(model.n, model.n)
-    Mi = np.linalg.inv(M)
-    D = G @ design.Kv @ G.T
-    n = model.n
-    A = np.block([[np.zeros((n, n)), Mi], [-K, -D @ Mi]])
-    return K, A
-
-
 def _check_6_30(design: Design) -> list[Check]:
     """The equilibrium near q* (Krawczyk on (q, cable forces)) and (6.30)/(6.31) on its enclosure, both proved."""
-    from idapbc.design._checks import cable_equilibrium, linearised_prop6
-
     grad, proof, unknowns = cable_equilibrium(design)
     return [grad, linearised_prop6(design, proof, unknowns)]
 

@@ -31,9 +31,19 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from idapbc.expr import IntervalProgram, UnsupportedExpression, exact, fast_hessian, prove_zero, symmetric_eigen_enclosure
+from idapbc.design._check import Check
+from idapbc.expr import (
+    IntervalProgram,
+    UnsupportedExpression,
+    exact,
+    fast_hessian,
+    numpy_function,
+    prove_zero,
+    symmetric_eigen_enclosure,
+)
+from idapbc.model import statics
 
-__all__ = ["MinimumProof", "hurwitz_enclosure", "linearised_prop6", "cable_equilibrium", "closed_loop_slowest", "exact_parameters", "exact_point", "exact_zero", "kv_check", "md_check",
+__all__ = ["MinimumProof", "stiffness_6_30", "hurwitz_enclosure", "linearised_prop6", "cable_equilibrium", "closed_loop_slowest", "exact_parameters", "exact_point", "exact_zero", "kv_check", "md_check",
            "minimum_checks", "positive_definite_over", "semidefinite_check", "sign_at_target", "tension_enclosure", "strict_minimum", "stationary_point"]
 
 _U = np.finfo(float).eps / 2  # unit roundoff
@@ -302,8 +312,6 @@ def minimum_checks(design: Any) -> tuple[Any, Any, MinimumProof]:
 def strict_minimum(V: sp.Expr, model: Any, target: Sequence[float], label: str, names: tuple[str, str]) -> tuple[Any, Any, MinimumProof]:
     """A strict minimum of ``V`` at (or within a proved distance of) ``target``: the gradient check and the Hessian
     check named ``names``, and the proof."""
-    from idapbc.design._certificate import Check
-
     q = _symbols(model)
     star = "q*" if hasattr(model, "coordinates") else "x*"
     grad = sp.Matrix([sp.diff(V, c) for c in q])
@@ -376,8 +384,6 @@ def cable_equilibrium(design: Any) -> tuple[Any, MinimumProof, list[sp.Symbol]]:
     equations and unknowns), whose Jacobian ``[[Hess V + sum lambda_i Hess l_i, -G], [d/dq dphi, 0]]`` is regular when
     the (6.30) stiffness is.  Returns the ``grad_Vd_zero_at_target`` check, the proof, and the unknowns.
     """
-    from idapbc.design._certificate import Check
-
     model = design.model
     th1 = design.structure["theorem1"]
     funcs, phi, F = th1["functions"], th1["phi"], th1["symbols"]
@@ -414,8 +420,6 @@ def linearised_prop6(design: Any, proof: MinimumProof, unknowns: Sequence[sp.Sym
     :func:`cable_equilibrium` proved is Hurwitz: enclosures over its Krawczyk box of M, G and the lengths' Jacobian,
     and of the stiffness and of ``d phi'/dq`` from the Krawczyk Jacobian, interval inverses, and a Lyapunov
     certificate (:func:`hurwitz_enclosure`) for every matrix of the resulting enclosure."""
-    from idapbc.design._certificate import Check
-
     model = design.model
     n, m = model.n, model.m
     name = "stability_test (6.30)"
@@ -476,8 +480,6 @@ def linearised_prop6(design: Any, proof: MinimumProof, unknowns: Sequence[sp.Sym
 
 def md_check(design: Any) -> Any:
     """``Md_positive_definite``: exactly (constant Md) or by interval branch and bound over the model's domain."""
-    from idapbc.design._certificate import Check
-
     model = design.model
     Md = sp.Matrix(design.Md)
     params = exact_parameters(model)
@@ -613,8 +615,6 @@ def semidefinite_check(R: sp.MatrixBase, model: Any, name: str) -> Any:
     branch and bound."""
     from itertools import combinations
 
-    from idapbc.design._certificate import Check
-
     symbols = _symbols(model)
     params = exact_parameters(model)
     A = sp.Matrix(R).xreplace(params).applyfunc(exact)
@@ -697,8 +697,6 @@ def sign_at_target(expr: sp.Expr, model: Any, target: Sequence[float]) -> tuple[
 
 def kv_check(Kv: np.ndarray) -> Any:
     """``Kv_positive_definite``, exactly (the floats of Kv as rationals)."""
-    from idapbc.design._certificate import Check
-
     A = sp.Matrix(np.asarray(Kv, dtype=float).tolist()).applyfunc(lambda v: sp.Rational(float(v)))
     ok = _exact_definite(A)
     lam = float(np.linalg.eigvalsh(np.asarray(Kv, dtype=float))[0])
@@ -719,8 +717,6 @@ def closed_loop_slowest(design: Any) -> float | None:
     n = model.n
     args = list(model.coordinates) + list(model.parameters)
     if design.structure.get("prop6") is not None:  # Prop. 6: the loop (6.31), whose stiffness includes gravity's
-        from idapbc.design._cable_designs import stiffness_6_30
-
         try:
             eig = np.linalg.eigvals(stiffness_6_30(design)[1])
         except (np.linalg.LinAlgError, ValueError):
@@ -742,3 +738,23 @@ def closed_loop_slowest(design: Any) -> float | None:
     if not np.all(np.isfinite(eig)):
         return None
     return float(np.max(eig.real))
+
+
+def stiffness_6_30(design: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``K`` of (6.30) at q* and the linearised closed loop (6.31) (see the module docstring)."""
+    model = design.model
+    st = statics(model)
+    q = np.asarray(design.target, dtype=float)
+    args = list(model.coordinates) + list(model.parameters)
+    pv = model.param_values()
+    # evaluated from Vd by symengine (a symbolic Hessian is not needed for one number)
+    HVd = numpy_function(args, design.Vd, hessian_of=list(model.coordinates))(*q, *pv).reshape(model.n, model.n)
+    G = st.G(q)
+    P = np.eye(model.n) - G @ np.linalg.pinv(G)
+    K = HVd + P @ st.stiffness(q)
+    M = numpy_function(args, model.M)(*q, *pv).reshape(model.n, model.n)
+    Mi = np.linalg.inv(M)
+    D = G @ design.Kv @ G.T
+    n = model.n
+    A = np.block([[np.zeros((n, n)), Mi], [-K, -D @ Mi]])
+    return K, A

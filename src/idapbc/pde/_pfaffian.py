@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from idapbc.errors import PDEError
 from idapbc.expr import BudgetExceeded, ZeroProof, prove_zero, time_limit
 
 __all__ = ["PfaffianResult", "integrability", "pfaffian_integral"]
@@ -60,8 +61,6 @@ class PfaffianResult:
 
 def _solve_2d(P: sp.Expr, Q: sp.Expr, x1: sp.Symbol, x2: sp.Symbol, budget: float) -> sp.Expr:
     """``U`` with ``U_x1 : U_x2 = P : Q`` (x3 a constant): exact case by integration, else ``dsolve``."""
-    from idapbc.pde._solve import PDEError
-
     if sp.expand(Q) == 0:
         return x1
     if sp.expand(P) == 0:
@@ -100,8 +99,6 @@ def pfaffian_integral(X: Sequence[sp.Expr], variables: Sequence[sp.Symbol], budg
     >>> sp.expand(pfaffian_integral(X, [x, y, t]).integral)
     -2*a*b*cos(theta) + 4*a*x*cos(theta) + 4*a*y*sin(theta) - 2*b*x
     """
-    from idapbc.pde._solve import PDEError
-
     X = [sp.sympify(e) for e in X]
     x1, x2, x3 = variables
     if not integrability(X, variables, budget).proved:

@@ -145,7 +145,7 @@ def law_available(law: str) -> tuple[bool, str]:
     """Whether the scenario loader accepts ``[controller] law = law`` (plain IDA-PBC always), and why not."""
     if law == PLAIN_LAW:
         return True, ""
-    from idapbc.scenarios import validate_config  # reproduce shares the scenarios tier (tests/test_layers.py)
+    from idapbc.scenarios import validate_config  # reproduce sits above scenarios (docs/layers.md)
 
     try:
         validate_config({"controller": {"law": law}}, "reproduce")

@@ -4,8 +4,7 @@ from idapbc.scenarios import (
     _cable_methods,  # noqa: F401,E402  (theorem1, prop6, simulation.legs)
     _pde_method,  # noqa: F401  (registers design method "pde")
 )
-from idapbc.scenarios import _ch5 as _ch5  # noqa: F401  (Chapter 5 laws: keys, quadratic-pd design, expectations)
-from idapbc.scenarios import _ch6 as _ch6  # noqa: F401  (controller.law choices and keys of the Chapter 6/7 laws)
+from idapbc.scenarios import _ch5 as _ch5  # noqa: F401  (Chapter 5 studies: quadratic-pd design, expectations)
 from idapbc.scenarios import _mech as _mech  # noqa: F401  (registers the "catalog" and "kinetic" design methods)
 from idapbc.scenarios._bounds_study import bounds_study, format_bounds, scenario_toml, tune_gain
 from idapbc.scenarios._compare import compare, comparison_row

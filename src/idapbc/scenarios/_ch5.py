@@ -1,8 +1,6 @@
-"""Scenario pieces of the Chapter 5 laws (``theorem3``, ``theorem4``, ``ida-pbc-tanh``, ``two-phase``).
+"""Scenario pieces of the Chapter 5 studies (the laws' ``[controller]`` keys are their declarations in
+``idapbc.control``).
 
-* ``[controller]`` keys: ``u_min``, ``u_max`` (the limits of (5.18) the law is designed for), ``delta``
-  (smoothed sign of Theorem 3, 0 = exact), and the two-phase keys ``u0``, ``theta``, ``kp``, ``kd``,
-  ``switch_q``, ``switch_v`` (tables coordinate = largest |value| at the switch), ``H_switch``.
 * ``[design] method = "quadratic-pd"``: ``Md = M``, ``Vd = (q - q*)^T Kp (q - q*)`` (Sec. 7.2.2, no 1/2), gravity
   compensated by the law (fully actuated models only); ``design.Kp`` a number, diagonal or matrix.  It states
   the Theorem 4 split ``Vdn = 0`` (so (5.44) reduces to (5.43)).
@@ -21,19 +19,16 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc.control import gain_matrix
 from idapbc.design import Design
 from idapbc.errors import ScenarioError
 from idapbc.model import MechanicalModel
-from idapbc.scenarios._config import register_choice, register_keys, register_kind
+from idapbc.scenarios._config import register_keys, register_kind
 from idapbc.scenarios._designs import register_design_method
 
 __all__ = ["check_expectations"]
 
 TOL = 1e-9  # input_min / input_max: a law that sits on a limit (k-bar < 1) touches it up to rounding
-
-for _law in ("theorem3", "theorem4", "ida-pbc-tanh", "two-phase"):
-    register_choice("controller.law", _law)
-
 
 def _pairs(key: str, v: Any) -> dict[str, list[float]]:
     if not isinstance(v, dict):
@@ -47,10 +42,6 @@ def _pairs(key: str, v: Any) -> dict[str, list[float]]:
 
 
 register_kind("pairs", _pairs)
-register_keys("controller", {"u_min": "vector_or_number", "u_max": "vector_or_number", "delta": "number", "ju": "str",
-                             "u0": "vector", "theta": "vector_or_number", "kp": "vector_or_number",
-                             "kd": "vector_or_number", "switch_q": "params", "switch_v": "params",
-                             "H_switch": "positive"})
 register_keys("design", {"Kp": "matrix"})
 register_keys("expected", {"input_min": "vector", "input_max": "vector", "max_abs_input_between": "vector",
                            "stop_reason": "str", "monitor_max": "params", "monitor_min": "params",
@@ -67,9 +58,7 @@ def _quadratic_pd(model: MechanicalModel, section: Mapping[str, Any], source: st
     target = section.get("target")
     if target is None or len(target) != model.n or any(t is None for t in target):
         raise ScenarioError(f"{source}: method = \"quadratic-pd\" needs a full target q* ({model.n} numbers)")
-    from idapbc.control._laws import _matrix
-
-    Kp = _matrix(section.get("Kp", 1.0), model.n, "design.Kp")
+    Kp = gain_matrix(section.get("Kp", 1.0), model.n, "design.Kp")
     if np.min(np.linalg.eigvalsh(Kp)) <= 0:
         raise ScenarioError(f"{source}: design.Kp must be positive definite")
     e = sp.Matrix([c - sp.Float(t, 17) for c, t in zip(model.coordinates, target, strict=True)])

@@ -7,13 +7,15 @@ returns one row of comparable metrics per run (:func:`comparison_row`).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from idapbc.control import law_names, law_spec
 from idapbc.errors import ScenarioError
 from idapbc.scenarios._config import parse_override
-from idapbc.scenarios._scenario import load_scenario
+from idapbc.scenarios._scenario import Scenario, load_scenario
 from idapbc.sim import Trajectory
 
 __all__ = ["compare", "comparison_row"]
@@ -55,13 +57,30 @@ def comparison_row(traj: Trajectory, label: str = "", bounds: Any = None) -> dic
     return row
 
 
+def _own_parameters(sc: Scenario, laws: Sequence[str]) -> Scenario:
+    """``sc`` with the ``[controller]`` keys its law does not declare but one of ``laws`` does left out: in a
+    comparison across laws each run takes its own law's parameters (a key no compared law declares stays, and is
+    reported as unknown by the run's law)."""
+    sec = dict(sc.config.get("controller", {}))
+    own = set(law_spec(sec.get("law", "ida-pbc")).param_names)
+    others = {p.name for law in laws for p in law_spec(law).params} - own
+    dropped = [k for k in sec if k in others]
+    if not dropped:
+        return sc
+    return replace(sc, config={**sc.config, "controller": {k: v for k, v in sec.items() if k not in dropped}},
+                   timings={})
+
+
 def compare(sources: Sequence[str], overrides: Sequence[str] | None = None) -> tuple[list[dict[str, Any]], list[Trajectory]]:
     """Run the scenarios ``sources`` (names or TOML files) and return ``(rows, trajectories)``.
 
     ``overrides`` apply to every run, except ``controller.law=...``: given more than once, each law is a run
     of every source (e.g. one scenario under ``ida-pbc`` and ``observer``).  A comparison is meant on one plant
     (model, its parameters and ``[plant] params``) and one start ``q0``: each row carries them (``plant``,
-    ``q0``) and ``same_plant_and_start`` says whether all runs agree.
+    ``q0``) and ``same_plant_and_start`` says whether all runs agree.  Across laws, each run takes only its own
+    law's ``[controller]`` parameters (from the file or ``--set``): ``--set controller.law=observer --set
+    controller.A=10 --set controller.law=robust --set controller.K=1.5 --set controller.eps=0.01`` gives A to the
+    observer and K, eps to the robust law; a parameter that no compared law takes is an error of every run.
     """
     if not sources:
         raise ScenarioError("compare needs at least one scenario (a built-in name or a .toml file)")
@@ -71,8 +90,17 @@ def compare(sources: Sequence[str], overrides: Sequence[str] | None = None) -> t
     variants = [[*common, law] for law in laws] if len(laws) > 1 else [overrides]
     rows, trajs, starts = [], [], []
     for src in sources:
+        compared = []
+        if len(variants) > 1:  # the laws of this comparison: the file's own and the overridden ones
+            base = load_scenario(src, common or None).config.get("controller", {}).get("law", "ida-pbc")
+            compared = [base, *(str(parse_override(o)[1]) for o in laws)]
+            unknown = [law for law in compared if law not in law_names()]
+            if unknown:
+                raise ScenarioError(f"controller.law: {unknown[0]!r} is not one of {list(law_names())}")
         for over in variants:
             sc = load_scenario(src, over or None)
+            if compared:
+                sc = _own_parameters(sc, compared)
             cfg = sc.config
             model = cfg.get("model", {})
             plant = {**sc.model.params, **cfg.get("plant", {}).get("params", {})}

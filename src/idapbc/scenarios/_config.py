@@ -15,10 +15,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from idapbc._io import MAX_NESTING, nesting_depth
+from idapbc.control import LAWS, law_names
 from idapbc.errors import ScenarioError
 
-__all__ = ["CHOICES", "KIND_CHECKS", "SCHEMA", "apply_overrides", "parse_override", "register_choice", "register_keys",
-           "register_kind", "validate_config"]
+__all__ = ["CHOICES", "KIND_CHECKS", "SCHEMA", "apply_overrides", "choices", "parse_override", "register_choice",
+           "register_keys", "register_kind", "section_keys", "validate_config"]
 
 MAX_OVERRIDE = 100_000  # characters in one --set value
 _NONFINITE_WORD = re.compile(r"(?<![\w.])(?:nan|inf|infinity)(?![\w.])", re.IGNORECASE)
@@ -35,9 +36,9 @@ SCHEMA: dict[str, dict[str, str]] = {
     "simulation": {"q0": "vector", "p0": "vector", "t_final": "positive", "method": "str", "rtol": "positive",
                    "atol": "positive", "samples": "int", "native_method": "str"},
     "disturbance": {"matched": "formulas", "unmatched": "formulas"},
-    # the controller law (idapbc.control.LAWS) and its parameters
-    "controller": {"law": "str", "A": "matrix", "Kv": "matrix", "nu0": "vector", "Kp": "matrix", "Kd": "matrix",
-                   "coordinates": "names"},
+    # the law; its parameters are those the laws declare (idapbc.control.LAWS, see section_keys).  m_plant, b_plant:
+    # accepted only when they repeat the plant's m, b (_scenario.py)
+    "controller": {"law": "str", "m_plant": "positive", "b_plant": "positive"},
     "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive",
                  "Hd_increase_max": "number"},
     # budget: term operations per residual entry of each symbolic proof (counted: the same verdict on every machine);
@@ -60,8 +61,22 @@ CHOICES: dict[str, tuple[str, ...]] = {  # extended by register_choice
     "design.shape": ("lncosh", "quadratic"),
     "simulation.method": ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"),
     "simulation.native_method": ("dopri5", "dop853"),  # the compiled loop's integrator (idapbc.sim._kernel)
-    "controller.law": ("ida-pbc", "observer", "pd-gravity"),  # idapbc.control.LAWS
 }
+
+
+def section_keys(section: str) -> dict[str, str]:
+    """The keys of ``[section]`` and their value kinds; ``[controller]`` adds every parameter the laws declare
+    (:data:`idapbc.control.LAWS`, read now: a law declared after import is included)."""
+    keys = dict(SCHEMA[section])
+    if section == "controller":
+        for spec in LAWS.values():
+            keys.update({p.name: p.kind for p in spec.params})
+    return keys
+
+
+def choices(key: str) -> tuple[str, ...] | None:
+    """The allowed values of a key with a fixed set of choices (``controller.law``: the declared laws)."""
+    return law_names() if key == "controller.law" else CHOICES.get(key)
 
 
 def _is_number(v: Any) -> bool:
@@ -102,9 +117,9 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
     if kind == "str":
         if not isinstance(v, str):
             raise ScenarioError(f"{key}: expected a string, got {show(v)}")
-        choices = CHOICES.get(key)
-        if choices and v not in choices:
-            raise ScenarioError(f"{key}: {show(v)} is not one of {list(choices)}")
+        allowed = choices(key)
+        if allowed and v not in allowed:
+            raise ScenarioError(f"{key}: {show(v)} is not one of {list(allowed)}")
         return v
     if kind == "number":
         return _finite(key, v)
@@ -209,13 +224,14 @@ def validate_config(config: Mapping[str, Any], source: str = "scenario") -> dict
             problems.append(f"{source}: [{section}] must be a table, got {show(body)}")
             continue
         out[section] = {}
+        keys = section_keys(section)
         for key, value in body.items():
             full = f"{section}.{key}"
-            if key not in SCHEMA[section]:
-                problems.append(f"{source}: unknown key {full!r}; [{section}] takes {sorted(SCHEMA[section])}")
+            if key not in keys:
+                problems.append(f"{source}: unknown key {full!r}; [{section}] takes {sorted(keys)}")
                 continue
             try:
-                out[section][key] = _check_value(full, SCHEMA[section][key], value)
+                out[section][key] = _check_value(full, keys[key], value)
             except ScenarioError as exc:
                 problems.extend(f"{source}: {p}" for p in exc.problems)
     if problems:
@@ -278,9 +294,10 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str] | Mappin
         section = path[0]
         if section not in SCHEMA:
             raise ScenarioError(f"--set {full}: unknown table {section!r}; expected one of {sorted(SCHEMA)}")
-        if len(path) < 2 or path[1] not in SCHEMA[section]:
-            raise ScenarioError(f"--set {full}: unknown key; [{section}] takes {sorted(SCHEMA[section])}")
-        kind = SCHEMA[section][path[1]]
+        keys = section_keys(section)
+        if len(path) < 2 or path[1] not in keys:
+            raise ScenarioError(f"--set {full}: unknown key; [{section}] takes {sorted(keys)}")
+        kind = keys[path[1]]
         node = out.setdefault(section, {})
         if len(path) == 2:
             node[path[1]] = value

@@ -16,12 +16,12 @@ import numpy as np
 import sympy as sp
 
 from idapbc._io import parse_toml, read_text, resolve_source
-from idapbc.control import IDAPBCController, InputBounds
+from idapbc.control import IDAPBCController, InputBounds, LawBasis, LawSpec, law_spec
 from idapbc.design import Certificate, Design, certify
 from idapbc.errors import DesignError, ModelError, ScenarioError, check_memory
 from idapbc.expr import DEFAULT_TIME_LIMIT, DEFAULT_WORK, parse_expression
 from idapbc.model import MechanicalModel, get_model, load_model_file
-from idapbc.numeric import CompiledDesign, CompiledModel, compile_design
+from idapbc.numeric import CompiledDesign, CompiledModel, compile_design, compile_model
 from idapbc.scenarios._config import apply_overrides, validate_config
 from idapbc.scenarios._designs import build_design
 from idapbc.scenarios._notebook import scenario_html, scenario_repr
@@ -132,7 +132,23 @@ class Scenario:
             raise ScenarioError([f"model: {p}" for p in exc.problems]) from exc
 
     @cached_property
+    def law(self) -> LawSpec:
+        """The declaration of ``[controller] law`` (default ``"ida-pbc"``)."""
+        try:
+            return law_spec(self._section("controller").get("law", "ida-pbc"))
+        except DesignError as exc:
+            raise ScenarioError([f"controller: {p}" for p in exc.problems]) from exc
+
+    @property
+    def has_design(self) -> bool:
+        """Whether the scenario has a design: always for a law that needs one; for a law that needs none, when
+        ``[design]`` names a method (the design is then built and certified, and reported, but not required)."""
+        return self.law.needs_design or "method" in self._section("design")
+
+    @cached_property
     def design(self) -> Design:
+        if not self.has_design:
+            raise ScenarioError(f"{self.source}: law {self.law.name!r} uses no design and [design] names no method")
         start = time.perf_counter()
         design = build_design(self.model, self._section("design"), self.source)
         self.timings["design_s"] = time.perf_counter() - start
@@ -159,7 +175,8 @@ class Scenario:
                       f"certificate.budget; time guard {opts['time_limit']:g} s, certificate.time_limit) ...",
                       file=sys.stderr, flush=True)
 
-        cert = certify(design, **opts, cache=True, on_start=announce)
+        # a law that needs no design runs whatever the certificate says (it is reported with the run)
+        cert = certify(design, **opts, cache=True, on_start=announce, raise_on_failure=self.law.needs_design)
         self.timings["certify_s"] = time.perf_counter() - start
         return cert
 
@@ -178,8 +195,26 @@ class Scenario:
         return InputBounds.create(m.m, sec.get("lower"), sec.get("upper"), input_kind=m.input_kind, names=m.input_names)
 
     @cached_property
+    def law_basis(self) -> LawBasis:
+        """The model and target a law that needs no design is built on: the design's target when ``[design]`` names
+        a method (not certified for it), else ``[design] target`` (one number per coordinate)."""
+        if self.has_design:
+            target = self.design.target
+        else:
+            target = self._section("design").get("target")
+            n, names = self.model.n, list(self.model.coordinate_names)
+            if target is None or len(target) != n or any(t is None for t in target):
+                raise ScenarioError(f"{self.source}: law {self.law.name!r} needs design.target, {n} numbers {names} "
+                                    f"(no design method: nothing solves a null entry), got {target}")
+        try:
+            return LawBasis(self.model, target)
+        except DesignError as exc:
+            raise ScenarioError(f"{self.source}: {exc.problems[0]}") from exc
+
+    @cached_property
     def controller(self) -> IDAPBCController:
-        """``[controller] law`` (default ``"ida-pbc"``) with its parameters, on the scenario's design."""
+        """``[controller] law`` (default ``"ida-pbc"``) with its parameters, on the scenario's design (or, for a law
+        that needs none, on :attr:`law_basis`)."""
         sec = self._section("controller")
         law = sec.pop("law", "ida-pbc")
         # the adaptive laws' storage reads the plant's m, b (plant.params, else the model's): a controller.m_plant /
@@ -193,7 +228,8 @@ class Scenario:
                     raise ScenarioError(f"controller.{key} = {given} contradicts {where} = {truth.get(name)}: the storage "
                                         f"uses the plant's {name}; drop controller.{key} or set plant.params.{name}")
         try:
-            return IDAPBCController(self.compiled, self.bounds, law=law, params=sec)
+            basis = self.compiled if self.law.needs_design else self.law_basis
+            return IDAPBCController(basis, self.bounds, law=law, params=sec)
         except DesignError as exc:
             raise ScenarioError([f"controller: {p}" for p in exc.problems]) from exc
 
@@ -211,7 +247,7 @@ class Scenario:
                 more = len(exc.problems) - 1
                 raise ScenarioError(f"plant.params {params} do not give a valid plant: {exc.problems[0]}"
                                     + (f" (and {more} more configurations)" if more else "")) from None
-        return self.compiled.model, dict(params)
+        return (self.compiled.model if self.law.needs_design else compile_model(self.model)), dict(params)
 
     @cached_property
     def disturbance_exprs(self) -> tuple[list[sp.Expr] | None, list[sp.Expr] | None]:
@@ -253,6 +289,8 @@ class Scenario:
 
     @cached_property
     def _description(self) -> str:
+        if not self.has_design:
+            return f"none (law {self.law.name!r} uses no design)"
         return self.design.describe()  # SymPy printing: once, not at every run
 
     @property
@@ -287,8 +325,8 @@ class Scenario:
         return self.sim_options.run_kwargs()
 
     @cached_property
-    def _certificate_dict(self) -> dict[str, Any]:
-        return self.certificate.to_dict()
+    def _certificate_dict(self) -> dict[str, Any] | None:
+        return self.certificate.to_dict() if self.has_design else None
 
     def run(self) -> Trajectory:
         """Simulate the scenario; metrics include certificate, target and timings."""
@@ -323,8 +361,10 @@ class Scenario:
         metrics["target"] = [float(v) for v in traj.target]  # the last leg's target when there are legs
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics, traj)
+        design = self.has_design
         meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
-                    constants=self.design.constants, certificate_status=self.certificate.status)
+                    constants=self.design.constants if design else {},
+                    certificate_status=self.certificate.status if design else "none (no design)")
         return traj.replace(metrics=metrics, meta=meta)
 
     def _expectations(self, metrics: Mapping[str, Any], traj: Any = None) -> dict[str, dict[str, Any]]:
