@@ -157,6 +157,7 @@ def law(name: str, *params: Param, needs_design: bool = True, storage: Callable[
 
 
 def law_names() -> tuple[str, ...]:
+    """The declared laws' names, in declaration order (``controller.law``'s choices)."""
     return tuple(LAWS)
 
 
