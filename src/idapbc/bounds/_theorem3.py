@@ -146,12 +146,18 @@ def kbar_scaling(u_A: Sequence[float] | np.ndarray, u_B: Sequence[float] | np.nd
 
     Parameters
     ----------
-    u_A : the unscaled part, ``G^-1 grad V`` (5.43) or ``G^+ (grad V - Md M^-1 grad Vdn)`` (5.44)
-    u_B : the scaled part at ``kbar = 1``: ``-G^-1 (grad Vd + G Kv G^T grad_p Hd)`` (5.43) or
-          ``-G^+ (Md M^-1 grad Vdh + G Kv G^T grad_p Hd)`` (5.44)
-    y_d : ``G^T grad_p Hd``
-    lower, upper : ``u_m``, ``u_M`` (finite)
+    u_A : array_like
+        The unscaled part, ``G^-1 grad V`` (5.43) or ``G^+ (grad V - Md M^-1 grad Vdn)`` (5.44).
+    u_B : array_like
+        The scaled part at ``kbar = 1``: ``-G^-1 (grad Vd + G Kv G^T grad_p Hd)`` (5.43) or
+        ``-G^+ (Md M^-1 grad Vdh + G Kv G^T grad_p Hd)`` (5.44).
+    y_d : array_like
+        ``G^T grad_p Hd``.
+    lower, upper : array_like
+        ``u_m``, ``u_M`` (finite).
 
+    Notes
+    -----
     ``rho = min_i (u_Mi - u_mi)/2``, ``rho' = rho - ||u_A - (u_m + u_M)/2||_inf`` (5.46),
     ``sigma`` = Theorem 3 with ``b = -u_B``, ``kbar = 1`` if ``sigma <= rho'`` else ``rho'/sigma`` (5.45).
 

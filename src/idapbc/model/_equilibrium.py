@@ -120,7 +120,7 @@ class EquilibriumTools:
         return min(found, key=rank)
 
     def nearest(self, q0: Sequence[float]) -> np.ndarray:
-        """The equilibrium nearest to ``q0`` (minimize |q - q0|^2 on the manifold)."""
+        """The equilibrium nearest to ``q0`` (minimize ``|q - q0|^2`` on the manifold)."""
         import itertools
 
         q0 = np.asarray(q0, dtype=float)

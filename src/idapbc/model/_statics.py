@@ -334,7 +334,7 @@ class Statics:
         fixed : values of the coordinates that are neither grid axes nor solved (default 0)
         solve : the ``n - m`` coordinates solved from (3.12) (default: the last ``n - m``)
         lower, upper : tension bounds
-        solved_range : solved coordinates outside this interval (e.g. |theta| >= pi/2) are rejected
+        solved_range : solved coordinates outside this interval (e.g. ``|theta| >= pi/2``) are rejected
         """
         model = self.model
         names = list(model.coordinate_names)

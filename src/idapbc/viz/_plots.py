@@ -361,7 +361,11 @@ def plot_overview(traj: Trajectory, *, model: Any = None, title: str | None = No
     title : str, optional
         Title prefix (default: the scenario's name).
 
-    The figure is returned open (a notebook shows it; ``plt.close(fig)`` or :func:`save_figure` ends it)."""
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Returned open (a notebook shows it; ``plt.close(fig)`` or :func:`save_figure` ends it).
+    """
     model = resolve_model(traj, model)
     su = trajectory_units(traj, model)
     names, values = traj.shown
