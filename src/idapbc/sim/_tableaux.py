@@ -1,6 +1,9 @@
-"""The Runge-Kutta tableaux of the native integrators, copied bit for bit (shortest round-trip reprs) from SciPy
-(``RK45.P`` and ``scipy.integrate._ivp.dop853_coefficients``), so that loading the kernel does not import
-``scipy.integrate`` (0.3-0.5 s of every CLI run); ``tests/test_native_dop853.py`` checks they equal SciPy's."""
+"""The Butcher tableaux of the native integrators (data; the kernel's methods, :mod:`idapbc.sim._kernel`, read them).
+
+Dormand-Prince 5(4) (``RK45_*``: SciPy ``RK45``'s ``A``, ``B``, ``C``, ``E`` as the exact fractions, ``P`` its
+quartic interpolant) and Dormand-Prince 8(5,3) (``scipy.integrate._ivp.dop853_coefficients``), copied bit for bit
+(shortest round-trip reprs) from SciPy so that loading the kernel does not import ``scipy.integrate`` (a noticeable
+part of every CLI run); ``tests/test_native_dop853.py`` checks they equal SciPy's."""
 
 import numpy as np
 
@@ -34,6 +37,15 @@ D = np.array([
     [10.427508642579134, 0.0, 0.0, 0.0, 0.0, 242.28349177525817, 165.20045171727028, -374.5467547226902, -22.113666853125306, 7.733432668472264, -30.674084731089398, -9.332130526430229, 15.697238121770845, -31.139403219565178, -9.35292435884448, 35.81684148639408],
     [19.985053242002433, 0.0, 0.0, 0.0, 0.0, -387.0373087493518, -189.17813819516758, 527.8081592054236, -11.57390253995963, 6.8812326946963, -1.0006050966910838, 0.7777137798053443, -2.778205752353508, -60.19669523126412, 84.32040550667716, 11.99229113618279],
     [-25.69393346270375, 0.0, 0.0, 0.0, 0.0, -154.18974869023643, -231.5293791760455, 357.6391179106141, 93.40532418362432, -37.45832313645163, 104.0996495089623, 29.8402934266605, -43.53345659001114, 96.32455395918828, -39.17726167561544, -149.72683625798564]])
+RK45_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
+                   [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0],
+                   [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0],
+                   [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0],
+                   [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0],
+                   [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0]])
+RK45_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0])
+RK45_C = np.array([0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0])
+RK45_E = np.array([-71.0 / 57600.0, 0.0, 71.0 / 16695.0, -71.0 / 1920.0, 17253.0 / 339200.0, -22.0 / 525.0, 1.0 / 40.0])
 RK45_P = np.array([
     [1.0, -2.8535800653862835, 3.0717434641059005, -1.1270175653862835],
     [0.0, 0.0, 0.0, 0.0],
