@@ -7,18 +7,20 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test lint bench docs clean
 
+# Python 3.11's own pip (>= 23) installs an editable pyproject package: no upgrade step.
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip
 
+# The simulation kernel is not compiled here: the first 'idapbc run' compiles what a single run needs on the
+# other cores while it designs and certifies, and shows the design first (make demo's first result).
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e .
-	@echo "compiling the simulation kernel (numba, once per installation: about 40 s) ..."
-	$(BIN)/idapbc warmup
 	touch $@
 
+# The tests use every kernel function: 'idapbc warmup' compiles them all first, on every core (once).
 $(VENV)/.installed-test: pyproject.toml $(VENV)/.installed
 	$(BIN)/python -m pip install -e ".[test]"
+	$(BIN)/idapbc warmup
 	touch $@
 
 # The docs need only the package and Sphinx (the docs extra, part of the test extra): no kernel compilation.

@@ -20,10 +20,7 @@ LAZY_UPWARD = {
     ("sim/_trajectory.py", "viz"): "Trajectory.plot draws itself with viz on request (DESIGN.md: the one upward import)",
 }
 # circles inside a package not yet broken, and why (each a set of module paths)
-CYCLES_PENDING = {
-    frozenset({"sim/_native.py", "sim/_warmup.py"}): "sim/ is being split (issue 24, items 1-3); the warm-up "
-                                                      "announcer and the loop it warms import each other lazily",
-}
+CYCLES_PENDING: dict[frozenset[str], str] = {}
 
 
 def tiers(text: str) -> dict[str, int]:

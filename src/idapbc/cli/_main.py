@@ -73,7 +73,19 @@ def _fmt_vec(names: Sequence[str], values: Sequence[float]) -> str:
     return ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, values, strict=True))
 
 
+def summary_head(name: str | None, source: str | None, design: str, certificate_text: str) -> str:
+    """The first lines of a run's summary: the scenario, its design and the design's certificate."""
+    return "\n".join([f"scenario {name} ({source})", design, certificate_text])
+
+
 def summary(traj: Trajectory, certificate_text: str) -> str:
+    """A run's readable summary: :func:`summary_head` and :func:`summary_tail`."""
+    return "\n".join([summary_head(traj.meta.get("scenario"), traj.meta.get("source"), traj.meta.get("design", ""),
+                                    certificate_text), summary_tail(traj)])
+
+
+def summary_tail(traj: Trajectory) -> str:
+    """The closed loop's part of a run's summary (after :func:`summary_head`)."""
     m = traj.metrics
     t = m["timings"]
     st = m["settling_time"]
@@ -81,9 +93,6 @@ def summary(traj: Trajectory, certificate_text: str) -> str:
     names, shown = traj.shown
     q = "q" if traj.mechanical else "x"
     lines = [
-        f"scenario {traj.meta.get('scenario')} ({traj.meta.get('source')})",
-        traj.meta.get("design", ""),
-        certificate_text,
         "closed loop:",
         f"  {q}0 = {_fmt_vec(names, traj.meta['q0' if traj.mechanical else 'x0'])}",
         f"  {q}* = {_fmt_vec(names, m['target'])}",
@@ -159,25 +168,39 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = _check_out(args.out)
     # a scenario, or a model with the design 'idapbc design' makes
     scenario = run_target(args.scenario, _scenario_overrides(args), load=load_scenario)
+    if getattr(scenario, "integrator", None) == "numba":
+        from idapbc.sim import start_kernel_warmup
+
+        start_kernel_warmup()  # a first run after an install: the kernel compiles on the other cores meanwhile
+    from idapbc.scenarios import Scenario
+
+    streamed = not args.json and isinstance(scenario, Scenario)
+    if streamed:  # the design and its certificate first, as they come (the closed loop follows)
+        print(summary_head(scenario.name, scenario.source, scenario.description, _certificate_text(scenario)),
+              flush=True)
     _stage(f"{args.scenario}: model, design, certificate, compiled loop, simulation ...")
     start = time.perf_counter()
     traj = scenario.run()
-    written: list[str] = []
+    if not args.json:  # the result before the files: the plots take seconds
+        print(summary_tail(traj) if streamed else summary(traj, _certificate_text(scenario)), flush=True)
     if out is not None:
         _stage(f"{args.scenario}: done in {time.perf_counter() - start:.1f} s; writing the trajectory, report and "
                f"plots to {out} ...")
         traj.save(out / "trajectory.npz")
-        written += ["trajectory.npz", "report.json"]
-        written += [p.name for p in _write_plots(traj, scenario.model, out)]
+        written = ["trajectory.npz", "report.json", *(p.name for p in _write_plots(traj, scenario.model, out))]
         text = dumps(report(traj)).encode()
         atomic_write_bytes(out / "report.json", lambda fh: fh.write(text))
+        if not args.json:
+            print(f"wrote {out}/: {', '.join(written)}")
     if args.json:
         print(dumps(report(traj)))
-    else:
-        print(summary(traj, scenario.certificate.summary()))
-        if out is not None:
-            print(f"wrote {out}/: {', '.join(written)}")
     return run_status(traj)
+
+
+def _certificate_text(scenario: Any) -> str:
+    if getattr(scenario, "has_design", True):
+        return scenario.certificate.summary()
+    return "certificate: none (the law uses no design)"
 
 
 def _write_plots(traj: Trajectory, model: Any, out: Path) -> list[Path]:
@@ -470,11 +493,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_warmup(args: argparse.Namespace) -> int:
     from idapbc.sim import warm_kernel
 
-    info = warm_kernel()
+    if args.jobs is not None and args.jobs < 1:
+        raise IdapbcError(f"--jobs {args.jobs}: give at least 1 worker process (default: the usable cores)")
+    info = warm_kernel(scope=args.scope, jobs=args.jobs)
     if args.json:
         print(dumps(info))
     else:
-        print(f"idapbc: simulation kernel ready ({info['state']} in {info['seconds']:.1f} s)")
+        what = "simulation kernel" if args.scope == "all" else "single-run simulation kernel"
+        print(f"idapbc: {what} ready: {info['functions']} functions, {info['state']} in {info['seconds']:.1f} s")
     return 0
 
 
@@ -505,6 +531,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.set_defaults(func=_cmd_run)
     p_warm = sub.add_parser("warmup", help="compile the simulation kernel now (once per installation; make demo/test do it)")
     p_warm.add_argument("--json", action="store_true", help="print JSON")
+    p_warm.add_argument("--scope", choices=("run", "all"), default="all",
+                        help="run: what one simulation needs (make demo); all: also the batch and lane drivers (default)")
+    p_warm.add_argument("--jobs", type=int, default=None, metavar="N",
+                        help="worker processes that compile at once on a first warm-up (default: the usable cores)")
     p_warm.set_defaults(func=_cmd_warmup)
     add_workspace_parser(sub)
     p_sw = sub.add_parser("sweep", help="run a grid / Monte Carlo sweep of a scenario (in-process or on Dask)")

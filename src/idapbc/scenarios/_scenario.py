@@ -288,7 +288,8 @@ class Scenario:
         return loop
 
     @cached_property
-    def _description(self) -> str:
+    def description(self) -> str:
+        """The design as text (:meth:`~idapbc.design.Design.describe`), or why there is none."""
         if not self.has_design:
             return f"none (law {self.law.name!r} uses no design)"
         return self.design.describe()  # SymPy printing: once, not at every run
@@ -362,7 +363,7 @@ class Scenario:
         metrics["timings"] = timings
         metrics["expectations"] = self._expectations(metrics, traj)
         design = self.has_design
-        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self._description,
+        meta = dict(traj.meta, scenario=self.name, source=self.source, design=self.description,
                     constants=self.design.constants if design else {},
                     certificate_status=self.certificate.status if design else "none (no design)")
         return traj.replace(metrics=metrics, meta=meta)

@@ -10,7 +10,8 @@ from idapbc.sim._ph import simulate_ph
 from idapbc.sim._realism import STOP_REASONS, StopReason
 from idapbc.sim._simulate import simulate
 from idapbc.sim._trajectory import Trajectory, atomic_write_bytes, json_safe
+from idapbc.sim._warmup import start_background as start_kernel_warmup
 from idapbc.sim._warmup import warm_kernel
 
 __all__ = ["BATCH_METHOD", "RUN_METHOD", "default_integrator", "native_method", "realism_options", "METRICS", "STATUS", "BatchResult", "Linearization", "linearize_closed_loop", "NativeLoop", "Trajectory", "atomic_write_bytes", "compile_closed_loop", "compute_metrics", "json_safe",
-           "measured_states", "measurement", "STOP_REASONS", "SimOptions", "StopReason", "settling_time", "simulate", "simulate_batch", "simulate_ph", "warm_kernel"]
+           "measured_states", "measurement", "STOP_REASONS", "SimOptions", "StopReason", "settling_time", "simulate", "simulate_batch", "simulate_ph", "start_kernel_warmup", "warm_kernel"]

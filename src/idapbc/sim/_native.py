@@ -691,9 +691,9 @@ def compile_closed_loop(controller: Controller, *, matched: Sequence[Any] | None
     >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-3
     ('completed', True)
     """
-    from idapbc.sim._warmup import announce_kernel
+    from idapbc.sim._warmup import await_kernel
 
-    announce_kernel()  # a first import after an install compiles the kernel (~40 s): say so on a terminal
+    await_kernel()  # a background first compile (idapbc run starts one) finishes, or an in-process one is announced
     start = time.perf_counter()
     model = controller.program.model
     problems = []

@@ -1,86 +1,356 @@
-"""The one-time compile of the simulation kernel, announced and done ahead of time.
+"""The one-time compile of the simulation kernel, announced and done ahead of time, on every core.
 
-numba compiles :mod:`idapbc.sim._kernel` (the integrators, ``cache=True``) at
-its first import after an install: about 40 s, once per installation, then
-every process loads the machine code from numba's cache in a fraction of a
-second.  :func:`warm_kernel` does it on purpose (``idapbc warmup``, run by the
-Makefile's install step), and :func:`announce_kernel` prints a progress line
-before a first import that will compile, so nobody waits without a word.  A
-stamp file (named by the kernel's source, its path and the numba and Python
-versions) records that this installation's kernel was compiled.
+numba compiles the kernel's functions (``cache=True``) at their first use after an install, then every process
+loads the machine code from numba's cache in a fraction of a second.  :func:`warm_kernel` does it on purpose
+(``idapbc warmup``; the Makefile's install step warms what a single run needs, ``make test`` all of it), and
+:func:`announce_kernel` prints a progress line before a first use that will compile, so nobody waits without a
+word.
+
+The functions form a call graph (a caller's compile types its callees, which numba then loads from the cache).
+:func:`kernel_graph` reads it from the functions' own code; :func:`plan` orders it so that each function is
+compiled after its callees, the longest chain of work first, on ``jobs`` worker processes at once.  A stamp file
+per scope (named by the kernel's sources, their paths and the numba and Python versions) records that this
+installation's functions of that scope were compiled.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
+import io
+import os
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable, Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
 from idapbc._io import atomic_write_bytes, cache_dir
 
-__all__ = ["announce_kernel", "kernel_stamp", "warm_kernel"]
+__all__ = ["SCOPES", "announce_kernel", "await_kernel", "kernel_graph", "kernel_stamp", "plan", "start_background",
+           "warm_kernel"]
 
-_KERNEL = Path(__file__).with_name("_kernel.py")
+_SIM = Path(__file__).parent
+# the entry points of each scope: "run" is what one simulation needs (the single-run driver, its outputs at the
+# samples, the sample metrics and the tension distribution it is handed); "all" is every kernel function
+_RUN_ENTRIES = ("run_one_f", "outputs_at_f", "sample_errors", "make_functions", "distribute")
+SCOPES = ("run", "all")
 
 
-def kernel_stamp() -> Path:
-    """The stamp of this installation's compiled kernel (in :func:`idapbc._io.cache_dir`)."""
+def _kernel_sources() -> list[Path]:
+    return sorted(_SIM.rglob("*.py"))  # the kernel and whatever it is split into: every source of sim/
+
+
+def kernel_stamp(scope: str = "all") -> Path:
+    """The stamp of this installation's compiled kernel functions of ``scope`` (in :func:`idapbc._io.cache_dir`)."""
+    if scope not in SCOPES:
+        raise ValueError(f"scope must be one of {list(SCOPES)}, got {scope!r}")
     try:
         numba = metadata.version("numba")
     except metadata.PackageNotFoundError:  # pragma: no cover - numba is a dependency
         numba = "?"
-    h = hashlib.sha256(b"\x00".join([str(_KERNEL.resolve()).encode(), _KERNEL.read_bytes(), numba.encode(),
-                                     sys.version.encode()]))
-    return cache_dir() / f"idapbc_kernel_{h.hexdigest()[:16]}.ok"
+    parts = [scope.encode(), numba.encode(), sys.version.encode()]
+    for source in _kernel_sources():
+        parts += [str(source.resolve()).encode(), source.read_bytes()]
+    digest = hashlib.sha256(b"\x00".join(parts)).hexdigest()[:16]
+    return cache_dir() / f"idapbc_kernel_{scope}_{digest}.ok"
 
 
 def _loaded() -> bool:
     return "idapbc.sim._kernel" in sys.modules
 
 
-def announce_kernel(stream: TextIO | None = None, force: bool = False) -> bool:
-    """Print a progress line when the kernel is not loaded in this process and not known to be compiled for this
+def _compiled(scope: str) -> bool:
+    return kernel_stamp(scope).is_file() or kernel_stamp("all").is_file()
+
+
+def announce_kernel(stream: TextIO | None = None, force: bool = False, scope: str = "run") -> bool:
+    """Print a progress line when the kernel functions of ``scope`` are not known to be compiled for this
     installation (to a terminal only, unless ``force``); True when it printed."""
     out = sys.stderr if stream is None else stream
-    if _loaded() or kernel_stamp().is_file():
+    if _compiled(scope) or (scope == "run" and _loaded()):
         return False
     if not (force or (hasattr(out, "isatty") and out.isatty())):
         return False
-    print("idapbc: compiling the simulation kernel (numba, once per installation: about 40 s; "
-          "'idapbc warmup' does it ahead of time) ...", file=out, flush=True)
+    what = "the simulation kernel" if scope == "run" else "the batch and lane drivers of the simulation kernel"
+    print(f"idapbc: compiling {what} (numba, once per installation; 'idapbc warmup' does it ahead of time, "
+          "on every core) ...", file=out, flush=True)
     return True
 
 
-def warm_kernel(stream: TextIO | None = None, progress: bool | None = None) -> dict[str, Any]:
-    """Compile (or load from numba's cache) the single-run and batch integrators now; returns what it did.
+# --- the call graph and its schedule ------------------------------------------------------------------------
 
-    ``progress`` (default: when the kernel is not known to be compiled): a progress bar on ``stream``, the
-    function being compiled beside it and the elapsed time refreshed every second (the largest functions take
-    7-8 s each; 38 in all)."""
-    out = sys.stderr if stream is None else stream
-    stamp = kernel_stamp()
-    known = stamp.is_file()
-    was_loaded = _loaded()
-    announce_kernel(out, force=True)
+
+def _key(dispatcher: Any) -> str:
+    fn = dispatcher.py_func
+    return f"{fn.__module__}:{fn.__name__}"
+
+
+def _names(code: Any) -> set[str]:
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if hasattr(const, "co_names"):
+            names |= _names(const)
+    return names
+
+
+def kernel_graph() -> dict[str, tuple[str, ...]]:
+    """Every kernel function (``module:name``, callees first) and the kernel functions its code calls."""
+    from idapbc.sim import _kernel
+
+    declared = {id(d): d for d, _ in _kernel._DECLARED.values()}
+    graph: dict[str, tuple[str, ...]] = {}
+    for d in declared.values():
+        fn = d.py_func
+        callees = []
+        for name in sorted(_names(fn.__code__)):
+            value = fn.__globals__.get(name)
+            if id(value) in declared and value is not d:
+                callees.append(_key(value))
+        graph[_key(d)] = tuple(callees)
+    return graph
+
+
+def _closure(graph: Mapping[str, tuple[str, ...]], roots: Iterable[str]) -> set[str]:
+    seen: set[str] = set()
+    stack = list(roots)
+    while stack:
+        node = stack.pop()
+        if node not in seen:
+            seen.add(node)
+            stack.extend(graph[node])
+    return seen
+
+
+def scope_functions(scope: str) -> list[str]:
+    """The kernel functions of ``scope`` (``module:name``), callees first."""
+    graph = kernel_graph()
+    if scope == "all":
+        return list(graph)
+    roots = [k for k in graph if k.rsplit(":", 1)[1] in _RUN_ENTRIES]
+    keep = _closure(graph, roots)
+    return [k for k in graph if k in keep]
+
+
+def plan(graph: Mapping[str, tuple[str, ...]], cost: Mapping[str, float], done: set[str],
+         running: set[str]) -> list[str]:
+    """The functions ready to compile now (every callee done, not done or running), the one heading the longest
+    remaining chain of ``cost`` first."""
+    chain: dict[str, float] = {}
+
+    def longest(node: str) -> float:  # the cost of node plus its heaviest chain of callers
+        if node not in chain:
+            callers = [c for c, callees in graph.items() if node in callees and c not in done]
+            chain[node] = cost.get(node, 1.0) + max((longest(c) for c in callers), default=0.0)
+        return chain[node]
+
+    ready = [n for n, callees in graph.items()
+             if n not in done and n not in running and all(c in done for c in callees)]
+    return sorted(ready, key=lambda n: (-longest(n), n))
+
+
+def _cost(key: str) -> float:
+    """A compile-time estimate of a kernel function: its source lines (numba's time grows with the code)."""
+    from idapbc.sim import _kernel
+
+    for d, _ in _kernel._DECLARED.values():
+        if _key(d) == key:
+            code = d.py_func.__code__
+            lines = [ln for _, _, ln in code.co_lines() if ln is not None]
+            return float(max(lines) - min(lines) + 1) if lines else 1.0
+    return 1.0
+
+
+def _compile_in_worker(key: str, callees: tuple[str, ...]) -> tuple[str, float]:
+    """Worker process: compile (or load) one kernel function after loading its callees (callees first) from
+    numba's cache.  A callee must be loaded with its declared signature before its caller is typed: otherwise
+    the caller's compile specializes (compiles anew) the callee for its own argument types."""
+    import importlib
+
+    from idapbc.sim import _kernel
+
     start = time.perf_counter()
-    from idapbc.sim import _kernel, _native
+    for name in (*callees, key):
+        module, attr = name.rsplit(":", 1)
+        _kernel.ready(getattr(importlib.import_module(module), attr))
+    return key, time.perf_counter() - start
 
+
+def _tee(*steps: Callable[[str | None], None]) -> Callable[[str | None], None]:
+    def step(name: str | None) -> None:
+        for s in steps:
+            s(name)
+
+    return step
+
+
+def _parallel(keys: list[str], jobs: int, step: Callable[[str | None], None],
+              cancel: threading.Event | None = None) -> None:
+    """Compile ``keys`` (a callee-closed set) in ``jobs`` spawned worker processes, callees before callers."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from multiprocessing import get_context
+
+    full = kernel_graph()
+    graph = {k: tuple(c for c in full[k] if c in keys) for k in keys}
+    cost = {k: _cost(k) for k in keys}
+    done: set[str] = set()
+    futures: dict[Any, str] = {}
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+        while len(done) < len(keys):
+            if cancel is not None and cancel.is_set():
+                for future in futures:
+                    future.cancel()
+                wait(list(futures))
+                return
+            for key in plan(graph, cost, done, set(futures.values()))[: max(0, jobs - len(futures))]:
+                step(key.rsplit(":", 1)[1])
+                below = _closure(graph, graph[key])
+                futures[pool.submit(_compile_in_worker, key, tuple(k for k in keys if k in below))] = key
+            finished, _ = wait(list(futures), timeout=0.5, return_when=FIRST_COMPLETED)
+            for future in finished:
+                done.add(futures.pop(future))
+                future.result()  # a compile error in a worker is raised here
+                step(None)
+
+
+def default_jobs() -> int:
+    """The worker processes of a warm-up: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def warm_kernel(stream: TextIO | None = None, progress: bool | None = None, scope: str = "all",
+                jobs: int | None = None, *, observer: Callable[[str | None], None] | None = None,
+                cancel: threading.Event | None = None) -> dict[str, Any]:
+    """Compile (or load from numba's cache) the kernel functions of ``scope`` now; returns what it did.
+
+    ``scope``: ``"run"`` (what one simulation needs) or ``"all"`` (also the batch and lane drivers).  ``jobs``
+    (default: the usable cores): worker processes that compile at once when the functions are not known to be
+    compiled; with one job, or when they are, this process compiles or loads them itself, callees first.
+    ``progress`` (default: when not known to be compiled): a progress bar on ``stream`` with the function being
+    compiled beside it, refreshed every second (plain lines when ``stream`` is not a terminal).  ``observer``
+    is told each step as the progress is (:func:`start_background`); ``cancel``, once set, stops it after the
+    functions being compiled (nothing half-written: numba writes its cache files whole)."""
+    if scope not in SCOPES:
+        raise ValueError(f"scope must be one of {list(SCOPES)}, got {scope!r}")
+    jobs = default_jobs() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    out = sys.stderr if stream is None else stream
+    stamp = kernel_stamp(scope)
+    known = _compiled(scope)
+    was_loaded = _loaded()
+    announce_kernel(out, force=True, scope=scope)
+    start = time.perf_counter()
+    from idapbc.sim import _kernel
+
+    keys = scope_functions(scope)
     show = (not known and not was_loaded) if progress is None else progress
-    with _Progress(len(_kernel._DECLARED), out, show) as bar:
-        _kernel.ready_all(bar.step)  # every kernel function, callees first (a process later loads only those it calls)
-    _native._entries()
+    parallel = jobs > 1 and not known and not was_loaded
+    with _Progress(len(keys), out, show) as bar:
+        step = bar.step if observer is None else _tee(bar.step, observer)
+        if parallel:
+            _parallel(keys, jobs, step, cancel)
+        else:
+            by_key = {_key(d): d for d, _ in _kernel._DECLARED.values()}
+            for key in keys:
+                if cancel is not None and cancel.is_set():
+                    break
+                step(key.rsplit(":", 1)[1])
+                _kernel.ready(by_key[key])
+                step(None)
+    if cancel is not None and cancel.is_set():
+        return {"kernel": str(_SIM), "scope": scope, "functions": len(keys), "jobs": jobs, "state": "cancelled",
+                "seconds": time.perf_counter() - start, "stamp": str(stamp)}
+    for key in keys:  # this process loads the entry points (from the cache just written), their callees with them
+        module, name = key.rsplit(":", 1)
+        if name in _RUN_ENTRIES or scope == "all":
+            _kernel.ready(getattr(sys.modules[module], name))
     seconds = time.perf_counter() - start
     try:
         atomic_write_bytes(stamp, lambda fh: fh.write(f"compiled {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode()))
     except OSError:
-        pass  # a read-only cache: the next first import announces itself again, nothing worse
+        pass  # a read-only cache: the next first use announces itself again, nothing worse
     state = ("in this process already" if was_loaded else "loaded from numba's cache" if known
-             else "first warm-up of this installation")
-    return {"kernel": str(_KERNEL), "state": state, "seconds": seconds, "stamp": str(stamp)}
+             else f"first warm-up of this installation ({jobs} worker process{'es' if jobs > 1 else ''})"
+             if parallel else "first warm-up of this installation")
+    return {"kernel": str(_SIM), "scope": scope, "functions": len(keys), "jobs": jobs if parallel else 1,
+            "state": state, "seconds": seconds, "stamp": str(stamp)}
+
+
+class _Background:
+    """A warm-up running in a thread of this process (its workers in processes of their own)."""
+
+    def __init__(self, scope: str) -> None:
+        self.scope, self.done, self.total, self.name = scope, 0, len(scope_functions(scope)), ""
+        self.cancel = threading.Event()
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True, name="idapbc-kernel-warmup")
+
+    def _observe(self, name: str | None) -> None:
+        if name is None:
+            self.done += 1
+        else:
+            self.name = name
+
+    def _run(self) -> None:
+        try:
+            warm_kernel(io.StringIO(), progress=False, scope=self.scope, observer=self._observe, cancel=self.cancel)
+        except BaseException as exc:  # noqa: BLE001 - reported by await_kernel, which compiles in-process instead
+            self.error = exc
+
+
+_BACKGROUND: _Background | None = None
+
+
+def start_background(scope: str = "run", jobs: int | None = None) -> bool:
+    """Start compiling the kernel functions of ``scope`` in worker processes now, while this process does other
+    work (``idapbc run`` designs and certifies meanwhile), when they are not known to be compiled and there is
+    more than one core; True when it started.  :func:`await_kernel` waits for it."""
+    global _BACKGROUND
+    if _BACKGROUND is not None or _compiled(scope) or _loaded() or (jobs or default_jobs()) < 2:
+        return False
+    _BACKGROUND = _Background(scope)
+    _BACKGROUND.thread.start()
+    atexit.register(_stop_background)
+    return True
+
+
+def _stop_background() -> None:
+    """At exit: stop a warm-up nobody waited for after the functions being compiled."""
+    if _BACKGROUND is not None and _BACKGROUND.thread.is_alive():
+        _BACKGROUND.cancel.set()
+        _BACKGROUND.thread.join()
+
+
+def await_kernel(stream: TextIO | None = None) -> None:
+    """Before the kernel is used: wait for a background warm-up (a progress bar over its remaining functions on a
+    terminal, one line elsewhere), or announce a compile that is about to happen in this process."""
+    out = sys.stderr if stream is None else stream
+    bg = _BACKGROUND
+    if bg is None or not bg.thread.is_alive():
+        announce_kernel(out)
+        return
+    tty = bool(getattr(out, "isatty", lambda: False)())
+    if not tty:
+        print(f"idapbc: waiting for the simulation kernel's first compile ({bg.done}/{bg.total} functions done, "
+              "once per installation) ...", file=out, flush=True)
+        bg.thread.join()
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=bg.total, initial=bg.done, file=out, desc="idapbc: compiling the simulation kernel (once)",
+              unit="function", bar_format="{desc} {n_fmt}/{total_fmt} functions [{elapsed}]{postfix}") as bar:
+        while bg.thread.is_alive():
+            bg.thread.join(0.5)
+            bar.n = bg.done
+            bar.set_postfix_str(f"compiling {bg.name}" if bg.done < bg.total else "", refresh=True)
+        bar.n = bg.done
+        bar.refresh()
 
 
 class _Progress:
