@@ -17,20 +17,36 @@ is, and 0 when none is (the minimum-norm ``G^+ f``).
 
 The result is continuous in ``(G, f)`` (a tension is fixed exactly when it
 reaches its bound), needs only an ``n x n`` positive definite solve per
-clamp, and is the same algorithm as the compiled closed loop's
-(:func:`idapbc.sim._kernel.distribute`), so both integrators simulate the
-same law.  When no clamp sequence meets the bounds the last solution is
+clamp.  When no clamp sequence meets the bounds the last solution is
 returned and the saturation (5.47) clips it; where ``G`` loses rank the result
 is NaN (a simulation then stops with ``non_finite``).
+
+The algorithm is written twice here, in one module, for two callers:
+
+* :func:`distribute`, on a flat work vector in the generated code's calling
+  convention, is the simulation's: the compiled closed loop's ``dist`` is this
+  function compiled by numba (:mod:`idapbc.sim._kernel._distribution`), and
+  the C export's port (:mod:`idapbc.numeric._export_c`) is held to it bit for
+  bit by ``tests/test_distribution_agree.py``;
+* :func:`distribute_tensions`, with NumPy's linear algebra on ``(G, f)``, is the
+  designs' and certificates' (the constants of Theorem 1 are static tensions).
+  Its sums run in another order (matrix products), so it agrees with
+  :func:`distribute` to rounding, not bit for bit; the designs of the built-in
+  scenarios were made with it, which is why it is not replaced by
+  :func:`distribute` (their constants would move by an ulp, and every number
+  of their runs with them).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["distribute_tensions", "reference_tensions"]
+__all__ = ["distribute", "distribute_footprint", "distribute_tensions", "reference_tensions"]
 
 _PIVOT = 1e-12  # a pivot below this fraction of the largest diagonal entry means the free columns lost rank
+W_MARGIN = 2  # the work vector's entry of the reference's distance from a one-sided bound (idapbc.numeric.W_MARGIN)
 
 
 def reference_tensions(lower: np.ndarray, upper: np.ndarray, margin: float = 1.0) -> np.ndarray:
@@ -41,12 +57,129 @@ def reference_tensions(lower: np.ndarray, upper: np.ndarray, margin: float = 1.0
                     np.where(flo, np.where(flo, lo, 0.0) + margin, np.where(fhi, np.where(fhi, hi, 0.0) - margin, 0.0)))
 
 
+def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):  # noqa: ANN001, ANN201 - numba compiles it as it is
+    """The tension distribution on a work vector (the module docstring's algorithm), the simulation's: compiled
+    by numba as the kernel's ``dist`` (:mod:`idapbc.sim._kernel._distribution`), and plain Python as well (on an
+    array or a list of floats: the same IEEE arithmetic), so it uses only what both accept (scalars, indexing,
+    ``math``).
+
+    ``G`` (n x m) is row-major at ``w[oG:]``, ``f`` at ``w[of:]``, the bounds at ``w[olo:]``, ``w[ohi:]``, the
+    margin at ``w[W_MARGIN]``; the tensions are written to ``w[ouu:ouu + m]``, which holds the base vector
+    (reference, or the bound of a fixed entry) during the iteration; scratch at ``w[os_:]`` (n*n + 2n + 2m
+    entries: L D L^T, y, x, the free flags, the last solution).  Each solve is
+    ``u = base + G_F^T (G_F G_F^T)^-1 (f - G base)`` on the free entries, by an unpivoted L D L^T; a solve that
+    loses rank leaves the last solution in place (all NaN when the first one does).
+    """
+    oA = os_
+    oy = oA + n * n
+    ox = oy + n
+    ofree = ox + n
+    ou = ofree + m
+    margin = w[W_MARGIN]
+    for a in range(m):
+        lo = w[olo + a]
+        hi = w[ohi + a]
+        flo = math.isfinite(lo)
+        fhi = math.isfinite(hi)
+        if flo and fhi:
+            ref = 0.5 * (lo + hi)
+        elif flo:
+            ref = lo + margin
+        elif fhi:
+            ref = hi - margin
+        else:
+            ref = 0.0
+        w[ouu + a] = ref
+        w[ofree + a] = 1.0
+    for it in range(m - n + 1):  # the solve with every entry free, then one per entry fixed at its bound
+        if it > 0:
+            worst = 0.0
+            which = -1
+            for a in range(m):
+                if w[ofree + a] != 0.0:
+                    v = max(w[olo + a] - w[ou + a], w[ou + a] - w[ohi + a])
+                    if v > worst:
+                        worst = v
+                        which = a
+            if which < 0:
+                break
+            if w[olo + which] - w[ou + which] > w[ou + which] - w[ohi + which]:
+                w[ouu + which] = w[olo + which]
+            else:
+                w[ouu + which] = w[ohi + which]
+            w[ofree + which] = 0.0
+        for i in range(n):  # y = f - G base
+            acc = w[of + i]
+            for a in range(m):
+                acc -= w[oG + i * m + a] * w[ouu + a]
+            w[oy + i] = acc
+        scale = 0.0
+        for i in range(n):  # the lower triangle of A = G_F G_F^T
+            for j in range(i + 1):
+                acc = 0.0
+                for a in range(m):
+                    if w[ofree + a] != 0.0:
+                        acc += w[oG + i * m + a] * w[oG + j * m + a]
+                w[oA + i * n + j] = acc
+            scale = max(scale, w[oA + i * n + i])
+        scale = max(scale, 1e-300)
+        ok = True
+        for j in range(n):  # L D L^T in place (L strictly below the diagonal, D on it)
+            d = w[oA + j * n + j]
+            for k in range(j):
+                d -= w[oA + j * n + k] * w[oA + j * n + k] * w[oA + k * n + k]
+            if not d > _PIVOT * scale:
+                ok = False
+                break
+            w[oA + j * n + j] = d
+            for i in range(j + 1, n):
+                acc = w[oA + i * n + j]
+                for k in range(j):
+                    acc -= w[oA + i * n + k] * w[oA + j * n + k] * w[oA + k * n + k]
+                w[oA + i * n + j] = acc / d
+        if not ok:
+            if it == 0:  # G lost rank at this configuration: no tensions produce f (a run stops non-finite)
+                for a in range(m):
+                    w[ouu + a] = math.nan
+                return
+            break
+        for i in range(n):
+            acc = w[oy + i]
+            for k in range(i):
+                acc -= w[oA + i * n + k] * w[oy + k]
+            w[oy + i] = acc
+        for i in range(n - 1, -1, -1):
+            acc = w[oy + i] / w[oA + i * n + i]
+            for k in range(i + 1, n):
+                acc -= w[oA + k * n + i] * w[ox + k]
+            w[ox + i] = acc
+        for a in range(m):
+            v = w[ouu + a]
+            if w[ofree + a] != 0.0:
+                for i in range(n):
+                    v += w[oG + i * m + a] * w[ox + i]
+            w[ou + a] = v
+    for a in range(m):
+        w[ouu + a] = w[ou + a]
+
+
+def distribute_footprint(n: int, m: int, oG: int, of: int, olo: int, ohi: int, ouu: int,
+                         os_: int) -> tuple[list[int], list[int]]:
+    """The entries of ``w`` that :func:`distribute` may read, and those it may write: the lane code copies only
+    these between a lane's entries and the scalar array it calls the function on (tests/test_lanes.py checks
+    both sets against the function)."""
+    scratch = range(os_, os_ + n * n + 2 * n + 2 * m)  # L D L^T, y, x, the free flags, the last solution
+    reads = {W_MARGIN, *range(olo, olo + m), *range(ohi, ohi + m), *range(oG, oG + n * m), *range(of, of + n),
+             *range(ouu, ouu + m), *scratch}
+    return sorted(reads), sorted({*range(ouu, ouu + m), *scratch})
+
+
 def _solve_free(G: np.ndarray, f: np.ndarray, u: np.ndarray, free: np.ndarray) -> np.ndarray | None:
     """``u`` with its free entries replaced by the nearest-to-``u`` solution of ``G u = f`` (None if rank lost)."""
     n = G.shape[0]
     r = f - G @ u
     A = G[:, free] @ G[:, free].T
-    # unrolled L D L^T (no pivoting), the same arithmetic as the compiled kernel
+    # unrolled L D L^T (no pivoting): distribute's algorithm, with NumPy's sums (the same to rounding)
     L = np.eye(n)
     D = np.zeros(n)
     scale = max(float(np.max(np.diag(A))), 1e-300)

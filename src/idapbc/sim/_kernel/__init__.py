@@ -26,7 +26,7 @@ The kernel is split by job, as diffrax splits its solvers; each module imports t
 * :mod:`._events`: terminal events (cable slack, box) and the controller's mode switches;
 * :mod:`._metrics`: the run metrics accumulated along the accepted steps, and the sample metrics;
 * :mod:`._loop`: calls of the generated functions (the law at a point, output samples, the zero-order hold);
-* :mod:`._distribution`: the tension distribution (the algorithm of :mod:`idapbc.model._distribution`);
+* :mod:`._distribution`: the tension distribution, :func:`idapbc.model._distribution.distribute` compiled;
 * the drivers: :mod:`._scalar` (one run, either method), :mod:`._batch` (runs in parallel),
   :mod:`._lanes` (DOP853 batches in lanes, SIMD across runs).
 
