@@ -86,8 +86,8 @@ def test_animate_api_requires_gif(tmp_path):
 def test_errata_unknown_figure_and_no_match(capsys):
     _, err = _run(capsys, ["errata", "--figure", "9.9"])
     assert "errata --figure 9.9: the thesis has no such figure" in err and "7.30" in err
-    out, _ = _run(capsys, ["errata", "--status", "suspected", "--figure", "7.9"], status=0)
-    assert out.startswith("no errata match status suspected and Fig. 7.9")
+    out, _ = _run(capsys, ["errata", "--status", "unverified", "--figure", "7.9"], status=0)
+    assert out.startswith("no errata match status unverified and Fig. 7.9")
     out, _ = _run(capsys, ["errata", "--figure", "7.2", "--json"], status=0)
     assert json.loads(out) == []
     out, _ = _run(capsys, ["errata", "--figure", "Fig. 7.9"], status=0)

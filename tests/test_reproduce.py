@@ -48,7 +48,7 @@ def test_a_failed_study_is_reported_and_the_others_still_run(tmp_path, capsys, m
     code = main(["reproduce", "--out", str(tmp_path), "--json", "--no-progress"])
     out = json.loads(capsys.readouterr().out)
     assert code == 1
-    assert [r["verdict"] for r in out] == ["failed", "reproduced"]
+    assert [r["verdict"] for r in out] == ["failed", "not applicable"]  # Fig. 7.15 is a drawing
     assert "simulation.q0" in out[0]["reason"]
     page = (tmp_path / "report.html").read_text()
     assert 'id="fig-9-9"' in page and "failed" in page and 'id="fig-7-15"' in page
@@ -67,7 +67,7 @@ def test_reproduce_two_studies_writes_a_self_contained_report(tmp_path, capsys):
     # because (5.7) lacks the factor 2 (c_p = 2.83): the verdict says so and cites the erratum.
     assert bb["verdict"] == "differs"
     rows = {c["metric"]: c for c in bb["checks"]}
-    assert rows["max_abs_input"]["ok"] and 9.8 < rows["max_abs_input"]["measured"] < 9.9
+    assert rows["max_abs_requested_input"]["ok"] and 9.8 < rows["max_abs_requested_input"]["measured"] < 9.9
     assert rows["max_p_norm"]["ok"] and rows["c_p_margin_at_0.06"]["ok"]
     assert rows["c_p_at_0.06"]["ok"] is False and rows["c_p_at_0.06"]["erratum"] == "eq-5.7"
     assert 2.8 < rows["c_p_at_0.06"]["measured"] < 2.87
@@ -80,29 +80,36 @@ def test_reproduce_two_studies_writes_a_self_contained_report(tmp_path, capsys):
     assert json.loads((tmp_path / "report.json").read_text())[0]["figure"] == "7.16"
 
 
-def test_cross_study_check_without_its_reference_is_not_checked(tmp_path):
+def test_cross_study_check_without_its_reference_is_inconclusive_never_reproduced(tmp_path):
+    """Fig. 7.8 alone: its two z checks compare with Figs. 7.6/7.7, which are not run.  No check fails, but the study
+    is "inconclusive" (was "reproduced" with zero evaluated checks): the reason names what was not measured and why."""
     (r,) = run_studies(select_studies(["7.8"]), tmp_path, progress=False, animations=False)
     rows = [c for c in r.checks if c["metric"] == "tail_ratio_z"]
     assert rows and all(c["ok"] is None and "not run" in c["verdict"] for c in rows)
-    assert r.verdict == "reproduced" and "not checked" in r.reason
+    assert r.verdict == "inconclusive", (r.verdict, r.reason)
+    assert "not measured" in r.reason and "Fig. 7.6 not run" in r.reason
     assert (tmp_path / "fig-7-8" / "geometry.png").is_file() and not (tmp_path / "fig-7-8" / "animation.gif").exists()
 
 
 def test_errata_are_data_and_printable(capsys):
     ids = [e.id for e in errata.ERRATA]
     assert len(ids) == len(set(ids))
-    assert {e.status for e in errata.ERRATA} == {"confirmed", "suspected"}
+    assert {e.status for e in errata.ERRATA} <= set(errata.STATUSES)
     assert errata.get("eq-5.7").status == "confirmed" and "2 Hd(t0)" in errata.get("eq-5.7").correct
-    assert errata.get("eq-7.12-nu").status == "suspected" and errata.get("eq-7.12-nu").confidence
+    assert errata.get("eq-7.12-nu").status == "confirmed" and errata.get("eq-7.12-nu").confidence
+    assert errata.get("prop4-beta").status == "unverified" and not errata.get("prop4-beta").tests
     with pytest.raises(KeyError, match="no erratum"):
         errata.get("nope")
     figures = {s.figure for s in load_studies()}
     assert all(f in figures for e in errata.ERRATA for f in e.figures)
-    assert main(["errata", "--json", "--status", "suspected"]) == 0
+    assert main(["errata", "--json", "--status", "unverified"]) == 0
     listed = json.loads(capsys.readouterr().out)
-    assert listed and all(e["status"] == "suspected" for e in listed)
+    assert listed and all(e["status"] == "unverified" for e in listed)
     assert main(["errata", "--figure", "7.9"]) == 0
     assert "eq-7.11" in capsys.readouterr().out
+    assert main(["errata", "--figure", "7.3"]) == 0
+    out = capsys.readouterr().out
+    assert "[eq-7.5-sign]" in out and "tests/test_laws_ch6.py::test_planar_sliding_mode_converges_in_the_g_convention" in out
 
 
 def test_metrics_on_a_known_trajectory():
@@ -119,7 +126,11 @@ def test_metrics_on_a_known_trajectory():
                     Hd=np.exp(-t), lengths=np.zeros((101, 0)), target=[3.0, 0.0], coordinate_names=("x", "y"),
                     input_names=("Fx", "Fy"), metrics={"legs": legs, "settling_time": None})
     assert measure("leg1_final_error", tr, {}) == pytest.approx(np.exp(-5.0))
-    assert measure("leg1_settling_time", tr, {}) == 2.0 and measure("leg2_settling_time", tr, {}) is None
+    # measured on the leg's samples (2 % band of |q(t0) - q*|, relative to the leg's start): exp(-t) <= 0.02 from 4.0 s
+    assert measure("leg1_settling_time", tr, {}) == pytest.approx(4.0) and measure("leg2_settling_time", tr, {}) is None
+    from idapbc.reproduce._metrics import measurement
+
+    assert measurement("leg2_settling_time", tr, {}).at_least == pytest.approx(5.0)  # not settled in its 5 s: censored
     tail = (t >= 9.0)
     assert measure("tail_amplitude_x", tr, {}) == pytest.approx(np.max(np.abs(0.5 * np.cos(t[tail]))))
     assert measure("min_input", tr, {}) == -1.0 and measure("min_input_first_1s", tr, {}) == -1.0

@@ -1,13 +1,16 @@
-"""Errata of the thesis as data: what is printed, what is correct, how sure we are.
+"""Errata of the thesis as data: what is printed, what is correct, and the evidence for it.
 
 Each entry is a fact the tool can print (``idapbc errata [--json]``) and cite (the
 Chapter 7 report links a study whose measurement differs from the thesis to the
-entry that explains it).  Status:
+entry that explains it).  Its ``status`` is derived from its ``evidence`` (never set by hand):
 
-* ``confirmed`` -- checked with SymPy (exact residuals) and, where a number is
-  involved, by an independent numeric computation; the code uses the correct form.
-* ``suspected`` -- found by a review of Chapters 5-7, with the reviewer's
-  confidence; not yet verified by this package (do not rely on it blindly).
+* ``confirmed`` -- a test of this package (``tests/<module>.py::<name>``) shows the printed form wrong and the
+  correct form right, or ``REFERENCE.md`` (checked there with SymPy, exact residuals) states it;
+* ``refuted`` -- a test shows the suspected correction wrong (the printed form holds);
+* ``unverified`` -- found by the review of Chapters 5-7 (``CHAPTERS-5-7.md`` Sec. 4), with the reviewer's
+  confidence; no test of this package decides it yet (an evidence item marked ``partial`` covers part of it).
+
+``tests/test_errata_evidence.py`` fails when an evidence test named here does not exist.
 
 Equation and line numbers refer to the thesis (Harandi, *Passivity Based Control of
 3-DOF Underactuated Suspended Cable-Driven Robot*).
@@ -17,8 +20,10 @@ Examples
 >>> from idapbc import errata
 >>> errata.get("eq-7.11").correct
 'a = -m^2 g/(2 k1 k2 k4 y*) (needs |a| < 1: with the thesis gains |y*| > 1.8394)'
->>> all(e.status in ("confirmed", "suspected") for e in errata.ERRATA)
+>>> all(e.status in ("confirmed", "refuted", "unverified") for e in errata.ERRATA)
 True
+>>> errata.get("eq-7.5-sign").status, errata.get("eq-7.5-sign").evidence[0].test
+('confirmed', 'tests/test_laws_ch6.py::test_planar_sliding_mode_converges_in_the_g_convention')
 """
 
 from __future__ import annotations
@@ -27,59 +32,112 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
-__all__ = ["ERRATA", "Erratum", "for_figure", "format_errata", "get", "select", "to_json"]
+__all__ = ["ERRATA", "STATUSES", "Erratum", "Evidence", "for_figure", "format_errata", "get", "select", "to_json"]
+
+STATUSES = ("confirmed", "refuted", "unverified")
+REFERENCE = "REFERENCE.md"
+REVIEW = "CHAPTERS-5-7.md Sec. 4"
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What decides an erratum: a test (``tests/<module>.py::<name>``) or ``REFERENCE.md``, and its ``verdict``
+    (``confirms``, ``refutes``, or ``partial``: confirms part of the correction, decides nothing alone)."""
+
+    test: str
+    verdict: str = "confirms"
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.verdict not in ("confirms", "refutes", "partial"):
+            raise ValueError(f"evidence {self.test}: verdict must be 'confirms', 'refutes' or 'partial'")
+        if self.test != REFERENCE and "::" not in self.test:
+            raise ValueError(f"evidence {self.test!r}: name a test as tests/<module>.py::<name>, or {REFERENCE!r}")
 
 
 @dataclass(frozen=True)
 class Erratum:
-    """One erratum: ``id``, ``where`` (equation, section), ``printed``, ``correct``, ``status``
-    (``confirmed`` / ``suspected``), ``kind`` (``typo``, ``finding``, ``wrong-result``),
-    ``confidence`` (for suspected entries), ``figures`` it explains (``"7.9"``, ...)."""
+    """One erratum: ``id``, ``where`` (equation, section), ``printed``, ``correct``, ``source`` (``REFERENCE.md``,
+    ``CHAPTERS-5-7.md Sec. 4``), ``kind`` (``typo``, ``finding``, ``wrong-result``), ``confidence`` (the reviewer's,
+    for review entries), ``figures`` it explains (``"7.9"``, ...), ``evidence``; ``status`` is derived from it."""
 
     id: str
     where: str
     printed: str
     correct: str
-    status: str = "confirmed"
+    source: str = REFERENCE
     kind: str = "typo"
     confidence: str = ""
     figures: tuple[str, ...] = ()
+    evidence: tuple[Evidence, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.status not in ("confirmed", "suspected"):
-            raise ValueError(f"erratum {self.id}: status must be 'confirmed' or 'suspected', got {self.status!r}")
         if self.kind not in ("typo", "finding", "wrong-result"):
             raise ValueError(f"erratum {self.id}: kind must be 'typo', 'finding' or 'wrong-result', got {self.kind!r}")
+        if self.source not in (REFERENCE, REVIEW):
+            raise ValueError(f"erratum {self.id}: source must be {REFERENCE!r} or {REVIEW!r}")
         object.__setattr__(self, "figures", tuple(self.figures))
+        ev = tuple(self.evidence)
+        if self.source == REFERENCE and not any(e.test == REFERENCE for e in ev):
+            ev = (*ev, Evidence(REFERENCE, "confirms", "checked there with SymPy (exact residuals)"))
+        object.__setattr__(self, "evidence", ev)
+
+    @property
+    def status(self) -> str:
+        """``refuted`` if an evidence item refutes it, ``confirmed`` if one confirms it, else ``unverified``."""
+        verdicts = {e.verdict for e in self.evidence}
+        return "refuted" if "refutes" in verdicts else "confirmed" if "confirms" in verdicts else "unverified"
+
+    @property
+    def tests(self) -> tuple[str, ...]:
+        """The evidence tests (``module::name``)."""
+        return tuple(e.test for e in self.evidence if e.test != REFERENCE)
+
+    def evidence_text(self) -> str:
+        """``confirms: tests/x.py::y; partial: ...`` (empty without evidence)."""
+        return "; ".join(f"{e.verdict}: {e.test}" + (f" ({e.note})" if e.note else "") for e in self.evidence)
 
     def line(self) -> str:
-        """One line of text: where, printed -> correct, status."""
+        """One line of text: where, printed -> correct, status and its evidence."""
         tag = self.status if not self.confidence else f"{self.status}, {self.confidence}"
-        return f"[{self.id}] {self.where}: printed {self.printed!r}; correct: {self.correct} ({tag})"
+        ev = self.evidence_text()
+        return f"[{self.id}] {self.where}: printed {self.printed!r}; correct: {self.correct} ({tag})" + (f" [{ev}]" if ev else "")
+
+    def to_dict(self) -> dict:
+        """The JSON form (the dataclass fields, ``status`` and ``tests``)."""
+        return {**asdict(self), "status": self.status, "tests": list(self.tests)}
 
 
-_C, _S = "confirmed", "suspected"
+def _t(name: str, verdict: str = "confirms", note: str = "") -> Evidence:
+    return Evidence(f"tests/{name}", verdict, note)
+
+
+_S = REVIEW
 
 ERRATA: tuple[Erratum, ...] = (
     # ---- corrections (typos), checked with SymPy
     Erratum("eq-3.8", "(3.8) theta column, and (7.5) which copies it",
             "(-cos th (y - a sin th) + sin th (x - a cos th))/l1, likewise row 2",
             "multiply by a: dl1/dth = a[sin th (x - a cos th) - cos th (y - a sin th)]/l1, "
-            "dl2/dth = a[cos th (y + a sin th) - sin th (x - b + a cos th)]/l2", figures=("7.3",)),
+            "dl2/dth = a[cos th (y + a sin th) - sin th (x - b + a cos th)]/l2", figures=("7.3",),
+            evidence=(_t("test_model.py::test_planar_jacobian_is_corrected_3_8"), _t("test_cable_robots.py::test_planar_ucdr_jacobian_3_8_corrected"))),
     Erratum("eq-3.13", "(3.13)", "annihilates only the mistyped (3.8)",
             "for the true G = -(dl/dq)^T: G_perp = [a G1, a G2, G3] with G1..G3 as printed "
             "(= l1 l2 times the cross product of G's columns); (4.5) already uses this form and holds",
-            figures=("3.2", "7.3")),
+            figures=("3.2", "7.3"),
+            evidence=(_t("test_model.py::test_G_perp_equals_corrected_3_13"),)),
     Erratum("eq-3.27", "(3.27)", "- P_A^T R P_B", "- 2 P_A^T R P_B, i.e. l_i = |P - A_i + R B_i|", figures=("7.13", "7.14")),
     Erratum("eq-3.30", "(3.30)/(3.31) spidercam", "Jacobian used with q = Euler angles; constant M; V = m g y",
             "(3.30) maps (P', omega), not q': dl/dq = Ja(3.30) blockdiag(I, T(Theta)) with omega = T(Theta) Theta'; "
-            "exact rotational kinetic energy; gravity along z: V = m g z", figures=("7.13", "7.14")),
+            "exact rotational kinetic energy; gravity along z: V = m g z", figures=("7.13", "7.14"),
+            evidence=(_t("test_cable_robots.py::test_spidercam_jacobian_is_3_30_times_T"),)),
     Erratum("eq-4.13-pde", "PDE just before (4.13)", "copy of the Md = M case",
             "-m g z = -z dVd/dy + (mbar/m) y dVd/dz (from (2.17); only this form gives (4.13))", figures=("7.7", "7.8")),
     Erratum("sec-4.2-spatial", "Sec. 4.2, spatial robot", "y^2+z^2 = (l1^2+l2^2-2x^2+bx-b^2)/2", "... + 2 b x ...",
             figures=("7.6",)),
     Erratum("eq-4.14", "formula just before (4.14)", "sum gamma_i dMd^-1/dq_i",
-            "sum gamma_i dMd/dq_i, with J2 built on p~ = Md^-1 p", figures=("7.9",)),
+            "sum gamma_i dMd/dq_i, with J2 built on p~ = Md^-1 p", figures=("7.9",),
+            evidence=(_t("test_kinetic.py::test_spatial_md_alphas_7_10_and_det"),)),
     Erratum("eq-4.16", "(4.16), entry (2,1)", "-z 2alpha1 + y(2alpha2 + 3alpha1)", "m(-z 1alpha2 + y(2alpha2 + 3alpha1))",
             figures=("7.9",)),
     Erratum("eq-4.18", "line after (4.18)", "denominator k2 y^2 - k1 z^2", "(k2 y^2 - k1 z^2)/2, giving Md23 = y z / 2 as in (4.19)",
@@ -87,7 +145,8 @@ ERRATA: tuple[Erratum, ...] = (
     Erratum("eq-7.11", "(7.11)", "a = -m^2 g/(2 k1 k4 y*)",
             "a = -m^2 g/(2 k1 k2 k4 y*) (needs |a| < 1: with the thesis gains |y*| > 1.8394)", figures=("7.9",)),
     Erratum("eq-5.7", "(5.7)", "sqrt(Hd(t0)/lambda_min)",
-            "sqrt(2 Hd(t0)/lambda_min) (so for ball and beam c_p = 2.83, c_p~ = 0.63, not 2 and 0.44)", figures=("7.16",)),
+            "sqrt(2 Hd(t0)/lambda_min) (so for ball and beam c_p = 2.83, c_p~ = 0.63, not 2 and 0.44)", figures=("7.16",),
+            evidence=(_t("test_bounds.py::test_ball_beam_theorem2_reproduces_the_reference_values"),)),
     Erratum("eq-5.36", "(5.36)", "strict '> 0'",
             "'>= 0' (when y_d^T b = 0 the optimum is 0); when y_d = 0 any J is optimal and sigma* = |b|_inf",
             figures=("7.20", "7.30")),
@@ -111,7 +170,8 @@ ERRATA: tuple[Erratum, ...] = (
             "cancel it with J2_R = -1/2 (R M^-1 Md - Md M^-1 R)", kind="finding", figures=("7.16",)),
     Erratum("eq-3.32", "(3.32) ARAS theta", "l1 and l2 as printed",
             "l1 and l2 swapped; its fixed root signs are wrong in 22 % of the workspace", kind="finding",
-            figures=("7.22", "7.24", "7.26", "7.28")),
+            figures=("7.22", "7.24", "7.26", "7.28"),
+            evidence=(_t("test_statics.py::test_aras_theta_3_32_recovers_theta"),)),
     Erratum("eq-6.30", "(6.30)", "Vn exists", "on the spidercam Vn does not exist (K is not symmetric): "
             "test eig(K) > 0 with a Hurwitz linearised (6.31)", kind="finding", figures=("7.13",)),
     Erratum("sec-7.2.1-start", "Sec. 7.2.1 start point", "q(0) = (0.73, -1.04, 0) on the manifold; theta* = -0.392",
@@ -124,59 +184,74 @@ ERRATA: tuple[Erratum, ...] = (
             "every equilibrium of the 2-cable spatial point has z* = 0, where the out-of-plane swing is uncontrollable at "
             "first order (PBH): every smooth feedback leaves eigenvalues 0 +- 1.98i (total energy) or 0 +- 1.28i "
             "(potential shaping). z decays only nonlinearly; (7.9)-(7.11) decays it ~25x slower than (7.8) with mbar = 0.1, "
-            "contrary to the text", kind="finding", figures=("7.6", "7.7", "7.8", "7.9")),
+            "contrary to the text", kind="finding", figures=("7.6", "7.7", "7.8", "7.9"),
+            evidence=(_t("test_linearize.py::test_spatial_ucdr_out_of_plane_swing_is_uncontrollable"),)),
     Erratum("acrobot-c", "acrobot with c = (4, 1, 1.5, 3, 1)", "stabilisable by the constant-lambda family",
             "no constant-lambda design exists (needs c5 > c4) and constant Md has no particular solution of (2.17)",
-            kind="finding"),
+            kind="finding",
+            evidence=(_t("test_kinetic.py::test_acrobot_constant_lambda_limits_reported"),)),
     # ---- results that are wrong in substance
     Erratum("A.4-pendubot", "Pendubot, A.4 (k = -1)", "a working total energy shaping design",
             "the kinetic PDE holds, but (4.26) is identically 0 and det Hess Vd(pi, 0) = -c5^2 g^2 / kappa^2 < 0 for every phi: "
             "this Vd never has a minimum (the pendubot scenario uses the constant-lambda design instead)",
-            kind="wrong-result", figures=("7.21",)),
+            kind="wrong-result", figures=("7.21",),
+            evidence=(_t("test_kinetic.py::test_pendubot_A4_rejected_with_reasons"),)),
     Erratum("A.17-food-chain", "Food chain, (A.17)", "a solution of the matching equations",
-            "fails the matching equations; with Rd = I, J1 = 0, f = -1, g = 0 no H_a exists", kind="wrong-result"),
+            "fails the matching equations; with Rd = I, J1 = 0, f = -1, g = 0 no H_a exists", kind="wrong-result",
+            evidence=(_t("test_port_hamiltonian.py::test_food_chain_a17_is_rejected"),)),
     Erratum("B.2-vtol", "VTOL (B.2) as printed", "a solution of (2.17)",
             "fails (2.17) (use the corrected form of eq-B.2; the Chapter 7 ln cosh version is correct)", kind="wrong-result",
             figures=("7.17", "7.18")),
     # ---- suspected (review of Chapters 5-7, section 4), not yet verified here
     Erratum("vtol-G-pinv", "7.1.4 VTOL, G^+ and G^+ Md M^-1", "denominators 1+eps", "1+eps^2 (G^T G = diag(1, 1+eps^2))",
-            status=_S, confidence="certain (algebra)", figures=("7.17", "7.18")),
-    Erratum("vtol-damping", "7.1.4 VTOL damping", "Kv S(G^T p')", "Kv S(G^T p~), p~ = Md^-1 p", status=_S, confidence="high",
+            source=_S, confidence="certain (algebra)", figures=("7.17", "7.18"),
+            evidence=(_t("test_laws_ch5.py::test_vtol_pseudo_inverse_has_1_plus_eps_squared", note="SymPy: (G^T G)^-1 G^T has 1 + eps^2; the printed 1 + eps differs"),)),
+    Erratum("vtol-damping", "7.1.4 VTOL damping", "Kv S(G^T p')", "Kv S(G^T p~), p~ = Md^-1 p", source=_S, confidence="high",
             figures=("7.17", "7.18")),
     Erratum("eq-5.11", "(5.11), (5.8a/b)", "-(grad Vd)^T Md^-1 p; no |M^-1 Md|",
-            "-(grad Vd)^T M^-1 p; (5.8a) lambda_max{M^-1}, (5.8b) x max|M^-1 Md|", status=_S,
-            confidence="high (q' = M^-1 p); no effect when Md = M"),
-    Erratum("eq-5.11-text", "(5.11) text", "'R2 is negative definite'", "positive definite", status=_S, confidence="certain"),
-    Erratum("eq-6.14-sign", "(6.14) mu sign vs (6.16)", "m^' = gamma mu", "m^' = -gamma mu (for m~ = m - m^)", status=_S,
-            confidence="high (Lyapunov algebra + physical direction)", figures=("7.24", "7.25")),
+            "-(grad Vd)^T M^-1 p; (5.8a) lambda_max{M^-1}, (5.8b) x max|M^-1 Md|", source=_S,
+            confidence="high (q' = M^-1 p); no effect when Md = M",
+            evidence=(_t("test_bounds.py::test_kd_derivative_carries_M_inverse_not_Md_inverse", note="Kd' along the loop: residual < 1e-10 with M^-1 p, > 1e-2 with the printed Md^-1 p (ball and beam, Md != M)"),)),
+    Erratum("eq-5.11-text", "(5.11) text", "'R2 is negative definite'", "positive definite", source=_S, confidence="certain"),
+    Erratum("eq-6.14-sign", "(6.14) mu sign vs (6.16)", "m^' = gamma mu", "m^' = -gamma mu (for m~ = m - m^)", source=_S,
+            confidence="high (Lyapunov algebra + physical direction)", figures=("7.24", "7.25"),
+            evidence=(_t("test_laws_ch6.py::test_printed_adaptation_sign_moves_the_estimate_away", note="the printed sign drives m^ to its bound m_up = 2.4, away from the plant's 1.76"),)),
     Erratum("eq-6.15", "(6.15) first entry", "(1 + tanh^2 f_i*), no c_i, '/m_up' outside sqrt",
-            "(1 - tanh^2 f_i*), weighted by c_i: kappa^2 < sum c_i[(1 - tanh^2)(d_y f)^2 + tanh d_y^2 f]", status=_S,
-            confidence="high (second derivative of ln cosh)", figures=("7.24", "7.25")),
+            "(1 - tanh^2 f_i*), weighted by c_i: kappa^2 < sum c_i[(1 - tanh^2)(d_y f)^2 + tanh d_y^2 f]", source=_S,
+            confidence="high (second derivative of ln cosh)", figures=("7.24", "7.25"),
+            evidence=(_t("test_laws_ch6.py::test_second_derivative_of_ln_cosh_in_6_15", "partial", "SymPy: the second derivative of ln cosh carries 1 - tanh^2, not 1 + tanh^2; the c_i weight and m_up are not tested"),)),
     Erratum("eq-6.19", "(6.19) law", "grad V^ - grad Vd^ with grad Vd^ = grad phi^", "-G^+ Md M^-1 grad phi^ (else 2 m^ g at q*)",
-            status=_S, confidence="medium-high", figures=("7.12",)),
+            source=_S, confidence="medium-high", figures=("7.12",),
+            evidence=(_t("test_laws_ch6.py::test_adaptive_mb_compensates_gravity_once_and_the_printed_sign_diverges", "partial", "the corrected law holds m g at q* (G u = (0, m g, 0)); the printed form is not run"),)),
     Erratum("eq-6.21", "(6.21) mu", "-(y', beta z').(..., 2ck2 beta z T)", "opposite sign, 2ck2 z T (beta, not beta^2)",
-            status=_S, confidence="medium (depends on the (6.19) fix)", figures=("7.12",)),
-    Erratum("eq-7.12-nu", "(7.12)", "nu = Gamma(X - X*)", "nu = -Gamma(X - X*) (as in (7.5))", status=_S,
-            confidence="high (stability of s = 0)", figures=("7.10",)),
+            source=_S, confidence="medium (depends on the (6.19) fix)", figures=("7.12",),
+            evidence=(_t("test_laws_ch6.py::test_adaptive_mb_compensates_gravity_once_and_the_printed_sign_diverges", note="the printed sign of mu drives m^ to its bound and the mass 0.3 m above y*"),)),
+    Erratum("eq-7.12-nu", "(7.12)", "nu = Gamma(X - X*)", "nu = -Gamma(X - X*) (as in (7.5))", source=_S,
+            confidence="high (stability of s = 0)", figures=("7.10",),
+            evidence=(_t("test_laws_ch6.py::test_spatial_sliding_mode_printed_surface_is_unstable", note="nu = +Gamma(X - X*) diverges 10x in 3 s"), _t("test_laws_ch6.py::test_spatial_sliding_mode_with_the_corrected_surface", note="nu = -Gamma(X - X*) converges"))),
     Erratum("eq-7.5-sign", "(7.5), (7.12) sign convention", "u = Ja^{-T}(...)", "tensions u = -(printed) for F = -Ja^T u (3.9)",
-            status=_S, confidence="high (static tensions come out negative otherwise)", figures=("7.3", "7.10")),
-    Erratum("eq-7.5-kappa", "(7.5) kappa", "G1/G3", "a G1/G3 (follows from the G_perp correction eq-3.13)", status=_S,
-            confidence="high", figures=("7.3",)),
-    Erratum("eq-7.5-s", "(7.5) s", "X'' + Gamma X'", "X'' + Gamma X~'", status=_S, confidence="high", figures=("7.3",)),
+            source=_S, confidence="high (static tensions come out negative otherwise)", figures=("7.3", "7.10"),
+            evidence=(_t("test_laws_ch6.py::test_planar_sliding_mode_converges_in_the_g_convention", note="at rest at q* the corrected law gives the positive static tensions; the printed convention their negatives (u = -T)"),)),
+    Erratum("eq-7.5-kappa", "(7.5) kappa", "G1/G3", "a G1/G3 (follows from the G_perp correction eq-3.13)", source=_S,
+            confidence="high", figures=("7.3",),
+            evidence=(_t("test_laws_ch6.py::test_planar_sliding_mode_kappa_has_the_factor_a", note="f = g_theta [g_x; g_y]^-1 e1 = -a G1/G3 at random points"),)),
+    Erratum("eq-7.5-s", "(7.5) s", "X'' + Gamma X'", "X'' + Gamma X~'", source=_S, confidence="high", figures=("7.3",),
+            evidence=(_t("test_laws_ch6.py::test_planar_sliding_surface_needs_the_error", note="the printed s = X'' + Gamma X' drives (y, theta) away from q*"),)),
     Erratum("sec-7.1.1-refs", "Sec. 7.1.1 text", "'Fig. 6.4', 'gains of (7.4)', 'Fig. 7.4 shows Prop. 6', 'Proposition 7.5'",
-            "Fig. 7.3, (7.5), Fig. 7.4 = Prop. 3, Prop. 6; Fig. 7.5 caption '(7.3)' should be (7.6)", status=_S,
+            "Fig. 7.3, (7.5), Fig. 7.4 = Prop. 3, Prop. 6; Fig. 7.5 caption '(7.3)' should be (7.6)", source=_S,
             confidence="certain", figures=("7.3", "7.4", "7.5")),
     Erratum("B.1", "B.1", "phi1 = b1, phi2 = -b1^2; (B.5) a sum of three powers",
-            "det Md^-1 = a1 a - b1^2 -> phi1 = a1; (4.40) gives a product of powers of cos q2, (cos q2 -+ 4/3)", status=_S,
+            "det Md^-1 = a1 a - b1^2 -> phi1 = a1; (4.40) gives a product of powers of cos q2, (cos q2 -+ 4/3)", source=_S,
             confidence="high"),
-    Erratum("prop4-beta", "Prop. 4, beta (L1938)", "'beta := m/m_ = m^/m^'", "beta = m/mbar (known constant ratio)", status=_S,
+    Erratum("prop4-beta", "Prop. 4, beta (L1938)", "'beta := m/m_ = m^/m^'", "beta = m/mbar (known constant ratio)", source=_S,
             confidence="medium (reading of a garbled line)", figures=("7.12",)),
     Erratum("eq-6.23-kappa", "(6.23) / (6.15) vs the study's kappa = 0.05", "kappa = 0.05 satisfies the conditions",
             "the printed conditions are violated by kappa = 0.05 with sigma = 0.005 (entry ~ sigma/m_up ~ 2.3e-3); "
-            "sufficient conditions only", status=_S, confidence="certain (arithmetic)", figures=("7.12",)),
+            "sufficient conditions only", source=_S, confidence="certain (arithmetic)", figures=("7.12",),
+            evidence=(_t("test_laws_ch6.py::test_adaptive_mb_storage_is_non_increasing_where_the_proof_holds", note="with kappa = 0 the storage (6.25) never rises; with the study's kappa = 0.05, which violates (6.23), it rises in the transient"),)),
     Erratum("spidercrane-md", "SpiderCrane (7.1.4) Md22 / Vd", "k1 l3 cos^2 th + k3; (1 - cos th) in the x argument",
             "unverified; the pair fails (2.17) for every model variant tried (the package substitutes its B.3 design)",
-            status=_S, confidence="low (needs [131])", figures=("7.19", "7.20")),
+            source=_S, confidence="low (needs [131])", figures=("7.19", "7.20")),
 )
 
 _BY_ID = {e.id: e for e in ERRATA}
@@ -203,18 +278,22 @@ def for_figure(figure: str) -> list[Erratum]:
 
 
 def to_json(entries: Sequence[Erratum] | None = None) -> str:
-    """``entries`` (default: all) as a JSON list of objects."""
-    return json.dumps([asdict(e) for e in (ERRATA if entries is None else entries)], indent=2)
+    """``entries`` (default: all) as a JSON list of objects (with ``status`` and ``tests``)."""
+    return json.dumps([e.to_dict() for e in (ERRATA if entries is None else entries)], indent=2)
+
+
+_TITLES = {"confirmed": "confirmed (a test of this package, or REFERENCE.md's SymPy check; the code uses the correct form)",
+           "refuted": "refuted (a test shows the suspected correction wrong)",
+           "unverified": "unverified (review of Chapters 5-7; no test of this package decides it yet)"}
 
 
 def format_errata(entries: Sequence[Erratum] | None = None) -> str:
     """``entries`` (default: all) as text, grouped by status."""
     entries = list(ERRATA if entries is None else entries)
     out: list[str] = []
-    for status, title in (("confirmed", "confirmed (checked with SymPy / numerically; the code uses the correct form)"),
-                          ("suspected", "suspected (review of Chapters 5-7; not yet verified by this package)")):
+    for status in STATUSES:
         group = [e for e in entries if e.status == status]
         if group:
-            out.append(f"{title}: {len(group)}")
+            out.append(f"{_TITLES[status]}: {len(group)}")
             out.extend("  " + e.line() for e in group)
     return "\n".join(out)

@@ -617,8 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_certificate_options(p_rep)
     p_rep.set_defaults(func=_cmd_reproduce)
-    p_er = sub.add_parser("errata", help="the thesis's errata (confirmed and suspected) as data")
-    p_er.add_argument("--status", choices=["confirmed", "suspected"], help="only entries with this status")
+    p_er = sub.add_parser("errata", help="the thesis's errata (confirmed, refuted, unverified: by their evidence) as data")
+    p_er.add_argument("--status", choices=["confirmed", "refuted", "unverified"],
+                      help="only entries with this status (derived from the evidence: a test, or REFERENCE.md)")
     p_er.add_argument("--figure", metavar="7.N", help="only entries that bear on this thesis figure")
     p_er.add_argument("--json", action="store_true", help="print a JSON list")
     p_er.set_defaults(func=_cmd_errata)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from idapbc._io import atomic_write_bytes
-from idapbc.reproduce._run import VERDICTS, StudyResult, _errata_of, _fmt
+from idapbc.reproduce._run import SUMMARY_VERDICTS, VERDICTS, StudyResult, _errata_of, _fmt, _measured_text
 
 __all__ = ["write_report"]
 
@@ -24,6 +24,7 @@ table { border-collapse: collapse; margin: .6em 0; font-size: .9em; }
 th, td { border: 1px solid #ccc; padding: .25em .5em; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; }
 .v-reproduced { background: #e3f4e1; } .v-differs { background: #fff1cc; } .v-not-reproduced { background: #eee; }
+.v-inconclusive { background: #e4ecf7; } .v-not-applicable { background: #f4f4f4; color: #555; }
 .v-failed { background: #f8d3d3; } .ok { color: #1a7f37; } .bad { color: #b3261e; font-weight: bold; }
 .chosen { color: #8a5a00; } figure { display: inline-block; margin: .4em; } figure img { max-width: 100%; }
 figcaption { font-size: .8em; color: #555; } pre { background: #f7f7f7; padding: .5em; font-size: .8em; overflow-x: auto; }
@@ -64,31 +65,44 @@ def _section(r: StudyResult) -> str:
     if s.notes:
         out.append(f"<p><b>Note:</b> {_e(s.notes)}</p>")
     if r.checks:
-        out.append("<table><tr><th>thesis states</th><th>check</th><th>measured</th><th>verdict</th></tr>")
+        out.append("<table><tr><th>thesis states</th><th>check</th><th>source of the expected value</th><th>measured</th>"
+                   "<th>verdict</th></tr>")
         for c in r.checks:
             cls = "ok" if c["ok"] else "bad" if c["ok"] is False else ""
             extra = ""
+            if c.get("unmeasured"):
+                extra += f"<br><small>{_e(c['unmeasured'])}</small>"
             if c.get("why"):
                 extra += f"<br><small>{_e(c['why'])}</small>"
             if c.get("erratum"):
                 extra += f'<br><small>erratum <a href="#erratum-{_e(c["erratum"])}">{_e(c["erratum"])}</a></small>'
             ref = f" (Fig. reference: {_fmt(c.get('reference'))})" if "reference" in c else ""
+            shown = _measured_text(c)
             out.append(f"<tr><td>{_e(c['text'])}</td><td><code>{_e(c['thesis'])}</code></td>"
-                       f"<td>{_e(_fmt(c['measured']))}{_e(ref)}</td><td class=\"{cls}\">{_e(c['verdict'])}{extra}</td></tr>")
+                       f"<td><small>{_e(c.get('source') or '-')}</small></td>"
+                       f"<td>{_e(shown)}{_e(ref)}</td><td class=\"{cls}\">{_e(c['verdict'])}{extra}</td></tr>")
         out.append("</table>")
     elif s.checks:
         out.append("<p>Checks (not run): " + "; ".join(_e(f"{c.text} [{c.metric} {c.op} {c.value if c.ref is None else 'Fig. ' + c.ref}]")
                                                        for c in s.checks) + "</p>")
     if r.expectations:
-        exp = ", ".join(f"{k} {v.get('limit')}: {'ok' if v.get('ok') else 'NOT MET'}" for k, v in r.expectations.items())
-        out.append(f"<p><small>Scenario expectations ([expected]): {_e(exp)}</small></p>")
+        out.append("<details><summary>The scenario's own <code>[expected]</code> values</summary><table><tr><th>key</th>"
+                   "<th>limit</th><th>measured</th><th>source</th><th>result</th></tr>")
+        for k, v in r.expectations.items():
+            out.append(f"<tr><td><code>{_e(k)}</code></td><td>{_e(_fmt(v.get('limit')))}</td><td>{_e(_fmt(v.get('value')))}</td>"
+                       f"<td><small>{_e(v.get('source') or 'no source recorded')}</small></td>"
+                       f"<td class=\"{'ok' if v.get('ok') else 'bad'}\">{'ok' if v.get('ok') else 'NOT MET'}</td></tr>")
+        out.append("</table></details>")
     if r.parameters:
         out.append("<details open><summary>Parameters used (<span class=\"chosen\">orange: not given by the thesis, "
                    "chosen here</span>)</summary><table><tr><th>key</th><th>value</th><th>source</th></tr>")
         for p in r.parameters:
             cls = "" if p["given"] else ' class="chosen"'
+            src = "thesis / scenario" if p["given"] else "not in the thesis"
+            if p.get("origin") and p["origin"] != "scenario":
+                src += f" ({p['origin']})"
             out.append(f"<tr{cls}><td><code>{_e(p['key'])}</code></td><td><code>{_e(p['value'])}</code></td>"
-                       f"<td>{'thesis / scenario' if p['given'] else 'not in the thesis'}</td></tr>")
+                       f"<td>{_e(src)}</td></tr>")
         out.append("</table></details>")
     free = [g for g in s.not_given if " " in g or "(" in g]
     if free:
@@ -99,7 +113,8 @@ def _section(r: StudyResult) -> str:
     if errs:
         out.append("<p><b>Errata bearing on this figure:</b></p><ul>")
         for e in errs:
-            out.append(f'<li><a href="#erratum-{_e(e.id)}">{_e(e.id)}</a> ({_e(e.status)}): {_e(e.where)} &mdash; {_e(e.correct)}</li>')
+            out.append(f'<li><a href="#erratum-{_e(e.id)}">{_e(e.id)}</a> ({_e(e.status)}): {_e(e.where)} &mdash; {_e(e.correct)}'
+                       + (f"<br><small>evidence: {_e(e.evidence_text())}</small>" if e.evidence else "") + "</li>")
         out.append("</ul>")
     if r.certificate:
         out.append(f"<details><summary>Certificate of the design</summary><pre>{_e(r.certificate)}</pre></details>")
@@ -114,6 +129,8 @@ def write_report(results: Sequence[StudyResult], path: str | Path, *, total_seco
     from idapbc import errata
 
     counts = Counter(r.verdict for r in results)
+    shown = [v for v in VERDICTS if v in SUMMARY_VERDICTS or counts.get(v)]  # the four always, the others when present
+    tally = ", ".join(f"{counts.get(v, 0)} {v}" for v in shown)
     head = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
             '<meta name="viewport" content="width=device-width, initial-scale=1">',
             "<title>idapbc: reproduction of Chapter 7</title>", f"<style>{_CSS}</style></head><body>",
@@ -121,7 +138,7 @@ def write_report(results: Sequence[StudyResult], path: str | Path, *, total_seco
             f"<p>Generated {_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))} on {_e(platform.node() or 'this machine')}, "
             f"Python {_e(platform.python_version())}; {len(results)} studies"
             + (f", {total_seconds:.1f} s in total" if total_seconds is not None else "") + ". "
-            + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS) + ".</p>",
+            + f'<span id="verdict-counts">{_e(tally)}</span>.</p>',
             "<p>Every number below was measured by this run; the thesis's statements are quoted from its text, with the "
             "corrections of the errata applied where they change a number.</p>",
             "<h2 id=\"summary\">Summary</h2><table><tr><th>figure</th><th>caption</th><th>scenario</th><th>verdict</th>"
@@ -133,9 +150,10 @@ def write_report(results: Sequence[StudyResult], path: str | Path, *, total_seco
                     f"<td>{r.seconds:.2f}</td></tr>")
     head.append("</table>")
     body = [_section(r) for r in results]
-    close = ['<h2 id="closing">Closing note</h2><p>Verdicts: ' + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS) + ".</p>"]
-    for verdict, title in (("differs", "Figures that differ from the thesis, and why"), ("failed", "Studies that failed"),
-                           ("not reproduced", "Figures not reproduced, and why")):
+    close = ['<h2 id="closing">Closing note</h2><p>Verdicts: ' + _e(tally) + ".</p>"]
+    for verdict, title in (("differs", "Figures that differ from the thesis, and why"),
+                           ("inconclusive", "Figures whose checks could not all be measured, and why"),
+                           ("failed", "Studies that failed"), ("not reproduced", "Figures not reproduced, and why")):
         group = [r for r in results if r.verdict == verdict]
         if group:
             close.append(f"<p><b>{_e(title)}:</b></p><ul>")
@@ -143,11 +161,12 @@ def write_report(results: Sequence[StudyResult], path: str | Path, *, total_seco
             close.append("</ul>")
     cited = {e.id for r in results for e in _errata_of(r.study)}
     close.append('<h2 id="errata">Errata cited</h2><table><tr><th>id</th><th>where</th><th>printed</th><th>correct</th>'
-                 "<th>status</th></tr>")
+                 "<th>status</th><th>evidence</th></tr>")
     for e in errata.ERRATA:
         if e.id in cited:
             close.append(f'<tr id="erratum-{_e(e.id)}"><td>{_e(e.id)}</td><td>{_e(e.where)}</td><td>{_e(e.printed)}</td>'
-                         f"<td>{_e(e.correct)}</td><td>{_e(e.status)}{', ' + _e(e.confidence) if e.confidence else ''}</td></tr>")
+                         f"<td>{_e(e.correct)}</td><td>{_e(e.status)}{', ' + _e(e.confidence) if e.confidence else ''}</td>"
+                         f"<td><small>{_e(e.evidence_text() or 'none yet')}</small></td></tr>")
     close.append("</table><p><small>All errata: <code>idapbc errata</code>.</small></p></body></html>")
     text = "\n".join(head + body + close).encode()
     return atomic_write_bytes(path, lambda fh: fh.write(text))

@@ -22,6 +22,7 @@ __all__ = ["Check", "Study", "law_available", "load_studies", "select_studies"]
 PLAIN_LAW = "ida-pbc"
 _OPS = ("<=", ">=", "<", ">", "between")
 _KINDS = ("simulation", "workspace", "schematic")
+SOURCES = ("thesis", "REFERENCE.md", "physics")  # where an expected value may come from
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class Check:
     ref: str | None = None
     why: str = ""
     erratum: str | None = None
+    source: str = ""   # where the expected value comes from: "thesis ...", "REFERENCE.md ..." or "physics ..."
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,7 @@ class Study:
     panels: tuple[str, ...] = ("q", "u")
     errata: tuple[str, ...] = ()
     notes: str = ""
+    modified: str = ""   # the law or design differs from the printed one (corrected, substituted): said in the verdict
     show_bounds: tuple[tuple[float, ...], ...] = ()   # (lower, upper) drawn on the input plot (limits of the thesis)
     checks: tuple[Check, ...] = field(default_factory=tuple)
 
@@ -95,6 +98,9 @@ def _study(raw: dict[str, Any], where: str) -> Study:
             problems.append(f"{w}: give exactly one of value or ref")
         if c.get("op") == "between" and not (isinstance(c.get("value"), list) and len(c["value"]) == 2):
             problems.append(f"{w}: op 'between' needs value = [low, high]")
+        if "value" in c and not str(c.get("source", "")).startswith(SOURCES):
+            problems.append(f"{w}: value {c.get('value')!r} needs source = \"thesis ...\", \"REFERENCE.md ...\" or "
+                            f"\"physics ...\" (an expectation never comes from the run it checks)")
         if c.get("erratum"):
             try:
                 errata.get(c["erratum"])

@@ -3,11 +3,20 @@
 ``idapbc.scenarios`` is imported where it is used: reproduce and scenarios share a tier of the layering
 (tests/test_layers.py), and reproduce is the one that runs scenarios.
 
-Verdicts: ``reproduced`` (every check holds), ``differs`` (a check fails; the entry says why
-and which erratum explains it), ``not reproduced`` (the law or design is not built: the
-reason), ``failed`` (the run raised, the study's design is not certified (a failed or
-unproved check: its certificate says which, and why), or an unmodified scenario missed
-its own ``[expected]`` values; the other studies still run, the exit status is 1).
+Verdicts:
+
+* ``reproduced``: every check was measured and holds (a study with no evaluated check never is);
+* ``differs``: a check fails; the reason (thesis vs measured, and why, with the erratum) is always given;
+* ``inconclusive``: no check fails but one could not be measured (or decided, e.g. a censored settling time, a
+  reference study not run), or the study has no evaluated check: the reason says which and why;
+* ``not applicable``: a schematic (a drawing, no numeric claim);
+* ``not reproduced``: the law or design is not built (the reason);
+* ``failed``: the run raised, the study's design is not certified (a failed or unproved check: its certificate
+  says which, and why), or an unmodified scenario missed an ``[expected]`` value that does not come from the thesis
+  (a physics check of the run itself); the other studies still run, the exit status is 1.
+
+A missed ``[expected]`` value whose source is the thesis is a differing check of the study, not a failure.
+A study run with a modified or substituted law or design (``modified`` in the registry) says so in its reason.
 """
 
 from __future__ import annotations
@@ -25,12 +34,13 @@ import numpy as np
 from idapbc import errata
 from idapbc._io import atomic_write_bytes, json_safe
 from idapbc.errors import CertificateError, IdapbcError, ModelError
-from idapbc.reproduce._metrics import measure
+from idapbc.reproduce._metrics import Measurement, measurement
 from idapbc.reproduce._registry import PLAIN_LAW, Check, Study, law_available
 
-__all__ = ["StudyResult", "run_studies"]
+__all__ = ["SUMMARY_VERDICTS", "VERDICTS", "StudyResult", "run_studies"]
 
-VERDICTS = ("reproduced", "differs", "not reproduced", "failed")
+VERDICTS = ("reproduced", "differs", "inconclusive", "not applicable", "not reproduced", "failed")
+SUMMARY_VERDICTS = VERDICTS[:4]  # the four a study with a built law ends in; the summary always counts them
 
 
 @dataclass
@@ -52,7 +62,8 @@ class StudyResult:
         """The JSON form (``figure``, ``scenario``, ``verdict``, ``metrics``, ...)."""
         s = self.study
         return json_safe({"figure": s.figure, "section": s.section, "caption": s.caption, "scenario": s.scenario or None,
-                          "set": list(s.overrides()), "law": s.law, "verdict": self.verdict, "reason": self.reason,
+                          "set": list(s.overrides()), "law": s.law, "modified": s.modified or None, "verdict": self.verdict,
+                          "reason": self.reason, "parameters": self.parameters,
                           "metrics": self.metrics, "checks": self.checks, "expectations": self.expectations,
                           "errata": [e.id for e in _errata_of(s)], "seconds": round(self.seconds, 3),
                           "files": {k: str(v) for k, v in self.images.items()}})
@@ -77,25 +88,47 @@ def _compare(op: str, x: float, value: Any) -> bool:
     return bool({"<=": x <= value, ">=": x >= value, "<": x < value, ">": x > value}[op])
 
 
-def _evaluate(study: Study, values: Mapping[str, float | None], done: Mapping[str, StudyResult]) -> list[dict[str, Any]]:
+def _compare_censored(op: str, at_least: float, value: Any) -> bool | None:
+    """The check on a value known only to exceed ``at_least`` (strictly): True/False when that decides it, else None."""
+    if op in ("<=", "<"):
+        return False if at_least >= value else None
+    if op in (">=", ">"):
+        return True if at_least >= value else None
+    return False if at_least >= value[1] else None  # between
+
+
+def _evaluate(study: Study, values: Mapping[str, Measurement], done: Mapping[str, StudyResult]) -> list[dict[str, Any]]:
     rows = []
     for c in study.checks:
-        x = values.get(c.metric)
-        row: dict[str, Any] = {"text": c.text, "thesis": _thesis_text(c), "metric": c.metric, "measured": x}
+        mv = values.get(c.metric, Measurement(None, "not measured by this kind of study"))
+        x = mv.value
+        row: dict[str, Any] = {"text": c.text, "thesis": _thesis_text(c), "metric": c.metric, "measured": x,
+                               "source": c.source or (f"Fig. {c.ref} as measured in this run" if c.ref else "")}
+        if mv.at_least is not None:
+            row["measured_at_least"] = mv.at_least
         target = c.value
         if c.ref:
             ref = done.get(c.ref)
             target = None if ref is None else ref.metrics.get(c.metric)
             row["reference"] = target
-        if x is None:
-            row.update(ok=None, verdict="not measured")
+        if x is None and mv.at_least is None:
+            row.update(ok=None, verdict="not measured", unmeasured=mv.why or "the metric is undefined on this run")
         elif target is None:
-            row.update(ok=None, verdict=f"not checked (Fig. {c.ref} not run)")
+            why = (f"Fig. {c.ref} not run in this invocation" if c.ref and c.ref not in done
+                   else f"Fig. {c.ref}'s {c.metric} was not measured")
+            row.update(ok=None, verdict=f"not checked ({why})", unmeasured=why)
+        elif x is None:  # censored: the value exceeds at_least
+            ok = _compare_censored(c.op, float(mv.at_least), target)
+            if ok is None:
+                row.update(ok=None, verdict="undecided", unmeasured=f"{mv.why}: a value above {mv.at_least:.4g} does not "
+                                                                     f"decide {_thesis_text(c)}")
+            else:
+                row.update(ok=ok, verdict=("holds" if ok else "differs") + f" ({mv.why})")
         else:
             ok = _compare(c.op, float(x), target)
             row.update(ok=ok, verdict="holds" if ok else "differs")
-            if not ok:
-                row.update(why=c.why, erratum=c.erratum)
+        if row["ok"] is False:
+            row.update(why=c.why, erratum=c.erratum)
         rows.append(row)
     return rows
 
@@ -108,19 +141,69 @@ def _flatten(prefix: str, obj: Any, out: dict[str, Any]) -> None:
         out[prefix] = obj
 
 
-def _parameters(config: Mapping[str, Any], study: Study) -> list[dict[str, Any]]:
+PARAMETER_SECTIONS = ("model", "design", "bounds", "plant", "controller", "disturbance", "simulation")
+
+
+def _chosen(study: Study) -> list[str]:
+    """The keys (prefixes) of ``not_given``: an entry names one key, or several separated by commas."""
+    out = []
+    for g in study.not_given:
+        head = g.split(" (")[0]
+        out.extend(k.strip() for k in head.split(",") if k.strip() and " " not in k.strip())
+    return out
+
+
+def _jsonish(value: Any) -> str:
+    try:
+        return json.dumps(json_safe(value))
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def _parameters(config: Mapping[str, Any], study: Study, controller: Any = None) -> list[dict[str, Any]]:
+    """Every value the run used: the scenario's sections, and the law's parameters (the declared defaults of those the
+    scenario leaves out, as the built program holds them); ``given`` False for keys of ``not_given``."""
     flat: dict[str, Any] = {}
-    for sec in ("model", "design", "bounds", "plant", "disturbance", "simulation"):
+    for sec in PARAMETER_SECTIONS:
         if sec in config:
             _flatten(sec, config[sec], flat)
-    chosen = [g.split(" ")[0] for g in study.not_given]
+    origin = {k: "scenario" for k in flat}
+    law = config.get("controller", {}).get("law")
+    if law and law != PLAIN_LAW:
+        from idapbc.control import law_spec
+
+        try:
+            spec = law_spec(law)
+        except IdapbcError:
+            spec = None
+        held = dict(getattr(getattr(controller, "program", None), "params", None) or {})
+        for par in spec.params if spec is not None else ():
+            key = f"controller.{par.name}"
+            if key in flat:
+                continue
+            if par.name in held:
+                flat[key], origin[key] = held[par.name], "the law's default"
+            elif not par.required:
+                flat[key], origin[key] = par.default, "the law's default"
+    chosen = _chosen(study)
     rows = []
     for key, value in flat.items():
         if key.endswith((".rtol", ".atol", ".method", ".native_method", ".description")):
             continue
         given = not any(key == c or key.startswith(c + ".") or key.startswith(c + "[") for c in chosen)
-        rows.append({"key": key, "value": json.dumps(value), "given": given})
+        rows.append({"key": key, "value": _jsonish(value), "given": given, "origin": origin[key]})
     return rows
+
+
+def _expectation_rows(config: Mapping[str, Any], expectations: Mapping[str, Any]) -> dict[str, Any]:
+    """The scenario's ``[expected]`` results with each value's source (``[expected.source]``)."""
+    sources = config.get("expected", {}).get("source", {})
+    out = {}
+    for key, e in expectations.items():
+        row = dict(e)
+        row["source"] = sources.get(key) or sources.get(key.split(".")[0], "")
+        out[key] = row
+    return out
 
 
 class _Runs:
@@ -153,15 +236,16 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
                       f"`{applied}`" + (" (simulation.legs runs do not take [controller] law yet)"
                                         if "legs" in scenario.config.get("simulation", {}) else ""))
         return
-    res.parameters = _parameters(scenario.config, study)
+    res.parameters = _parameters(scenario.config, study, getattr(scenario, "controller", None)
+                                 if study.law != PLAIN_LAW else None)
     res.certificate = scenario.certificate.summary()
     compiled = scenario.compiled if hasattr(scenario, "compiled") else None
-    values = {c.metric: measure(c.metric, traj, scenario.config, compiled) for c in study.checks}
-    for name in ("final_error", "settling_time", "min_input", "max_input"):
-        values.setdefault(name, measure(name, traj, scenario.config))
-    res.metrics = {k: v for k, v in values.items()}
+    values = {c.metric: measurement(c.metric, traj, scenario.config, compiled) for c in study.checks}
+    for name in ("final_error", "settling_time", "min_input", "max_input", "min_requested_input", "max_requested_input"):
+        values.setdefault(name, measurement(name, traj, scenario.config))
+    res.metrics = {k: v.value for k, v in values.items()}
     res.metrics["stop_reason"] = traj.metrics.get("stop_reason")
-    res.expectations = dict(traj.metrics.get("expectations", {}))
+    res.expectations = _expectation_rows(scenario.config, traj.metrics.get("expectations", {}))
     d = out / study.anchor
     title = f"Fig. {study.figure} ({scenario.name})"
     bounds = study.show_bounds or None
@@ -181,11 +265,18 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
                                         title=f"Fig. {study.figure}")
         res.images.update(pics)
     res.checks = _evaluate(study, values, done)
-    failed_expect = [k for k, e in res.expectations.items() if not e.get("ok")]
-    if failed_expect and not study.set:
-        res.verdict = "failed"
-        res.reason = f"the scenario {scenario.name!r} missed its own expectations {failed_expect}"
-        return
+    missed = {k: e for k, e in res.expectations.items() if not e.get("ok")}
+    if missed and not study.set:  # an unmodified scenario: its [expected] values apply to this run
+        physics = [k for k, e in missed.items() if not str(e.get("source", "")).startswith("thesis")]
+        if physics:
+            res.verdict = "failed"
+            res.reason = (f"the scenario {scenario.name!r} missed its own expectations "
+                          + ", ".join(f"{k} ({missed[k].get('source') or 'no source'})" for k in physics))
+            return
+        for k, e in missed.items():  # a thesis value the run does not meet: a differing check of the study
+            res.checks.append({"text": f"the scenario's [expected] {k}", "thesis": f"{k} {_fmt(e.get('limit'))}",
+                               "metric": f"expected.{k}", "measured": e.get("value"), "source": e.get("source", ""),
+                               "ok": False, "verdict": "differs", "why": "", "erratum": None})
     _verdict(res)
     cert = scenario.certificate
     if cert.status == "accepted unproved":  # run and drawn (--accept-unproved), but its design is not proved
@@ -195,18 +286,38 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
 
 
 def _verdict(res: StudyResult) -> None:
+    """``differs`` if a check fails, else ``inconclusive`` if one was not measured or none was evaluated, else
+    ``reproduced``; the reason names the failing and the unmeasured checks (and a modified law)."""
     bad = [r for r in res.checks if r["ok"] is False]
+    open_ = [r for r in res.checks if r["ok"] is None]
+    parts = []
     if bad:
         res.verdict = "differs"
-        res.reason = "; ".join(f"{r['text']}: measured {_fmt(r['measured'])}" + (f" ({r['why']})" if r.get("why") else "")
-                               for r in bad)
+        parts.extend(f"{r['text']}: thesis {r['thesis']}, measured {_measured_text(r)}"
+                     + (f" ({r['why']})" if r.get("why") else "") + (f" [erratum {r['erratum']}]" if r.get("erratum") else "")
+                     for r in bad)
+    elif open_ or not res.checks:
+        res.verdict = "inconclusive"
+        if not res.checks:
+            parts.append("no check was evaluated")
     else:
         res.verdict = "reproduced"
-        unchecked = [r["text"] for r in res.checks if r["ok"] is None]
-        res.reason = f"not checked: {unchecked}" if unchecked else ""
+    parts.extend(f"not measured: {r['text']} ({r.get('unmeasured', r['verdict'])})" for r in open_)
+    if res.study.modified and res.verdict in ("reproduced", "differs", "inconclusive"):
+        parts.append(f"run with a modified law/design: {res.study.modified}")
+    res.reason = "; ".join(parts)
+
+
+def _measured_text(row: Mapping[str, Any]) -> str:
+    """The measured value of a check row, or ``> bound`` for a censored one."""
+    if row.get("measured") is None and "measured_at_least" in row:
+        return f"> {_fmt(row['measured_at_least'])}"
+    return _fmt(row.get("measured"))
 
 
 def _fmt(x: Any) -> str:
+    if isinstance(x, (list, tuple)):
+        return "[" + ", ".join(_fmt(v) for v in x) + "]"
     return "n/a" if x is None else f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
@@ -226,11 +337,12 @@ def _run_workspace(study: Study, out: Path, res: StudyResult) -> None:
     mid = int(np.argmin(np.abs(xs - b / 2)))
     col = np.abs(theta[mid][ok[mid]])
     near = np.abs(theta[[0, -1]][ok[[0, -1]]])
-    values = {"theta_abs_max": float(np.max(np.abs(theta[ok]))) if ok.any() else None,
-              "theta_abs_mid": float(np.max(col)) if col.size else None,
-              "theta_abs_near_anchor": float(np.max(near)) if near.size else None,
-              "feasible_points": int(ok.sum())}
-    res.metrics = values
+    none = "no feasible equilibrium on the grid"
+    values = {"theta_abs_max": Measurement(float(np.max(np.abs(theta[ok]))) if ok.any() else None, none),
+              "theta_abs_mid": Measurement(float(np.max(col)) if col.size else None, none + " at x = b/2"),
+              "theta_abs_near_anchor": Measurement(float(np.max(near)) if near.size else None, none + " next to the anchors"),
+              "feasible_points": Measurement(float(ok.sum()))}
+    res.metrics = {k: v.value for k, v in values.items()}
     path = out / study.anchor / "manifold.png"
     plot_equilibrium_manifold(wm, path, title=f"Fig. {study.figure}: theta* on the manifold (3.14), a = {model.params['a']:g}, b = {b:g}")
     res.images["manifold"] = path
@@ -247,8 +359,9 @@ def _run_schematic(study: Study, out: Path, res: StudyResult) -> None:
     target = [0.0 if v is None else v for v in scenario.config.get("design", {}).get("target", sim["q0"])]
     res.images["schematic"] = plot_geometry(scenario.model, q0=sim["q0"], target=target, path=out / study.anchor / "schematic.png",
                                             title=f"Fig. {study.figure}: {scenario.model.name} (start faded, target solid)")
-    res.verdict = "reproduced"
-    res.reason = "a drawing of the model (no numeric claim)"
+    res.parameters = _parameters({"model": scenario.config.get("model", {})}, study)
+    res.verdict = "not applicable"
+    res.reason = "a drawing of the model (no numeric claim to check)"
 
 
 def run_studies(studies: Sequence[Study], out: str | Path, *, animations: bool = True, progress: bool = True,

@@ -40,7 +40,10 @@ SCHEMA: dict[str, dict[str, str]] = {
     # accepted only when they repeat the plant's m, b (_scenario.py)
     "controller": {"law": "str", "m_plant": "positive", "b_plant": "positive"},
     "expected": {"final_error_max": "positive", "min_input_min": "number", "settling_time_max": "positive",
-                 "Hd_increase_max": "number"},
+                 "Hd_increase_max": "number",
+                 # where each expected value comes from ([expected.source] key = "thesis L2430 ...", "REFERENCE.md ...",
+                 # "physics ..."): idapbc reproduce shows it, and counts a missed thesis value as "differs"
+                 "source": "sources"},
     # budget: term operations per residual entry of each symbolic proof (counted: the same verdict on every machine);
     # time_limit: the outer wall-clock guard of the certificate, seconds; accept_unproved: let unproved checks pass
     "certificate": {"budget": "int", "time_limit": "positive", "accept_unproved": "bool"},
@@ -198,6 +201,10 @@ def _check_value(key: str, kind: str, v: Any) -> Any:
         if not isinstance(v, dict):
             raise ScenarioError(f"{key}: expected a table such as {{k = 0.1}} or {{k3 = 0.1, k4 = 0.1}}, got {show(v)}")
         return {name: _check_value(f"{key}.{name}", "vector_or_number", x) for name, x in v.items()}
+    if kind == "sources":
+        if not isinstance(v, dict) or not all(isinstance(x, str) and x for x in v.values()):
+            raise ScenarioError(f"{key}: expected a table of expected-key = \"source\" (strings), got {show(v)}")
+        return dict(v)
     if kind in KIND_CHECKS:
         return KIND_CHECKS[kind](key, v)
     raise AssertionError(kind)
