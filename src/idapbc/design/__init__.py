@@ -5,6 +5,7 @@ from idapbc.design._cable_designs import prop6_design, target_from_lengths, theo
 from idapbc.design._certificate import Certificate, Check, certify
 from idapbc.design._checks import stiffness_6_30
 from idapbc.design._design import Design, as_gain_matrix
+from idapbc.design._family import kinetic_family_design
 from idapbc.design._j2 import J2_from_alphas, J2Solution, damping_J2, skew_basis, solve_J2
 from idapbc.design._kinetic import KineticResult, Proposition1, check_proposition1, constant_Md_possible, kinetic_procedure, proposition1
 from idapbc.design._pde_design import as_inertia_matrix, pde_potential_design
@@ -37,6 +38,6 @@ __all__ = [
     # issue 4: kinetic-energy shaping, benchmarks, SIDA-PBC
     "J2Solution", "J2_from_alphas", "KineticResult", "Proposition1", "SidaEquivalent", "benchmark_design",
     "benchmark_variants", "check_proposition1", "constant_Md_possible", "damping_J2", "design_report",
-    "format_design_report", "kinetic_procedure", "matching_equations", "pendubot_A4", "pendubot_A4_defects",
+    "format_design_report", "kinetic_family_design", "kinetic_procedure", "matching_equations", "pendubot_A4", "pendubot_A4_defects",
     "proposition1", "sida_to_J2", "skew_basis", "solve_J2", "vtol_nonsmooth_design",
 ]

@@ -46,16 +46,18 @@ def benchmark_variants(model_name: str) -> dict[str, str]:
 
 
 def benchmark_design(model: MechanicalModel, variant: str | None = None, *, target: Sequence[float | None] | None = None,
-                     gains: Mapping[str, Any] | None = None, Kv: Any = None) -> Design:
+                     gains: Mapping[str, Any] | None = None, Kv: Any = None, name: str | None = None) -> Design:
     """The registered design of a catalog benchmark.
 
     Parameters
     ----------
-    model : MechanicalModel (its name selects the designer)
+    model : MechanicalModel (its name selects the designer, unless ``name`` is given)
     variant : str, optional (``"default"``)
     target : q*, optional (each designer has the thesis's default)
     gains : mapping of gain names to numbers (designer specific; unknown names are errors)
     Kv : damping injection gain (number, diagonal or matrix)
+    name : the catalog model whose designer to use (``design.method = "catalog:NAME"``); the caller has checked
+        that ``model`` has that model's structure, or asks for it explicitly
 
     Examples
     --------
@@ -64,7 +66,7 @@ def benchmark_design(model: MechanicalModel, variant: str | None = None, *, targ
     >>> certify(benchmark_design(get_model("ball-beam"))).ok
     True
     """
-    key = (model.name, variant or "default")
+    key = (name or model.name, variant or "default")
     if key not in DESIGNERS:
         known = sorted(f"{m}:{v}" for m, v in DESIGNERS)
         raise DesignError(f"no benchmark design {key[0]!r} variant {key[1]!r}; registered: {known}")

@@ -102,13 +102,19 @@ class Certificate:
         return not self.failed and (self.accept_unproved or not self.unproved)
 
     @property
+    def region_certified(self) -> tuple[Check, ...]:
+        return tuple(c for c in self.checks if c.status == "region-certified")
+
+    @property
     def status(self) -> str:
-        """``"certified"``, ``"accepted unproved"`` (``accept_unproved`` let unproved checks pass), ``"unproved"`` or ``"failed"``."""
+        """``"certified"``, ``"region-certified"`` (every check proved or region-certified: the matching equations
+        hold up to an enclosed residual over a stated region), ``"accepted unproved"`` (``accept_unproved`` let
+        unproved checks pass), ``"unproved"`` or ``"failed"``."""
         if self.failed:
             return "failed"
         if self.unproved:
             return "accepted unproved" if self.accept_unproved else "unproved"
-        return "certified"
+        return "region-certified" if self.region_certified else "certified"
 
     def __repr__(self) -> str:  # one line (the checks in detail: summary(), _repr_html_)
         bad = "".join(f", {k}={[c.name for c in v]}" for k, v in (("failed", self.failed), ("unproved", self.unproved)) if v)
@@ -138,6 +144,9 @@ class Certificate:
         """``all ok``, ``FAILED``, ``UNPROVED`` or ``ACCEPTED UNPROVED (...)``."""
         if self.status == "certified":
             return "all ok"
+        if self.status == "region-certified":
+            return (f"REGION-CERTIFIED, not proved: {', '.join(c.name for c in self.region_certified)} hold up to the "
+                    "stated residual over the stated region")
         if self.status == "accepted unproved":
             return f"ACCEPTED UNPROVED (--accept-unproved): {', '.join(c.name for c in self.unproved)} not proved"
         return "FAILED" if self.status == "failed" else "UNPROVED"
@@ -148,7 +157,7 @@ class Certificate:
         if self.slowest_eigenvalue is not None:
             lines.append(f"  slowest linearised eigenvalue (information, not a check): Re = {self.slowest_eigenvalue:.4g}"
                          + ("  (nearly undamped: raise Kv)" if -1e-2 < self.slowest_eigenvalue < 0 else ""))
-        tag = {"proved": "ok", "failed": "FAIL", "unproved": "UNPROVED"}
+        tag = {"proved": "ok", "region-certified": "REGION", "failed": "FAIL", "unproved": "UNPROVED"}
         for c in self.checks:
             lines.append(f"  [{tag[c.status]}] {c.name}: residual {c.residual:.2e} ({c.method})")
             if c.status != "proved" and c.detail:
@@ -704,7 +713,13 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: int | No
     # designs valid at the model's parameter values only (constants computed from them): prove there, exactly
     exact = ({s: sp.nsimplify(v, rational=True) for s, v in model.parameters.items()}
              if design.structure.get("exact_parameters") else None)
-    checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, limits, structural_kin, projected, prefer, exact))
+    if "numeric" in design.structure:  # certified numeric quadratures: region-certified matching (design/_region.py)
+        from idapbc.design._region import region_matching_checks
+
+        left = None if limits.deadline is None else max(1.0, limits.deadline - time.monotonic())
+        checks.extend(region_matching_checks(design, budget=left))
+    else:
+        checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, limits, structural_kin, projected, prefer, exact))
 
     # (2.17) potential energy matching (Prop. 6: only its homogeneous part) ----------
     if prop6 is not None:
@@ -736,7 +751,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: int | No
         if not checks[-1].method.startswith("structural"):
             checks[-1] = _matching_check("kinetic_matching (2.16)", kin, ev, limits, trivial, projected, prefer)
     pot_name = "homogeneous_matching G_perp grad Vd = 0 (Prop. 6)" if prop6 is not None else "potential_matching (2.17)"
-    checks.append(_matching_check(pot_name, pot, ev, limits, structural_pot, projected, prefer, exact))
+    if "numeric" not in design.structure:
+        checks.append(_matching_check(pot_name, pot, ev, limits, structural_pot, projected, prefer, exact))
 
     # Md > 0, a strict minimum of Vd at q*, (4.26), the equilibrium, Kv > 0: design/_checks.py ------------------
     checks.append(md_check(design))

@@ -502,8 +502,10 @@ def md_check(design: Any) -> Any:
         return Check("Md_positive_definite", False, lam, "interval enclosure of the constant Md",
                      "Md is not positive definite" if lam_hi < 0 else "positive definiteness of Md is within rounding of 0",
                      status="failed" if lam_hi < 0 else "unproved")
-    dom = [tuple(map(float, d)) for d in model.domain]
-    where = "over the domain " + " x ".join(f"[{a:g}, {b:g}]" for a, b in dom)
+    region = design.structure.get("region")  # a design valid on a stated region (numeric quadratures) only
+    dom = [tuple(map(float, d)) for d in (region if region is not None else model.domain)]
+    where = ("over the design's region " if region is not None else "over the domain ") + " x ".join(
+        f"[{a:g}, {b:g}]" for a, b in dom)
     try:
         res = positive_definite_over(Md.xreplace(params), list(model.coordinates), dom)
     except UnsupportedExpression as exc:

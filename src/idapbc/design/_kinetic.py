@@ -138,6 +138,9 @@ class KineticResult:
     prop1: Proposition1
     route: str
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: case 1 without a closed form: ``{"function": F(q_k), "integrand": h, "quadrature": CertifiedQuadrature,
+    #: "Md_template": Md with the undefined F(q_k)}``; ``Md`` then holds F's certified polynomial
+    numeric: Mapping[str, Any] | None = None
 
 
 def _const(value: Any, name: str) -> sp.Expr:
@@ -151,7 +154,8 @@ def _const(value: Any, name: str) -> sp.Expr:
 
 def kinetic_procedure(model: MechanicalModel, target: Sequence[float], *, a: Sequence[Any] | None = None,
                       b: Sequence[Any] | None = None, lam: Any = 1, a_const: Any | None = None,
-                      budget: float = 20.0) -> KineticResult:
+                      budget: float = 20.0, numeric_interval: tuple[float, float] | None = None,
+                      closed_form: bool = True) -> KineticResult:
     """Solve (2.16) with ``Md^-1`` of the form (4.30) by the procedure of Sec. 4.3.
 
     Parameters
@@ -162,6 +166,11 @@ def kinetic_procedure(model: MechanicalModel, target: Sequence[float], *, a: Seq
     lam : the constant lambda of (4.40) (case 1)
     a_const : the constant a of case 2 (default: 1 + max(0, -phi2/phi1))
     budget : seconds for symbolic integration and zero tests
+    numeric_interval : (lo, hi) of q_k, optional
+        Case 1 without a closed-form quadrature (or ``closed_form=False``): F of (4.40) as a polynomial on this
+        interval with an enclosed error (:func:`idapbc.pde.certified_antiderivative`); the model's parameters must
+        be numbers (exact rationals) then, and ``Md`` is valid on the interval only (``numeric`` says so)
+    closed_form : try the closed-form quadrature first (case 1)
 
     Returns
     -------
@@ -249,10 +258,14 @@ def kinetic_procedure(model: MechanicalModel, target: Sequence[float], *, a: Seq
     elif depends <= {q[k]}:
         case = 1
         integrand = sp.cancel(detM * f / gamma[k])
-        F = quadrature(integrand, q[k], budget, positive=[s for s, v in model.parameters.items() if v > 0])
+        F = quadrature(integrand, q[k], budget, positive=[s for s, v in model.parameters.items() if v > 0]) if closed_form else None
         if F is None or F.has(sp.Integral):
-            raise DesignError(f"Sec. 4.3 case 1: the quadrature F = int {sp.sstr(integrand)} d{q[k]} of (4.40) was not found "
-                              f"in closed form within {budget:g} s")
+            if numeric_interval is None:
+                raise DesignError(f"Sec. 4.3 case 1: the quadrature F = int {sp.sstr(integrand)} d{q[k]} of (4.40) was not found "
+                                  f"in closed form within {budget:g} s; give the region of {q[k]} for a certified numeric "
+                                  "quadrature (design.region, kinetic_procedure(numeric_interval=...))")
+            return _numeric_case1(model, target, k, Q, A, gamma, (phi1, phi2), Psi, B, f, pde, integrand, lam, prop1,
+                                  numeric_interval)
         a_sol = sp.simplify((_const(lam, "lam") * sp.exp(phi1 * F) - phi2) / phi1)
         route = f"Sec. 4.3 case 1: M depends on {q[k]} only; ODE (4.39) solved by (4.40) with F = {sp.sstr(sp.simplify(F))}"
     else:
@@ -270,6 +283,45 @@ def kinetic_procedure(model: MechanicalModel, target: Sequence[float], *, a: Seq
     return KineticResult(model, k, sp.ImmutableMatrix(Q), A, sp.ImmutableMatrix(gamma), (phi1, phi2), sp.ImmutableMatrix(Psi),
                          sp.ImmutableMatrix(B), f, pde, case, a_sol, sp.ImmutableMatrix(Md.applyfunc(sp.simplify)),
                          sp.ImmutableMatrix(J2), prop1, route, tuple(notes))
+
+
+def _kinetic_J2(model: MechanicalModel, k: int, B: sp.MatrixBase) -> sp.Matrix:
+    p = sp.Matrix(model.momenta)
+    J2 = sp.zeros(model.n, model.n)
+    for l in (i for i in range(model.n) if i != k):
+        j = sp.expand((p.T * B[:, l])[0, 0])
+        J2[k, l] += j
+        J2[l, k] -= j
+    return J2
+
+
+def _numeric_case1(model: MechanicalModel, target: Sequence[float], k: int, Q: sp.Matrix, A: sp.Symbol, gamma: sp.Matrix,
+                   phi: tuple[sp.Expr, sp.Expr], Psi: sp.Matrix, B: sp.Matrix, f: sp.Expr, pde: sp.Expr, integrand: sp.Expr,
+                   lam: Any, prop1: Proposition1, interval: tuple[float, float]) -> KineticResult:
+    """Case 1 with F of (4.40) as a certified polynomial on ``interval`` (no closed form)."""
+    from idapbc.pde import certified_antiderivative
+
+    s = model.coordinates[k]
+    if integrand.free_symbols - {s}:
+        raise DesignError(f"the numeric quadrature of (4.40) needs numeric parameters; the integrand has "
+                          f"{sorted(map(str, integrand.free_symbols - {s}))}: substitute the parameter values")
+    lam_ = _const(lam, "lam")
+    if not lam_ > 0:
+        raise DesignError(f"(4.40): det Md^-1 = lambda exp(phi1 F) must be positive: lambda = {lam_} must be > 0")
+    phi1, phi2 = phi
+    quad = certified_antiderivative(integrand, s, float(interval[0]), float(interval[1]), float(target[k]))
+    F_t = sp.Function("F_440")(s)
+    a_t = (lam_ * sp.exp(phi1 * F_t) - phi2) / phi1
+    Qi = Q.inv()  # in the symbol a_kk; then a(q) substituted
+    Md_t = Qi.subs(A, a_t)
+    Md = Md_t.subs(F_t, quad.poly)
+    route = (f"Sec. 4.3 case 1: M depends on {s} only; ODE (4.39) solved by (4.40) with F = int {sp.sstr(integrand)[:200]} "
+             f"d{s} evaluated numerically: {quad.describe()}")
+    return KineticResult(model, k, sp.ImmutableMatrix(Q), A, sp.ImmutableMatrix(gamma), phi, sp.ImmutableMatrix(Psi),
+                         sp.ImmutableMatrix(B), f, pde, 1, a_t.subs(F_t, quad.poly), sp.ImmutableMatrix(Md),
+                         sp.ImmutableMatrix(_kinetic_J2(model, k, B)), prop1, route,
+                         numeric={"function": F_t, "integrand": integrand, "quadrature": quad,
+                                  "Md_template": sp.ImmutableMatrix(Md_t)})
 
 
 def quadrature(expr: sp.Expr, x: sp.Symbol, budget: float = 20.0, positive: Sequence[sp.Symbol] = ()) -> sp.Expr | None:

@@ -99,7 +99,7 @@ def format_design_report(rep: dict[str, Any]) -> str:
         lines.append(f"certificate: {cert['headline']}")
         if cert.get("slowest_eigenvalue") is not None:
             lines.append(f"  slowest linearised eigenvalue (information, not a check): Re = {cert['slowest_eigenvalue']:.4g}")
-        tag = {"proved": "ok", "failed": "FAIL", "unproved": "UNPROVED"}
+        tag = {"proved": "ok", "region-certified": "REGION", "failed": "FAIL", "unproved": "UNPROVED"}
         for name, c in cert["checks"].items():
             res = c["residual"]
             lines.append(f"  [{tag[c['status']]}] {name}: residual {res if res is None else f'{res:.2e}'} ({c['method']})")

@@ -3,8 +3,9 @@
 A built-in scenario name (``idapbc list``) or a scenario file gives the design that scenario would use,
 certified with its ``[certificate]`` and ``[bounds]`` options.  A catalog model without a scenario of
 the same name, or a model file (``[robot]``, ``[system]``, ``[port-hamiltonian]``), is designed by its
-registered catalog design (``method = "catalog"``) or by the kinetic procedure of Sec. 4.3
-(``method = "kinetic"``, which needs ``design.target`` and ``design.Vd``).
+registered catalog design when it has a catalog model's structure (``method = "catalog"``; chosen by structure,
+never by name), or by the kinetic procedure of Sec. 4.3 (``method = "kinetic"``, which needs ``design.target``;
+without ``design.Vd`` the Vd is picked from the general solution of (2.17)).
 """
 
 from __future__ import annotations
@@ -100,7 +101,10 @@ def _mechanical(model: Any, target: str) -> Any:
 def _default_design(model: Any) -> dict[str, Any]:
     """The ``[design]`` table of a model without a scenario: its registered catalog design, Theorem 1 for a cable
     robot with as many cables as degrees of freedom or more, else the kinetic procedure (Sec. 4.3)."""
-    variants = benchmark_variants(model.name)
+    from idapbc.scenarios._mech import catalog_match
+
+    match = catalog_match(model)  # by structure (coordinates, parameters, M, V, G), never by the file's name
+    variants = benchmark_variants(match) if match is not None else {}
     base: dict[str, Any] = {}
     if variants:
         base = {"method": "catalog"}
@@ -144,8 +148,7 @@ def run_target(target: str, overrides: Sequence[str] | None, load: Any = load_sc
 
     A built-in scenario or a scenario file is loaded as it is.  A catalog model without a scenario of that name,
     or a model file (``[system]``, ``[robot]``), gets the design ``idapbc design`` makes for it (the catalog design,
-    Theorem 1 for a cable robot, else the kinetic procedure of Sec. 4.3, which needs ``design.target`` and
-    ``design.Vd``), no input bounds other than the model's (tensions >= 0), and ``[simulation]`` defaults:
+    Theorem 1 for a cable robot, else the kinetic procedure of Sec. 4.3, which needs ``design.target``), no input bounds other than the model's (tensions >= 0), and ``[simulation]`` defaults:
     ``q0 = q* + 5 %`` of the domain's width in every coordinate, ``p0 = 0``, ``t_final = 20`` s, no
     ``[expected]`` limits.  ``--set`` overrides any of it (``simulation.q0=[...]``, ``bounds.lower=[...]``, ...).
     ``load`` loads a scenario (``load_scenario``).
