@@ -211,26 +211,23 @@ def test_cli_bounds_json_strict_and_holds(capsys) -> None:
     code, out = _cli_json(capsys, ["bounds", "ball-beam", "--box", "q1=-0.9:0.9", "--json"])
     assert code == 0, out.err
     res = json.loads(out.out, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
-    for key in ("Hd0", "c_p", "c_p_tilde", "c_p2", "c_p_tilde2", "constants", "input_upper", "input_lower", "method", "region",
-                "simulated"):
+    for key in ("legs", "input_range", "expectations", "simulated", "ok"):
         assert key in res
     sim = res["simulated"]
-    assert sim["max_p"] == pytest.approx(1.637, abs=2e-3) and sim["max_p_tilde"] == pytest.approx(0.290, abs=2e-3)
-    assert sim["max_abs_input"][0] == pytest.approx(9.86, abs=0.01)
-    assert sim["holds"] and res["input_upper"][0] > sim["max_abs_input"][0]
-    assert res["constants"]["c_Vd"]["bound"] >= res["constants"]["c_Vd"]["estimate"]
+    assert max(abs(sim["min_input"][0]), sim["max_input"][0]) == pytest.approx(9.86, abs=0.01)
+    assert sim["holds"] and res["input_range"][0][1] > sim["max_input"][0]
+    leg = res["legs"][0]
+    assert leg["level"] == pytest.approx(0.2415, abs=1e-4) and leg["chain_details"]["c_p"] >= 2.82  # (5.7) over the computed box (wider than the thesis's)
 
 
 @pytest.mark.parametrize("argv, message", [
     (["--box", "z=0:1"], "unknown coordinate"),
     (["--box", "q1=1:-1"], "exceeds"),
-    (["--box", "q1=0.2:0.9"], "must contain the target"),
     (["--box", "q1=abc"], "COORD=LO:HI"),
     (["--tune", "nope", "--set", "bounds.upper=[40.0]"], "no such key"),
     (["--tune", "kp"], "needs actuator limits"),
     (["--out", "x.toml"], "only used with --tune"),
     (["--set", "bounds.region=[[-0.9, 0.9]]"], "expected 2"),
-    (["--set", "bounds.region=[[-0.9, 0.9], [0.1, 0.6]]"], "must contain the target"),
 ])
 def test_cli_bounds_bad_input_exits_2(capsys, argv, message) -> None:
     code, out = _cli_json(capsys, ["bounds", "ball-beam", "--no-simulate", *argv])
@@ -278,7 +275,7 @@ def test_unproved_bounds_are_reported_never_replaced_by_samples() -> None:
 def test_guaranteed_bounds_hold_from_random_starts_in_the_invariant_region(ball_beam) -> None:
     """Starts the thesis did not use: every state with Hd <= Hd(t0) of the study, workspace box (proved invariant)."""
     from idapbc.control import IDAPBCController
-    from idapbc.sim import simulate
+    from idapbc.sim import SimOptions, simulate
 
     b = theorem2_bounds(ball_beam, [0.5, -0.1], [0.1, 0.0])
     assert b.region["invariant"] and b.proved
@@ -291,7 +288,7 @@ def test_guaranteed_bounds_hold_from_random_starts_in_the_invariant_region(ball_
         if cd.Hd(q, p) - cd.Hd(np.zeros(2), np.zeros(2)) <= b.Hd0:
             starts.append((q, p))
     for q0, p0 in starts:
-        traj = simulate(ctrl, q0, p0, 15.0, rtol=1e-9, atol=1e-11, samples=1500)
+        traj = simulate(ctrl, np.r_[q0, p0], 15.0, options=SimOptions(backend="scipy", rtol=1e-9, atol=1e-11, samples=1500))
         pt = np.array([np.linalg.solve(cd.terms(q, p)[0], p) for q, p in zip(traj.q, traj.p, strict=True)])
         assert np.max(np.linalg.norm(traj.p, axis=1)) <= b.c_p
         assert np.max(np.linalg.norm(pt, axis=1)) <= b.c_p_tilde
@@ -320,7 +317,7 @@ def test_theorem2_kinetic_level_accounts_for_a_deeper_well_of_vd() -> None:
     """Issue 22: (5.7) with the level Hd0 assumes Vd >= Vd(q*) on the region.  From q = 0, p = 1 (Hd0 = 0.5) the
     loop crosses the barrier and falls into the deeper well: |p| reaches 2.41, the thesis's c_p = sqrt(2 Hd0) = 1."""
     from idapbc.control import IDAPBCController
-    from idapbc.sim import simulate
+    from idapbc.sim import SimOptions, simulate
 
     d = _deeper_well_design(Kv=0.01)
     b = theorem2_bounds(d, [0.0], [1.0], [(-1.0, 3.5)])
@@ -333,8 +330,7 @@ def test_theorem2_kinetic_level_accounts_for_a_deeper_well_of_vd() -> None:
     rep = b.to_dict()
     assert rep["constants"]["inf_Vd_minus_Vd_star"]["stopped_by"] == "converged"
     assert rep["region"]["kinetic_level"] == b.region["kinetic_level"] and rep["c_p"] == b.c_p
-    traj = simulate(IDAPBCController(compile_design(d)), np.array([0.0]), np.array([1.0]), 30.0, rtol=1e-10, atol=1e-12,
-                    samples=6000)
+    traj = simulate(IDAPBCController(compile_design(d)), np.r_[np.array([0.0]), np.array([1.0])], 30.0, options=SimOptions(backend="scipy", rtol=1e-10, atol=1e-12, samples=6000))
     max_p = float(np.max(np.abs(traj.p)))
     assert max_p > 2.3 > np.sqrt(2 * b.Hd0)  # what the thesis's level (and this code before) claimed: 1.0
     assert max_p <= b.c_p <= np.sqrt(2 * (0.5 - true_inf)) * (1 + 2e-3)  # Md = 1: c_p = sqrt(2 K), tight

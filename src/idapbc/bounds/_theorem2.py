@@ -54,7 +54,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.design import Design
-from idapbc.expr import Budget, EigenQuantity, Enclosure, Quantity, Region, RegionError, ScalarQuantity, maximize, minimize
+from idapbc.expr import Budget, EigenQuantity, Enclosure, Progress, Quantity, Region, RegionError, ScalarQuantity, maximize, minimize
 
 __all__ = ["Theorem2Bounds", "excursions", "theorem2_bounds"]
 
@@ -204,7 +204,8 @@ def excursions(region: Region, target: Sequence[float], budget: Budget | None = 
 
 
 def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], box: Sequence[tuple[float, float]] | None = None, *,
-                    mu: float = 0.0, budget: Budget | None = None) -> Theorem2Bounds:
+                    mu: float = 0.0, budget: Budget | None = None, progress: Progress | None = None,
+                    extent: bool = True) -> Theorem2Bounds:
     """Guaranteed Theorem 2 / Remark 5 bounds over ``box ∩ {Vd - Vd* <= Hd(t0)}``.
 
     Parameters
@@ -214,6 +215,8 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
     box : ``(lo, hi)`` per coordinate; default the model's workspace domain
     mu : the small positive constant of (5.8) (``0``: the limit mu -> 0+, the infimum of the bounds over mu > 0)
     budget : branch-and-bound limits per constant
+    progress : called once per branch-and-bound round (:data:`idapbc.expr.Progress`); never changes the result
+    extent : also enclose each coordinate's range over the region (Remark 6; ``region["extent"]``)
 
     Examples
     --------
@@ -247,11 +250,11 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
     consts: dict[str, Enclosure] = {}
 
     def sup(name: str, quantity: Quantity) -> Enclosure:
-        consts[name] = maximize(quantity, region, budget, paving)
+        consts[name] = maximize(quantity, region, budget, paving, progress=progress)
         return consts[name]
 
     def inf(name: str, quantity: Quantity) -> Enclosure:
-        consts[name] = minimize(quantity, region, budget, paving)
+        consts[name] = minimize(quantity, region, budget, paving, progress=progress)
         return consts[name]
 
     def scalar(expr: sp.Expr, label: str) -> ScalarQuantity:
@@ -377,9 +380,12 @@ def theorem2_bounds(design: Design, q0: Sequence[float], p0: Sequence[float], bo
                    "sublevel": "Vd(q) - Vd(q*) <= Hd(t0) - Hd(q*, 0)", "paving_boxes": int(paving[0].shape[0]),
                    "kinetic_level": float(kinetic), "inf_Vd_minus_Vd_star": float(well.bound),
                    "kinetic": "1/2 p^T Md^-1 p <= Hd(t0) - Hd(q*, 0) - min(0, inf (Vd - Vd*))"}
-    region_info["extent"] = excursions(region, design.target, budget, paving)
-    region_info["invariant"] = all(v["inside"] for v in region_info["extent"].values())
-    if not region_info["invariant"]:
+    if extent:
+        region_info["extent"] = excursions(region, design.target, budget, paving)
+        region_info["invariant"] = all(v["inside"] for v in region_info["extent"].values())
+    else:
+        region_info["invariant"] = None
+    if region_info["invariant"] is False:
         notes.append("the sublevel set of Hd(t0) reaches the box boundary: the bounds hold while q stays in the box "
                      "(not guaranteed by Hd' <= 0 alone)")
     converged = all(e.converged for e in consts.values())

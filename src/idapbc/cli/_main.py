@@ -446,11 +446,18 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     if args.out:
         print("idapbc: error: --out is only used with --tune (the tuned scenario file)", file=sys.stderr)
         return 2
-    scenario = load_scenario(args.scenario, _scenario_overrides(args))
-    res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate)
+    from idapbc.bounds import BoundsProgress
+    from idapbc.scenarios import run_target
+
+    scenario = run_target(args.scenario, _scenario_overrides(args))
+    progress = None if args.quiet else BoundsProgress(sys.stderr, desc=f"idapbc bounds {scenario.name}")
+    try:
+        res = bounds_study(scenario, args.box or [], simulate=not args.no_simulate, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     print(dumps(res) if args.json else format_bounds(res))
-    held = res.get("simulated", {}).get("holds", True)
-    return 0 if res["proved"] and held else 1
+    return 0 if res["ok"] else 1
 def _cmd_compare(args: argparse.Namespace) -> int:
     from idapbc.scenarios import compare, parse_override
 
@@ -623,16 +630,19 @@ def build_parser() -> argparse.ArgumentParser:
     p_er.add_argument("--figure", metavar="7.N", help="only entries that bear on this thesis figure")
     p_er.add_argument("--json", action="store_true", help="print a JSON list")
     p_er.set_defaults(func=_cmd_errata)
-    p_bd = sub.add_parser("bounds", help="guaranteed input and velocity bounds (Theorem 2, Remarks 5-6) beside a simulated run "
-                          "(exit 1 when a bound is unproved or a simulated value leaves its bound)")
+    p_bd = sub.add_parser("bounds", help="guaranteed input ranges over the invariant set of Hd (the law itself and Theorem 2's "
+                          "constants) beside a dense sample and a simulated run (exit 1 when a bound is unproved or a "
+                          "sampled or simulated value leaves it; 2 when the theorem does not apply)")
     p_bd.add_argument("scenario", help="built-in scenario name or path to a .toml file")
     p_bd.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario entry (repeatable)")
     p_bd.add_argument("--box", action="append", metavar="COORD=LO:HI",
-                      help="region box for one coordinate (repeatable; default [bounds] region, else the workspace)")
+                      help="first box of the invariant-set search for one coordinate (repeatable; default [bounds] region, "
+                           "else the workspace; grown where the sublevel set reaches it)")
     p_bd.add_argument("--tune", metavar="KEY", help="largest gain (e.g. k3, design.Kv, or 'scale' for all gains) whose bounds fit the limits")
     p_bd.add_argument("--tune-tol", type=float, default=0.02, metavar="REL", help="relative tolerance of the --tune search (default 0.02)")
     p_bd.add_argument("--out", metavar="FILE", help="with --tune: write the tuned scenario TOML")
     p_bd.add_argument("--no-simulate", action="store_true", help="bounds only, no simulated comparison")
+    p_bd.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p_bd.add_argument("--json", action="store_true", help="print one JSON object")
     _add_certificate_options(p_bd)
     p_bd.set_defaults(func=_cmd_bounds)

@@ -40,7 +40,7 @@ import sympy as sp
 from idapbc.errors import IdapbcError
 from idapbc.expr._interval import IntervalProgram, MeanValueProgram, symmetric_eigen_enclosure
 
-__all__ = ["Budget", "EigenQuantity", "Enclosure", "Quantity", "Region", "RegionError", "ScalarQuantity", "maximize", "minimize"]
+__all__ = ["Budget", "EigenQuantity", "Enclosure", "Progress", "Quantity", "Region", "RegionError", "ScalarQuantity", "maximize", "minimize"]
 
 
 class RegionError(IdapbcError):
@@ -263,27 +263,39 @@ class Enclosure:
                 "evaluations": self.evaluations, "seconds": self.seconds, "stopped_by": self.stopped_by}
 
 
+Progress = Callable[[dict[str, Any]], None]
+"""A callback of :func:`maximize` / :func:`minimize`, called once per round with ``label``, ``sense``, ``round``,
+``boxes`` (kept), ``evaluations`` (so far), ``bound`` and ``estimate`` (the current gap is their difference, in the
+sense of the search) and ``done`` (True on the last call)."""
+
+
 def maximize(quantity: Quantity, region: Region, budget: Budget | None = None,
-             paving: tuple[np.ndarray, np.ndarray] | None = None) -> Enclosure:
-    """Guaranteed upper bound (and an attained estimate) of ``sup quantity`` over ``region``."""
-    return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label)
+             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None) -> Enclosure:
+    """Guaranteed upper bound (and an attained estimate) of ``sup quantity`` over ``region``.
+
+    ``progress`` (optional) is called once per branch-and-bound round (see :data:`Progress`); it never changes the
+    result."""
+    return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label, progress)
 
 
 def minimize(quantity: Quantity, region: Region, budget: Budget | None = None,
-             paving: tuple[np.ndarray, np.ndarray] | None = None) -> Enclosure:
-    """Guaranteed lower bound (and an attained estimate) of ``inf quantity`` over ``region``."""
+             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None) -> Enclosure:
+    """Guaranteed lower bound (and an attained estimate) of ``inf quantity`` over ``region`` (``progress``: as in
+    :func:`maximize`, with the bound and estimate of the infimum)."""
 
     def neg_interval(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = quantity.interval(lo, hi)
         return -b, -a
 
-    enc = _search(neg_interval, lambda x: -quantity.point(x), region, budget or Budget(), paving, "inf", quantity.label)
+    enc = _search(neg_interval, lambda x: -quantity.point(x), region, budget or Budget(), paving, "inf", quantity.label,
+                  progress)
     return Enclosure(-enc.bound, -enc.estimate, enc.argbest, enc.converged, "inf", enc.boxes, enc.evaluations, enc.seconds,
                      enc.label, enc.stopped_by)
 
 
 def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]], point: Callable[[np.ndarray], np.ndarray],
-            region: Region, budget: Budget, paving: tuple[np.ndarray, np.ndarray] | None, sense: str, label: str) -> Enclosure:
+            region: Region, budget: Budget, paving: tuple[np.ndarray, np.ndarray] | None, sense: str, label: str,
+            progress: Progress | None = None) -> Enclosure:
     start = time.perf_counter()
     box = np.asarray(region.box)
     width0 = np.where(box[:, 1] > box[:, 0], box[:, 1] - box[:, 0], 1.0)
@@ -313,10 +325,18 @@ def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
         raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
     converged = False
     stopped_by = "max_rounds"
-    for _ in range(budget.max_rounds):
+    sign = 1.0 if sense == "sup" else -1.0
+
+    def report(k: int, upper: float, done: bool) -> None:
+        if progress is not None:
+            progress({"label": label, "sense": sense, "round": k, "boxes": int(lo.shape[0]), "evaluations": evaluations,
+                      "bound": sign * upper, "estimate": sign * best, "done": done})
+
+    for k in range(budget.max_rounds):
         keep = fhi >= best
         lo, hi, fhi = lo[keep], hi[keep], fhi[keep]
         upper = float(fhi.max())
+        report(k, upper, False)
         scale = max([abs(v) for v in (best, upper) if np.isfinite(v)], default=0.0)
         tol = max(budget.abs_tol, budget.rel_tol * scale)
         if np.isfinite(best) and np.isfinite(upper) and upper - best <= tol:
@@ -340,5 +360,6 @@ def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
         nlo, nhi, nf, _ = evaluate(nlo, nhi)
         lo, hi, fhi = np.concatenate([lo[rest], nlo]), np.concatenate([hi[rest], nhi]), np.concatenate([fhi[rest], nf])
     upper = float(fhi.max()) if fhi.size else best
+    report(budget.max_rounds, upper, True)
     return Enclosure(upper, best, arg, converged, sense, int(lo.shape[0]), evaluations, time.perf_counter() - start, label,
                      stopped_by)

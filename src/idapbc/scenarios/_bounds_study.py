@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from idapbc.bounds import Budget, axis_excursions, theorem2_bounds
+from idapbc.bounds import Budget
 from idapbc.errors import IdapbcError, ScenarioError
 from idapbc.model import MechanicalModel
 from idapbc.scenarios._config import register_keys
 from idapbc.scenarios._scenario import Scenario, load_scenario
 
-__all__ = ["bounds_study", "format_bounds", "parse_box", "scenario_toml", "tune_gain"]
+__all__ = ["BoundsNotApplicable", "bounds_study", "format_bounds", "parse_box", "scenario_toml", "tune_gain"]
 
 register_keys("bounds", {"region": "box"})
 
@@ -88,51 +88,155 @@ def _box_of(scenario: Scenario, box_specs: Sequence[str]) -> list[tuple[float, f
     return parse_box(model.coordinate_names, box_specs, base)
 
 
-def _guaranteed_range(res: Mapping[str, Any]) -> tuple[list[float], list[float]]:
-    """Per input: ``[max(lower (5.16), -upper), min(upper (5.9), sup sigma + velocity terms)]``."""
-    lo, hi = [], []
-    for U, L, row in zip(res["input_upper"], res["input_lower"], res["estimates"]["derived"]["inputs"], strict=True):
-        vel = row["velocity_terms"]
-        if U is None or L is None or vel is None or not math.isfinite(vel):  # unproved: no guaranteed range
-            lo.append(-math.inf)
-            hi.append(math.inf)
-            continue
-        lo.append(max(L, -U))
-        hi.append(min(U, row["sigma_max"] + vel))
-    return lo, hi
-
-
-def bounds_study(scenario: Scenario, box_specs: Sequence[str] = (), *, simulate: bool = True, budget: Budget | None = None) -> dict[str, Any]:
-    """Guaranteed bounds of ``scenario`` (JSON-ready dict), with the simulated extremes when ``simulate``.
-
-    Keys: ``Hd0``, ``c_p``, ``c_p_tilde``, ``c_p2``, ``c_p_tilde2`` (None when (5.8) does not apply), ``constants``
-    (each an enclosure: ``bound``, ``estimate``, ``converged``, ...), ``input_upper`` (5.9)/(5.15),
-    ``input_lower`` (5.16), ``input_range`` (the guaranteed interval of each input), ``excursion`` (Remark 6),
-    ``method``, ``region``, ``simulated`` (with ``holds``), ``seconds``.
-    """
+def _applicable(scenario: Any) -> None:
+    """Raise :class:`BoundsNotApplicable` (one line) when Theorem 2's closed loop is not the scenario's."""
     if not isinstance(getattr(scenario, "model", None), MechanicalModel):
-        raise ScenarioError(f"{scenario.source}: Theorem 2 bounds apply to mechanical models (2.18); "
-                            f"{scenario.name!r} is a {type(scenario).__name__} (port-Hamiltonian scenarios have no p, Md, Kv)")
-    design = scenario.design
-    _ = scenario.certificate  # bounds of certified designs only (raises CertificateError otherwise)
+        raise BoundsNotApplicable(f"{scenario.name}: Theorem 2 bounds apply to mechanical models (2.18); it is a "
+                                  f"{type(scenario).__name__} (port-Hamiltonian scenarios have no p, Md, Kv)")
+    law = dict(scenario.config.get("controller", {})).get("law", "ida-pbc")
+    if law != "ida-pbc":
+        raise BoundsNotApplicable(f"{scenario.name}: law {law!r} is not the IDA-PBC law (2.15) with damping injection that "
+                                  "Theorem 2 bounds (its closed loop need not keep Hd' <= 0, or its input has other terms)")
+
+
+class BoundsNotApplicable(ScenarioError):
+    """The theorem behind ``idapbc bounds`` does not apply to this scenario (the CLI exits 2 with the reason)."""
+
+
+def _legs(scenario: Scenario) -> list[tuple[Scenario, list[tuple[list[float], list[float]]], str]]:
+    """``[(scenario of the leg, its initial states, where they come from)]``: one entry without legs."""
     q0, p0 = _initial_state(scenario)
-    box = _box_of(scenario, box_specs)
-    start = time.perf_counter()
-    res = theorem2_bounds(design, q0, p0, box, budget=budget)
-    out = res.to_dict()
-    out["scenario"] = scenario.name
-    out["seconds"] = time.perf_counter() - start
-    lo, hi = _guaranteed_range(out)
-    out["input_range"] = [[a, b] for a, b in zip(lo, hi, strict=True)]
-    out["excursion"] = {name: {"axis": ax, "rigorous": [out["region"]["extent"][name]["min"], out["region"]["extent"][name]["max"]]}
-                        for name, ax in axis_excursions(design, out["Hd0"], res.region["box"]).items()}
-    bounds = scenario.config.get("bounds", {})
-    m = scenario.model.m
-    out["actuator_limits"] = {"lower": _vec_or_none(bounds.get("lower"), m), "upper": _vec_or_none(bounds.get("upper"), m)}
-    out["fits_limits"] = _fits(lo, hi, out["actuator_limits"])
-    if simulate:
-        out["simulated"] = _simulated(scenario, out, lo, hi)
+    legs = scenario.config.get("simulation", {}).get("legs")
+    if not legs:
+        return [(scenario, [(q0, p0)], "simulation.q0, p0")]
+    out = []
+    base = dict(scenario.config.get("design", {}))
+    base.pop("target", None)
+    base.pop("target_lengths", None)
+    prev = None
+    for i, leg in enumerate(legs):
+        config = copy.deepcopy(dict(scenario.config))
+        config["simulation"] = {k: v for k, v in config["simulation"].items() if k != "legs"}
+        config["design"] = dict(base, **{k: v for k, v in leg.items() if k != "t_final"})
+        sc = Scenario(name=f"{scenario.name} leg {i}", source=f"{scenario.source}, simulation.legs[{i}]", config=config,
+                      base_dir=scenario.base_dir)
+        if prev is None:
+            out.append((sc, [(q0, p0)], "simulation.q0, p0"))
+        else:  # the previous leg hands over near its target, at rest (its run settles there)
+            out.append((sc, [([float(v) for v in prev.design.target], [0.0] * scenario.model.n)],
+                        f"at rest at leg {i - 1}'s target (where that leg settles)"))
+        prev = sc
     return out
+
+
+def _law_check(scenario: Scenario, design: Any, points: np.ndarray) -> dict[str, Any]:
+    """The bounded law (``law_expressions`` + distribution) equals the scenario's controller at sample points."""
+    import sympy as sp
+
+    from idapbc.bounds import law_expressions
+    from idapbc.model import distribute_tensions
+
+    model = design.model
+    ctrl = scenario.controller
+    exprs, kind = law_expressions(design)
+    f = sp.lambdify([*model.coordinates, *model.momenta], exprs, modules="numpy")
+    worst = 0.0
+    bounds = ctrl.bounds
+    for x in points:
+        q, p = x[:model.n], x[model.n:]
+        ref = np.asarray(ctrl.unsaturated(q, p), dtype=float)
+        val = np.asarray(f(*q, *p), dtype=float).reshape(-1)
+        if kind == "force":
+            G = np.asarray(sp.lambdify(model.coordinates, _num_G(design))(*q), dtype=float)
+            val = distribute_tensions(G, val, np.asarray(bounds.lower, float), np.asarray(bounds.upper, float), ctrl.margin)
+        worst = max(worst, float(np.max(np.abs(val - ref)) / max(1.0, float(np.max(np.abs(ref))))))
+    return {"points": int(len(points)), "max_relative_difference": worst, "ok": bool(worst < 1e-6)}
+
+
+def _num_G(design: Any) -> Any:
+    model = design.model
+    return model.G.xreplace(dict(zip(model.parameter_symbols, model.param_values(), strict=True)))
+
+
+def bounds_study(scenario: Scenario, box_specs: Sequence[str] = (), *, simulate: bool = True, budget: Any = None,
+                 progress: Any = None, samples: int = 20_000, seed: int = 0) -> dict[str, Any]:
+    """Guaranteed input ranges of ``scenario`` (JSON-ready dict), per leg when it has ``simulation.legs``.
+
+    The region is computed: the sublevel set of Hd through the initial state, enclosed in a box by branch and
+    bound (:func:`idapbc.bounds.invariant_region`; ``--box`` / ``[bounds] region`` only give the first box to
+    try).  Per input: ``guaranteed`` (the intersection of ``direct``, the law enclosed over the set, and
+    ``chain``, Theorem 2's constants), ``sampled`` (a dense seeded sample of the same set) and ``ratio``
+    (guaranteed width / sampled width).  ``simulate`` adds the run's extremes.  ``expectations`` lists what must
+    hold (the bounds are proved, the sample and the run stay inside them, the bounded law is the controller's).
+    """
+    from idapbc.bounds import BoundsBudget, guaranteed_inputs, sample_inputs
+
+    _applicable(scenario)
+    start = time.perf_counter()
+    legs = _legs(scenario)
+    box = _box_of(scenario, box_specs)
+    bsec = scenario.config.get("bounds", {})
+    m = scenario.model.m
+    out_legs = []
+    for sc, starts, origin in legs:
+        design = sc.design
+        _ = sc.certificate  # bounds of certified designs only (raises CertificateError otherwise)
+        t0 = time.perf_counter()
+        ctrl = sc.controller
+        lower, upper = np.asarray(ctrl.bounds.lower, float), np.asarray(ctrl.bounds.upper, float)
+        res = guaranteed_inputs(design, starts, lower=lower, upper=upper, margin=ctrl.margin, box=box,
+                                budget=budget if isinstance(budget, BoundsBudget) else None, progress=progress)
+        seconds = time.perf_counter() - t0
+        smp = sample_inputs(design, res.region, lower=lower, upper=upper, margin=ctrl.margin, samples=samples, seed=seed)
+        pts = np.array(smp["argmin"] + smp["argmax"])
+        check = _law_check(sc, design, pts)
+        inputs = []
+        for i, name in enumerate(res.names):
+            g_lo, g_hi = res.lower[i], res.upper[i]
+            s_lo, s_hi = smp["lower"][i], smp["upper"][i]
+            width = s_hi - s_lo
+            ratio = (g_hi - g_lo) / width if width > 0 and np.isfinite(g_hi - g_lo) else None
+            inputs.append({"name": name, "guaranteed": [_fin(g_lo), _fin(g_hi)],
+                           "direct": [_fin(res.direct.lower[i]), _fin(res.direct.upper[i])],
+                           "chain": None if res.chain is None else [_fin(res.chain[i][0]), _fin(res.chain[i][1])],
+                           "route": res.best_route(i), "sampled": [s_lo, s_hi], "ratio": ratio,
+                           "sample_inside": bool(g_lo <= s_lo and s_hi <= g_hi)})
+        leg = {"name": sc.name, "target": [float(v) for v in design.target], "starts": origin, "inputs": inputs,
+               "level": res.region.level, "q_box": [list(b) for b in res.region.q_box],
+               "p_box": [list(b) for b in res.region.p_box], "kinetic_level": res.region.kinetic,
+               "search_box": [list(b) for b in res.region.search_box], "pieces": list(res.direct.pieces),
+               "evaluations": res.evaluations, "converged": res.direct.converged, "seconds": seconds,
+               "samples": smp["points"], "seed": seed, "law_check": check, "notes": list(res.notes),
+               "chain_details": None if res.chain_bounds is None else
+               {k: res.chain_bounds.to_dict()[k] for k in ("c_p", "c_p_tilde", "c_p1", "c_p_tilde1", "c_p2", "c_p_tilde2",
+                                                           "input_upper", "input_lower")}}
+        out_legs.append(leg)
+    out: dict[str, Any] = {"scenario": scenario.name, "legs": out_legs, "inputs": [i["name"] for i in out_legs[0]["inputs"]],
+                           "coordinates": list(scenario.model.coordinate_names)}
+    lo = [min(leg["inputs"][i]["guaranteed"][0] if leg["inputs"][i]["guaranteed"][0] is not None else -math.inf
+              for leg in out_legs) for i in range(m)]
+    hi = [max(leg["inputs"][i]["guaranteed"][1] if leg["inputs"][i]["guaranteed"][1] is not None else math.inf
+              for leg in out_legs) for i in range(m)]
+    out["input_range"] = [[_fin(a), _fin(b)] for a, b in zip(lo, hi, strict=True)]
+    out["proved"] = all(math.isfinite(v) for v in (*lo, *hi))
+    out["actuator_limits"] = {"lower": _vec_or_none(bsec.get("lower"), m), "upper": _vec_or_none(bsec.get("upper"), m)}
+    out["fits_limits"] = _fits(lo, hi, out["actuator_limits"]) if out["proved"] else False
+    out["evaluations"] = sum(leg["evaluations"] for leg in out_legs)
+    expectations = {"proved": out["proved"],
+                    "sample_inside": all(i["sample_inside"] for leg in out_legs for i in leg["inputs"]),
+                    "law_is_the_controller": all(leg["law_check"]["ok"] for leg in out_legs)}
+    if simulate:
+        out["simulated"] = _simulated(scenario, lo, hi)
+        expectations["simulated_inside"] = out["simulated"]["holds"]
+    out["expectations"] = expectations
+    out["ok"] = all(expectations.values())
+    out["seconds"] = time.perf_counter() - start
+    out["bounds_seconds"] = sum(leg["seconds"] for leg in out_legs)
+    return out
+
+
+def _fin(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 def _vec_or_none(v: Any, m: int) -> list[float] | None:
@@ -153,25 +257,13 @@ def _fits(lo: Sequence[float], hi: Sequence[float], limits: Mapping[str, Any]) -
     return bool(ok)
 
 
-def _simulated(scenario: Scenario, res: Mapping[str, Any], lo: Sequence[float], hi: Sequence[float]) -> dict[str, Any]:
+def _simulated(scenario: Scenario, lo: Sequence[float], hi: Sequence[float]) -> dict[str, Any]:
+    """The run's unsaturated inputs (the law before saturation) against the guaranteed range."""
     traj = scenario.run()
-    cd = scenario.compiled
-    pt = np.array([np.linalg.solve(cd.terms(q, p)[0], p) for q, p in zip(traj.q, traj.p, strict=True)])
     u = traj.u_unsat if traj.u_unsat is not None and np.size(traj.u_unsat) else traj.u
-    box = np.asarray(res["region"]["box"])
-    sim = {"max_p": float(np.max(np.linalg.norm(traj.p, axis=1))), "max_p_tilde": float(np.max(np.linalg.norm(pt, axis=1))),
-           "max_abs_input": [float(v) for v in np.max(np.abs(u), axis=0)], "min_input": [float(v) for v in np.min(u, axis=0)],
-           "max_input": [float(v) for v in np.max(u, axis=0)], "q_min": [float(v) for v in traj.q.min(axis=0)],
-           "q_max": [float(v) for v in traj.q.max(axis=0)], "stop_reason": traj.metrics.get("stop_reason"),
-           "t_final": float(traj.t[-1]), "samples": int(traj.t.size)}
-    checks = {"c_p": res["c_p"] is not None and sim["max_p"] <= res["c_p"],
-              "c_p_tilde": res["c_p_tilde"] is not None and sim["max_p_tilde"] <= res["c_p_tilde"],
-              "input_upper": all(U is not None and a <= U for a, U in zip(sim["max_abs_input"], res["input_upper"], strict=True)),
-              "input_lower": all(L is not None and a >= L for a, L in zip(sim["min_input"], res["input_lower"], strict=True)),
-              "input_range": all(a >= x and b <= y for a, b, x, y in zip(sim["min_input"], sim["max_input"], lo, hi, strict=True)),
-              "in_box": bool(np.all(traj.q.min(axis=0) >= box[:, 0]) and np.all(traj.q.max(axis=0) <= box[:, 1]))}
-    sim["checks"] = checks
-    sim["holds"] = all(checks.values())
+    sim = {"min_input": [float(v) for v in np.min(u, axis=0)], "max_input": [float(v) for v in np.max(u, axis=0)],
+           "stop_reason": traj.metrics.get("stop_reason"), "t_final": float(traj.t[-1]), "samples": int(traj.t.size)}
+    sim["holds"] = bool(all(a >= x and b <= y for a, b, x, y in zip(sim["min_input"], sim["max_input"], lo, hi, strict=True)))
     return sim
 
 
@@ -337,31 +429,32 @@ def format_bounds(res: Mapping[str, Any]) -> str:
     def f(x: Any) -> str:
         return "unproved" if x is None else f"{x:.4g}"
 
-    reg = res["region"]
-    box = ", ".join(f"{c} in [{a:g}, {b:g}]" for c, (a, b) in zip(reg["coordinates"], reg["box"], strict=True))
-    lines = [f"bounds of {res['scenario']} (Theorem 2, Remarks 5-6): {res['method']}",
-             f"  region: {box}, Vd - Vd* <= Hd(t0) - Hd* = {res['Hd0']:.6g}; sublevel set inside the box: {reg['invariant']}",
-             f"  c_p  = {f(res['c_p'])}   (5.7: {f(res['c_p1'])}, 5.8a: {f(res['c_p2'])})",
-             f"  c_p~ = {f(res['c_p_tilde'])}   (5.7: {f(res['c_p_tilde1'])}, 5.8b: {f(res['c_p_tilde2'])})"]
-    for name, U, L, (a, b) in zip(res["inputs"], res["input_upper"], res["input_lower"], res["input_range"], strict=True):
-        lines.append(f"  input {name}: |u| <= {f(U)} (5.9/5.15), u >= {f(L)} (5.16); guaranteed range [{a:.4g}, {b:.4g}]")
-    for name, e in res["excursion"].items():
-        lines.append(f"  excursion {name}: axis (Remark 6) [{e['axis']['range'][0]:.4g}, {e['axis']['range'][1]:.4g}], "
-                     f"sublevel set [{e['rigorous'][0]:.4g}, {e['rigorous'][1]:.4g}]")
-    lines.append("  constants (guaranteed bound / attained estimate):")
-    for name, c in res["constants"].items():
-        stop = c.get("stopped_by", "")
-        why = ("" if c["converged"] else "  (wall-clock guard reached: time, not the method, stopped it)" if stop == "seconds"
-               else f"  (work budget reached: {stop})" if stop else "  (budget reached)")
-        lines.append(f"    {name:26s} {f(c['bound']):>12s} / {c['estimate']:.6g}{why}")
-    if res.get("fits_limits") is not None:
+    def rng(r: Any) -> str:
+        return "-" if r is None else f"[{f(r[0])}, {f(r[1])}]"
+
+    lines = [f"bounds of {res['scenario']}: guaranteed input ranges over the invariant set of Hd (the law enclosed over "
+             "the set, intersected with Theorem 2's chain of constants), beside a dense seeded sample of the set"]
+    for leg in res["legs"]:
+        box = ", ".join(f"{c} in [{a:.4g}, {b:.4g}]" for c, (a, b) in zip(_coords(res, leg), leg["q_box"], strict=False))
+        lines.append(f"  {leg['name']}: start {leg['starts']}; Hd - Hd* <= {leg['level']:.6g}; q-box (computed) {box}; "
+                     f"1/2 p'Md^-1 p <= {leg['kinetic_level']:.6g}")
+        for i in leg["inputs"]:
+            ratio = "-" if i["ratio"] is None else f"{i['ratio']:.2f}"
+            lines.append(f"    {i['name']}: guaranteed {rng(i['guaranteed'])} ({i['route']}; direct {rng(i['direct'])}, "
+                         f"chain {rng(i['chain'])}), sampled [{i['sampled'][0]:.4g}, {i['sampled'][1]:.4g}], ratio {ratio}")
+        lines.append(f"    {leg['evaluations']} box evaluations, {leg['samples']} samples (seed {leg['seed']}), "
+                     f"{leg['seconds']:.2f} s; law = controller at sample points: {leg['law_check']['ok']}")
+        lines += [f"    note: {n}" for n in leg["notes"]]
+    if res.get("fits_limits") is not None and res["actuator_limits"]["upper"] is not None:
         lines.append(f"  guaranteed range inside the actuator limits: {res['fits_limits']}")
     sim = res.get("simulated")
     if sim:
-        lines.append(f"  simulated (t = 0..{sim['t_final']:g}): max |p| = {sim['max_p']:.4g}, max |Md^-1 p| = {sim['max_p_tilde']:.4g}, "
-                     f"inputs in [{', '.join(f'{v:.4g}' for v in sim['min_input'])}] .. [{', '.join(f'{v:.4g}' for v in sim['max_input'])}]")
-        lines.append(f"  every simulated value inside its bound: {sim['holds']} ({', '.join(k for k, v in sim['checks'].items() if not v) or 'all checks'}"
-                     f"{' failed' if not sim['holds'] else ' passed'})")
-    lines += [f"  note: {n}" for n in res["notes"]]
-    lines.append(f"  computed in {res['seconds']:.2f} s")
+        lines.append(f"  simulated (t = 0..{sim['t_final']:g}): inputs in [{', '.join(f'{v:.4g}' for v in sim['min_input'])}] .. "
+                     f"[{', '.join(f'{v:.4g}' for v in sim['max_input'])}], inside the guaranteed range: {sim['holds']}")
+    failed = [k for k, v in res["expectations"].items() if not v]
+    lines.append(f"  expectations: {'all met' if not failed else 'failed: ' + ', '.join(failed)}; computed in {res['seconds']:.2f} s")
     return "\n".join(lines)
+
+
+def _coords(res: Mapping[str, Any], leg: Mapping[str, Any]) -> list[str]:
+    return list(res.get("coordinates") or [f"q{i + 1}" for i in range(len(leg["q_box"]))])

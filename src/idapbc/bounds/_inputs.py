@@ -1,0 +1,313 @@
+"""The input itself enclosed over the invariant set: ``u(q, p)`` for ``(q, p)`` in ``{Hd - Hd* <= c}``.
+
+Theorem 2 and Remark 5 bound the input through a chain of constants ((5.9), (5.15), (5.16)), each a supremum over
+the q-region, multiplied and added: every link is sound, and the chain is loose where the suprema are attained at
+different points.  Here the law itself is the quantity of one branch and bound over ``(q, p)``, with the
+constraint ``Hd(q, p) - Hd(q*, 0) <= c`` and the box of :func:`~idapbc.bounds.invariant_region` (``p`` bounded by
+the set, not by a norm bound of it).  The law is the IDA-PBC law (2.15) with damping injection as the control
+layer implements it (``control/_laws.py``, ``ida_pbc_law``), with ``w = Md^-1 p``:
+
+    r = grad_q H - grad_q Hd + J2 w                                           (Md = M)
+    r = grad_q H + 1/2 R M^-1 p - Md M^-1 (grad_q Hd + 1/2 R w) + J2 w        (otherwise)
+    u = (G^T G)^-1 G^T r - Kv G^T w                                           (m <= n)
+
+For ``m > n`` (more cables than degrees of freedom) the law gives the generalized force ``f = r - G Kv G^T w`` and
+the tension distribution (``model/_distribution.py``: the tensions nearest to ``u_ref`` with ``G u = f``, the most
+violated one clamped at its bound, at most ``m - n`` times) is piecewise smooth: on the piece with the clamped set
+``S`` (tensions ``b_S`` at their bounds, ``F`` the free ones)
+
+    u_F = u_ref,F + G_F^T (G_F G_F^T)^-1 (f - G_S b_S - G_F u_ref,F),     u_S = b_S.
+
+Each piece is enclosed over the whole set (a superset of where it is active); when the unclamped piece is proved
+to stay inside the bounds, no clamp ever happens and it alone is the distribution.  Otherwise the enclosure is
+the hull of every piece reachable by at most ``m - n`` clamps.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from idapbc.bounds._invariant import InvariantRegion
+from idapbc.bounds._theorem2 import _numeric, _up
+from idapbc.design import Design
+from idapbc.expr import Budget, Enclosure, Progress, ScalarQuantity, UnsupportedExpression, maximize, minimize
+from idapbc.model import distribute_tensions, reference_tensions
+
+__all__ = ["InputEnclosure", "enclose_inputs", "law_expressions", "sample_inputs"]
+
+
+def _down(x: float) -> float:
+    return -_up(-x)
+
+
+def law_expressions(design: Design, Kv: Any = None) -> tuple[list[sp.Expr], str]:
+    """The IDA-PBC law as SymPy expressions of ``(q, p)`` (module docstring), model parameters substituted.
+
+    Returns ``(exprs, kind)``: ``kind = "u"`` (``m`` inputs, ``m <= n``) or ``"force"`` (the ``n`` entries of the
+    generalized force ``f`` that the tension distribution turns into ``m > n`` tensions).
+    """
+    model = design.model
+    n, m = model.n, model.m
+    _, num = _numeric(design)
+    q, p = list(model.coordinates), sp.Matrix(model.momenta)
+    Mi, Md, Mdi = num(model.M_inv), num(design.Md), num(design.Md_inv)
+    G, R, J2 = num(model.G), num(model.R), num(design.J2)
+    Kv = np.asarray(design.Kv if Kv is None else Kv, dtype=float)
+    if Kv.ndim == 0:
+        Kv = float(Kv) * np.eye(m)
+    elif Kv.ndim == 1:
+        Kv = np.diag(Kv)
+    Kvm = sp.Matrix(Kv.tolist())
+    w = p if design.Md_equals_M else Mdi * p
+    v = Mi * p
+    H = num(model.V) + (p.T * Mi * p)[0, 0] / 2
+    gH = sp.Matrix([sp.diff(H, s) for s in q])
+    gVd = num(design.grad_Vd)
+    gHd = sp.Matrix([gVd[k] + (p.T * sp.diff(Mdi, s) * p)[0, 0] / 2 for k, s in enumerate(q)])
+    if design.Md_equals_M:  # grad K = grad Kd exactly: no quadratic term in p
+        r = num(model.grad_V) - gVd + J2 * w
+    else:
+        r = gH + R * v / 2 - Md * Mi * (gHd + R * w / 2) + J2 * w
+    damp = Kvm * G.T * w
+    if m > n:
+        return list(r - G * damp), "force"
+    GtG = G.T * G
+    inv = GtG.inv() if not (GtG.free_symbols & set(q)) else GtG.adjugate() / GtG.det()
+    return list(inv * G.T * r - damp), "u"
+
+
+def _pieces(G: sp.Matrix, f: sp.Matrix, lower: np.ndarray, upper: np.ndarray, margin: float) -> list[tuple[str, list[sp.Expr]]]:
+    """Every smooth piece of the tension distribution with at most ``m - n`` clamps (module docstring)."""
+    n, m = G.shape
+    ref = reference_tensions(lower, upper, margin)
+    out: list[tuple[str, list[sp.Expr]]] = []
+    for k in range(0, m - n + 1):
+        for S in itertools.combinations(range(m), k):
+            choices = [[(a, float(b)) for b in (lower[a], upper[a]) if np.isfinite(b)] for a in S]
+            for fixed in itertools.product(*choices):
+                base = [sp.Float(float(x), 17) for x in ref]
+                for a, b in fixed:
+                    base[a] = sp.Float(b, 17)
+                F = [j for j in range(m) if j not in S]
+                GF = G[:, F]
+                A = GF * GF.T
+                res = f - G * sp.Matrix(base)
+                x = (A.adjugate() / A.det()) * res if n > 1 else res / A[0, 0]
+                u = list(base)
+                corr = GF.T * x
+                for idx, j in enumerate(F):
+                    u[j] = base[j] + corr[idx]
+                label = "free" if not fixed else ", ".join(f"u{a + 1} = {b:g}" for a, b in fixed)
+                out.append((label, u))
+    return out
+
+
+@dataclass(frozen=True)
+class InputEnclosure:
+    """Per input: the guaranteed range of the law over the invariant set (every bound an enclosure).
+
+    ``lower``/``upper``: the range; ``enclosures``: the branch-and-bound results behind it (``inf``/``sup`` per
+    input and piece); ``route``: ``"direct"`` (the law over the set) ; ``pieces``: the distribution pieces used
+    (``["law"]`` when ``m <= n``); ``evaluations``: box evaluations spent; ``converged``: every search closed its
+    gap to the budget's tolerance.
+    """
+
+    names: tuple[str, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    enclosures: dict[str, Enclosure]
+    pieces: tuple[str, ...]
+    evaluations: int
+    converged: bool
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def proved(self) -> bool:
+        return all(np.isfinite(v) for v in (*self.lower, *self.upper))
+
+    def to_dict(self) -> dict[str, Any]:
+        def num(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        return {"inputs": list(self.names), "lower": [num(v) for v in self.lower], "upper": [num(v) for v in self.upper],
+                "pieces": list(self.pieces), "evaluations": self.evaluations, "converged": self.converged,
+                "proved": self.proved, "notes": list(self.notes),
+                "enclosures": {k: e.to_dict() for k, e in self.enclosures.items()}}
+
+
+def _bounds_vec(x: Any, m: int, fill: float) -> np.ndarray:
+    if x is None:
+        return np.full(m, fill)
+    return np.broadcast_to(np.asarray(x, dtype=float), (m,)).copy()
+
+
+def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, lower: Any = None, upper: Any = None,
+                   margin: float = 1.0, budget: Budget | None = None, mean_value: bool = True,
+                   progress: Progress | None = None) -> InputEnclosure:
+    """Guaranteed range of each input of the IDA-PBC law over ``region.state_region`` (module docstring).
+
+    ``lower``/``upper``/``margin`` are the tension distribution's (only used when ``m > n``; default: tensions
+    ``>= 0`` for cable robots, none otherwise); ``mean_value``: intersect the natural interval extension with the
+    mean-value form (tighter on small boxes).
+    """
+    budget = budget or Budget()
+    model = design.model
+    n, m = model.n, model.m
+    names = tuple(model.input_names or [f"u{i + 1}" for i in range(m)])
+    exprs, kind = law_expressions(design, Kv)
+    sym = region.state_region.symbols
+    encs: dict[str, Enclosure] = {}
+    notes: list[str] = []
+    spent = 0
+
+    q, p = tuple(model.coordinates), tuple(model.momenta)
+    _, num_ = _numeric(design)
+    Md = num_(design.Md)
+    star = dict(zip(q, design.target, strict=True))
+    Vd = num_(design.Vd)
+    K_of_q = sp.Float(region.level, 17) - (Vd - sp.Float(float(sp.N(Vd.xreplace(star), 30)), 17))
+    linear = not (num_(design.J2).free_symbols & set(p)) and design.Md_equals_M
+
+    def enclose(expr: sp.Expr, label: str) -> tuple[float, float]:
+        nonlocal spent
+        expr = sp.sympify(expr)
+        if not (expr.free_symbols & set(sym)):
+            val = float(expr)
+            return val, val
+        try:
+            if linear:
+                # u = u0(q) + a(q)^T p: over the ellipsoid 1/2 p^T Md^-1 p <= K(q) its extremes are
+                # u0 -+ sqrt(2 K a^T Md a), a function of q alone (n dimensions instead of 2n)
+                a = sp.Matrix([sp.diff(expr, s) for s in p])
+                if a.free_symbols & set(p):
+                    raise UnsupportedExpression(f"{label} is not affine in p")
+                u0 = expr.xreplace({s: 0 for s in p})
+                spread = sp.sqrt(2 * K_of_q * (a.T * Md * a)[0, 0])
+                q_hi = ScalarQuantity(u0 + spread, q, label, mean_value)
+                q_lo = ScalarQuantity(u0 - spread, q, label, mean_value)
+                hi = maximize(q_hi, region.region, budget, progress=progress)
+                lo = minimize(q_lo, region.region, budget, progress=progress)
+            else:
+                quantity = ScalarQuantity(expr, sym, label, mean_value)
+                hi = maximize(quantity, region.state_region, budget, progress=progress)
+                lo = minimize(quantity, region.state_region, budget, progress=progress)
+        except UnsupportedExpression as exc:
+            notes.append(f"{label}: {exc}")
+            return -np.inf, np.inf
+        encs[f"sup {label}"], encs[f"inf {label}"] = hi, lo
+        spent += hi.evaluations + lo.evaluations
+        return lo.bound, hi.bound
+
+    if kind == "u":
+        rng = [enclose(e, names[i]) for i, e in enumerate(exprs)]
+        pieces = ("law",)
+    else:
+        lo_b = _bounds_vec(lower, m, 0.0 if model.input_kind == "tension" else -np.inf)
+        hi_b = _bounds_vec(upper, m, np.inf)
+        _, num = _numeric(design)
+        all_pieces = _pieces(num(model.G), sp.Matrix(exprs), lo_b, hi_b, margin)
+        free = all_pieces[0][1]
+        rng = [enclose(e, f"{names[i]} (no clamp)") for i, e in enumerate(free)]
+        inside = all(a >= lo_b[i] and b <= hi_b[i] for i, (a, b) in enumerate(rng))
+        if inside:
+            pieces = ("free",)
+            notes.append("the unclamped distribution is proved inside the tension bounds on the whole set: no clamp "
+                         "is ever active, so it is the distribution")
+        else:
+            pieces = tuple(lab for lab, _ in all_pieces)
+            for label, u in all_pieces[1:]:
+                for i, e in enumerate(u):
+                    a, b = enclose(e, f"{names[i]} ({label})")
+                    rng[i] = (min(rng[i][0], a), max(rng[i][1], b))
+            notes.append(f"the unclamped distribution may leave the tension bounds: the range is the hull of "
+                         f"{len(all_pieces)} pieces (every clamp set of at most m - n = {m - n} cables)")
+    lower_out = tuple(_down(a) if np.isfinite(a) else -np.inf for a, _ in rng)
+    upper_out = tuple(_up(b) if np.isfinite(b) else np.inf for _, b in rng)
+    if linear:
+        notes.append("the law is affine in p (Md = M, J2 independent of p): each extreme over the set is "
+                     "u0(q) +- sqrt(2 K(q) a(q)^T Md a(q)), K(q) = c - (Vd - Vd*), enclosed over q alone")
+    converged = all(e.converged for e in encs.values())
+    return InputEnclosure(names, lower_out, upper_out, encs, pieces, spent, converged, tuple(notes))
+
+
+def _law_function(design: Design, Kv: Any) -> tuple[Callable[..., np.ndarray], str]:
+    exprs, kind = law_expressions(design, Kv)
+    model = design.model
+    f = sp.lambdify([*model.coordinates, *model.momenta], exprs, modules="numpy")
+    return f, kind
+
+
+def sample_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, lower: Any = None, upper: Any = None,
+                  margin: float = 1.0, samples: int = 20_000, seed: int = 0,
+                  law: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> dict[str, Any]:
+    """The law at a dense seeded sample of the invariant set: ``q`` uniform in ``q_box`` (kept where
+    ``Vd - Vd* <= c``), ``p`` on the ellipsoid ``1/2 p^T Md^-1 p = c - (Vd - Vd*)`` for half of them (the boundary,
+    where a law affine or quadratic in ``p`` is extreme) and uniform inside it for the rest.
+
+    ``law(q, p) -> u`` (optional) evaluates the input at one state (e.g. a controller's unsaturated law); the
+    default is :func:`law_expressions` with the tension distribution of ``model/_distribution.py``.  Returns
+    ``{"lower", "upper", "points", "argmin", "argmax"}``: values at points of the set (inner bounds of the range,
+    never guarantees).
+    """
+    model = design.model
+    n, m = model.n, model.m
+    rng = np.random.default_rng(seed)
+    _, num = _numeric(design)
+    q_syms = list(model.coordinates)
+    star = dict(zip(q_syms, design.target, strict=True))
+    Vd = num(design.Vd)
+    vstar = float(Vd.xreplace(star))
+    fV = sp.lambdify(q_syms, Vd - vstar, modules="numpy")
+    fMd = sp.lambdify(q_syms, list(num(design.Md)), modules="numpy")
+    qb = np.asarray(region.q_box)
+    kept: list[np.ndarray] = []
+    total = 0
+    while sum(k.shape[0] for k in kept) < samples and total < 200 * samples:
+        Q = qb[:, 0] + (qb[:, 1] - qb[:, 0]) * rng.random((samples, n))
+        total += samples
+        with np.errstate(all="ignore"):
+            vals = np.asarray(fV(*Q.T), dtype=float) * np.ones(samples)
+        ok = np.isfinite(vals) & (vals <= region.level)
+        kept.append(Q[ok])
+    Q = np.concatenate(kept)[:samples] if kept else np.zeros((0, n))
+    if Q.shape[0] == 0:
+        return {"lower": [np.nan] * m, "upper": [np.nan] * m, "points": 0, "argmin": [], "argmax": []}
+    with np.errstate(all="ignore"):
+        vals = np.asarray(fV(*Q.T), dtype=float) * np.ones(Q.shape[0])
+    N = Q.shape[0]
+    with np.errstate(all="ignore"):
+        Mds = np.stack([np.broadcast_to(np.asarray(e, dtype=float), (N,)) for e in fMd(*Q.T)], axis=1).reshape(N, n, n)
+    L = np.linalg.cholesky(0.5 * (Mds + np.swapaxes(Mds, 1, 2)))
+    d = rng.standard_normal((N, n))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    radius = np.where(np.arange(N) % 2 == 0, 1.0, rng.random(N) ** (1.0 / n))
+    scale = radius * np.sqrt(np.maximum(2.0 * (region.level - vals), 0.0))
+    P = np.einsum("kij,kj->ki", L, d * scale[:, None])
+    if law is None:
+        f, kind = _law_function(design, Kv)
+        if kind == "u":
+            with np.errstate(all="ignore"):
+                U = np.column_stack([np.broadcast_to(np.asarray(c, dtype=float), (Q.shape[0],))
+                                     for c in f(*Q.T, *P.T)])
+        else:
+            lo_b = _bounds_vec(lower, m, 0.0 if model.input_kind == "tension" else -np.inf)
+            hi_b = _bounds_vec(upper, m, np.inf)
+            fG = sp.lambdify(q_syms, num(model.G), modules="numpy")
+            U = np.array([distribute_tensions(np.array(fG(*qk), dtype=float),
+                                              np.array(f(*qk, *pk), dtype=float).reshape(-1), lo_b, hi_b, margin)
+                          for qk, pk in zip(Q, P, strict=True)])
+    else:
+        U = np.array([np.asarray(law(qk, pk), dtype=float).reshape(m) for qk, pk in zip(Q, P, strict=True)])
+    good = np.all(np.isfinite(U), axis=1)
+    U, Q, P = U[good], Q[good], P[good]
+    imin, imax = np.argmin(U, axis=0), np.argmax(U, axis=0)
+    return {"lower": [float(U[imin[i], i]) for i in range(m)], "upper": [float(U[imax[i], i]) for i in range(m)],
+            "points": int(U.shape[0]), "seed": seed,
+            "argmin": [[*map(float, Q[j]), *map(float, P[j])] for j in imin],
+            "argmax": [[*map(float, Q[j]), *map(float, P[j])] for j in imax]}

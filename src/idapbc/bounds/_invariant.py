@@ -1,0 +1,254 @@
+"""The invariant set of the closed loop, computed: the sublevel set of ``Hd`` through the initial state(s).
+
+Along the IDA-PBC closed loop ``Hd' <= 0`` (2.11), so a trajectory from ``x0 = (q0, p0)`` never leaves the
+connected component of ``{Hd - Hd(q*, 0) <= c}`` that holds ``x0``, ``c = Hd(x0) - Hd(q*, 0)`` (the largest over
+several initial states).  Its projection on ``q`` lies in ``{Vd - Vd* <= c}`` and, at each ``q``,
+``1/2 p^T Md^-1 p <= c - (Vd(q) - Vd*)``.  :func:`invariant_region` encloses it in a box, by proof:
+
+1. **A box whose faces the level does not reach.**  Starting from the model's workspace domain (or, without one,
+   a box around ``q*`` and the ``q0``), interval branch and bound proves ``Vd - Vd* > c`` on every face; a face
+   where that fails (a point of it has ``Vd - Vd* <= c``, or the budget ran out) is pushed outward by the box's
+   width in that coordinate, up to ``grow`` times.  The component holding ``q0`` is connected and meets no
+   face, so it lies inside the box.
+2. **Its q-extent.**  The range of each ``q_i`` over ``box ∩ {Vd - Vd* <= c}`` by branch and bound
+   (:func:`idapbc.bounds.excursions`); the hull of those ranges is ``q_box``.
+3. **Its p-extent.**  With ``K = c - inf (Vd - Vd*)`` over ``q_box`` (``>= c``; the thesis assumes ``inf = 0``),
+   ``|p_j| <= sqrt(2 K sup Md_jj)`` (the extreme of ``p_j`` on the ellipsoid ``p^T Md^-1 p <= 2K``).
+
+Every number is an enclosure (outward rounded), never a sample maximum; the budget counts work, so the result is
+the same on every machine.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from idapbc.bounds._theorem2 import _numeric, _up
+from idapbc.design import Design
+from idapbc.expr import Budget, IntervalProgram, Progress, Region, RegionError, ScalarQuantity, maximize, minimize
+
+__all__ = ["InvariantRegion", "hd_level", "invariant_region"]
+
+
+@dataclass(frozen=True)
+class InvariantRegion:
+    """The result of :func:`invariant_region` (every bound guaranteed).
+
+    ``level``: ``c`` (outward rounded); ``search_box``: the box whose faces were proved above the level;
+    ``q_box``: the hull of the sublevel set's q-extent; ``kinetic``: ``K`` (``1/2 p^T Md^-1 p <= K``);
+    ``p_box``: ``|p_j| <= sqrt(2 K sup Md_jj)``; ``region``: ``q_box`` ∩ ``{Vd - Vd* <= c}`` (q only);
+    ``state_region``: ``(q_box x p_box)`` ∩ ``{Hd - Hd* <= c}`` (q and p); ``evaluations``: work spent.
+    """
+
+    level: float
+    starts: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]
+    search_box: tuple[tuple[float, float], ...]
+    grown: int
+    q_box: tuple[tuple[float, float], ...]
+    kinetic: float
+    inf_Vd: float
+    p_box: tuple[tuple[float, float], ...]
+    region: Region
+    state_region: Region
+    evaluations: int
+    notes: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"level": self.level, "starts": [{"q0": list(q), "p0": list(p)} for q, p in self.starts],
+                "search_box": [list(b) for b in self.search_box], "grown": self.grown,
+                "q_box": [list(b) for b in self.q_box], "kinetic_level": self.kinetic, "inf_Vd_minus_Vd_star": self.inf_Vd,
+                "p_box": [list(b) for b in self.p_box], "evaluations": self.evaluations, "notes": list(self.notes),
+                "set": "Hd(q, p) - Hd(q*, 0) <= level (the closed loop never leaves it: Hd' <= 0)"}
+
+
+def hd_level(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]]) -> float:
+    """``max Hd(q0, p0) - Hd(q*, 0)`` over the initial states (30 digits, then outward rounded)."""
+    sub, num = _numeric(design)
+    model = design.model
+    q, p = model.coordinates, model.momenta
+    Hd = num(design.Hd)
+    star = {**{s: sp.Float(v, 30) for s, v in zip(q, design.target, strict=True)}, **{s: 0 for s in p}}
+    h_star = Hd.xreplace(star)
+    levels = []
+    for q0, p0 in starts:
+        if len(q0) != model.n or len(p0) != model.n:
+            raise RegionError(f"an initial state needs {model.n} entries in q0 and in p0 ({list(model.coordinate_names)}), "
+                              f"got {len(q0)} and {len(p0)}")
+        state = {**{s: sp.Float(float(v), 30) for s, v in zip(q, q0, strict=True)},
+                 **{s: sp.Float(float(v), 30) for s, v in zip(p, p0, strict=True)}}
+        h = complex(sp.N(Hd.xreplace(state) - h_star, 30))
+        if h.imag != 0 or not np.isfinite(h.real):
+            raise RegionError(f"Hd is undefined at the initial state q0 = {list(q0)}, p0 = {list(p0)}")
+        if h.real < -1e-12:
+            raise RegionError(f"Hd(q0, p0) - Hd(q*, 0) = {h.real:g} < 0 at q0 = {list(q0)}: q* is not the minimum of Hd")
+        levels.append(max(h.real, 0.0))
+    if not levels:
+        raise RegionError("no initial state: give at least one (q0, p0)")
+    c = max(levels)
+    return _up(c) + 1e-12 * max(1.0, c)
+
+
+def _above_on(prog: IntervalProgram, lo0: np.ndarray, hi0: np.ndarray, level: float, budget: int) -> tuple[bool | None, int]:
+    """Whether ``f > level`` on the whole box ``[lo0, hi0]``: True (proved), False (a point has ``f <= level``), None
+    (budget spent).  Points where ``f`` is undefined count as above (they are not in the sublevel set)."""
+    lo, hi = lo0[None, :].copy(), hi0[None, :].copy()
+    width0 = np.where(hi0 > lo0, hi0 - lo0, 1.0)
+    spent = 0
+    while lo.shape[0]:
+        flo, _ = prog(lo, hi)
+        flo = flo[:, 0]
+        c = 0.5 * lo + 0.5 * hi
+        fc_lo, fc_hi = prog(c, c)
+        spent += 2 * lo.shape[0]
+        if np.any(fc_hi[:, 0] <= level):
+            return False, spent
+        open_ = ~(flo > level) & ~np.isnan(flo)  # NaN: undefined on the whole box, so none of it is in the set
+        lo, hi = lo[open_], hi[open_]
+        if not lo.shape[0]:
+            return True, spent
+        if spent >= budget:
+            return None, spent
+        rel = (hi - lo) / width0
+        k = np.argmax(rel, axis=1)
+        rows = np.arange(lo.shape[0])
+        mid = 0.5 * (lo[rows, k] + hi[rows, k])
+        hi1, lo2 = hi.copy(), lo.copy()
+        hi1[rows, k] = mid
+        lo2[rows, k] = mid
+        lo, hi = np.concatenate([lo, lo2]), np.concatenate([hi1, hi])
+    return True, spent
+
+
+def _start_box(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]],
+               box: Sequence[Sequence[float]] | None) -> np.ndarray:
+    model = design.model
+    star = np.asarray(design.target, dtype=float)
+    pts = np.array([star] + [np.asarray(q0, dtype=float) for q0, _ in starts])
+    if box is not None:
+        b = np.asarray(box, dtype=float)
+    elif model.domain is not None:
+        b = np.asarray(model.domain, dtype=float)
+    else:
+        half = np.maximum(2.0 * np.max(np.abs(pts - star), axis=0), 1.0)
+        b = np.stack([star - half, star + half], axis=1)
+    if b.shape != (model.n, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 0] > b[:, 1]):
+        raise RegionError(f"the start box must be {model.n} finite (lo, hi) pairs ({list(model.coordinate_names)}), "
+                          f"got {b.tolist()}")
+    lo = np.minimum(b[:, 0], pts.min(axis=0))
+    hi = np.maximum(b[:, 1], pts.max(axis=0))
+    pad = 1e-3 * np.maximum(hi - lo, 1e-3)
+    return np.stack([np.where(lo == pts.min(axis=0), lo - pad, lo), np.where(hi == pts.max(axis=0), hi + pad, hi)], axis=1)
+
+
+def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]], *,
+                     box: Sequence[Sequence[float]] | None = None, budget: Budget | None = None, grow: int = 8,
+                     face_work: int = 20_000, progress: Progress | None = None) -> InvariantRegion:
+    """The box enclosure of the sublevel set of ``Hd`` through ``starts`` (module docstring).
+
+    Parameters
+    ----------
+    design : Design
+    starts : ``[(q0, p0), ...]``, the initial states (the level is the largest ``Hd(x0) - Hd*``)
+    box : the first box to try (default: the model's workspace domain, else a box around ``q*`` and the ``q0``); it
+        is grown where the level reaches a face, so it need not contain the set
+    budget : branch-and-bound limits of each extent and each ``sup Md_jj`` (work, not time)
+    grow : how many times a face may be pushed outward
+    face_work : box evaluations per face proof
+
+    Examples
+    --------
+    >>> from idapbc.model import get_model
+    >>> from idapbc.design import benchmark_design
+    >>> d = benchmark_design(get_model("ball-beam"), gains={"kp": 5.0}, Kv=5.0)
+    >>> r = invariant_region(d, [([0.5, -0.1], [0.1, 0.0])])
+    >>> round(r.level, 4), [round(a, 2) for a in r.q_box[1]]
+    (0.2415, [-0.28, 0.28])
+    """
+    budget = budget or Budget()
+    model = design.model
+    n = model.n
+    q, p = tuple(model.coordinates), tuple(model.momenta)
+    starts = tuple((tuple(float(v) for v in q0), tuple(float(v) for v in p0)) for q0, p0 in starts)
+    level = hd_level(design, starts)
+    sub, num = _numeric(design)
+    star = {s: sp.Float(v, 30) for s, v in zip(q, design.target, strict=True)}
+    Vd = num(design.Vd)
+    Vd_star = float(sp.N(Vd.xreplace(star), 30))
+    shifted = Vd - sp.Float(Vd_star, 17)
+    prog = IntervalProgram([shifted], q)
+    b = _start_box(design, starts, box)
+    spent = 0
+    grown = 0
+    notes: list[str] = []
+    for attempt in range(grow + 1):
+        failing = []
+        before = spent
+        for i in range(n):
+            for side in (0, 1):
+                lo, hi = b[:, 0].copy(), b[:, 1].copy()
+                (lo if side else hi)[i] = b[i, side]
+                ok, w = _above_on(prog, lo, hi, level, face_work)
+                spent += w
+                if ok is not True:
+                    failing.append((i, side, ok))
+        if progress is not None:
+            progress({"label": f"Vd - Vd* > level on the faces (try {attempt + 1})", "sense": "proof", "round": attempt,
+                      "boxes": 2 * n - len(failing), "evaluations": spent - before, "bound": float(len(failing)),
+                      "estimate": 0.0, "done": True})
+        if not failing:
+            break
+        if attempt == grow:
+            where = ", ".join(f"{model.coordinate_names[i]} = {b[i, s]:g} ({'reached' if ok is False else 'not proved'})"
+                              for i, s, ok in failing)
+            raise RegionError(f"the sublevel set of Hd through the initial state (level {level:.6g}) is not proved "
+                              f"bounded: after growing the box {grow} times to {np.round(b, 6).tolist()} the level still "
+                              f"meets the faces {where}; give a region with --box or a smaller initial energy")
+        width = b[:, 1] - b[:, 0]
+        for i, side, _ in failing:
+            b[i, side] += (width[i] if side else -width[i])
+        grown += 1
+    if grown:
+        notes.append(f"the search box was grown {grown} times (the level reached the faces of the start box)")
+    search = tuple((float(a), float(c)) for a, c in b)
+    reg = Region(q, search, shifted, level)
+    paving = reg.paving(budget)
+    qb = []
+    for i, s in enumerate(q):
+        coord = ScalarQuantity(s, q, f"extent of {s}")
+        e_hi = maximize(coord, reg, budget, paving, progress=progress)
+        e_lo = minimize(coord, reg, budget, paving, progress=progress)
+        spent += e_hi.evaluations + e_lo.evaluations
+        lo_i, hi_i = max(e_lo.bound, search[i][0]), min(e_hi.bound, search[i][1])
+        lo_i, hi_i = lo_i - 1e-12 * max(1.0, abs(lo_i)), hi_i + 1e-12 * max(1.0, abs(hi_i))
+        qb.append((float(lo_i), float(hi_i)))
+    q_box = tuple(qb)
+    region = Region(q, q_box, shifted, level)
+    well = minimize(ScalarQuantity(shifted, q, "Vd - Vd*"), region, budget, progress=progress)
+    spent += well.evaluations
+    if not np.isfinite(well.bound):
+        raise RegionError("inf (Vd - Vd*) over the sublevel set is not proved finite: the kinetic energy has no bound")
+    inf_vd = min(0.0, float(well.bound))
+    kinetic = _up(level - inf_vd)
+    if well.estimate < -1e-9 * max(1.0, level):
+        notes.append(f"Vd dips below Vd(q*) in the sublevel set (by {-well.estimate:.4g}): the kinetic energy bound is "
+                     f"{kinetic:.6g}, not the level {level:.6g}")
+    Md = num(design.Md)
+    pb = []
+    for j in range(n):
+        enc = maximize(ScalarQuantity(Md[j, j], q, f"Md[{j},{j}]"), region, budget, progress=progress)
+        spent += enc.evaluations
+        if not (np.isfinite(enc.bound) and enc.bound > 0):
+            raise RegionError(f"sup Md[{j},{j}] over the sublevel set is not proved finite and positive ({enc.bound:g})")
+        r = _up(float(np.sqrt(2.0 * kinetic * enc.bound)))
+        pb.append((-r, r))
+    p_box = tuple(pb)
+    Hd_shift = shifted + sp.Rational(1, 2) * (sp.Matrix(p).T * num(design.Md_inv) * sp.Matrix(p))[0, 0]
+    state_region = Region(q + p, q_box + p_box, Hd_shift, level)
+    return InvariantRegion(level=level, starts=starts, search_box=search, grown=grown, q_box=q_box, kinetic=kinetic,
+                           inf_Vd=inf_vd, p_box=p_box, region=region, state_region=state_region, evaluations=spent,
+                           notes=tuple(notes))
