@@ -39,8 +39,8 @@ from idapbc.numeric import layout
 from idapbc.sim._kernel._batch import BATCH_CHUNK, run_batch, start_run
 from idapbc.sim._kernel._distribution import distribute, distribute_footprint
 from idapbc.sim._kernel._dop853 import D8_NF, D8_NS, D8_NSE, dense853, error853, prepare_dense853, stages853
-from idapbc.sim._kernel._dopri5 import DP, RK_A, RK_B, RK_C, RK_E, dense
-from idapbc.sim._kernel._events import crossings, event_margin, event_value
+from idapbc.sim._kernel._dopri5 import DP, RK_A, RK_B, RK_C, RK_E, dense, step45
+from idapbc.sim._kernel._events import crossings, event_margin, event_value, locate_event, locate_switch, probe_switch
 from idapbc.sim._kernel._lanes import lane_group, lanes_batch
 from idapbc.sim._kernel._loop import law_at, observe_at, outputs_at, record, sample_input
 from idapbc.sim._kernel._methods import METHODS, interpolate
@@ -100,6 +100,7 @@ __all__ = ["A_COUNT", "A_E0", "A_EF", "A_HD0", "A_HDP", "A_HINC", "A_OUT", "A_SE
            "SW_SIG", "SW_T", "FunctionValue", "Functions", "_A", "_A2", "_A3", "_B", "_DECLARED", "_F", "_I", "_IA",
            "_LEAF", "_jit", "accumulate", "accumulate_at", "accumulate_point", "crossings", "dense", "dense853",
            "distribute", "distribute_footprint", "entry", "error853", "event_margin", "event_value", "finish",
-           "function_value", "initial_step", "interpolate", "lane_group", "lanes_batch", "law_at", "layout",
+           "function_value", "initial_step", "interpolate", "lane_group", "lanes_batch", "law_at", "layout", "locate_event",
+           "locate_switch", "probe_switch", "step45",
            "make_functions", "observe_at", "outputs_at", "outputs_at_f", "prepare_dense853", "ready", "ready_all",
            "record", "run_batch", "run_one", "run_one_f", "sample_errors", "sample_input", "stages853", "start_run"]

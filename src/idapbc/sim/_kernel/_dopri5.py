@@ -1,4 +1,5 @@
-"""Dormand-Prince 5(4) (SciPy ``RK45``): its tableau (data, :mod:`idapbc.sim._tableaux`) and quartic interpolant."""
+"""Dormand-Prince 5(4) (SciPy ``RK45``): its tableau (data, :mod:`idapbc.sim._tableaux`), one step attempt and the
+quartic interpolant."""
 
 from __future__ import annotations
 
@@ -6,10 +7,11 @@ import numpy as np
 from numba import types as nt
 
 from idapbc.sim import _tableaux
+from idapbc.sim._kernel._loop import _stage
 from idapbc.sim._kernel._registry import _LEAF, _jit
-from idapbc.sim._kernel._types import _A, _A2, _F
+from idapbc.sim._kernel._types import _A, _A2, _B, _F, DIST_T, RHS_T
 
-__all__ = ["DP", "RK_A", "RK_B", "RK_C", "RK_E", "dense"]
+__all__ = ["DP", "RK_A", "RK_B", "RK_C", "RK_E", "dense", "step45"]
 
 RK_A = np.ascontiguousarray(_tableaux.RK45_A, dtype=float)
 RK_B = np.ascontiguousarray(_tableaux.RK45_B, dtype=float)
@@ -31,3 +33,41 @@ def dense(y_old, K, h, s, out):
                 c += K[k, i] * DP[k, j]
             acc += c * xp
         out[i] = y_old[i] + h * acc
+
+
+@_jit(nt.Tuple((_F, _B))(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A, _F, _F), cache=True, error_model="numpy",
+      **_LEAF)
+def step45(rhs, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol):
+    """One RK45 step attempt (SciPy ``rk_step``): stages into K[0:7] (K[6] = f(t + h, y_new)), y_new, and
+    ``(RMS error norm, whether y_new and f_new are finite)`` (the norm is not taken when they are not)."""
+    NX = y.shape[0]
+    for i in range(NX):
+        K[0, i] = f[i]
+    for s in range(1, 7):
+        if s < 6:
+            for i in range(NX):
+                acc = 0.0
+                for r in range(s):
+                    acc += RK_A[s, r] * K[r, i]
+                ytmp[i] = y[i] + h * acc
+            _stage(rhs, dist, t + RK_C[s] * h, ytmp, w, K, s)
+        else:
+            for i in range(NX):
+                acc = 0.0
+                for r in range(6):
+                    acc += RK_B[r] * K[r, i]
+                y_new[i] = y[i] + h * acc
+            _stage(rhs, dist, t + h, y_new, w, K, 6)
+    finite = True
+    err = 0.0
+    for i in range(NX):
+        acc = 0.0
+        for r in range(7):
+            acc += RK_E[r] * K[r, i]
+        e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
+        err += e * e
+        if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
+            finite = False
+    if not finite:
+        return err, False
+    return np.sqrt(err / NX), True

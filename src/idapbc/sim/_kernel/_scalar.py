@@ -9,15 +9,14 @@ from numba.experimental import structref
 
 from idapbc.numeric import W_HELD
 from idapbc.sim._kernel._dop853 import D8_NF, D8_NS, D8_NSE, dense853, error853, prepare_dense853, stages853
-from idapbc.sim._kernel._dopri5 import DP, RK_A, RK_B, RK_C, RK_E
-from idapbc.sim._kernel._events import crossings, event_value
-from idapbc.sim._kernel._loop import _stage, law_at, outputs_at, record, sample_input
+from idapbc.sim._kernel._dopri5 import DP, step45
+from idapbc.sim._kernel._events import crossings, event_value, locate_event, locate_switch, probe_switch
+from idapbc.sim._kernel._loop import law_at, outputs_at, record, sample_input
 from idapbc.sim._kernel._methods import interpolate
 from idapbc.sim._kernel._metrics import accumulate, accumulate_point
 from idapbc.sim._kernel._registry import _jit
 from idapbc.sim._kernel._step_size import MAX_FACTOR, MIN_FACTOR, SAFETY, initial_step
 from idapbc.sim._kernel._types import _A, _A2, _B, _F, _I, DIST_T, LEN_T, OBS_T, RHS_T, SW_T
-from idapbc.sim._options import SWITCH_PROBES
 
 __all__ = ["FUNCTIONS_T", "Functions", "make_functions", "outputs_at_f", "run_one", "run_one_f"]
 
@@ -122,42 +121,12 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                 stages853(rhs, dist, t, y, f, h, K, y_new, ytmp, w)
                 nfev += D8_NS
                 err, finite = error853(K, y, y_new, h, rtol, atol)
-                if not finite:
-                    status = 1
-                    break
             else:
-                for i in range(NX):
-                    K[0, i] = f[i]
-                for s in range(1, 7):
-                    if s < 6:
-                        for i in range(NX):
-                            acc = 0.0
-                            for r in range(s):
-                                acc += RK_A[s, r] * K[r, i]
-                            ytmp[i] = y[i] + h * acc
-                        _stage(rhs, dist, t + RK_C[s] * h, ytmp, w, K, s)
-                    else:
-                        for i in range(NX):
-                            acc = 0.0
-                            for r in range(6):
-                                acc += RK_B[r] * K[r, i]
-                            y_new[i] = y[i] + h * acc
-                        _stage(rhs, dist, t + h, y_new, w, K, 6)
+                err, finite = step45(rhs, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol)
                 nfev += 6
-                finite = True
-                err = 0.0
-                for i in range(NX):
-                    acc = 0.0
-                    for r in range(7):
-                        acc += RK_E[r] * K[r, i]
-                    e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
-                    err += e * e
-                    if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
-                        finite = False
-                if not finite:
-                    status = 1
-                    break
-                err = np.sqrt(err / NX)
+            if not finite:
+                status = 1
+                break
             if err < 1.0:
                 if err == 0.0:
                     factor = MAX_FACTOR
@@ -182,18 +151,8 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                 prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
                 nfev += D8_NSE - D8_NS - 1
                 have_dense = True
-            a_s = 0.0
-            b_s = 1.0
-            for _ in range(60):
-                mid = 0.5 * (a_s + b_s)
-                interpolate(method, y, K, F, h, mid, ytmp)
-                if not held:
-                    law_at(rhs, dist, ytmp, w, dxs)
-                gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
-                if gm < 0.0:
-                    b_s = mid
-                else:
-                    a_s = mid
+            b_s = locate_event(method, rhs, dist, held, y, K, F, h, w, ytmp, dxs, nm, lo_slack, check_slack, box_lo,
+                               box_hi, use_box)
             t_stop = t + b_s * h
             status = which
         # mode switches of the controller: located like the events; the first one cuts the step
@@ -211,28 +170,13 @@ def run_one(method, rhs, observe, lengths, dist, switch, jump, nsw, nm, x0, w, l
                     prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
                     nfev += D8_NSE - D8_NS - 1
                     have_dense = True
-                for j in range(1, SWITCH_PROBES):
-                    s_p = j / SWITCH_PROBES
-                    interpolate(method, y, K, F, h, s_p, ytmp)
-                    switch(t + s_p * h, ytmp, w, sw_mid)
-                    if crossings(sw_mid, sw_old, nsw, sw_flags):
-                        hit = True
-                        b_s = s_p
-                        break
+                hit, b_s = probe_switch(method, switch, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags)
             if hit:
                 if not have_dense:
                     prepare_dense853(rhs, dist, t, y, y_new, h, K, F, ytmp, w)
                     nfev += D8_NSE - D8_NS - 1
                     have_dense = True
-                a_s = 0.0
-                for _ in range(60):
-                    mid = 0.5 * (a_s + b_s)
-                    interpolate(method, y, K, F, h, mid, ytmp)
-                    switch(t + mid * h, ytmp, w, sw_mid)
-                    if crossings(sw_mid, sw_old, nsw, sw_flags):
-                        b_s = mid
-                    else:
-                        a_s = mid
+                b_s = locate_switch(method, switch, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags, b_s)
                 if t + b_s * h < t_stop:  # before any terminal event (which is found again after the jump)
                     switched = True
                     s_sw = b_s
