@@ -1,6 +1,6 @@
-"""Batch kernel throughput (issue 15, item 3): ``simulate_batch`` runs/s against a baseline commit, in one run.
+"""Batch kernel throughput (issue 15, item 3): batches of ``simulate`` runs/s against a baseline commit, in one run.
 
-Measures ``idapbc.sim.simulate_batch`` (DOP853, rtol 1e-8, the batch defaults) on planar-ucdr 20 s runs with
+Measures ``idapbc.sim.simulate`` of a batch (DOP853, rtol 1e-8, the batch defaults) on planar-ucdr 20 s runs with
 mixed plant parameters (m +-5 %, I +-20 %, the cable offset a +-5 %, seeded; the controller keeps its nominal
 ones), and with the nominal plant (the lean right-hand side), for B = 500, 2,000 and 8,000 runs,
 the cost against the horizon (10, 20, 40 s at B = 2,000) and, with ``--cables``, against the number of cables
@@ -49,7 +49,14 @@ import numpy as np
 cfg = json.loads(sys.argv[1])
 t0 = time.perf_counter()
 import numba
-from idapbc import load_scenario, simulate_batch
+from idapbc import load_scenario
+try:  # a baseline checkout from before the one simulate
+    from idapbc import simulate_batch
+except ImportError:
+    from idapbc import simulate
+
+    def simulate_batch(lp, q0, t_final, plant_params=None):  # a batch: a 2-D x0
+        return simulate(lp, q0, t_final, plant_params=plant_params)
 sc = load_scenario("planar-ucdr")
 loop = sc.native
 out = {"load_s": time.perf_counter() - t0, "threads": numba.get_num_threads(), "backend": loop.backend, "runs": {}}

@@ -5,7 +5,7 @@ For each built-in scenario (``idapbc list``) it records
 * ``run``: ``Scenario.run()`` (the compiled loop, or the legs of ``simulation.legs``): every metric (as the exact
   hex of each float), the run statistics that are deterministic (``rhs_evaluations``, ``steps``) and a SHA-256 of
   each trajectory array (``t, q, p, u, u_unsat, Hd, lengths, z, monitors``, their bytes);
-* ``batch_lanes`` / ``batch_scalar``: :func:`idapbc.simulate_batch` of ``scenario.native`` from ``q0`` and
+* ``batch_lanes`` / ``batch_scalar``: :func:`idapbc.simulate` (a batch) of ``scenario.native`` from ``q0`` and
   ``LANES + 3`` seeded perturbations of it (a full lane group and a partial one), with ``IDAPBC_BATCH_LANES`` on
   and off: every column of :data:`idapbc.sim._native.METRICS` (hex) and a hash of the kept states;
 * ``batch_plant``: the same in lanes with the plant's parameters perturbed (the general right-hand side);
@@ -98,27 +98,28 @@ def _start(sc: Any, rng: np.random.Generator) -> np.ndarray:
 
 
 def record_batch(sc: Any, lanes: bool, plant: bool = False, options: bool = False) -> dict[str, Any]:
-    from idapbc import simulate_batch
+    from idapbc import SimOptions, simulate
 
     rng = np.random.default_rng(24)
     q0 = _start(sc, rng)
     p0 = np.asarray(sc.config["simulation"].get("p0", [0.0] * q0.shape[1]), dtype=float)
     p0 = np.tile(p0, (q0.shape[0], 1))
     loop = sc.native
-    kw: dict[str, Any] = {"keep": BATCH_KEEP}
+    kw: dict[str, Any] = {}
     if plant:
         model = loop.model
         values = dict(zip(model.params, np.asarray(model.param_values(), dtype=float).tolist(), strict=True))
         factors = 1.0 + 0.03 * rng.uniform(-1.0, 1.0, (q0.shape[0], len(values)))
         kw["plant_params"] = [{k: v * f for (k, v), f in zip(values.items(), row, strict=True)} for row in factors]
-    if options:
-        kw["options"] = sc.sim_options.replace(t_final=min(float(sc.sim_options.t_final), BATCH_T))
+    if options:  # the scenario's [simulation] options, on the compiled backend whatever its integrator
+        opts = sc.sim_options.replace(backend="compiled", keep=BATCH_KEEP)
+        t1 = min(float(sc.config["simulation"].get("t_final", 20.0)), BATCH_T)
     else:
-        kw["t_final"] = BATCH_T
+        opts, t1 = SimOptions(keep=BATCH_KEEP), BATCH_T
     old = os.environ.get("IDAPBC_BATCH_LANES")
     os.environ["IDAPBC_BATCH_LANES"] = "1" if lanes else "0"
     try:
-        res = simulate_batch(loop, q0, p0, **kw)
+        res = simulate(loop, np.concatenate([q0, p0], axis=1), t1, options=opts, **kw)
     finally:
         if old is None:
             os.environ.pop("IDAPBC_BATCH_LANES", None)

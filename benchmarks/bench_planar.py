@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from idapbc import IDAPBCController, certify, compile_design, get_model, potential_shaping, simulate
+from idapbc import IDAPBCController, SimOptions, certify, compile_design, get_model, potential_shaping, simulate
 
 
 def baseline_rhs(design):
@@ -58,7 +58,7 @@ def main() -> None:
     ours, ours_int = [], []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        tr = simulate(ctrl, q0, None, 20.0, method="DOP853", rtol=1e-8, atol=1e-10)
+        tr = simulate(ctrl, q0, 20.0, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-8, atol=1e-10))
         ours.append(time.perf_counter() - t0)
         ours_int.append(tr.stats["integration_s"])
     t0 = time.perf_counter()

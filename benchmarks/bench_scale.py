@@ -45,7 +45,7 @@ def _planar():
 def part_a(repeat: int) -> dict:
     from scipy.integrate import solve_ivp
 
-    from idapbc import simulate
+    from idapbc import SimOptions, simulate
 
     sc = _planar()
     loop, ctrl = sc.native, sc.controller
@@ -73,7 +73,7 @@ def part_a(repeat: int) -> dict:
         sol = solve_ivp(rhs, (0, 20), x0, method="RK45", rtol=1e-8, atol=1e-10, t_eval=t_eval)
         scipy_rk45.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        simulate(ctrl, q0, None, 20.0, method="DOP853")
+        simulate(ctrl, q0, 20.0, options=SimOptions(backend="scipy", method="DOP853"))
         scipy_dop.append(time.perf_counter() - t0)
     lean = [loop.run(q0, None, 20.0, samples=2).stats["integration_s"] for _ in range(repeat)]
     out = {
@@ -111,11 +111,11 @@ def part_a(repeat: int) -> dict:
 
 
 def _batch(loop, B: int, t_final: float, seed: int = 0, method: str | None = None, result: bool = False):
-    from idapbc import simulate_batch
+    from idapbc import SimOptions, simulate
 
     rng = np.random.default_rng(seed)
     q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.2, (B, 3))
-    res = simulate_batch(loop, q0, t_final=t_final, chunk_size=4096, **({"method": method} if method else {}))
+    res = simulate(loop, q0, t_final, options=SimOptions(chunk_size=4096, native_method=method))
     assert res.converged.mean() > 0.9 or t_final < 20
     return res if result else res.wall_s
 

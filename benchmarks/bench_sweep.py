@@ -1,4 +1,4 @@
-"""Benchmark: ``idapbc sweep`` throughput against ``simulate_batch`` on the same runs (issue 15, item 2).
+"""Benchmark: ``idapbc sweep`` throughput against a batch of ``simulate`` on the same runs (issue 15, item 2).
 
 Prints one JSON object.  For each ``--runs N`` (default 4,000 and 20,000): a
 Monte Carlo sweep of planar-ucdr (20 s, rtol 1e-8, DOP853) over ``q0[0]``,
@@ -8,7 +8,7 @@ Monte Carlo sweep of planar-ucdr (20 s, rtol 1e-8, DOP853) over ``q0[0]``,
   --no-progress``): the summary's ``throughput_per_s`` (the chunks) and N over
   the wall time of the whole call (parsing, draws, validation, summary);
 * the baseline, in the same process and interleaved with it:
-  ``idapbc.sim.simulate_batch`` on the same initial states and masses, on the
+  ``idapbc.sim.simulate`` (a batch) on the same initial states and masses, on the
   same compiled loop (N over its wall time);
 * their ratio (median of the per-repeat ratios; 1.0 = the sweep loses nothing), and the ratio of the
   process CPU times (the batch's over the whole CLI call's), steadier than wall times on a shared machine;
@@ -59,7 +59,7 @@ def cli_in_process(argv: list[str]) -> tuple[dict, float, float]:
 
 
 def batch_inputs(runs: int, overrides: list[str]):
-    """The sweep's runs as simulate_batch arguments (the same draws: idapbc.scenarios._sweep.sweep_runs)."""
+    """The sweep's runs as the arguments of a batch (the same draws: idapbc.scenarios._sweep.sweep_runs)."""
     from idapbc.scenarios import load_scenario
     from idapbc.scenarios._sweep import parse_sample, sweep_runs
 
@@ -95,7 +95,7 @@ def kernel_clock():
 
 
 def measure(runs: int, repeat: int, overrides: list[str]) -> dict:
-    from idapbc.sim import simulate_batch
+    from idapbc.sim import SimOptions, simulate
 
     extra = sum([["--set", o] for o in overrides], [])
     argv = sweep_argv(runs, extra)
@@ -104,7 +104,7 @@ def measure(runs: int, repeat: int, overrides: list[str]) -> dict:
 
     def batch() -> tuple[float, float, Any]:
         start, cpu = time.perf_counter(), time.process_time()
-        res = simulate_batch(loop, q0, None, t_final, plant_params=params, tol=1e-3)
+        res = simulate(loop, q0, t_final, plant_params=params, options=SimOptions(converged_tol=1e-3))
         return runs / (time.perf_counter() - start), time.process_time() - cpu, res
 
     rep, _, _ = cli_in_process(argv)  # warm: the sweep's loop, first kernel calls

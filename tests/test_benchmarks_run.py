@@ -12,7 +12,7 @@ from idapbc.design import benchmark_design
 from idapbc.model import get_model, load_model_file
 from idapbc.numeric import compile_design
 from idapbc.scenarios import load_scenario
-from idapbc.sim import simulate
+from idapbc.sim import SimOptions, simulate
 
 
 def _ball_beam_run(damping: bool):
@@ -20,7 +20,7 @@ def _ball_beam_run(damping: bool):
     if not damping:
         m = m.with_params(r1=0.0, r2=0.0)
     cd = compile_design(benchmark_design(m))
-    traj = simulate(IDAPBCController(cd), [0.5, -0.1], [0.1, 0.0], 30.0, samples=6001)
+    traj = simulate(IDAPBCController(cd), np.r_[[0.5, -0.1], [0.1, 0.0]], 30.0, options=SimOptions(backend="scipy", samples=6001))
     pt = np.array([np.linalg.solve(cd.terms(q, p)[0], p) for q, p in zip(traj.q, traj.p, strict=True)])
     return traj, pt
 

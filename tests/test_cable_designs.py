@@ -10,12 +10,12 @@ from idapbc.errors import CertificateError, DesignError
 from idapbc.model import CableRobot, get_model, statics
 from idapbc.numeric import compile_design
 from idapbc.scenarios import load_scenario
-from idapbc.sim import simulate
+from idapbc.sim import SimOptions, simulate
 
 
 def _closed_loop(design, q0, t_final, lower, upper):
     bounds = InputBounds.create(design.model.m, lower, upper, input_kind="tension")
-    return simulate(IDAPBCController(compile_design(design), bounds), q0, np.zeros(design.model.n), t_final)
+    return simulate(IDAPBCController(compile_design(design), bounds), np.r_[q0, np.zeros(design.model.n)], t_final, options=SimOptions(backend="scipy"))
 
 
 @pytest.fixture(scope="module")

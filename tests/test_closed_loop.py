@@ -8,7 +8,7 @@ from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import certify, potential_shaping
 from idapbc.errors import BoundsError, SimulationError
 from idapbc.numeric import compile_design
-from idapbc.sim import Trajectory, simulate
+from idapbc.sim import SimOptions, Trajectory, simulate
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_control_law_matches_2_15_symbolically(planar, loop):
 
 
 def test_closed_loop_converges_with_positive_tensions(loop):
-    traj = simulate(IDAPBCController(loop), [4.0, -2.0, 0.0], None, 20.0)
+    traj = simulate(IDAPBCController(loop), [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy"))
     assert traj.metrics["final_error"] < 1e-3
     assert traj.metrics["min_tension"] > 0
     assert traj.metrics["settling_time"] is not None and traj.metrics["settling_time"] < 20
@@ -71,13 +71,13 @@ def test_closed_loop_converges_with_positive_tensions(loop):
 def test_Hd_non_increasing(loop, dq, p0):
     """Prop. (2.8): dHd/dt = -grad_p Hd^T G Kv G^T grad_p Hd <= 0 (no bounds, no disturbance)."""
     q0 = loop.target + np.array(dq)
-    traj = simulate(IDAPBCController(loop), q0, p0, 8.0, rtol=1e-10, atol=1e-12, samples=401)
+    traj = simulate(IDAPBCController(loop), np.r_[q0, p0], 8.0, options=SimOptions(backend="scipy", rtol=1e-10, atol=1e-12, samples=401))
     assert np.max(np.diff(traj.Hd)) < 1e-7 * max(1.0, abs(traj.Hd[0]))
 
 
 def test_saturation_keeps_inputs_in_bounds(loop):
     bounds = InputBounds.create(2, [10.0, 10.0], [16.0, 16.0], input_kind="tension")
-    traj = simulate(IDAPBCController(loop, bounds), [4.0, -2.0, 0.0], None, 20.0)
+    traj = simulate(IDAPBCController(loop, bounds), [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy"))
     assert traj.u.min() >= 10.0 - 1e-12 and traj.u.max() <= 16.0 + 1e-12
     assert traj.u_unsat.min() < 10.0 or traj.u_unsat.max() > 16.0  # the bounds were active
     assert traj.metrics["final_error"] < 1e-2
@@ -94,15 +94,15 @@ def test_negative_tension_bound_rejected():
 
 def test_plant_mismatch_changes_result(loop):
     ctrl = IDAPBCController(loop)
-    nominal = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0)
-    heavy = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, plant_params={"m": 2.2})
+    nominal = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy"))
+    heavy = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, plant_params={"m": 2.2}, options=SimOptions(backend="scipy"))
     assert heavy.meta["plant_params"]["m"] == 2.2
     assert heavy.metrics["final_error"] > 10 * nominal.metrics["final_error"]
     assert heavy.q[-1, 1] < nominal.q[-1, 1]  # the heavier body hangs lower
 
 
 def test_trajectory_roundtrip_is_lossless(loop, tmp_path):
-    traj = simulate(IDAPBCController(loop), [4.0, -2.0, 0.0], None, 2.0)
+    traj = simulate(IDAPBCController(loop), [4.0, -2.0, 0.0], 2.0, options=SimOptions(backend="scipy"))
     path = traj.save(tmp_path / "run.npz")
     back = Trajectory.load(path)
     assert back.equals(traj)
@@ -111,7 +111,14 @@ def test_trajectory_roundtrip_is_lossless(loop, tmp_path):
 
 def test_simulation_input_errors(loop):
     ctrl = IDAPBCController(loop)
+    scipy = SimOptions(backend="scipy")
+    with pytest.raises(SimulationError, match=r"x0 has 4 entries, expected 3 \(q0\), 6 \(q0, p0\)"):
+        simulate(ctrl, [1.0, 2.0, 0.0, 0.0], 1.0, options=scipy)
     with pytest.raises(SimulationError) as err:
-        simulate(ctrl, [1.0, 2.0], [0.0], -1.0, method="Euler")
+        simulate(ctrl, [1.0, 2.0, np.nan], -1.0, options=scipy.replace(method="Euler"))
     text = str(err.value)
-    assert "q0 has 2 entries, expected 3" in text and "t_final must be positive" in text and "method 'Euler'" in text
+    assert "must be finite" in text and "t_final must be positive" in text and "method 'Euler'" in text
+    with pytest.raises(SimulationError, match="batch"):
+        simulate(ctrl, [[1.0, 2.0, 0.0]], 1.0, options=scipy)
+    with pytest.raises(SimulationError, match="backend must be one of"):
+        simulate(ctrl, [1.0, 2.0, 0.0], 1.0, options=SimOptions(backend="euler"))

@@ -136,7 +136,7 @@ def test_pendubot_A4_rejected_with_reasons():
 def test_cart_pole_case1_design_certified_and_converges():
     from idapbc.control import IDAPBCController
     from idapbc.numeric import compile_design
-    from idapbc.sim import simulate
+    from idapbc.sim import SimOptions, simulate
 
     d = benchmark_design(get_model("cart-pole"))
     cert = certify(d, budget=None, points=12)  # no work limit: the test checks the proof, not the budget
@@ -145,7 +145,7 @@ def test_cart_pole_case1_design_certified_and_converges():
     for name in ("kinetic_matching (2.16)", "potential_matching (2.17)"):
         assert cert[name].method == "symbolic (algebraic reduction, at the exact parameter values)"
     assert d.notes[0].startswith("Sec. 4.3 case 1")
-    traj = simulate(IDAPBCController(compile_design(d)), [0.3, 0.2], [0.0, 0.0], 30.0)
+    traj = simulate(IDAPBCController(compile_design(d)), np.r_[[0.3, 0.2], [0.0, 0.0]], 30.0, options=SimOptions(backend="scipy"))
     assert traj.metrics["final_error"] < 1e-3 and traj.metrics["Hd_max_increase"] < 1e-8
 
 

@@ -18,7 +18,7 @@ from idapbc.expr import prove_zero
 from idapbc.model import MechanicalModel
 from idapbc.numeric import compile_design
 from idapbc.pde import solve_potential_pde
-from idapbc.sim import linearize_closed_loop, simulate
+from idapbc.sim import SimOptions, linearize_closed_loop, simulate
 
 q1, q2 = sp.symbols("q1 q2", real=True)
 k = sp.Symbol("k", real=True)
@@ -60,6 +60,6 @@ def test_case3_full_design_certified_and_stable():
     ctrl = IDAPBCController(compile_design(design))
     lin = linearize_closed_loop(ctrl)
     assert lin.hurwitz and lin.uncontrollable.size == 0 and lin.slowest.real < -0.1
-    traj = simulate(ctrl, [0.3, -0.2], [0.0, 0.0], 20.0)
+    traj = simulate(ctrl, np.r_[[0.3, -0.2], [0.0, 0.0]], 20.0, options=SimOptions(backend="scipy"))
     excess = traj.Hd - ctrl.Hd(np.zeros(2), np.zeros(2))  # Hd - Hd(q*, 0) >= 0 near q*
     assert traj.metrics["Hd_max_increase"] < 1e-9 and 0 <= excess[-1] < 0.2 * excess[0]

@@ -174,17 +174,17 @@ def test_printed_optimal_ju_stalls_on_the_spidercrane_too():
 
 
 def test_two_phase_switch_agrees_between_integrators():
-    from idapbc.sim import simulate
+    from idapbc.sim import SimOptions, simulate
 
     sc = load_scenario("vtol-two-phase", ["simulation.t_final=8.0", "simulation.samples=801"])
     nat = sc.run()
-    ref = simulate(sc.controller, [20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="DOP853", rtol=1e-9, atol=1e-11,
-                   samples=801)
+    ref = simulate(sc.controller, np.r_[[20.0, -15.0, 1.3], [0.0, 0.0, 0.0]], 8.0, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-9, atol=1e-11, samples=801))
     assert ref.metrics["stop_reason"] == "completed"
     # each route's global error against itself at TIGHT, plus rounding (tests/_helpers.py), the switch time too
     args = ([20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0)
     assert_routes_agree(nat, ref, sc.native.run(*args, method="dop853", samples=801, **TIGHT),
-                        simulate(sc.controller, *args, method="DOP853", samples=801, **TIGHT),
+                        simulate(sc.controller, np.r_[args[0], args[1]], args[2],
+                                 options=SimOptions(backend="scipy", method="DOP853", samples=801, **TIGHT)),
                         lambda r: r.monitor("t_switch")[-1:], states)
 
 

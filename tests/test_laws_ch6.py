@@ -10,7 +10,7 @@ import sympy as sp
 from idapbc import load_scenario
 from idapbc.control import Controller, IDAPBCController, l2_gain_check, prop7_condition
 from idapbc.errors import ScenarioError
-from idapbc.sim import compile_closed_loop, simulate
+from idapbc.sim import SimOptions, compile_closed_loop, simulate
 
 # ------------------------------------------------------------------------------------------- helpers
 
@@ -159,8 +159,7 @@ def test_adaptive_mass_native_equals_scipy(aras_adaptive):
     ctrl = sc.controller
     q0 = sc.config["simulation"]["q0"]
     tr = _run(ctrl, q0, 3.0, {"m": 1.76}, rtol=1e-10, atol=1e-12)
-    ref = simulate(ctrl, q0, None, 3.0, plant=sc.compiled.model, plant_params={"m": 1.76}, method="DOP853",
-                   rtol=1e-10, atol=1e-12)
+    ref = simulate(ctrl, q0, 3.0, plant=sc.compiled.model, plant_params={"m": 1.76}, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-10, atol=1e-12))
     x, xr = np.c_[tr.q, tr.p, tr.z], np.c_[ref.q, ref.p, ref.z]
     assert x.shape == xr.shape and np.max(np.abs(x - xr)) < 1e-6
     assert np.allclose(tr.Hd, ref.Hd, atol=1e-6) and np.allclose(tr.u, ref.u, atol=1e-5)

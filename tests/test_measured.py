@@ -9,7 +9,7 @@ from idapbc.control import IDAPBCController
 from idapbc.design import potential_shaping
 from idapbc.model import get_model
 from idapbc.numeric import compile_design
-from idapbc.sim import compile_closed_loop, linearize_closed_loop, simulate
+from idapbc.sim import SimOptions, compile_closed_loop, linearize_closed_loop, simulate
 
 PLANT = {"m": 2.3, "I": 0.2}  # the controller believes m = 2, I = 1/6
 
@@ -47,7 +47,7 @@ def test_the_law_is_fed_the_measured_momentum(planar, route):
     model, ctrl, loop = planar
     q0, T = [3.6, -2.4, 0.1], 3.0
     if route == "scipy":
-        tr = simulate(ctrl, q0, None, T, plant_params=PLANT)
+        tr = simulate(ctrl, q0, T, plant_params=PLANT, options=SimOptions(backend="scipy"))
     else:
         tr = loop.run(q0, None, T, plant_params=PLANT, control_rate=30.0 if route == "native-held" else None)
     assert tr.metrics["stop_reason"] == "completed"
@@ -66,7 +66,7 @@ def test_native_and_scipy_agree_under_mismatch(planar):
     """Two implementations of p^ (generated code, NumPy): the same trajectory to the integrators' tolerance."""
     _, ctrl, loop = planar
     tr = loop.run([3.6, -2.4, 0.1], None, 3.0, plant_params=PLANT, rtol=1e-11, atol=1e-13)
-    ref = simulate(ctrl, [3.6, -2.4, 0.1], None, 3.0, plant_params=PLANT, method="RK45", rtol=1e-11, atol=1e-13)
+    ref = simulate(ctrl, [3.6, -2.4, 0.1], 3.0, plant_params=PLANT, options=SimOptions(backend="scipy", method="RK45", rtol=1e-11, atol=1e-13))
     assert np.max(np.abs(np.c_[tr.q, tr.p] - np.c_[ref.q, ref.p])) < 1e-8
     assert np.max(np.abs(tr.u - ref.u)) < 1e-7
 
@@ -112,7 +112,7 @@ def test_mode_switches_see_the_measured_momentum(planar):
     ctrl = IDAPBCController(compile_design(d), law="two-phase", params=params)
     q0, T = [3.2, -2.6, 0.1], 3.0
     tr = compile_closed_loop(ctrl).run(q0, None, T, plant_params=PLANT, rtol=1e-10, atol=1e-12)
-    ref = simulate(ctrl, q0, None, T, plant_params=PLANT, method="RK45", rtol=1e-10, atol=1e-12)
+    ref = simulate(ctrl, q0, T, plant_params=PLANT, options=SimOptions(backend="scipy", method="RK45", rtol=1e-10, atol=1e-12))
     t_sw, t_ref = tr.z[-1, 1], ref.z[-1, 1]
     assert tr.z[-1, 0] == 1.0 and ref.z[-1, 0] == 1.0 and 0.0 < t_sw < T  # the switch fired, on both routes
     assert abs(t_sw - t_ref) < 1e-6

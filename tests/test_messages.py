@@ -120,17 +120,17 @@ def test_load_scenario_with_a_string_override():
         load_scenario("cart-pole", "a=b")
 
 
-def test_simulate_batch_wrong_q0_is_one_q0_problem():
+def test_a_batch_of_the_wrong_width_is_one_x0_problem():
     import numpy as np
 
     from idapbc.errors import SimulationError
     from idapbc.scenarios import load_scenario
-    from idapbc.sim import simulate_batch
+    from idapbc.sim import simulate
 
     loop = load_scenario("cart-pole").native
     with pytest.raises(SimulationError) as info:
-        simulate_batch(loop, np.zeros((3, 3)), t_final=1.0)
-    assert [p.split(" has")[0] for p in info.value.problems] == ["q0"]
+        simulate(loop, np.zeros((3, 3)), 1.0)
+    assert [p.split(" has")[0] for p in info.value.problems] == ["x0"]
 
 
 def test_workspace_on_a_non_cable_model_says_why_and_what(capsys, tmp_path):

@@ -18,7 +18,7 @@ from idapbc.design import Design, potential_shaping
 from idapbc.model import MechanicalModel, get_model
 from idapbc.numeric import compile_design, generate_source
 from idapbc.scenarios import load_scenario
-from idapbc.sim import compile_closed_loop, simulate, simulate_batch
+from idapbc.sim import SimOptions, compile_closed_loop, simulate
 
 
 def _end(tr):
@@ -82,7 +82,7 @@ def test_numba_is_the_declared_backend():
 def test_planar_same_final_state_as_scipy_rk45(planar_loop):
     ctrl = planar_loop.controller
     tr = planar_loop.run([4.0, -2.0, 0.0], t_final=20.0, method="dopri5")
-    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="RK45", rtol=1e-8, atol=1e-10)
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy", method="RK45", rtol=1e-8, atol=1e-10))
     assert tr.metrics["stop_reason"] == "completed"
     n = ref.stats["rhs_evaluations"]
     assert tr.stats["rhs_evaluations"] == n  # the same step-size control: the same steps, up to rounding
@@ -90,9 +90,9 @@ def test_planar_same_final_state_as_scipy_rk45(planar_loop):
         a, b = getattr(tr, name), getattr(ref, name)
         assert np.max(np.abs(a - b)) <= rounding_bound(n, max(np.max(np.abs(b)), run_scale(ref))), name
     # and SciPy's DOP853 (another method, other steps) ends in the same state to the two runs' global errors
-    ref8 = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="DOP853", rtol=1e-10, atol=1e-12)
+    ref8 = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-10, atol=1e-12))
     a = planar_loop.run([4.0, -2.0, 0.0], t_final=20.0, method="dop853", **TIGHT)
-    b = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, method="DOP853", **TIGHT)
+    b = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy", method="DOP853", **TIGHT))
     bound = cross_route_bound(_gap(tr, a), _gap(ref8, b), a.stats["rhs_evaluations"] + b.stats["rhs_evaluations"],
                               np.max(np.abs(_end(b))))
     assert _gap(tr, ref8) <= bound, (_gap(tr, ref8), bound)
@@ -102,7 +102,7 @@ def test_planar_mismatch_matches_scipy(planar_loop):
     ctrl = planar_loop.controller
     tr = planar_loop.run([4.2, -2.5, 0.1], t_final=8.0, plant_params={"m": 2.2, "I": 0.2})
     plant = ctrl.compiled.model
-    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=plant, plant_params={"m": 2.2, "I": 0.2}, method="DOP853")
+    ref = simulate(ctrl, [4.2, -2.5, 0.1], 8.0, plant=plant, plant_params={"m": 2.2, "I": 0.2}, options=SimOptions(backend="scipy", method="DOP853"))
     n = ref.stats["rhs_evaluations"]
     assert tr.stats["rhs_evaluations"] == n and _gap(tr, ref) <= rounding_bound(n, run_scale(ref))
 
@@ -110,7 +110,7 @@ def test_planar_mismatch_matches_scipy(planar_loop):
 def test_spatial_same_final_state_as_scipy(spatial_loop):
     q0 = [1.2, -1.6, 0.3]
     tr = spatial_loop.run(q0, [0.1, 0.0, -0.2], 10.0, method="dopri5")
-    ref = simulate(spatial_loop.controller, q0, [0.1, 0.0, -0.2], 10.0, method="RK45")
+    ref = simulate(spatial_loop.controller, np.r_[q0, [0.1, 0.0, -0.2]], 10.0, options=SimOptions(backend="scipy", method="RK45"))
     assert tr.metrics["stop_reason"] == "completed"
     n = ref.stats["rhs_evaluations"]
     assert tr.stats["rhs_evaluations"] == n and _gap(tr, ref) <= rounding_bound(n, run_scale(ref))
@@ -122,8 +122,7 @@ def test_general_model_matches_scipy_with_disturbances(general):
     fm = sp.lambdify([t], [sp.sin(3 * t) / 5])
     fu = sp.lambdify([t], [sp.sqrt(1 - t / 10) / 20, sp.cos(t) / 20])
     tr = loop.run([0.6, -0.4], [0.2, -0.1], 6.0, plant_params={"a": 0.6})
-    ref = simulate(ctrl, [0.6, -0.4], [0.2, -0.1], 6.0, method="DOP853", plant_params={"a": 0.6},
-                   matched=lambda s: np.asarray(fm(s), dtype=float), unmatched=lambda s: np.asarray(fu(s), dtype=float))
+    ref = simulate(ctrl, np.r_[[0.6, -0.4], [0.2, -0.1]], 6.0, plant_params={"a": 0.6}, matched=lambda s: np.asarray(fm(s), dtype=float), unmatched=lambda s: np.asarray(fu(s), dtype=float), options=SimOptions(backend="scipy", method="DOP853"))
     n = ref.stats["rhs_evaluations"]
     assert tr.stats["rhs_evaluations"] == n and _gap(tr, ref) <= rounding_bound(n, run_scale(ref))
     assert np.max(np.abs(tr.u_unsat - ref.u_unsat)) <= rounding_bound(n, np.max(np.abs(ref.u_unsat)))
@@ -224,8 +223,9 @@ def test_batch_equals_single_runs_and_ignores_chunking(planar_loop):
     rng = np.random.default_rng(1)
     q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.15, (7, 3))
     masses = 2.0 + rng.normal(0, 0.05, 7)
-    a = simulate_batch(planar_loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=3, keep=5, samples=601)
-    b = simulate_batch(planar_loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=100, keep=5, samples=601)
+    opts = SimOptions(keep=5, samples=601)
+    a = simulate(planar_loop, q0, 6.0, plant_params={"m": masses}, options=opts.replace(chunk_size=3))
+    b = simulate(planar_loop, q0, 6.0, plant_params={"m": masses}, options=opts.replace(chunk_size=100))
     assert all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
     assert a.trajectories.shape == (7, 5, 6)
     for i in (0, 6):
@@ -246,7 +246,7 @@ def test_scenario_reuses_compiled_loop_and_integrator_choice():
                                         "simulation.method=RK45"]).run()
     # another method (RK45 against DOP853): each run's global error against its own route at TIGHT
     a = loop.run(first.q[0], first.p[0], 3.0, method="dop853", **TIGHT)
-    b = simulate(sc.controller, first.q[0], first.p[0], 3.0, method="RK45", **TIGHT)
+    b = simulate(sc.controller, np.r_[first.q[0], first.p[0]], 3.0, options=SimOptions(backend="scipy", method="RK45", **TIGHT))
     bound = cross_route_bound(_gap(first, a), _gap(ref, b), a.stats["rhs_evaluations"] + b.stats["rhs_evaluations"],
                               np.max(np.abs(_end(b))))
     assert _gap(first, ref) <= bound, (_gap(first, ref), bound)
@@ -291,7 +291,7 @@ def test_batch_metrics_from_the_steps_agree_with_dense_samples(planar_loop):
     """Batch metrics are accumulated over the accepted steps (no interpolation); on a dense sample grid a single
     run's metrics (sim/_metrics.py) must agree with them to the resolution of the grid."""
     q0 = np.array([[4.0, -2.0, 0.0], [4.3, -2.4, 0.1]])
-    res = simulate_batch(planar_loop, q0, t_final=12.0, method="dopri5")
+    res = simulate(planar_loop, q0, 12.0, options=SimOptions(native_method="dopri5"))
     for i in range(2):
         one = planar_loop.run(q0[i], None, 12.0, samples=24001, method="dopri5")  # 0.5 ms apart
         m = res.metrics

@@ -8,9 +8,9 @@ from _helpers import TIGHT, cross_route_bound, rounding_bound, run_scale
 from idapbc.control import IDAPBCController
 from idapbc.numeric import compile_design
 from idapbc.scenarios import list_scenarios, load_scenario
-from idapbc.sim import compile_closed_loop, simulate
+from idapbc.sim import SimOptions, compile_closed_loop, simulate
 
-_PH = {"maglev", "mems-switch", "food-chain"}  # general port-Hamiltonian systems: their own integrator (simulate_ph)
+_PH = {"maglev", "mems-switch", "food-chain"}  # general port-Hamiltonian systems: their own (SciPy) route of simulate
 _SLOW_DESIGN = {"cart-pole", "spidercam"}  # design/compile of several seconds: one shorter run is enough
 
 
@@ -28,7 +28,7 @@ def test_native_equals_scipy_rk45_on_the_scenario(name):
     params = plant.get("params") or None
     tr = loop.run(q0, p0, T, plant_params=params, method="dopri5")
     fm, fu = sc.disturbances
-    ref = simulate(ctrl, q0, p0, T, plant_params=params, method="RK45", rtol=1e-8, atol=1e-10, matched=fm, unmatched=fu)
+    ref = simulate(ctrl, np.r_[q0, p0], T, plant_params=params, matched=fm, unmatched=fu, options=SimOptions(backend="scipy", method="RK45", rtol=1e-8, atol=1e-10))
     assert tr.metrics["stop_reason"] == "completed"
     n = ref.stats["rhs_evaluations"]
 
@@ -39,7 +39,7 @@ def test_native_equals_scipy_rk45_on_the_scenario(name):
     if np.any(tr.u != tr.u_unsat):  # a kink in the input: a last-digit difference turns an accept into a reject, the
         # step sequences part and each run carries its own global error (tests/_helpers.py: cross-path tolerances)
         a = loop.run(q0, p0, T, plant_params=params, method="dop853", **TIGHT)
-        b = simulate(ctrl, q0, p0, T, plant_params=params, method="DOP853", matched=fm, unmatched=fu, **TIGHT)
+        b = simulate(ctrl, np.r_[q0, p0], T, plant_params=params, matched=fm, unmatched=fu, options=SimOptions(backend="scipy", method="DOP853", **TIGHT))
         assert np.array_equal(a.t, tr.t) and np.array_equal(b.t, ref.t) and np.array_equal(tr.t, ref.t)
         m = a.stats["rhs_evaluations"] + b.stats["rhs_evaluations"]
         bound = cross_route_bound(np.max(np.abs(end(tr) - end(a))), np.max(np.abs(end(ref) - end(b))), m, scale)

@@ -13,7 +13,7 @@ from idapbc.errors import IdapbcError
 from idapbc.model import CableRobot, get_model
 from idapbc.numeric import compile_design
 from idapbc.scenarios import load_scenario
-from idapbc.sim import compile_closed_loop, simulate, simulate_batch
+from idapbc.sim import SimOptions, compile_closed_loop, simulate
 
 TOL = {"rtol": 1e-8, "atol": 1e-10}
 
@@ -49,7 +49,8 @@ def _x(tr):
 
 def _same_as_scipy(ctrl, loop, q0, p0, t_final, **kw):
     tr = loop.run(q0, p0, t_final, method="dop853", **TOL, **kw)
-    ref = simulate(ctrl, q0, p0, t_final, method="DOP853", **TOL, **kw)
+    x0 = q0 if p0 is None else np.r_[q0, p0]
+    ref = simulate(ctrl, x0, t_final, options=SimOptions(backend="scipy", method="DOP853", **TOL, **kw))
     assert tr.metrics["stop_reason"] == ref.metrics["stop_reason"]
     assert tr.stats["integrator"] == "numba-dop853" and tr.meta["method"] == "DOP8(5,3) numba"
     n = ref.stats["rhs_evaluations"]
@@ -104,8 +105,7 @@ def test_planar_without_samples_evaluates_no_dense_output(planar):
 def test_planar_mismatch_equals_scipy(planar):
     ctrl, loop = planar
     tr = loop.run([4.2, -2.5, 0.1], None, 8.0, plant_params={"m": 2.2, "I": 0.2}, method="dop853", **TOL)
-    ref = simulate(ctrl, [4.2, -2.5, 0.1], None, 8.0, plant=ctrl.compiled.model, plant_params={"m": 2.2, "I": 0.2},
-                   method="DOP853", **TOL)
+    ref = simulate(ctrl, [4.2, -2.5, 0.1], 8.0, plant=ctrl.compiled.model, plant_params={"m": 2.2, "I": 0.2}, options=SimOptions(backend="scipy", method="DOP853", **TOL))
     n = ref.stats["rhs_evaluations"]
     assert tr.stats["rhs_evaluations"] == n and np.max(np.abs(_x(tr) - _x(ref))) <= rounding_bound(n, run_scale(ref))
 
@@ -135,7 +135,7 @@ def test_box_event_agrees_with_dopri5_and_scipy(planar):
     ctrl, loop = planar
     box = [[3.9, 4.5], [-2.3, -1.0], [-1.0, 1.0]]
     tr, five = _methods_agree(loop, [4.0, -2.0, 0.0], 20.0, box=box)
-    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 20.0, box=box, method="DOP853", **TOL)
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], 20.0, options=SimOptions(backend="scipy", box=box, method="DOP853", **TOL))
     assert tr.metrics["stop_reason"] == five.metrics["stop_reason"] == ref.metrics["stop_reason"] == "left_box"
     b = np.array(box)
     assert abs(np.min(np.minimum(tr.q[-1] - b[:, 0], b[:, 1] - tr.q[-1]))) < 1e-8  # located on the interpolant
@@ -183,14 +183,14 @@ def test_batch_equals_single_runs(planar):
     rng = np.random.default_rng(2)
     q0 = np.array([4.0, -2.0, 0.0]) + rng.normal(0, 0.15, (5, 3))
     masses = 2.0 + rng.normal(0, 0.05, 5)
-    a = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, chunk_size=2, keep=4, samples=601,
-                       method="dop853")
-    b = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, keep=4, samples=601)  # the default
+    batch = SimOptions(keep=4, samples=601)
+    a = simulate(loop, q0, 6.0, plant_params={"m": masses}, options=batch.replace(chunk_size=2, native_method="dop853"))
+    b = simulate(loop, q0, 6.0, plant_params={"m": masses}, options=batch)  # the default
     assert all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
-    five = simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, keep=4, samples=601, method="dopri5")
+    five = simulate(loop, q0, 6.0, plant_params={"m": masses}, options=batch.replace(native_method="dopri5"))
     assert np.all(a.metrics["rhs_evaluations"] < five.metrics["rhs_evaluations"])
     # DOP853 against DOPRI5 in lanes: each one's global error against its own method at TIGHT, plus rounding
-    e8, e5 = (simulate_batch(loop, q0, t_final=6.0, plant_params={"m": masses}, keep=4, samples=601, method=m, **TIGHT)
+    e8, e5 = (simulate(loop, q0, 6.0, plant_params={"m": masses}, options=batch.replace(native_method=m, **TIGHT))
               for m in ("dop853", "dopri5"))
     n = int(np.sum(e8.metrics["rhs_evaluations"]) + np.sum(e5.metrics["rhs_evaluations"]))
     bound = cross_route_bound(np.max(np.abs(a.trajectories - e8.trajectories)),
@@ -228,7 +228,7 @@ def test_unknown_method_is_reported_with_the_other_problems(planar):
         loop.run([4.0, -2.0, 0.0], None, -1.0, method="rk4")
     assert "dopri5" in str(err.value) and "dop853" in str(err.value) and "t_final" in str(err.value)
     with pytest.raises(IdapbcError, match="dop853"):
-        simulate_batch(loop, [[4.0, -2.0, 0.0]], t_final=1.0, method="DOP853")
+        simulate(loop, [[4.0, -2.0, 0.0]], 1.0, options=SimOptions(native_method="DOP853"))
 
 
 def test_kernel_is_called_without_per_call_function_resolution(planar):

@@ -17,7 +17,9 @@ from idapbc.model import PortHamiltonianModel, get_ph_model, load_model_file
 from idapbc.numeric import compile_ph_design
 from idapbc.pde import default_basis, solve_pde
 from idapbc.scenarios import PHScenario, load_scenario
-from idapbc.sim import simulate_ph
+from idapbc.sim import SimOptions, simulate
+
+LSODA = SimOptions(method="LSODA")  # the port-Hamiltonian scenarios' integrator
 
 
 def _sym(model, name):
@@ -60,7 +62,7 @@ def test_maglev_design_certified_and_converges():
     assert d.target[0] == pytest.approx(np.sqrt(2 * 0.1 * 0.1 * 9.81))
     cert = certify_ph(d)
     assert cert.ok and cert["matching (2.3)"].method.startswith("symbolic")
-    traj = simulate_ph(PHController(compile_ph_design(d)), [0.4, 0.3, 0.0], 10.0)
+    traj = simulate(PHController(compile_ph_design(d)), [0.4, 0.3, 0.0], 10.0, options=LSODA)
     assert traj.metrics["final_error"] < 1e-3
     assert traj.metrics["Hd_max_increase"] < 1e-9  # (2.8): Hd never increases
 
@@ -114,7 +116,7 @@ def test_mems_design_certified_and_converges():
     x3_star = (1 + 0.5) * np.sqrt(2 * 0.5 * (1 + 0.25))  # (A.11)
     assert d.target[2] == pytest.approx(x3_star)
     assert certify_ph(d).ok
-    traj = simulate_ph(PHController(compile_ph_design(d)), [0.8, 0.0, 1.2], 25.0)
+    traj = simulate(PHController(compile_ph_design(d)), [0.8, 0.0, 1.2], 25.0, options=LSODA)
     assert traj.metrics["final_error"] < 1e-2
     assert np.all(traj.x[:, 0] > 0)  # the physical constraint x1 > 0 holds
 
@@ -232,5 +234,5 @@ def test_maglev_remark_10_state_dependent_alpha():
     d = ph_ida_design(m, [None, 0.5, 0.0], _maglev_jd(1 / (c2 * (1 - x2))), basis=basis, gains=5.0)
     assert any(f.has(sp.exp) for f in d.structure["functions"])
     assert certify_ph(d).ok
-    traj = simulate_ph(PHController(compile_ph_design(d)), [0.4, 0.3, 0.0], 10.0)
+    traj = simulate(PHController(compile_ph_design(d)), [0.4, 0.3, 0.0], 10.0, options=LSODA)
     assert traj.metrics["final_error"] < 1e-3

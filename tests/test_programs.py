@@ -14,7 +14,7 @@ from idapbc.design import certify, potential_shaping
 from idapbc.errors import DesignError, ScenarioError
 from idapbc.model import CableRobot, get_model
 from idapbc.numeric import ControllerProgram, LawOutput, Switch, compile_design
-from idapbc.sim import Trajectory, compile_closed_loop, simulate
+from idapbc.sim import SimOptions, Trajectory, compile_closed_loop, simulate
 
 
 @pytest.fixture(scope="module")
@@ -55,12 +55,11 @@ def test_observer_damping_is_not_the_plain_law(observer):
 def test_stateful_law_native_equals_scipy(observer):
     sc, loop = observer
     tr = loop.run([4.0, -2.0, 0.0], None, 8.0, z0=[0.05, -0.02, 0.01])
-    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 8.0, method="DOP853", z0=[0.05, -0.02, 0.01])
+    ref = simulate(sc.controller, np.r_[[4.0, -2.0, 0.0], np.zeros(len([4.0, -2.0, 0.0])), [0.05, -0.02, 0.01]], 8.0, options=SimOptions(backend="scipy", method="DOP853"))
     assert np.c_[tr.q, tr.p, tr.z].shape == np.c_[ref.q, ref.p, ref.z].shape
     # each route's global error against itself at TIGHT, plus rounding (tests/_helpers.py)
     assert_routes_agree(tr, ref, loop.run([4.0, -2.0, 0.0], None, 8.0, z0=[0.05, -0.02, 0.01], **TIGHT),
-                        simulate(sc.controller, [4.0, -2.0, 0.0], None, 8.0, method="DOP853", z0=[0.05, -0.02, 0.01],
-                                 **TIGHT),
+                        simulate(sc.controller, np.r_[[4.0, -2.0, 0.0], np.zeros(len([4.0, -2.0, 0.0])), [0.05, -0.02, 0.01]], 8.0, options=SimOptions(backend="scipy", method="DOP853", **TIGHT)),
                         lambda r: np.c_[r.q, r.p, r.z], lambda r: r.u, lambda r: r.Hd, lambda r: r.monitors)
 
 
@@ -127,10 +126,10 @@ def test_pd_with_gravity_compensation_runs_through_the_same_pipeline():
     assert np.allclose(G @ u, [0.0, 2.0 * 9.81], atol=1e-10)
     loop = compile_closed_loop(ctrl)
     tr = loop.run([1.0, -1.0], None, 10.0)
-    ref = simulate(ctrl, [1.0, -1.0], None, 10.0, method="DOP853")
+    ref = simulate(ctrl, [1.0, -1.0], 10.0, options=SimOptions(backend="scipy", method="DOP853"))
     assert tr.metrics["final_error"] < 1e-4 and tr.metrics["stop_reason"] == "completed"
     assert_routes_agree(tr, ref, loop.run([1.0, -1.0], None, 10.0, **TIGHT),
-                        simulate(ctrl, [1.0, -1.0], None, 10.0, method="DOP853", **TIGHT), states)
+                        simulate(ctrl, [1.0, -1.0], 10.0, options=SimOptions(backend="scipy", method="DOP853", **TIGHT)), states)
     assert tr.metrics["Hd_max_increase"] <= 1e-9
 
 
@@ -158,7 +157,7 @@ def test_projection_clamps_the_state_and_zeroes_the_outward_rate(c):
     ctrl = Controller(prog)
     q0 = [0.0, 0.0]
     tr = compile_closed_loop(ctrl).run(q0, None, 2.0)
-    ref = simulate(ctrl, q0, None, 2.0, method="DOP853")
+    ref = simulate(ctrl, q0, 2.0, options=SimOptions(backend="scipy", method="DOP853"))
     edge = 0.5 if c > 0 else 0.0
     for run in (tr, ref):
         assert np.all(run.z >= -1e-12) and np.all(run.z <= 0.5 + 1e-12)
@@ -199,7 +198,7 @@ def boost():
 def test_mode_switch_is_located_and_both_integrators_agree(boost):
     sc, ctrl, loop = boost
     tr = loop.run([4.0, -2.0, 0.0], None, 12.0)
-    ref = simulate(ctrl, [4.0, -2.0, 0.0], None, 12.0, method="DOP853")
+    ref = simulate(ctrl, [4.0, -2.0, 0.0], 12.0, options=SimOptions(backend="scipy", method="DOP853"))
     for run in (tr, ref):
         mode = run.z[:, 0]
         assert set(np.unique(mode)) == {0.0, 1.0} and np.all(np.diff(mode) >= 0)  # one switch, 0 -> 1
@@ -208,7 +207,7 @@ def test_mode_switch_is_located_and_both_integrators_agree(boost):
         assert run.metrics["stop_reason"] == "completed"
     assert np.array_equal(tr.z[:, 0], ref.z[:, 0])  # the same samples on each side of the switch
     assert_routes_agree(tr, ref, loop.run([4.0, -2.0, 0.0], None, 12.0, **TIGHT),
-                        simulate(ctrl, [4.0, -2.0, 0.0], None, 12.0, method="DOP853", **TIGHT), states)
+                        simulate(ctrl, [4.0, -2.0, 0.0], 12.0, options=SimOptions(backend="scipy", method="DOP853", **TIGHT)), states)
     plain = compile_closed_loop(IDAPBCController(sc.compiled, sc.bounds)).run([4.0, -2.0, 0.0], None, 12.0)
     k = int(np.argmax(tr.z[:, 0] > 0.5))
     assert np.allclose(tr.q[:k], plain.q[:k], atol=1e-7)  # identical to the plain law before the switch
@@ -254,16 +253,15 @@ def test_legs_run_the_scenarios_law_and_carry_its_state():
     assert np.max(np.abs(tr.z[k + 1] - tr.z[k])) < 0.05 < np.max(np.abs(tr.z))  # no reset of nu at the junction
 
 
-def test_simulate_batch_takes_and_keeps_the_controller_state(observer):
-    from idapbc.sim import simulate_batch
-
+def test_a_batch_takes_and_keeps_the_controller_state(observer):
     _, loop = observer
     q0 = np.array([[4.0, -2.0, 0.0], [3.5, -3.0, 0.1]])
-    res = simulate_batch(loop, q0, t_final=2.0, keep=2, z0=[[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    x0 = np.concatenate([q0, np.zeros((2, 3)), [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]]], axis=1)
+    res = simulate(loop, x0, 2.0, options=SimOptions(keep=2))
     assert res.layout.z_names == ("nu_x", "nu_y", "nu_theta") and res.trajectories.shape == (2, 2, 9)
     assert res.trajectories[1, 0, 6] == pytest.approx(0.2) and res.trajectories[0, 0, 6] == 0.0
-    with pytest.raises(Exception, match="z0 has shape"):
-        simulate_batch(loop, q0, t_final=1.0, z0=[0.0])
+    with pytest.raises(Exception, match="x0 has shape"):
+        simulate(loop, np.c_[q0, np.zeros((2, 4))], 1.0)
 
 
 def test_printed_tanh_does_not_overflow():

@@ -12,7 +12,7 @@ from idapbc.control._redundant import reference_tensions
 from idapbc.design import certify, potential_shaping
 from idapbc.model import CableRobot
 from idapbc.numeric import compile_design, layout
-from idapbc.sim import _kernel, compile_closed_loop, simulate
+from idapbc.sim import SimOptions, _kernel, compile_closed_loop, simulate
 
 
 def _problem(seed: int, n: int, extra: int, finite_upper: bool):
@@ -113,9 +113,9 @@ def test_redundant_robots_native_equals_scipy_with_tensions_in_bounds(kind, anch
     ctrl = _robot(kind, anchors, mass, target)
     loop = compile_closed_loop(ctrl)
     tr = loop.run(q0, None, 15.0)
-    ref = simulate(ctrl, q0, None, 15.0, method="DOP853", rtol=1e-8, atol=1e-10)
+    ref = simulate(ctrl, q0, 15.0, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-8, atol=1e-10))
     assert tr.metrics["stop_reason"] == "completed" and tr.metrics["final_error"] < 1e-3
     # each route's global error against itself at TIGHT, plus rounding (tests/_helpers.py)
-    assert_routes_agree(tr, ref, loop.run(q0, None, 15.0, **TIGHT), simulate(ctrl, q0, None, 15.0, method="DOP853", **TIGHT),
+    assert_routes_agree(tr, ref, loop.run(q0, None, 15.0, **TIGHT), simulate(ctrl, q0, 15.0, options=SimOptions(backend="scipy", method="DOP853", **TIGHT)),
                         final_state, lambda r: r.u)
     assert np.all(tr.u_unsat >= 1.0 - 1e-9) and np.all(tr.u_unsat <= 80.0 + 1e-9)  # no saturation was needed

@@ -11,7 +11,7 @@ import pytest
 
 from _helpers import TIGHT, assert_routes_agree, rounding_bound, run_scale, states
 from idapbc.scenarios import load_scenario
-from idapbc.sim import STOP_REASONS, SimOptions, StopReason, Trajectory, simulate, simulate_batch
+from idapbc.sim import STOP_REASONS, SimOptions, StopReason, Trajectory, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,9 +38,9 @@ def test_outputs_are_computed_on_first_read_and_equal_the_eager_ones(planar):
     # a zero-order hold depends on the history: its outputs are stored by the kernel at once
     held = loop.run([4.0, -2.0, 0.0], None, 1.0, control_rate=20.0)
     assert held.deferred == ()
-    ref = simulate(sc.controller, [4.0, -2.0, 0.0], None, 1.0, control_rate=20.0, method="DOP853")
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], 1.0, options=SimOptions(backend="scipy", control_rate=20.0, method="DOP853"))
     assert_routes_agree(held, ref, loop.run([4.0, -2.0, 0.0], None, 1.0, control_rate=20.0, **TIGHT),
-                        simulate(sc.controller, [4.0, -2.0, 0.0], None, 1.0, control_rate=20.0, method="DOP853", **TIGHT),
+                        simulate(sc.controller, [4.0, -2.0, 0.0], 1.0, options=SimOptions(backend="scipy", control_rate=20.0, method="DOP853", **TIGHT)),
                         lambda r: r.u)  # tests/_helpers.py: the tolerances of cross-path comparisons
 
 
@@ -63,7 +63,7 @@ def test_run_metrics_come_from_the_kernel_and_equal_the_batch(planar):
     settling time are taken on the samples, and input extremes per input."""
     _, loop = planar
     q0 = np.array([[4.0, -2.0, 0.0], [4.2, -2.3, 0.05]])
-    res = simulate_batch(loop, q0, t_final=6.0, samples=601)
+    res = simulate(loop, q0, 6.0, options=SimOptions(samples=601))
     for i in range(2):
         one = loop.run(q0[i], None, 6.0, samples=601)
         m = res.metrics
@@ -81,24 +81,24 @@ def test_run_metrics_come_from_the_kernel_and_equal_the_batch(planar):
 
 def test_one_options_value_runs_every_route(planar):
     sc, loop = planar
-    opts = SimOptions(t_final=2.0, samples=201, method="RK45")
+    opts = SimOptions(samples=201, method="RK45")
     assert opts.native() == "dopri5" and SimOptions().native() == "dop853" and opts.replace(native_method="dop853").native() == "dop853"
-    a = loop.run([4.0, -2.0, 0.0], options=opts)
+    a = simulate(loop, [4.0, -2.0, 0.0], 2.0, options=opts)
     b = loop.run([4.0, -2.0, 0.0], None, 2.0, samples=201, method="dopri5")
     assert np.array_equal(a.q, b.q) and a.stats["integrator"] == "numba-dopri5"
-    ref = simulate(sc.controller, [4.0, -2.0, 0.0], options=opts)
+    ref = simulate(sc.controller, [4.0, -2.0, 0.0], 2.0, options=opts.replace(backend="scipy"))
     n = ref.stats["rhs_evaluations"]  # SciPy's steps: rounding apart (tests/_helpers.py)
     assert ref.stats["integrator"] == "scipy-RK45" and a.stats["rhs_evaluations"] == n
     assert np.max(np.abs(ref.q - a.q)) <= rounding_bound(n, run_scale(ref))
-    res = simulate_batch(loop, np.array([[4.0, -2.0, 0.0]]), options=opts)
+    res = simulate(loop, np.array([[4.0, -2.0, 0.0]]), 2.0, options=opts)
     assert res.metrics["final_error"][0] == pytest.approx(a.metrics["final_error"], abs=1e-12)
     with pytest.raises(TypeError, match="options= or the keyword arguments"):
-        loop.run([4.0, -2.0, 0.0], rtol=1e-6, options=opts)
+        loop.run([4.0, -2.0, 0.0], None, 2.0, rtol=1e-6, options=opts)
     assert SimOptions(noise=[0.1, 0.2]).noise == (0.1, 0.2)  # frozen: hashable
     hash(SimOptions(box=[[0, 1], [0, 1]]))
-    table = {"t_final": 3.0, "q0": [1, 2, 3], "native_method": "dopri5", "control_rate": 10.0}
-    assert SimOptions.from_table(table) == SimOptions(t_final=3.0, native_method="dopri5", control_rate=10.0)
-    assert sc.sim_options == SimOptions(t_final=6.0, method="DOP853", rtol=1e-8, atol=1e-10)
+    table = {"t_final": 3.0, "q0": [1, 2, 3], "native_method": "dopri5", "control_rate": 10.0, "integrator": "scipy"}
+    assert SimOptions.from_table(table) == SimOptions(native_method="dopri5", control_rate=10.0, backend="scipy")
+    assert sc.sim_options == SimOptions(method="DOP853", rtol=1e-8, atol=1e-10)
 
 
 def test_stop_reasons_are_an_enumeration_with_messages():
@@ -131,14 +131,12 @@ def test_switch_inside_a_step_is_found_by_both_integrators(capsys):
 
     sc = load_scenario("vtol-two-phase", ["simulation.t_final=8.0", "simulation.samples=801"])
     nat = sc.native.run([20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="dop853", rtol=1e-9, atol=1e-11, samples=801)
-    ref = simulate(sc.controller, [20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="DOP853", rtol=1e-9, atol=1e-11,
-                   samples=801)
+    ref = simulate(sc.controller, np.r_[[20.0, -15.0, 1.3], [0.0, 0.0, 0.0]], 8.0, options=SimOptions(backend="scipy", method="DOP853", rtol=1e-9, atol=1e-11, samples=801))
     assert nat.monitor("t_switch")[-1] == pytest.approx(3.44258814, abs=1e-6)
     # each route's global error against itself at TIGHT, plus rounding (tests/_helpers.py), also for the switch time
     assert_routes_agree(nat, ref, sc.native.run([20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="dop853", samples=801,
                                                 **TIGHT),
-                        simulate(sc.controller, [20.0, -15.0, 1.3], [0.0, 0.0, 0.0], 8.0, method="DOP853", samples=801,
-                                 **TIGHT),
+                        simulate(sc.controller, np.r_[[20.0, -15.0, 1.3], [0.0, 0.0, 0.0]], 8.0, options=SimOptions(backend="scipy", method="DOP853", samples=801, **TIGHT)),
                         lambda r: r.monitor("t_switch")[-1:], states)
     # the text summary prints list-valued limits and the measured values
     assert main(["run", "vtol-two-phase", "--set", "simulation.t_final=8"]) in (0, 1)

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from _helpers import TIGHT, cross_route_bound, rounding_bound
 from idapbc.errors import SimulationError
 from idapbc.scenarios import load_scenario
-from idapbc.sim import STATUS, simulate
+from idapbc.sim import STATUS, SimOptions, simulate
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 
 BOX = [[3.5, 5.0], [-5.0, 0.0], [-1.0, 1.0]]  # planar-ucdr goes from x = 4 to x* = 3: it leaves x >= 3.5
@@ -34,7 +34,7 @@ def tight():
 def both(sc, t_final, method="DOP853", **opts):
     q0 = sc.config["simulation"]["q0"]
     native = sc.native.run(q0, None, t_final, **opts)
-    ref = simulate(sc.controller, q0, None, t_final, method=method, **opts)
+    ref = simulate(sc.controller, q0, t_final, options=SimOptions(backend="scipy", method=method, **opts))
     return native, ref
 
 
@@ -63,14 +63,14 @@ def test_zero_order_hold_with_noise_agrees(planar):
     opts = dict(control_rate=50.0, noise=1e-3, seed=3)
     native, ref = both(planar, 3.0, **opts)
     assert_agree(native, ref, "completed", both(planar, 3.0, **opts, **TIGHT))
-    clean = simulate(planar.controller, planar.config["simulation"]["q0"], None, 3.0, control_rate=50.0)
-    held = simulate(planar.controller, planar.config["simulation"]["q0"], None, 3.0)
+    clean = simulate(planar.controller, planar.config["simulation"]["q0"], 3.0, options=SimOptions(backend="scipy", control_rate=50.0))
+    held = simulate(planar.controller, planar.config["simulation"]["q0"], 3.0, options=SimOptions(backend="scipy"))
     # the noise and the hold both matter at this tolerance, so the agreement above is not trivial
     assert np.max(np.abs(clean.q[-1] - ref.q[-1])) > 1e-5 and np.max(np.abs(held.q[-1] - clean.q[-1])) > 1e-5
     # the held input is piecewise constant on the 20 ms grid
     u = ref.u[(ref.t > 0.0) & (ref.t <= 0.02)]
     assert np.all(u == u[0]) and ref.meta["control_rate"] == 50.0
-    other = simulate(planar.controller, planar.config["simulation"]["q0"], None, 1.0, control_rate=50.0, noise=1e-3, seed=4)
+    other = simulate(planar.controller, planar.config["simulation"]["q0"], 1.0, options=SimOptions(backend="scipy", control_rate=50.0, noise=1e-3, seed=4))
     assert not np.allclose(other.q[-1], ref.q[ref.t <= 1.0][-1], atol=1e-9, rtol=0)  # another seed, other noise
 
 
@@ -93,7 +93,7 @@ def test_slack_cable_stop_agrees(tight):
     assert_agree(native, ref, "cable_slack", both(tight, 3.0, **hold, **TIGHT))
     assert ref.t[-1] == pytest.approx(0.05, abs=1e-12)
     # saturated, the same bounds are enforced and the run completes
-    sat = simulate(tight.controller, tight.config["simulation"]["q0"], None, 1.0)
+    sat = simulate(tight.controller, tight.config["simulation"]["q0"], 1.0, options=SimOptions(backend="scipy"))
     assert sat.metrics["stop_reason"] == "completed" and sat.u[:, 0].min() >= 14.3 - 1e-12
 
 
@@ -101,9 +101,9 @@ def test_non_finite_state_stops_both():
     sc = load_scenario("planar-ucdr", ['disturbance.matched=["sqrt(1 - t)", "0"]'])  # NaN for t > 1
     q0 = sc.config["simulation"]["q0"]
     native = sc.native.run(q0, None, 2.0, method="dopri5")
-    ref = simulate(sc.controller, q0, None, 2.0, method="RK45", matched=sc.disturbances[0])
+    ref = simulate(sc.controller, q0, 2.0, matched=sc.disturbances[0], options=SimOptions(backend="scipy", method="RK45"))
     tight = (sc.native.run(q0, None, 2.0, method="dopri5", **TIGHT),
-             simulate(sc.controller, q0, None, 2.0, method="RK45", matched=sc.disturbances[0], **TIGHT))
+             simulate(sc.controller, q0, 2.0, matched=sc.disturbances[0], options=SimOptions(backend="scipy", method="RK45", **TIGHT)))
     # RK45 takes the native loop's steps: both keep the samples up to the last good step, then that step
     assert_agree(native, ref, "non_finite", tight)
     assert 0.99 < ref.t[-1] < 1.0 and ref.t[-2] == pytest.approx(0.99) and np.all(np.isfinite(ref.q))
@@ -125,7 +125,7 @@ def test_bad_options_same_errors(planar, opts, message):
     with pytest.raises(SimulationError) as native:
         planar.native.run(q0, None, 1.0, **opts)
     with pytest.raises(SimulationError) as ref:
-        simulate(planar.controller, q0, None, 1.0, **opts)
+        simulate(planar.controller, q0, 1.0, options=SimOptions(backend="scipy", **opts))
     assert native.value.problems == ref.value.problems
     assert any(p.startswith(message) for p in ref.value.problems)
 
@@ -134,7 +134,7 @@ def test_all_problems_at_once(planar):
     _, problems = realism_problems(planar.model, [1.0, 1.0], 1.0, -1.0, [0.1], -2, [[0, 1]], True)
     assert len(problems) == 4  # rate, noise length, box, seed
     with pytest.raises(SimulationError, match="cannot simulate"):
-        simulate(planar.controller, [4.0, -2.0, 0.0], None, 1.0, control_rate=0.0, box="x", rtol=-1.0)
+        simulate(planar.controller, [4.0, -2.0, 0.0], 1.0, options=SimOptions(backend="scipy", control_rate=0.0, box="x", rtol=-1.0))
 
 
 def test_scenario_scipy_route_passes_the_options():

@@ -175,10 +175,10 @@ def _table(out):
     return pq.read_table(out / "results.parquet").to_pydict()
 
 
-def test_sweep_rows_equal_simulate_batch_and_single_runs(tmp_path):
-    """Every row of a sweep is the run simulate_batch (and a single DOP853 run) gives for the same parameters."""
+def test_sweep_rows_equal_a_batch_and_single_runs(tmp_path):
+    """Every row of a sweep is the run a batch of simulate (and a single DOP853 run) gives for the same parameters."""
     from idapbc.scenarios._sweep import table_columns
-    from idapbc.sim import METRICS, simulate_batch
+    from idapbc.sim import METRICS, SimOptions, simulate
 
     sample = ["simulation.q0[0]=uniform(3.7,4.3)", "simulation.q0[1]=uniform(-2.3,-1.7)", "plant.params.m=normal(2.0,0.05)"]
     s = sweep("planar-ucdr", sample=sample, samples=40, seed=7, overrides=SET, out=tmp_path, chunk_size=16)
@@ -190,7 +190,7 @@ def test_sweep_rows_equal_simulate_batch_and_single_runs(tmp_path):
     sc = load_scenario("planar-ucdr", SET)
     q0 = np.tile(np.array(sc.config["simulation"]["q0"]), (40, 1))
     q0[:, :2] = rows[:, :2]
-    res = simulate_batch(sc.native, q0, None, 6.0, plant_params={"m": rows[:, 2]}, samples=61)
+    res = simulate(sc.native, q0, 6.0, plant_params={"m": rows[:, 2]}, options=SimOptions(samples=61))
     for m in METRICS:
         if m != "status":
             assert np.array_equal(table[m], res.metrics[m], equal_nan=True), m

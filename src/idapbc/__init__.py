@@ -27,8 +27,8 @@ _LAZY = {
                      "get_ph_model", "left_annihilator", "list_models", "list_ph_models"), "idapbc.model"),
     **dict.fromkeys(("CompiledDesign", "CompiledModel", "compile_design", "compile_model"), "idapbc.numeric"),
     **dict.fromkeys(("Scenario", "list_scenarios", "load_scenario"), "idapbc.scenarios"),
-    **dict.fromkeys(("BatchResult", "NativeLoop", "Trajectory", "compile_closed_loop", "simulate", "simulate_batch",
-                     "simulate_ph"), "idapbc.sim"),
+    **dict.fromkeys(("BatchResult", "NativeLoop", "SimOptions", "Trajectory", "compile_closed_loop", "simulate"),
+                    "idapbc.sim"),
 }
 
 
@@ -70,6 +70,7 @@ __all__ = [
     "NativeLoop",
     "Scenario",
     "ScenarioError",
+    "SimOptions",
     "SimulationError",
     "Trajectory",
     "bounds",
@@ -95,7 +96,5 @@ __all__ = [
     "prove_zero",
     "resolve_target",
     "simulate",
-    "simulate_ph",
-    "simulate_batch",
     "theorem2_bounds",
 ]

@@ -148,15 +148,17 @@ def run_legs(scenario: Any) -> Trajectory:
             raise ScenarioError([f"controller: {p_}" for p_ in exc.problems]) from exc
         shift = t0
         # each leg restarts the zero-order hold at its start; its noise draws are seeded with seed + leg index
-        opts = options.replace(t_final=leg["t_final"], seed=None if options.seed is None else int(options.seed) + i)
+        opts = options.replace(seed=None if options.seed is None else int(options.seed) + i)
+        x0 = np.concatenate([q, p] if z is None else [q, p, z])
         if native:  # the disturbances of t, shifted to the leg's start; legs of one design structure share a module
             d_m, d_u = ([e.xreplace({tsym: tsym + shift}) for e in ex] if ex is not None and shift else ex for ex in exprs)
-            traj = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u).run(q, p, plant_params=plant_params, z0=z,
-                                                                             options=opts)
+            system: Any = compile_closed_loop(ctrl, matched=d_m, unmatched=d_u)
+            kwargs: dict[str, Any] = {}
         else:
-            traj = simulate(ctrl, q, p, plant=plant, plant_params=plant_params, options=opts,
-                            matched=(lambda t, s=shift: matched(t + s)) if matched else None,
-                            unmatched=(lambda t, s=shift: unmatched(t + s)) if unmatched else None, z0=z)
+            system = ctrl
+            kwargs = {"plant": plant, "matched": (lambda t, s=shift: matched(t + s)) if matched else None,
+                      "unmatched": (lambda t, s=shift: unmatched(t + s)) if unmatched else None}
+        traj = simulate(system, x0, leg["t_final"], options=opts, plant_params=plant_params, **kwargs)
         legs_info.append({"target": list(design.target), "t_start": t0, "t_final": leg["t_final"],
                           "final_error": traj.metrics["final_error"], "settling_time": traj.metrics["settling_time"],
                           "min_tension": traj.metrics.get("min_tension"), "certified": cert.ok,

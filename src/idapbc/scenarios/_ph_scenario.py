@@ -40,7 +40,7 @@ from idapbc.pde import default_basis
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._notebook import scenario_html, scenario_repr
 from idapbc.scenarios._scenario import register_scenario_kind
-from idapbc.sim import Trajectory, simulate_ph
+from idapbc.sim import SimOptions, Trajectory, simulate
 
 __all__ = ["PHScenario"]
 
@@ -195,9 +195,9 @@ class PHScenario:
             raise ScenarioError(f"plant.params: unknown parameter(s) {unknown}; the model's parameters are {sorted(model.params)}")
         controller = self.controller
         start = time.perf_counter()
-        traj = simulate_ph(controller, sim["q0"], sim.get("t_final", 10.0), plant_params=plant_params,
-                           method=sim.get("method", "LSODA"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
-                           samples=sim.get("samples"))
+        options = SimOptions(method=sim.get("method", "LSODA"), rtol=sim.get("rtol", 1e-8), atol=sim.get("atol", 1e-10),
+                             samples=sim.get("samples"), backend="scipy")
+        traj = simulate(controller, sim["q0"], sim.get("t_final", 10.0), options=options, plant_params=plant_params)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

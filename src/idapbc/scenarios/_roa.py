@@ -26,7 +26,7 @@ from idapbc.errors import ScenarioError
 from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario
 from idapbc.scenarios._sweep import check_run_count, reject_unbatchable
-from idapbc.sim import SimOptions, simulate_batch
+from idapbc.sim import SimOptions, simulate
 
 __all__ = ["RegionOfAttraction", "level_set_estimate", "region_of_attraction"]
 
@@ -228,8 +228,8 @@ def region_of_attraction(scenario: Scenario, grid: list[str], *, tol: float | No
     tol = float(tol if tol is not None else scenario.config.get("expected", {}).get("final_error_max", 1e-3))
     params = dict(scenario.config.get("plant", {}).get("params", {})) or None
     held = compiled_scenario(scenario)  # the loop of this structure, built once per process
-    res = simulate_batch(held.native, points, None, plant_params=params, tol=tol, chunk_size=chunk_size,
-                         options=SimOptions.from_table(sim))
+    options = SimOptions.from_table(sim).replace(converged_tol=tol, chunk_size=chunk_size, backend="compiled")
+    res = simulate(held.native, points, sim.get("t_final", 20.0), options=options, plant_params=params)
     ok = res.converged & (res.metrics["bounds_violation"] <= 0.0)
     cd = held.compiled
     vd = np.array([cd.Vd(pt) for pt in points]).reshape(shape)  # per point: NumPy's vector kernels round differently

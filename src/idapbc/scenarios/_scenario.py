@@ -321,9 +321,18 @@ class Scenario:
         return SimOptions.from_table(self._section("simulation"))
 
     @cached_property
-    def _native_run_kwargs(self) -> dict[str, Any]:
-        """``sim_options.run_kwargs()``, once (the compiled loop's keyword arguments)."""
-        return self.sim_options.run_kwargs()
+    def _simulation(self) -> tuple[Any, dict[str, Any], np.ndarray]:
+        """What :meth:`run` passes to :func:`~idapbc.sim.simulate`: the compiled loop (its disturbances compiled in)
+        or, with ``simulation.integrator = "scipy"``, the controller with the plant and the disturbances as
+        functions of t; the keyword arguments; the initial state ``(q0, p0)``."""
+        sim, q0, p0 = self._run_setup
+        x0 = np.concatenate([np.asarray(q0, dtype=float), np.asarray(p0, dtype=float)])
+        plant, plant_params = self.plant
+        if self.integrator == "numba":
+            return self.native, {"plant_params": plant_params}, x0
+        matched, unmatched = self.disturbances
+        return self.controller, {"plant": plant, "plant_params": plant_params, "matched": matched,
+                                 "unmatched": unmatched}, x0
 
     @cached_property
     def _certificate_dict(self) -> dict[str, Any] | None:
@@ -339,22 +348,15 @@ class Scenario:
         check_memory(count * (2 * model.n + 3 * model.m + 4) * 8.0 * 4, f"{count:,} trajectory samples "
                      f"(simulation.t_final = {horizon:g} s at 100 samples/s)",
                      "shorten simulation.t_final or set simulation.samples to fewer output samples")
-        controller = self.controller
-        plant, plant_params = self.plant
         if "legs" in sim:  # several targets in sequence, one trajectory (scenarios/_cable_methods.py)
             from idapbc.scenarios._cable_methods import run_legs
 
             start = time.perf_counter()
             traj = run_legs(self)
-        elif self.integrator == "numba":
-            loop = self.native
-            start = time.perf_counter()
-            traj = loop.run(q0, p0, plant_params=plant_params, **self._native_run_kwargs)
         else:
+            system, kwargs, x0 = self._simulation
             start = time.perf_counter()
-            matched, unmatched = self.disturbances
-            traj = simulate(controller, q0, p0, plant=plant, plant_params=plant_params, matched=matched,
-                            unmatched=unmatched, options=self.sim_options)
+            traj = simulate(system, x0, sim.get("t_final", 20.0), options=self.sim_options, **kwargs)
         timings = {k: self.timings.get(k, 0.0) for k in ("design_s", "certify_s", "compile_s")}
         timings["simulate_s"] = time.perf_counter() - start
         metrics = dict(traj.metrics)

@@ -3,7 +3,7 @@
 A sweep is a table of runs; each run assigns values to scenario keys
 (``simulation.q0[1]``, ``plant.params.m``, ``design.gains.k3``, ...).  Keys of
 initial states and plant parameters are batched on one compiled loop
-(:func:`idapbc.sim.simulate_batch`); any other key changes the scenario
+(a batch of :func:`idapbc.sim.simulate`); any other key changes the scenario
 itself (design, bounds, ...) and its runs are grouped under their own
 scenario.  Runs are cut into chunks (sized by the sweep, :func:`auto_chunk_size`);
 each chunk's table is written to ``OUT/chunks/chunk-NNNNN.<fmt>`` as it
@@ -38,7 +38,7 @@ from idapbc.errors import ScenarioError, check_memory
 from idapbc.scenarios._config import register_choice, register_keys
 from idapbc.scenarios._loop_cache import compiled_scenario
 from idapbc.scenarios._scenario import Scenario, load_scenario
-from idapbc.sim import METRICS, STATUS, SimOptions, atomic_write_bytes, json_safe, simulate_batch
+from idapbc.sim import METRICS, STATUS, SimOptions, atomic_write_bytes, json_safe, simulate
 
 __all__ = ["SweepSpec", "auto_chunk_size", "parse_sample", "parse_vary", "run_chunk", "sweep", "sweep_runs", "table_columns"]
 
@@ -269,9 +269,10 @@ def run_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
         for name, value in dict(sc.config.get("plant", {}).get("params", {})).items():
             params.setdefault(name, np.full(members.size, value))
         tol = float(spec.get("converged_tol", sc.config.get("expected", {}).get("final_error_max", 1e-3)))
-        options = SimOptions.from_table(sim).replace(seed=int(spec.get("seed", 0)))  # the sweep's seed
-        res = simulate_batch(loop, q0, p0, plant_params=params or None, tol=tol, run_ids=index[members],
-                             options=options)
+        options = SimOptions.from_table(sim).replace(seed=int(spec.get("seed", 0)), converged_tol=tol,  # the sweep's seed
+                                                      backend="compiled")
+        res = simulate(loop, np.concatenate([q0, p0], axis=1), sim.get("t_final", 20.0), options=options,
+                       plant_params=params or None, run_ids=index[members])
         part = {"run": index[members], **{k: rows[members, j] for j, k in enumerate(keys)},
                 "converged": np.asarray(res.converged, dtype=bool),
                 "stop_reason": _STOP_NAMES[res.metrics["status"].astype(np.int64)]}
@@ -391,7 +392,7 @@ def _digest(scenario: str, overrides: Sequence[str], keys: Sequence[str], rows: 
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-BATCH_RUNS = 4096  # runs per kernel call in process (simulate_batch's chunk): consecutive chunks run together
+BATCH_RUNS = 4096  # runs per kernel call in process (a batch's chunk_size): consecutive chunks run together
 BATCH_SECONDS = 2.0  # ... for about this long at most, so that the progress bar moves
 MIN_CHUNK, MAX_CHUNK, CHUNKS = 256, 4096, 16
 

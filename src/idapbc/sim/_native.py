@@ -37,7 +37,7 @@ from idapbc.control import Controller
 from idapbc.errors import SimulationError, check_memory
 from idapbc.numeric import StateLayout, cache_dir, controller_vector, load_program_module, work_vector
 from idapbc.sim._measured import measured_states, measurement
-from idapbc.sim._options import BATCH_METHOD, RUN_METHOD, SimOptions, frozen_value, merge_options
+from idapbc.sim._options import BATCH_METHOD, SimOptions, frozen_value
 from idapbc.sim._realism import STOP_REASONS, realism_problems
 from idapbc.sim._trajectory import LAZY, Trajectory
 
@@ -287,8 +287,8 @@ class _Outputs:
 class NativeLoop:
     """A compiled closed loop (plant + controller program + saturation/distribution + disturbances).
 
-    Build with :func:`compile_closed_loop`; run with :meth:`run` (one
-    trajectory) or :meth:`run_batch` (many, in parallel).  The plant is the
+    Build with :func:`compile_closed_loop`; run with :func:`idapbc.sim.simulate` (one trajectory, or a batch
+    in parallel; :meth:`run` is its shorthand for one run from ``(q0, p0)``).  The plant is the
     controller's model with its own parameter values; when they differ the law is fed q and
     ``p^ = M_controller(q) q'`` (what a real controller measures), the plant integrates its true p.
     """
@@ -422,51 +422,37 @@ class NativeLoop:
         return table
 
     def run(self, q0: Sequence[float], p0: Sequence[float] | None = None, t_final: float = 20.0, *,
-            plant_params: Mapping[str, float] | None = None, samples: int | None = None, rtol: float = 1e-8,
-            atol: float = 1e-10, control_rate: float | None = None, noise: Any = None, seed: int | None = None,
-            box: Any = None, saturate: bool = True, max_steps: int = 200_000, method: str = RUN_METHOD,
-            z0: Sequence[float] | None = None, options: SimOptions | None = None) -> Trajectory:
-        """One closed-loop run; ``metrics["stop_reason"]`` says why it ended (see :data:`STATUS`).
-
-        Parameters
-        ----------
-        q0, p0 : initial configuration and momentum
-        z0 : initial controller state (default: the program's)
-        t_final : float
-        plant_params : parameter values of the plant that differ from the controller's
-        samples : number of output samples (default 100 per second, at least 201)
-        rtol, atol : tolerances of the step control
-        control_rate : float, optional
-            Sampled-data control: the input is computed at this rate (Hz) and held (zero-order hold).
-        noise : float or 2n floats, optional
-            Standard deviation of Gaussian measurement noise on (q, p) at each sample instant.
-        seed : int, optional
-            Seed of the noise.
-        box : n pairs (low, high), optional
-            The run stops with ``left_box`` when a coordinate leaves its interval.
-        saturate : bool
-            Apply the input bounds (5.48); with ``False`` a tension below its lower bound
-            (0 when none is given) stops the run with ``cable_slack``.
-        method : ``"dopri5"`` or ``"dop853"`` (default)
-            Dormand-Prince 5(4) with SciPy RK45's step control, or Dormand-Prince 8(5,3) with SciPy
-            DOP853's: the same steps as ``simulate(..., method="RK45")`` or ``method="DOP853"``.
-        options : SimOptions, optional
-            All of the above in one frozen value (then none of them may be passed apart).
+            plant_params: Mapping[str, float] | None = None, z0: Sequence[float] | None = None,
+            options: SimOptions | None = None, **settings: Any) -> Trajectory:
+        """One closed-loop run from ``(q0, p0, z0)``: :func:`idapbc.sim.simulate` of this loop, with the options
+        as ``options`` or as keyword arguments (the fields of :class:`SimOptions`; ``method`` here names the
+        native integrator, ``"dopri5"`` or ``"dop853"``), not both.
 
         Returns
         -------
         Trajectory
-            The samples of t, q, p, z; its metrics (accumulated by the kernel over the start, every accepted step
-            and the stop point, except the final error and the settling time, taken on the samples) and ``stats``;
-            ``u``, ``u_unsat``, ``Hd``, ``lengths`` and ``monitors`` are computed when first read (at once, with a
-            zero-order hold).
+            See :func:`idapbc.sim.simulate`.
         """
-        if options is not None:
-            kw = merge_options(options, {"t_final": t_final, "samples": samples, "rtol": rtol, "atol": atol,
-                                         "control_rate": control_rate, "noise": noise, "seed": seed, "box": box,
-                                         "saturate": saturate, "max_steps": max_steps, "method": method},
-                               NativeLoop.run, "run")
-            return self.run(q0, p0, plant_params=plant_params, z0=z0, **kw)
+        if options is not None and settings:
+            raise TypeError(f"pass either options= or the keyword arguments {sorted(settings)}, not both "
+                            f"(options.replace({sorted(settings)[0]}=...) changes one)")
+        if options is None:
+            if "method" in settings:
+                settings["native_method"] = settings.pop("method")
+            options = SimOptions(**settings)
+        return self._run(q0, p0, z0, t_final, plant_params, **options.run_kwargs())
+
+    def _run(self, q0: Sequence[float], p0: Sequence[float] | None, z0: Sequence[float] | None, t_final: float,
+             plant_params: Mapping[str, float] | None, *, samples: int | None, rtol: float, atol: float,
+             control_rate: float | None, noise: Any, seed: int | None, box: Any, saturate: bool, max_steps: int,
+             method: str) -> Trajectory:
+        """One run on the compiled kernel (:func:`idapbc.sim.simulate`'s compiled backend).
+
+        The trajectory holds the samples of t, q, p, z; its metrics (accumulated by the kernel over the start,
+        every accepted step and the stop point, except the final error and the settling time, taken on the
+        samples) and ``stats``; ``u``, ``u_unsat``, ``Hd``, ``lengths`` and ``monitors`` are computed when first
+        read (at once, with a zero-order hold).
+        """
         model = self.model
         n, m = model.n, model.m
         opts = self._run_options(t_final, samples, control_rate, noise, seed, box, saturate, rtol, atol, method)
@@ -687,7 +673,8 @@ def compile_closed_loop(controller: Controller, *, matched: Sequence[Any] | None
     >>> from idapbc.control import IDAPBCController
     >>> d = potential_shaping(get_model("spatial-ucdr"), [1.5, -2.0, 0.0], invariants="lengths", gains=1.0, Kv=2.0)
     >>> loop = compile_closed_loop(IDAPBCController(compile_design(d)))
-    >>> tr = loop.run([1.0, -1.5, 0.0], t_final=20.0)
+    >>> from idapbc.sim import simulate
+    >>> tr = simulate(loop, [1.0, -1.5, 0.0], 20.0)
     >>> tr.metrics["stop_reason"], tr.metrics["final_error"] < 1e-3
     ('completed', True)
     """
@@ -713,6 +700,6 @@ def compile_closed_loop(controller: Controller, *, matched: Sequence[Any] | None
     loop = NativeLoop(controller, module, path, path.stem.rsplit("_", 1)[-1], 0.0,
                       controller_vector(controller.program, lifted_values), functions, backend, note)
     if warm:
-        loop.run(np.asarray(controller.program.target), t_final=1e-3, samples=2)
+        loop.run(np.asarray(controller.program.target), None, 1e-3, samples=2)
     object.__setattr__(loop, "seconds", time.perf_counter() - start)
     return loop

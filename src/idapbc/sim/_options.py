@@ -1,16 +1,15 @@
-"""Scenario ``[simulation]`` options of both integrators (events and realism, :mod:`idapbc.sim._realism`)."""
+"""The options of :func:`idapbc.sim.simulate`: integrator, tolerances, backend, batch and realism settings
+(events and realism: :mod:`idapbc.sim._realism`), and the scenario's ``[simulation]`` table as those options."""
 
 from __future__ import annotations
 
 import importlib.util
-import inspect
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from functools import cache
 from typing import Any
 
-__all__ = ["BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "SWITCH_PROBES", "SimOptions", "default_integrator", "frozen_value", "merge_options", "native_method",
-           "realism_options"]
+__all__ = ["BACKENDS", "BATCH_METHOD", "RUN_METHOD", "REALISM_KEYS", "SCIPY_METHODS", "SWITCH_PROBES", "SimOptions",
+           "default_integrator", "frozen_value", "native_method", "realism_options"]
 
 REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
 # Native integrators (idapbc.sim._kernel.METHODS): DOP853 by default, single runs and batches (at rtol 1e-8 it needs
@@ -20,6 +19,9 @@ REALISM_KEYS = ("control_rate", "noise", "seed", "box", "saturate")
 RUN_METHOD = "dop853"
 BATCH_METHOD = "dop853"
 SCIPY_TO_NATIVE = {"RK45": "dopri5", "DOP853": "dop853"}
+SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")  # solve_ivp's, on the SciPy backend
+BACKENDS = ("auto", "compiled", "scipy")
+_INTEGRATOR_BACKEND = {"numba": "compiled", "scipy": "scipy"}  # a scenario's simulation.integrator
 SWITCH_PROBES = 4  # mode switches: the margins are also checked at 1/4, 1/2, 3/4 of each step (both integrators)
 
 
@@ -35,7 +37,7 @@ def native_method(sim: Mapping[str, Any], batch: bool = False) -> str:
 
 
 def realism_options(sim: Mapping[str, Any]) -> dict[str, Any]:
-    """Keyword arguments of :meth:`NativeLoop.run` and :func:`idapbc.sim.simulate` from a ``[simulation]`` table."""
+    """The realism options (``control_rate, noise, seed, box, saturate``) of a ``[simulation]`` table."""
     return SimOptions.from_table(sim).realism()
 
 
@@ -45,20 +47,32 @@ def frozen_value(value: Any) -> Any:
         return tuple(frozen_value(v) for v in value)
     if hasattr(value, "tolist"):
         return frozen_value(value.tolist())
+    if isinstance(value, Mapping):
+        return tuple(sorted((k, frozen_value(v)) for k, v in value.items()))
     return value
 
 
 @dataclass(frozen=True)
 class SimOptions:
-    """One frozen value of the simulation options, taken by :meth:`NativeLoop.run`, :func:`simulate`,
-    :func:`simulate_batch`, scenario runs, legs, sweeps and regions of attraction (``options=``).
+    """One frozen value of the options of :func:`idapbc.sim.simulate` (``options=``).
 
-    ``method`` is the SciPy name (``"DOP853"``, ``"RK45"``, ``"LSODA"``, ...) of the reference route;
-    the compiled loop runs its native twin (``RK45`` -> ``dopri5``, anything else -> ``dop853``) unless
-    ``native_method`` says otherwise.  The realism options are those of :mod:`idapbc.sim._realism`.
+    Integration: ``method`` is the SciPy name (``"DOP853"``, ``"RK45"``, ``"LSODA"``, ...); the compiled backend runs
+    its native twin (``RK45`` -> ``dopri5``, anything else -> ``dop853``) unless ``native_method`` names one;
+    ``rtol``, ``atol``; ``samples`` output times (default: 100 per second, at least 201, for a trajectory; 10 per
+    second, at least 101, for a batch); ``max_steps`` (compiled backend); ``scipy_options``, further
+    ``solve_ivp`` keyword arguments (a mapping; e.g. ``max_step``).
+
+    Realism (:mod:`idapbc.sim._realism`): ``control_rate`` (zero-order hold), ``noise`` and ``seed``
+    (measurement noise; a batch seeds run ``i`` with ``(seed, i)``, seed 0 when unset), ``box`` (stop when a
+    coordinate leaves its interval), ``saturate`` (``False``: a tension below its lower bound stops the run).
+
+    Backend: ``backend`` is ``"compiled"`` (the generated closed loop on the numba-compiled kernel),
+    ``"scipy"`` (``solve_ivp``, the reference) or ``"auto"`` (compiled when numba imports; SciPy for a
+    port-Hamiltonian controller, which has no compiled loop).  Batches: ``lanes`` (several runs per right-hand
+    side call, SIMD; the same numbers as one at a time), ``chunk_size`` (runs per kernel call), ``keep``
+    (states kept per run), ``converged_tol`` (a run converged when it completed with ``|q(T) - q*| <=`` it).
     """
 
-    t_final: float = 20.0
     samples: int | None = None
     rtol: float = 1e-8
     atol: float = 1e-10
@@ -70,16 +84,27 @@ class SimOptions:
     box: Any = None
     saturate: bool = True
     max_steps: int = 200_000
+    backend: str = "auto"
+    lanes: bool = True
+    chunk_size: int = 4096
+    keep: int = 0
+    converged_tol: float = 1e-3
+    scipy_options: Any = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "noise", frozen_value(self.noise))
         object.__setattr__(self, "box", frozen_value(self.box))
+        object.__setattr__(self, "scipy_options", frozen_value(dict(self.scipy_options)))
 
     @classmethod
     def from_table(cls, sim: Mapping[str, Any]) -> SimOptions:
-        """The options of a scenario's ``[simulation]`` table (its keys are checked by the scenario schema)."""
+        """The options of a scenario's ``[simulation]`` table (its keys are checked by the scenario schema);
+        ``integrator = "numba"`` is the compiled backend, ``"scipy"`` SciPy's."""
         keys = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in sim.items() if k in keys})
+        kw = {k: v for k, v in sim.items() if k in keys}
+        if sim.get("integrator"):
+            kw["backend"] = _INTEGRATOR_BACKEND.get(sim["integrator"], sim["integrator"])
+        return cls(**kw)
 
     def replace(self, **changes: Any) -> SimOptions:
         return replace(self, **changes)
@@ -94,44 +119,19 @@ class SimOptions:
                 "saturate": self.saturate}
 
     def run_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :meth:`NativeLoop.run`."""
-        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
-                "max_steps": self.max_steps, "method": self.native(), **self.realism()}
+        """The compiled backend's settings of one run."""
+        return {"samples": self.samples, "rtol": self.rtol, "atol": self.atol, "max_steps": self.max_steps,
+                "method": self.native(), **self.realism()}
 
-    def simulate_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`idapbc.sim.simulate` (the SciPy route)."""
-        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
-                "method": self.method, **self.realism()}
+    def scipy_kwargs(self) -> dict[str, Any]:
+        """The SciPy backend's settings of one run."""
+        return {"samples": self.samples, "rtol": self.rtol, "atol": self.atol, "method": self.method,
+                "solve_ivp_kwargs": dict(self.scipy_options), **self.realism()}
 
     def batch_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`idapbc.sim.simulate_batch` (noise seeded per run from ``seed``, 0 if unset)."""
+        """The compiled backend's settings of a batch (noise seeded per run from ``seed``, 0 if unset)."""
         real = self.realism()
         real["seed"] = 0 if self.seed is None else int(self.seed)
-        return {"t_final": self.t_final, "samples": self.samples, "rtol": self.rtol, "atol": self.atol,
-                "method": self.native(batch=True), **real}
-
-
-def _differs(value: Any, default: Any) -> bool:
-    if default is None or isinstance(default, bool):
-        return value is not default
-    try:
-        return bool(value != default)
-    except (TypeError, ValueError):  # an array
-        return True
-
-
-@cache
-def _defaults(func: Callable[..., Any]) -> dict[str, Any]:
-    return {k: p.default for k, p in inspect.signature(func).parameters.items() if p.default is not p.empty}
-
-
-def merge_options(options: SimOptions, given: Mapping[str, Any], func: Callable[..., Any],
-                  kind: str) -> dict[str, Any]:
-    """The keyword arguments of ``options`` for ``func`` (``kind``: ``run``, ``simulate`` or ``batch``); an argument
-    in ``given`` that differs from ``func``'s own default is an error (pass one or the other)."""
-    defaults = _defaults(func)
-    clash = sorted(k for k, v in given.items() if k in defaults and _differs(v, defaults[k]))
-    if clash:
-        raise TypeError(f"pass either options= or the keyword arguments {clash}, not both "
-                        f"(options.replace({clash[0]}=...) changes one)")
-    return {**given, **getattr(options, f"{kind}_kwargs")()}
+        return {"samples": self.samples, "rtol": self.rtol, "atol": self.atol, "max_steps": self.max_steps,
+                "method": self.native(batch=True), "lanes": self.lanes, "chunk_size": self.chunk_size,
+                "keep": self.keep, "tol": self.converged_tol, **real}

@@ -11,37 +11,20 @@ import numpy as np
 from idapbc.control import PHController
 from idapbc.errors import SimulationError
 from idapbc.sim._metrics import compute_metrics
-from idapbc.sim._simulate import METHODS
+from idapbc.sim._options import SCIPY_METHODS
 from idapbc.sim._trajectory import Trajectory
 
-__all__ = ["simulate_ph"]
+__all__ = ["ph_trajectory"]
 
 
-def simulate_ph(
-    controller: PHController,
-    x0: Sequence[float],
-    t_final: float = 10.0,
-    *,
-    plant_params: Mapping[str, float] | None = None,
-    method: str = "LSODA",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    samples: int | None = None,
-    solve_ivp_kwargs: Mapping[str, Any] | None = None,
-) -> Trajectory:
-    """Integrate the closed loop; the plant may have its own parameter values (mismatch).
+def ph_trajectory(controller: PHController, x0: Sequence[float], t_final: float, *,
+                  plant_params: Mapping[str, float] | None, method: str, rtol: float, atol: float,
+                  samples: int | None, solve_ivp_kwargs: Mapping[str, Any]) -> Trajectory:
+    """:func:`idapbc.sim.simulate` of a port-Hamiltonian controller (SciPy ``solve_ivp``); the plant may have
+    its own parameter values (mismatch).
 
-    Returns a :class:`Trajectory` with the states in ``q`` (``p`` is empty),
-    the inputs, ``Hd`` along the run and the metrics of :func:`compute_metrics`.
-
-    Parameters
-    ----------
-    controller : PHController
-    x0 : initial state
-    t_final : float
-    plant_params : mapping, optional
-        Plant parameters that differ from the controller's model.
-    method, rtol, atol, samples, solve_ivp_kwargs : as in :func:`idapbc.simulate`
+    Returns a :class:`Trajectory` with the states in ``x`` (``q`` and ``p`` are empty), the inputs, ``Hd`` along
+    the run and the metrics of :func:`compute_metrics`.
     """
     design = controller.compiled.design
     model = design.model
@@ -54,8 +37,8 @@ def simulate_ph(
         problems.append("x0 must be finite")
     if not (np.isfinite(t_final) and t_final > 0):
         problems.append(f"t_final must be positive and finite, got {t_final}")
-    if method not in METHODS:
-        problems.append(f"method {method!r} is not one of {list(METHODS)}")
+    if method not in SCIPY_METHODS:
+        problems.append(f"method {method!r} is not one of {list(SCIPY_METHODS)}")
     if problems:
         raise SimulationError(problems, header=f"cannot simulate ({len(problems)} problems)")
     theta = model.param_values(plant_params or {})

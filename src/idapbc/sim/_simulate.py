@@ -1,6 +1,11 @@
-"""One simulation entry point: plant + controller integrated with SciPy ``solve_ivp`` (the reference).
+"""The one simulation entry point, :func:`simulate`, and its SciPy backend (``solve_ivp``, the reference).
 
-The realism options (zero-order hold at ``control_rate``, seeded measurement
+:func:`simulate` runs a closed loop from one initial state (a :class:`Trajectory`) or from the rows of a
+2-D array (a :class:`BatchResult`), on the compiled kernel (:mod:`idapbc.sim._native`,
+:mod:`idapbc.sim._batch`) or with SciPy; a port-Hamiltonian controller goes through the same call
+(:mod:`idapbc.sim._ph`).  The options are one :class:`SimOptions` value.
+
+The SciPy backend's realism options (zero-order hold at ``control_rate``, seeded measurement
 noise, stop events ``non_finite``, ``cable_slack``, ``left_box``) have the
 semantics of the native loop (:mod:`idapbc.sim._realism`): with a hold the
 run is integrated piecewise between the sample instants, so no step crosses a
@@ -16,18 +21,19 @@ from typing import Any
 
 import numpy as np
 
-from idapbc.control import Controller
+from idapbc.control import Controller, PHController
 from idapbc.errors import SimulationError
 from idapbc.numeric import CompiledModel
+from idapbc.sim._batch import BatchResult, run_batch
 from idapbc.sim._measured import measured_states, measurement
 from idapbc.sim._metrics import compute_metrics
-from idapbc.sim._options import SWITCH_PROBES, SimOptions, merge_options
+from idapbc.sim._native import NativeLoop, compile_closed_loop
+from idapbc.sim._options import BACKENDS, SCIPY_METHODS, SWITCH_PROBES, SimOptions, default_integrator
+from idapbc.sim._ph import ph_trajectory
 from idapbc.sim._realism import Realism, realism_problems
 from idapbc.sim._trajectory import Trajectory
 
-__all__ = ["simulate"]
-
-METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+__all__ = ["scipy_trajectory", "simulate"]
 
 
 def _solver(method: str) -> Any:
@@ -46,87 +52,177 @@ class _NonFinite(Exception):
 
 
 
-def simulate(
-    controller: Controller,
-    q0: Sequence[float],
-    p0: Sequence[float] | None = None,
-    t_final: float = 20.0,
-    *,
-    plant: CompiledModel | None = None,
-    plant_params: Mapping[str, float] | None = None,
-    method: str = "DOP853",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    samples: int | None = None,
-    matched: Callable[[float], np.ndarray] | None = None,
-    unmatched: Callable[[float], np.ndarray] | None = None,
-    control_rate: float | None = None,
-    noise: Any = None,
-    seed: int | None = None,
-    box: Any = None,
-    saturate: bool = True,
-    solve_ivp_kwargs: Mapping[str, Any] | None = None,
-    z0: Sequence[float] | None = None,
-    options: SimOptions | None = None,
-) -> Trajectory:
-    """Integrate ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the controller's law, and the
-    controller state ``z' = f_z(t, q, p, z)``: the state is ``x = (q, p, z)``.
+DEFAULT_OPTIONS = SimOptions()  # frozen: one shared default
 
-    The law is the Python code generated from the controller's program (the native loop's source); the plant is
-    the NumPy model.  When the plant differs from the controller's model (``plant_params``), the law is fed what a
-    real controller measures: q and ``p^ = M_controller(q) q'`` (:mod:`idapbc.sim._measured`); the trajectory's
-    ``p`` and ``Hd`` (the storage function) are the plant's true ones, its inputs and monitors the law's.
 
-    ``metrics["stop_reason"]`` says why the run ended: ``completed``,
-    ``non_finite``, ``cable_slack`` or ``left_box``, as in ``NativeLoop.run``.
+def simulate(system: Controller | NativeLoop | PHController, x0: Any, t1: float, *,
+             options: SimOptions = DEFAULT_OPTIONS, plant_params: Any = None, plant: CompiledModel | None = None,
+             matched: Callable[[float], np.ndarray] | None = None,
+             unmatched: Callable[[float], np.ndarray] | None = None, run_ids: Sequence[int] | None = None,
+             on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None) -> Trajectory | BatchResult:
+    """Simulate a closed loop from ``t = 0`` to ``t1``: one run from a 1-D ``x0`` (a :class:`Trajectory`), a batch
+    from the rows of a 2-D ``x0`` (a :class:`BatchResult`, compiled backend).
+
+    ``metrics["stop_reason"]`` (``stop_reasons`` of a batch) says why a run ended: ``completed``, ``non_finite``,
+    ``cable_slack``, ``left_box``, ... (:data:`STOP_REASONS`).  When the plant's parameters differ from the
+    controller's (``plant_params``), the law is fed what a real controller measures, q and
+    ``p^ = M_controller(q) q'`` (:mod:`idapbc.sim._measured`); the trajectory's ``p`` and ``Hd`` are the plant's
+    true ones, its inputs and monitors the law's.
 
     Parameters
     ----------
-    controller : IDAPBCController
-        Its model and parameter values are the controller's belief.
-    q0, p0 : initial configuration and momentum (``p0`` defaults to 0)
-    t_final : float
-    plant : CompiledModel, optional
-        The plant's compiled model (defaults to the controller's model).
+    system : Controller, NativeLoop or PHController
+        A mechanical controller (its model and parameter values are the controller's belief); its compiled closed
+        loop (:func:`compile_closed_loop`, with the disturbances compiled in: pass it to reuse the compilation
+        across calls); or a port-Hamiltonian controller (SciPy backend, ``x0`` its state).
+    x0 : array, (2n,) or (B, 2n)
+        The initial closed-loop state ``x = (q, p, z)`` (:class:`~idapbc.numeric.StateLayout`), q0 and p0
+        concatenated, then optionally the controller state z0 (default: the program's); ``q0`` alone (n
+        entries) starts at rest (``p0 = 0``).  A 2-D array is a batch, one initial state per row.
+    t1 : float
+        The final time (s).
+    options : SimOptions
+        Integrator, tolerances, samples, backend, batch and realism settings.
     plant_params : mapping, optional
-        Plant parameter values that differ from the controller's (mismatch).
-    method, rtol, atol : passed to :func:`scipy.integrate.solve_ivp`
-    samples : int, optional
-        Number of output samples (default: 100 per second, at least 201).
-    matched : callable ``d(t) -> (m,)``, optional
-        Matched disturbance entering with the inputs: ``p' = ... + G (u + d)``.
-    unmatched : callable ``f(t) -> (n,)``, optional
-        Unmatched generalized force: ``p' = ... + f``.
-    control_rate : float, optional
-        Sampled-data control: the input is computed at ``t_k = k / control_rate`` from the
-        measured state and held (zero-order hold); the run is integrated piecewise between samples.
-    noise : float or 2n floats, optional
-        Standard deviation of Gaussian measurement noise on (q, p) at each sample instant
-        (needs ``control_rate``); drawn as in the native loop, so both see the same noise.
-    seed : int, optional
-        Seed of the noise.
-    box : n pairs (low, high), optional
-        The run stops with ``left_box`` when a coordinate leaves its interval.
-    saturate : bool
-        Apply the input bounds (5.48); with ``False`` a tension below its lower bound
-        (0 when none is given) stops the run with ``cable_slack``.
-    solve_ivp_kwargs : mapping, optional
-        Further options for ``solve_ivp`` (e.g. ``max_step``).
-    z0 : initial controller state (default: the program's)
-    options : SimOptions, optional
-        ``t_final``, ``method``, ``rtol``, ``atol``, ``samples`` and the realism options in one frozen value
-        (then none of them may be passed apart).
+        Plant parameter values that differ from the controller's; for a batch also name -> (B,) values or B
+        mappings (one per run).
+    plant : CompiledModel, optional
+        The plant's compiled model on the SciPy backend (default: the controller's model).
+    matched, unmatched : callable of t, optional
+        Disturbances on the SciPy backend: ``d(t) -> (m,)`` entering with the inputs, ``p' = ... + G (u + d)``, and
+        ``f(t) -> (n,)``, ``p' = ... + f``.  The compiled loop takes them as formulas
+        (``compile_closed_loop(controller, matched=..., unmatched=...)``).
+    run_ids : sequence of int, optional
+        A batch's global run numbers (default ``0 .. B-1``): the noise of run ``i`` is seeded by ``(seed, i)``.
+    on_chunk : callable ``(first_index, metrics_of_chunk)``, optional
+        Called as each chunk of a batch finishes.
 
     Returns
     -------
-    Trajectory
+    Trajectory or BatchResult
+        A trajectory's metrics are taken over every accepted integrator step on the compiled backend (the
+        final error and settling time on the samples), over the samples on SciPy's; a batch has per-run metrics
+        (:data:`METRICS`), ``converged`` and ``options.keep`` states per run.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from idapbc import load_scenario
+    >>> from idapbc.sim import SimOptions, simulate
+    >>> sc = load_scenario("planar-ucdr")
+    >>> tr = simulate(sc.native, [4.0, -2.0, 0.0], 10.0, options=SimOptions(rtol=1e-9))
+    >>> tr.metrics["stop_reason"]
+    'completed'
+    >>> res = simulate(sc.native, [[4.0, -2.0, 0.0], [4.1, -2.0, -0.1]], 20.0)
+    >>> res.runs, bool(res.converged.all())
+    (2, True)
     """
-    if options is not None:
-        kw = merge_options(options, {"t_final": t_final, "method": method, "rtol": rtol, "atol": atol,
-                                     "samples": samples, "control_rate": control_rate, "noise": noise, "seed": seed,
-                                     "box": box, "saturate": saturate}, simulate, "simulate")
-        return simulate(controller, q0, p0, plant=plant, plant_params=plant_params, matched=matched,
-                        unmatched=unmatched, solve_ivp_kwargs=solve_ivp_kwargs, z0=z0, **kw)
+    backend = options.backend
+    if backend not in BACKENDS:
+        raise SimulationError(f"options.backend must be one of {list(BACKENDS)}, got {backend!r}")
+    x = np.asarray(x0, dtype=float)
+    if x.ndim not in (1, 2):
+        raise SimulationError(f"x0 must be one initial state (1-D) or a batch of them (2-D), got shape {x.shape}")
+    batch = x.ndim == 2
+    if not batch and (run_ids is not None or on_chunk is not None):
+        raise SimulationError("run_ids and on_chunk apply to a batch (a 2-D x0)")
+    if isinstance(system, PHController):
+        if backend == "compiled" or batch or plant is not None or matched is not None or unmatched is not None:
+            raise SimulationError("a port-Hamiltonian controller runs one trajectory on the SciPy backend "
+                                  "(no compiled loop, batch, plant or disturbances)")
+        kw = options.scipy_kwargs()
+        return ph_trajectory(system, x, t1, plant_params=plant_params, method=kw["method"], rtol=kw["rtol"],
+                             atol=kw["atol"], samples=kw["samples"], solve_ivp_kwargs=kw["solve_ivp_kwargs"])
+    loop = system if isinstance(system, NativeLoop) else None
+    controller = system.controller if isinstance(system, NativeLoop) else system
+    if backend == "auto":
+        backend = "compiled" if loop is not None or default_integrator() == "numba" else "scipy"
+    program = controller.program
+    n, nz = program.model.n, program.nz
+    if backend == "compiled":
+        if matched is not None or unmatched is not None:
+            raise SimulationError("the compiled backend takes the disturbances as formulas compiled into the loop: "
+                                  "pass compile_closed_loop(controller, matched=..., unmatched=...)")
+        if plant is not None and plant.model is not controller.program.model:
+            raise SimulationError("the compiled backend's plant is the controller's model with plant_params; "
+                                  "a plant of another model runs on the SciPy backend")
+        if loop is None:
+            loop = compile_closed_loop(controller)
+        if batch:
+            return run_batch(loop, _batch_states(x, controller), t1, plant_params=plant_params, run_ids=run_ids,
+                             on_chunk=on_chunk, **options.batch_kwargs())
+        return loop._run(*_split(x, n, nz, controller), t1, plant_params, **options.run_kwargs())
+    if batch:
+        raise SimulationError("a batch (2-D x0) runs on the compiled backend, not on SciPy's")
+    if loop is not None and ((loop.module.HAS_MATCHED and matched is None)
+                             or (loop.module.HAS_UNMATCHED and unmatched is None)):
+        raise SimulationError("this loop's disturbances are compiled formulas: on the SciPy backend pass them as "
+                              "functions of t (matched=, unmatched=)")
+    return scipy_trajectory(controller, *_split(x, n, nz, controller), t1, plant=plant, plant_params=plant_params,
+                            matched=matched, unmatched=unmatched, **options.scipy_kwargs())
+
+
+def _widths(controller: Controller) -> str:
+    layout = controller.layout
+    n, nz = layout.n, layout.nz
+    return f"{n} (q0), {2 * n} (q0, p0)" + (f" or {2 * n + nz} (q0, p0, z0)" if nz else "") + f" {list(layout.q_names)}"
+
+
+def _split(x: np.ndarray, n: int, nz: int,
+           controller: Controller) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """``(q0, p0 or None, z0 or None)`` of one initial state: q0, (q0, p0) or (q0, p0, z0) concatenated."""
+    width = x.shape[-1]
+    if width == n:
+        return x, None, None
+    if width == 2 * n:
+        return x[:n], x[n:], None
+    if nz and width == 2 * n + nz:
+        return x[:n], x[n:2 * n], x[2 * n:]
+    raise SimulationError(f"x0 has {width} entries, expected {_widths(controller)}")
+
+
+def _batch_states(x: np.ndarray, controller: Controller) -> np.ndarray:
+    """The rows of a batch's ``x0`` as full closed-loop states ``(q, p, z)`` (p = 0 and the program's z0 added)."""
+    program = controller.program
+    B, width, n = x.shape[0], x.shape[1], program.model.n
+    if width == 2 * n + program.nz:
+        return np.ascontiguousarray(x)
+    if width not in (n, 2 * n):
+        raise SimulationError(f"x0 has shape {x.shape}, expected (B, w) with w = {_widths(controller)}")
+    p = np.zeros((B, n)) if width == n else x[:, n:]
+    return np.ascontiguousarray(np.concatenate([x[:, :n], p, np.tile(program.z0, (B, 1))], axis=1))
+
+
+def scipy_trajectory(
+    controller: Controller,
+    q0: Sequence[float],
+    p0: Sequence[float] | None,
+    z0: Sequence[float] | None,
+    t_final: float,
+    *,
+    plant: CompiledModel | None,
+    plant_params: Mapping[str, float] | None,
+    matched: Callable[[float], np.ndarray] | None,
+    unmatched: Callable[[float], np.ndarray] | None,
+    method: str,
+    rtol: float,
+    atol: float,
+    samples: int | None,
+    control_rate: float | None,
+    noise: Any,
+    seed: int | None,
+    box: Any,
+    saturate: bool,
+    solve_ivp_kwargs: Mapping[str, Any],
+) -> Trajectory:
+    """The SciPy backend of :func:`simulate`: ``q' = M^-1 p, p' = -grad_q H - R M^-1 p + G u`` (2.18) with the
+    controller's law, and the controller state ``z' = f_z(t, q, p, z)``, integrated by ``solve_ivp``.
+
+    The law is the Python code generated from the controller's program (the compiled loop's source); the plant is
+    the NumPy model.  ``matched`` (``d(t) -> (m,)``, ``p' = ... + G (u + d)``) and ``unmatched`` (``f(t) -> (n,)``,
+    ``p' = ... + f``) are the disturbances.  With a zero-order hold the run is integrated piecewise between
+    the sample instants; the slack and box conditions are terminal events located on the dense output.
+    """
     design_model = controller.program.model
     n = design_model.n
     nz = controller.program.nz
@@ -144,8 +240,8 @@ def simulate(
         problems.append("q0, p0 and z0 must be finite")
     if not (np.isfinite(t_final) and t_final > 0):
         problems.append(f"t_final must be positive and finite, got {t_final}")
-    if method not in METHODS:
-        problems.append(f"method {method!r} is not one of {list(METHODS)}")
+    if method not in SCIPY_METHODS:
+        problems.append(f"method {method!r} is not one of {list(SCIPY_METHODS)}")
     if not (rtol > 0 and atol > 0):
         problems.append(f"rtol and atol must be positive, got {rtol}, {atol}")
     own = sorted(set(solve_ivp_kwargs or {}) & set(_IVP_OWN))
@@ -163,7 +259,7 @@ def simulate(
 
         plant = controller.compiled.model if controller.compiled is not None else compile_model(design_model)
     theta = plant.model.param_values(plant_params or {})
-    options = dict(solve_ivp_kwargs or {})
+    ivp_options = dict(solve_ivp_kwargs)
     nfev = [0]
     sat = bool(realism.saturate)
     measure = measurement(controller, plant, theta)  # None: p^ = p (the plant is the controller's model)
@@ -208,7 +304,7 @@ def simulate(
     modes = None if not controller.program.switches else controller if measure is None else _Measured(controller, measure, n)
     start = time.perf_counter()
     with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
-        run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, options, modes)
+        run = _piecewise(dynamics, law_checked, realism, x0, t_eval, n, method, rtol, atol, ivp_options, modes)
     elapsed = time.perf_counter() - start
     t, X, held, reason = run
     q, p, z = X[:, :n], X[:, n:2 * n], controller.program.project(X[:, 2 * n:])
