@@ -17,6 +17,7 @@ from _helpers import rounding_bound, run_scale
 from idapbc.control import IDAPBCController, InputBounds
 from idapbc.design import potential_shaping
 from idapbc.model import get_model
+from idapbc.numeric import _llvm as _printer  # its engine list: loaded object code
 from idapbc.numeric import compile_design
 from idapbc.scenarios import load_scenario
 from idapbc.sim import _kernel as K
@@ -173,7 +174,7 @@ def test_second_process_loads_the_object_code_from_the_cache(tmp_path):
 _NAMES = ["x[0]", "x[1]", "x[2]", "w[0]"]
 
 
-_pw = _llvm._power_value  # the power the translated code computes (checked against Python's below)
+_pw = _llvm.fold_power  # the power the translated code computes (checked against Python's below)
 
 
 @given(st.floats(0.01, 100.0), st.sampled_from([2, 3, -1, -2, 5, 0.5, -0.5, 1.5, -2.5, 0.3, 0, 17, -7.5]))
@@ -237,9 +238,9 @@ def test_unsupported_constructs_are_reported(body):
 
 def test_a_loop_built_twice_in_one_process_shares_its_machine_code():
     first = compile_closed_loop(_planar_controller())
-    engines = len(_llvm._ENGINES)
+    engines = len(_printer._ENGINES)
     again = compile_closed_loop(_planar_controller())
-    assert again.backend_note == "loaded" and again.functions is first.functions and len(_llvm._ENGINES) == engines
+    assert again.backend_note == "loaded" and again.functions is first.functions and len(_printer._ENGINES) == engines
 
 
 _X, _Y = sp.symbols("x_0 x_1", real=True)

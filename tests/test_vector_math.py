@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from numba import types as nt
 
+from idapbc.numeric import _llvm as _printer  # the printer's vector math tables and library loading
 from idapbc.sim import _kernel as K
 from idapbc.sim import _llvm
 from idapbc.sim._native import _LLVM_FUNCTIONS
@@ -51,7 +52,7 @@ def _case(names, rng):
     """Source computing every function at P points (x holds the arguments, out the values) and the arguments."""
     lines, args = ["def _lengths(x, w, out):"], []
     for j, name in enumerate(names):
-        two = name in _llvm._VECTOR2
+        two = name in _printer._VECTOR2
         a = _domain(name, rng, P)
         b = rng.uniform(-3, 3, P) if two else None
         if name == "llvm.pow.f64":
@@ -82,7 +83,7 @@ def _widths():
 def _import_features():
     import llvmlite.binding as llvm
 
-    _llvm._initialize()
+    _printer._initialize()
     return llvm.get_host_cpu_features()
 
 
@@ -101,7 +102,7 @@ def _exact_ulps(values, names, x):
     out = []
     with mpmath.workdps(40):
         for v, (n, i) in zip(values, _arg_index(names), strict=True):
-            args = (x[i], x[i + 1]) if n in _llvm._VECTOR2 else (x[i],)
+            args = (x[i], x[i + 1]) if n in _printer._VECTOR2 else (x[i],)
             y = (_EXACT.get(n) or getattr(mpmath, n))(*(mpmath.mpf(float(a)) for a in args))
             out.append(float(abs(mpmath.mpf(float(v)) - y) / math.ulp(float(y))) if float(y) else abs(float(v)))
     return np.array(out)
@@ -147,7 +148,7 @@ def _arg_index(names):
     for n in names:
         for _ in range(P):
             yield n, i
-            i += 2 if n in _llvm._VECTOR2 else 1
+            i += 2 if n in _printer._VECTOR2 else 1
 
 
 def _pow_bases(names):
@@ -157,12 +158,12 @@ def _pow_bases(names):
 def test_without_vector_math_the_code_calls_libm_and_lanes_still_equal_scalar():
     rng = np.random.default_rng(8)
     src, x = _case(["exp", "sin", "llvm.pow.f64"], rng)
-    scalar, ir = _compiled(src, _llvm._NO_VECTOR_MATH)
-    lanes, lane_ir = _compiled(src, _llvm._NO_VECTOR_MATH, lanes=L)
+    scalar, ir = _compiled(src, _printer._NO_VECTOR_MATH)
+    lanes, lane_ir = _compiled(src, _printer._NO_VECTOR_MATH, lanes=L)
     assert "_ZGV" not in ir + lane_ir and "@exp(" in ir
     out = np.zeros(3 * P)
     _call3(scalar, x, np.zeros(2), out)
-    ref = np.array([(_PY.get(n) or getattr(math, n))(*((x[i], x[i + 1]) if n in _llvm._VECTOR2 else (x[i],)))
+    ref = np.array([(_PY.get(n) or getattr(math, n))(*((x[i], x[i + 1]) if n in _printer._VECTOR2 else (x[i],)))
                     for n, i in _arg_index(["exp", "sin", "llvm.pow.f64"])])
     assert np.all(_ulps(out, ref) <= 1)
     X = np.ascontiguousarray(np.repeat(x[:, None], L, axis=1).reshape(-1))
@@ -273,7 +274,7 @@ def test_every_width_the_host_offers_is_chosen_by_the_switch_and_keys_its_own_ob
     run, or a word that is no choice, is an error that names the choices."""
     offered = _llvm.available_vector_math()
     assert offered[0].key() == "libm" and all(offered[w].width == w for w in offered if w)
-    if platform.machine().lower() in ("x86_64", "amd64") and _import_features().get("avx2") and _llvm._load_libmvec():
+    if platform.machine().lower() in ("x86_64", "amd64") and _import_features().get("avx2") and _printer._load_libmvec():
         assert 2 in offered and 4 in offered  # glibc >= 2.35 exports SSE's and AVX2's variants
     keys = {}
     for value in [*(str(w) for w in offered), "auto"]:

@@ -1,7 +1,7 @@
 """The LLVM printer of the statement IR (:mod:`idapbc.numeric._ir`): machine code with llvmlite.
 
 A generated closed loop is a few hundred to a few thousand scalar statements.
-:func:`translate` prints the IR of its functions (``_rhs``, ``_observe``,
+:func:`print_llvm` prints the IR of its functions (``_rhs``, ``_observe``,
 ``_lengths``, ...) as LLVM IR, scalar or for ``lanes`` runs at once (SIMD
 across runs, glibc's vector math where the host has it, ``IDAPBC_VECTOR_MATH``);
 :func:`compile_ir` optimises and compiles it for this host and
@@ -34,8 +34,8 @@ from typing import Any
 
 from idapbc.errors import IdapbcError
 
-__all__ = ["Unsupported", "fold_power", "translate", "VectorMath", "VectorMathUnavailable", "available_vector_math", "compile_ir",
-           "host_vector_math", "load_object", "target_id", "translate"]
+__all__ = ["Footprint", "Unsupported", "VECTOR_MATH_ENV", "VectorMath", "VectorMathUnavailable", "available_vector_math",
+           "compile_ir", "fold_power", "host_vector_math", "llvm_target_id", "load_object", "print_llvm"]
 
 
 
@@ -787,7 +787,7 @@ class _LaneFunction(_Function):
                           "}"])
 
 
-def translate(ir: Mapping[str, tuple[Sequence[str], Sequence[Any]]], functions: Mapping[str, tuple[str, Mapping[str, str], str]],
+def print_llvm(ir: Mapping[str, tuple[Sequence[str], Sequence[Any]]], functions: Mapping[str, tuple[str, Mapping[str, str], str]],
               arr_ty: str, lanes: int = 0, vector_math: VectorMath | None = None,
               footprints: Mapping[str, Footprint] | None = None) -> str:
     """LLVM IR of the named functions of a module's IR (``ir``: name -> (arguments, body)).
@@ -928,7 +928,7 @@ def host_vector_math() -> VectorMath:
       the instruction set, or glibc the entry points) is an error (:class:`VectorMathUnavailable`, naming the
       widths it offers) rather than a silent other choice, so a test or benchmark run at a width really ran it.
 
-    The choice is part of :func:`target_id`, so cached object code of one choice is never loaded under another.
+    The choice is part of :func:`llvm_target_id`, so cached object code of one choice is never loaded under another.
     """
     import os
 
@@ -971,7 +971,7 @@ def _host_id() -> str:
             f"{llvm.get_host_cpu_features().flatten()}|{printer}")
 
 
-def target_id() -> str:
+def llvm_target_id() -> str:
     """What compiled object code depends on (part of the cache key): the host (:func:`_host_id`) and the vector
     math choice."""
     return f"{_host_id()}|{host_vector_math().key()}"

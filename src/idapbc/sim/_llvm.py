@@ -1,6 +1,6 @@
 """The generated module's Python functions as statement IR, and the kernel's side of the LLVM printer.
 
-The printer itself (:mod:`idapbc.numeric._llvm`) works on the statement IR of
+The printer itself (:func:`idapbc.numeric.print_llvm`) works on the statement IR of
 :mod:`idapbc.numeric._ir`.  :func:`translate` reads the IR of a generated
 module's functions from their Python text (the module on disk is what the
 cache holds) and prints it with the argument types numba passes to first-class
@@ -21,30 +21,23 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from idapbc.numeric import _llvm as _printer
-from idapbc.numeric._llvm import (  # noqa: F401  (the printer's names, for the native loop and its tests)
-    _NO_VECTOR_MATH,
-    _VECTOR1,
-    _VECTOR2,
-    VECTOR_MATH_ENV,
+from idapbc.numeric import (
     Footprint,
     Unsupported,
     VectorMath,
     VectorMathUnavailable,
-    _initialize,
-    _load_libmvec,
     available_vector_math,
     compile_ir,
     fold_power,
     host_vector_math,
+    llvm_target_id,
     load_object,
+    print_llvm,
 )
 
-__all__ = ["Address", "Unsupported", "VectorMath", "VectorMathUnavailable", "available_vector_math", "compile_ir",
-           "host_vector_math", "load_object", "target_id", "translate"]
-
-_power_value = fold_power
-_ENGINES = _printer._ENGINES
+__all__ = ["Address", "Footprint", "Unsupported", "VectorMath", "VectorMathUnavailable",
+           "available_vector_math", "compile_ir", "fold_power", "host_vector_math", "load_object", "target_id",
+           "translate"]
 
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.Mod: "%"}
 _CMPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
@@ -196,18 +189,18 @@ def _array_type() -> str:
 
 def translate(source: str, functions: Mapping[str, tuple[str, Mapping[str, str], str]], lanes: int = 0,
               vector_math: VectorMath | None = None, footprints: Mapping[str, Footprint] | None = None) -> str:
-    """LLVM IR of the named functions of a generated module (:func:`idapbc.numeric._llvm.translate` of their
+    """LLVM IR of the named functions of a generated module (:func:`idapbc.numeric.print_llvm` of their
     statement IR, with the kernel's argument types)."""
-    return _printer.translate(module_ir(source, functions), functions, _array_type(), lanes=lanes,
+    return print_llvm(module_ir(source, functions), functions, _array_type(), lanes=lanes,
                               vector_math=vector_math, footprints=footprints)
 
 
 @cache
 def target_id() -> str:
-    """What compiled object code depends on: the printer's :func:`idapbc.numeric._llvm.target_id` and this
+    """What compiled object code depends on: the printer's :func:`idapbc.numeric.llvm_target_id` and this
     module's reading of the generated text."""
     own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
-    return f"{own}|{_printer.target_id()}"
+    return f"{own}|{llvm_target_id()}"
 
 
 def _reload(path: str, symbol: str, sig: Any) -> Address:
