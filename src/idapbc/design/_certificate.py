@@ -705,7 +705,8 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: int | No
     prop6 = design.structure.get("prop6")
 
     # (2.16) kinetic energy matching ------------------------------------------------
-    kin = design.kinetic_bracket() if projected else design.kinetic_residual()
+    numeric = "numeric" in design.structure  # the region checks (design/_region.py) build their own residuals
+    kin = None if numeric else design.kinetic_bracket() if projected else design.kinetic_residual()
     structural_kin = None
     if design.Md_equals_M and all(e == 0 for e in design.J2):
         structural_kin = ("Md = M and J2 = 0, so every term of (2.16) cancels", ZeroProof("zero", "by construction"))
@@ -722,7 +723,9 @@ def certify(design: Design, *, seed: int = 0, points: int = 24, budget: int | No
         checks.append(_matching_check("kinetic_matching (2.16)", kin, ev, limits, structural_kin, projected, prefer, exact))
 
     # (2.17) potential energy matching (Prop. 6: only its homogeneous part) ----------
-    if prop6 is not None:
+    if numeric:
+        pot = None
+    elif prop6 is not None:
         pot = design.homogeneous_bracket() if projected else sp.Matrix(model.G_perp) * design.homogeneous_bracket()
     else:
         pot = design.potential_bracket() if projected else design.potential_residual()

@@ -40,15 +40,21 @@ from idapbc.errors import DesignError
 from idapbc.expr import IntervalProgram
 from idapbc.model import MechanicalModel
 
-__all__ = ["B_CANDIDATES", "exact_model", "kinetic_family_design"]
+__all__ = ["B_CANDIDATES", "exact_model", "exact_parameter_values", "kinetic_family_design"]
 
 B_CANDIDATES = (0.0, -1.0, 1.0, -2.0, 2.0, -5.0, 5.0, -10.0, 10.0, -20.0, 20.0, -50.0, 50.0)
 """The constants b1 of (4.30) tried, in this order, when ``b`` is not given (the first that passes (4.26))."""
 
 
+def exact_parameter_values(model: MechanicalModel) -> dict[sp.Symbol, sp.Rational]:
+    """The parameter values as the exact decimal rationals written (``0.05 -> 1/20``, as the expression parser
+    reads a decimal), not the binary expansions of their floats: short rationals keep the numeric design small."""
+    return {s: sp.Rational(repr(float(v))) for s, v in model.parameters.items()}
+
+
 def exact_model(model: MechanicalModel) -> MechanicalModel:
-    """The model with its parameter values substituted as exact rationals (those the certificate uses)."""
-    vals = {s: sp.Rational(float(v)) for s, v in model.parameters.items()}
+    """The model with its parameter values substituted as exact decimal rationals (those the certificate uses)."""
+    vals = exact_parameter_values(model)
     return MechanicalModel(f"{model.name} (numeric)", model.coordinates, sp.Matrix(model.M).xreplace(vals),
                            sp.sympify(model.V).xreplace(vals), sp.Matrix(model.G).xreplace(vals), domain=model.domain)
 

@@ -3,7 +3,7 @@
 from idapbc.pde._basis import default_basis, trig_variables
 from idapbc.pde._pfaffian import PfaffianResult, integrability, pfaffian_integral
 from idapbc.pde._potential import PotentialPDE, potential_pde, solve_potential_pde
-from idapbc.pde._quadrature import CertifiedQuadrature, certified_antiderivative
+from idapbc.pde._quadrature import CertifiedQuadrature, certified_antiderivative, symengine_interval_program
 from idapbc.pde._solve import (
     ROUTES,
     Certified,
@@ -21,6 +21,7 @@ __all__ = [
     "Certified",
     "CertifiedQuadrature",
     "certified_antiderivative",
+    "symengine_interval_program",
     "NoSolutionError",
     "PDEError",
     "PDESolution",

@@ -2,26 +2,34 @@
 
 Where an antiderivative of Sec. 4.3 ((4.40), or the particular solution and first integral of (2.17)) has no
 closed form, :func:`certified_antiderivative` interpolates the integrand ``h`` at Chebyshev points of the interval
-``[lo, hi]``, converts the interpolant to exact rational coefficients and integrates it exactly, so ``P`` is a
-polynomial in ``s`` (SymPy, C and LLVM print it).  The error ``e = P' - h`` is then *enclosed*, not sampled: a
-guaranteed upper bound of ``|e|`` over the whole interval by interval branch and bound with the mean-value form
-(:func:`idapbc.expr.maximize`, outward rounding).  The interpolant is shifted so that ``P'(s*) = h(s*)`` exactly
-(with the exact value of ``h`` at the exact ``s*``): the design is exact at the target, and only away from it does
-the enclosed error enter.
+``[lo, hi]`` (the lowest degree whose interpolant is within a sixteenth of the required error at a dense sample:
+the sample only *chooses* the degree), converts the interpolant to exact rational coefficients (short decimals)
+and integrates it exactly, so ``P`` is a polynomial in ``s`` in Horner form (SymPy, C and LLVM print it).  The
+error ``e = P' - h`` is then *enclosed*, not sampled: on each box ``[c - r, c + r]`` of a paving of the interval,
+
+    |e(x)| <= sum_{j < m} |e^(j)(c)| r^j / j!  +  sup_X |e^(m)| r^m / m!      (Taylor's theorem, order m = 4),
+
+with ``e^(j)(c)`` enclosed at the point ``c`` and ``sup_X |e^(m)|`` over the box by outward-rounded interval
+arithmetic (:func:`symengine_interval_program`; the derivatives of ``h`` by symengine, those of ``P`` exact), boxes
+bisected where the bound exceeds the required error.  A Taylor form of order 4 needs a few hundred boxes where
+the first-order (mean-value) form needs ~10^5: the point terms carry the cancellation of ``P' - h`` and only the
+remainder is enclosed over a box.  The interpolant is shifted so that ``P'(s*) = h(s*)`` exactly (with the exact
+value of ``h`` at the exact ``s*``): the design is exact at the target, and only away from it does the enclosed
+error enter.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from idapbc.errors import PDEError
-from idapbc.expr import MeanValueProgram
 
-__all__ = ["CertifiedQuadrature", "certified_antiderivative"]
+__all__ = ["CertifiedQuadrature", "certified_antiderivative", "symengine_interval_program"]
 
 
 @dataclass(frozen=True)
@@ -51,8 +59,17 @@ def _rational(v: float) -> sp.Rational:
     return sp.Rational(float(v))
 
 
-def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anchor: float, *, tol: float = 1e-11,
-                             max_degree: int = 40, target: float = 1e-8) -> CertifiedQuadrature:
+def _decimal(v: float) -> sp.Rational:
+    """The shortest decimal that rounds to the double ``v``, as an exact rational (shorter than its binary value)."""
+    return sp.Rational(repr(float(v)))
+
+
+ORDER = 4
+"""The order ``m`` of the Taylor form that encloses the quadrature error (module docstring)."""
+
+
+def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anchor: float, *, target: float = 1e-8,
+                             max_degree: int = 48, max_boxes: int = 20_000) -> CertifiedQuadrature:
     """A polynomial antiderivative of ``h(s)`` on ``[lo, hi]`` vanishing at ``anchor``, with an enclosed error.
 
     Parameters
@@ -61,9 +78,11 @@ def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anc
     s : the variable
     lo, hi : the interval (``lo < anchor < hi`` or at an end)
     anchor : ``s*``, where ``P = 0`` and ``P' = h`` exactly
-    tol : relative size of the last Chebyshev coefficients at which the degree stops growing
+    target : the required error: the degree is the lowest (even) one whose interpolant is within ``target / 16``
+        at a dense sample, and boxes are bisected until their enclosure is below ``target`` (the bound returned
+        may be larger when ``max_boxes`` stops the refinement; it is a bound either way)
     max_degree : largest interpolation degree tried
-    target : the error bound at which the enclosure stops refining its boxes (the bound found may be larger)
+    max_boxes : the largest paving of the enclosure
 
     Raises
     ------
@@ -74,7 +93,7 @@ def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anc
     --------
     >>> s = sp.Symbol("s")
     >>> q = certified_antiderivative(1 / (2 + sp.cos(s)), s, -1.0, 1.0, 0.0)
-    >>> q.error < 1e-9
+    >>> q.error < 1e-8
     True
     """
     h = sp.sympify(h)
@@ -83,34 +102,37 @@ def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anc
         raise PDEError(f"the integrand has symbols {sorted(map(str, extra))} besides {s}: substitute the parameter values")
     if not (lo < hi and lo <= anchor <= hi):
         raise PDEError(f"the quadrature interval [{lo:g}, {hi:g}] must contain the anchor {anchor:g}")
-    f = sp.lambdify([s], h, modules="numpy")
+    f = _vector_function(h, s)
+    xs = np.linspace(lo, hi, 2001)
+    with np.errstate(all="ignore"):
+        fx = f(xs)
+    if not np.all(np.isfinite(fx)):
+        raise PDEError(f"the integrand {sp.sstr(h)[:120]} is not finite on [{lo:g}, {hi:g}]: shrink the region")
     cheb = None
-    scale = 1.0
-    for deg in range(8, max_degree + 1, 4):
+    for deg in range(4, max_degree + 1, 2):
         with np.errstate(all="ignore"):
-            c = np.polynomial.Chebyshev.interpolate(lambda x: np.asarray(f(x), dtype=float) * np.ones_like(x), deg,
-                                                    domain=[lo, hi])
+            c = np.polynomial.Chebyshev.interpolate(f, deg, domain=[lo, hi])
         if not np.all(np.isfinite(c.coef)):
             raise PDEError(f"the integrand {sp.sstr(h)[:120]} is not finite on [{lo:g}, {hi:g}]: shrink the region")
-        scale = max(float(np.max(np.abs(c.coef))), 1e-300)
         cheb = c
-        if np.max(np.abs(c.coef[-2:])) <= tol * scale:
+        if float(np.max(np.abs(c(xs) - fx))) <= target / 16:
             break
     assert cheb is not None
-    # the interpolant in t = (s - mid)/half (|t| <= 1), exact rational coefficients, Horner form
-    mid, half = _rational(0.5 * (lo + hi)), _rational(0.5 * (hi - lo))
-    power = np.polynomial.Chebyshev(cheb.coef).convert(kind=np.polynomial.Polynomial)
-    t = sp.Symbol("_t_quadrature")
-    p_t = sum(_rational(cf) * t**j for j, cf in enumerate(power.coef))
+    # the interpolant in powers of s, short decimal coefficients; P'(s*) = h(s*) exactly
+    power = cheb.convert(kind=np.polynomial.Polynomial, domain=[lo, hi], window=[lo, hi])
+    q = sp.Poly([_decimal(v) for v in power.coef[::-1]], s, domain="QQ")
     s0 = _rational(anchor)
-    exact_h0 = sp.nsimplify(h.subs(s, s0)) if h.subs(s, s0).is_Rational else h.subs(s, s0)
-    p_s = sp.expand(p_t.subs(t, (s - mid) / half))
-    p_s = p_s - p_s.subs(s, s0) + exact_h0  # P'(s*) = h(s*) exactly
-    P = sp.integrate(sp.Poly(sp.expand(p_s - exact_h0), s).as_expr(), (s, s0, s)) + exact_h0 * (s - s0)
-    P = sp.horner(sp.expand(P - exact_h0 * (s - s0)), s) + exact_h0 * (s - s0)
-    dP = sp.diff(P, s)
-    err = dP - h
-    bound, estimate = _enclose_abs(err, s, float(lo), float(hi), target)
+    h0 = h.xreplace({s: s0})
+    q = q - q.eval(s0)
+    h0_rational = h0.is_Rational
+    if h0_rational:
+        q = q + h0
+    Q = q.integrate()
+    Q = Q - Q.eval(s0)  # int_{s0}^{s} q
+    P = sp.horner(Q.as_expr(), s) if Q.degree() > 0 else Q.as_expr()
+    if not h0_rational:
+        P = P + h0 * (s - s0)
+    bound, estimate = _enclose_taylor(q, h, h0, h0_rational, s, float(lo), float(hi), target, max_boxes)
     if not math.isfinite(bound):
         raise PDEError(f"the error of the quadrature of {sp.sstr(h)[:120]} on [{lo:g}, {hi:g}] could not be enclosed "
                        "(the integrand is singular there?): shrink the region")
@@ -118,40 +140,105 @@ def certified_antiderivative(h: sp.Expr, s: sp.Symbol, lo: float, hi: float, anc
                                float(estimate))
 
 
-def _enclose_abs(err: sp.Expr, s: sp.Symbol, lo: float, hi: float, target: float, rounds: int = 6,
-                 max_boxes: int = 200_000) -> tuple[float, float]:
-    """A guaranteed bound of ``sup |err|`` on ``[lo, hi]`` (and the largest value at a box centre).
+def _vector_function(h: sp.Expr, s: sp.Symbol) -> Any:
+    """``f(xs)`` evaluating ``h`` at an array of points: symengine's ``Lambdify`` (built in milliseconds), SymPy's
+    ``lambdify`` where symengine does not represent ``h``."""
+    try:
+        import symengine as se
 
-    A paving of the interval is enclosed with the mean-value form (:class:`idapbc.expr.MeanValueProgram`,
-    outward rounding); boxes whose enclosure exceeds ``target`` (or four times the largest point value, if
-    larger) are bisected, at most ``rounds`` times.  The bound is the largest enclosure over the final paving,
-    which covers the whole interval.
+        from idapbc.expr import to_symengine
+
+        (he, se_s), _ = to_symengine([h, s])
+        fn = se.Lambdify([se_s], [he], backend="lambda", cse=True)
+        return lambda x: np.asarray(fn(np.asarray(x, dtype=float)[:, None]), dtype=float).reshape(-1)
+    except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError):
+        g = sp.lambdify([s], h, modules="numpy", cse=True)
+        return lambda x: np.asarray(g(x), dtype=float) * np.ones_like(x)
+
+
+def symengine_interval_program(exprs: Any, symbols: Any, names: dict[str, sp.Symbol]) -> Any:
+    """An :class:`idapbc.expr.IntervalProgram` of symengine expressions: common subexpressions found by symengine
+    and converted to SymPy piece by piece (a large symengine expression never becomes one SymPy tree); ``names``
+    maps symengine symbol names to the SymPy symbols (:func:`idapbc.expr.to_symengine`)."""
+    import symengine as se
+
+    from idapbc.expr import IntervalProgram, from_symengine
+
+    reps, reduced = se.cse(list(exprs))
+    dummies = {str(a): sp.Dummy(f"cse{i}") for i, (a, _) in enumerate(reps)}
+    allnames = {**names, **dummies}
+    memo: dict = {}
+    back = [(dummies[str(a)], from_symengine(b, allnames, memo)) for a, b in reps]
+    return IntervalProgram([], tuple(symbols), cse=(back, [from_symengine(e, allnames, memo) for e in reduced]))
+
+
+def _programs(q: sp.Poly, h: sp.Expr, h0: sp.Expr, h0_rational: bool, s: sp.Symbol, m: int) -> tuple[Any, Any]:
+    """Interval programs of ``e, ..., e^(m-1)`` (for points) and of ``e^(m)`` (for boxes), ``e = P' - h``
+    (``P' = q`` or ``q + h0``): the derivatives of ``h`` and the common subexpressions by symengine (the large
+    derivatives never become SymPy trees), SymPy's where symengine does not represent ``h``."""
+    from idapbc.expr import IntervalProgram
+
+    polys = [q]
+    for _ in range(m):
+        polys.append(polys[-1].diff(s))
+    pe = [sp.horner(pj.as_expr(), s) if pj.degree() > 0 else pj.as_expr() for pj in polys]
+    if not h0_rational:
+        pe[0] = pe[0] + h0
+    try:
+        from idapbc.expr import to_symengine
+
+        (he, se_s, *pse), own = to_symengine([h, s, *pe])
+        hd = [he]
+        for _ in range(m):
+            hd.append(hd[-1].diff(se_s))
+        errs = [a - b for a, b in zip(pse, hd, strict=True)]
+        return symengine_interval_program(errs[:m], (s,), own), symengine_interval_program(errs[m:], (s,), own)
+    except (ImportError, TypeError, ValueError, RuntimeError, NotImplementedError, AttributeError):
+        hs = [h]
+        for _ in range(m):
+            hs.append(sp.diff(hs[-1], s))
+        errs = [a - b for a, b in zip(pe, hs, strict=True)]
+        return IntervalProgram(errs[:m], (s,)), IntervalProgram(errs[m:], (s,))
+
+
+def _enclose_taylor(q: sp.Poly, h: sp.Expr, h0: sp.Expr, h0_rational: bool, s: sp.Symbol, lo: float, hi: float,
+                    target: float, max_boxes: int, m: int = ORDER, start: int = 32) -> tuple[float, float]:
+    """A guaranteed bound of ``sup |P' - h|`` on ``[lo, hi]`` by the Taylor form of order ``m`` (module docstring),
+    and the largest point value ``|e(c)|`` found (at box centres).
+
+    The paving starts with ``start`` equal boxes; a box whose bound exceeds ``target`` is bisected while the paving
+    has at most ``max_boxes`` boxes.  The bound is the largest over the final paving, which covers ``[lo, hi]``.
+    Every term is an outward-rounded enclosure; the sum of the ``m + 1`` nonnegative terms is rounded up.
     """
-    prog = MeanValueProgram([err], (s,))
-    edges = np.linspace(lo, hi, 2049)
+    point, remainder = _programs(q, h, h0, h0_rational, s, m)
+    fact = [float(math.factorial(j)) for j in range(m + 1)]
+    edges = np.linspace(lo, hi, start + 1)
     blo, bhi = edges[:-1].copy(), edges[1:].copy()
     blo[0], bhi[-1] = lo, hi
-    done: list[float] = []
+    done: list[np.ndarray] = []
     estimate = 0.0
-    for _ in range(rounds + 1):
-        a, b = prog(blo[:, None], bhi[:, None])
-        mag = np.maximum(np.abs(a[:, 0]), np.abs(b[:, 0]))
-        mag = np.where(np.isnan(mag), np.inf, mag)
+    while True:
         c = 0.5 * (blo + bhi)
-        ca, cb = prog(c[:, None], c[:, None])
-        point = np.nan_to_num(np.minimum(np.abs(ca[:, 0]), np.abs(cb[:, 0])), nan=0.0)
-        estimate = max(estimate, float(point.max(initial=0.0)))
-        level = max(target, 4.0 * estimate)
-        split = mag > level
-        done.extend(mag[~split].tolist())
-        if not split.any() or 2 * int(split.sum()) > max_boxes:
-            done.extend(mag[split].tolist())
+        r = np.nextafter(np.maximum(c - blo, bhi - c), np.inf)
+        plo, phi = point(c[:, None], c[:, None])
+        rlo, rhi = remainder(blo[:, None], bhi[:, None])
+        mags = np.maximum(np.abs(plo), np.abs(phi))
+        mags = np.where(np.isnan(mags), np.inf, mags)
+        rem = np.maximum(np.abs(rlo[:, 0]), np.abs(rhi[:, 0]))
+        rem = np.where(np.isnan(rem), np.inf, rem)
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = sum(mags[:, j] * r**j / fact[j] for j in range(m)) + rem * r**m / fact[m]
+        total = np.where(np.isnan(total), np.inf, total * (1 + 1e-12))  # the float sum of m + 1 terms, rounded up
+        total = np.nextafter(total, np.inf)
+        centre = np.minimum(np.abs(plo[:, 0]), np.abs(phi[:, 0]))
+        estimate = max(estimate, float(np.nan_to_num(centre, nan=0.0).max(initial=0.0)))
+        split = total > target
+        done.append(total[~split])
+        kept = sum(len(d) for d in done)
+        if not split.any() or kept + 2 * int(split.sum()) > max_boxes or float(np.min(r[split])) < 1e-12 * (hi - lo):
+            done.append(total[split])
             break
         blo, bhi = blo[split], bhi[split]
         mid = 0.5 * (blo + bhi)
         blo, bhi = np.concatenate([blo, mid]), np.concatenate([mid, bhi])
-    else:
-        a, b = prog(blo[:, None], bhi[:, None])
-        mag = np.maximum(np.abs(a[:, 0]), np.abs(b[:, 0]))
-        done.extend(np.where(np.isnan(mag), np.inf, mag).tolist())
-    return float(max(done)), estimate
+    return float(np.concatenate(done).max()), estimate
