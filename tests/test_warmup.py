@@ -17,8 +17,8 @@ from idapbc.sim import _warmup
 def test_the_call_graph_is_read_from_the_code_and_ordered_callees_first():
     graph = _warmup.kernel_graph()
     name = {k.rsplit(":", 1)[1]: k for k in graph}
-    run_one = {c.rsplit(":", 1)[1] for c in graph[name["run_one"]]}
-    assert {"stages853", "_stage", "error853", "initial_step", "record"} <= run_one
+    below = {c.rsplit(":", 1)[1] for c in _warmup._closure(graph, graph[name["run_one"]])}
+    assert {"stages853", "_stage", "error853", "initial_step", "record"} <= below  # called, or called by a callee
     assert name["run_one"] in graph[name["run_one_f"]] and name["lane_group"] in graph[name["lanes_batch"]]
     order = list(graph)
     for node, callees in graph.items():  # callees first, as numba needs them
@@ -137,3 +137,23 @@ def test_the_run_summary_is_its_head_and_its_tail():
     cert = sc.certificate.summary()
     assert summary(traj, cert) == summary_head(sc.name, sc.source, sc.description, cert) + "\n" + summary_tail(traj)
     assert summary_tail(traj).startswith("closed loop:")
+
+
+def test_warmup_jobs_from_the_environment(monkeypatch):
+    monkeypatch.setenv("IDAPBC_WARMUP_JOBS", "3")
+    assert _warmup.default_jobs() == 3
+    monkeypatch.setenv("IDAPBC_WARMUP_JOBS", "1")
+    monkeypatch.setattr(_warmup, "_BACKGROUND", None)
+    monkeypatch.setattr(_warmup, "_compiled", lambda scope: False)
+    monkeypatch.setattr(_warmup, "_loaded", lambda: False)
+    assert not _warmup.start_background("run")  # one job: the kernel compiles in the process, at first use
+    for bad in ("0", "two"):
+        monkeypatch.setenv("IDAPBC_WARMUP_JOBS", bad)
+        with pytest.raises(ValueError, match="IDAPBC_WARMUP_JOBS"):
+            _warmup.default_jobs()
+
+
+def test_the_cold_start_benchmark_checks_its_arguments():
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "bench_cold_start.py")
+    proc = subprocess.run([sys.executable, script, "--repeat", "0"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--repeat must be at least 1" in proc.stderr

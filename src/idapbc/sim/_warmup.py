@@ -216,7 +216,17 @@ def _parallel(keys: list[str], jobs: int, step: Callable[[str | None], None],
 
 
 def default_jobs() -> int:
-    """The worker processes of a warm-up: the cores this process may use."""
+    """The worker processes of a warm-up: ``$IDAPBC_WARMUP_JOBS``, else the cores this process may use (1 turns
+    the background warm-up of ``idapbc run`` off: the kernel then compiles in the process, at first use)."""
+    env = os.environ.get("IDAPBC_WARMUP_JOBS", "").strip()
+    if env:
+        try:
+            jobs = int(env)
+        except ValueError:
+            raise ValueError(f"IDAPBC_WARMUP_JOBS={env!r} is not a whole number of worker processes") from None
+        if jobs < 1:
+            raise ValueError(f"IDAPBC_WARMUP_JOBS={env!r}: give at least 1 worker process")
+        return jobs
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
