@@ -33,7 +33,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.errors import DesignError
-from idapbc.expr import BudgetExceeded, prove_zero, time_limit
+from idapbc.expr import prove_zero
 from idapbc.model import MechanicalModel
 
 __all__ = ["J2Solution", "J2_from_alphas", "damping_J2", "skew_basis", "solve_J2"]
@@ -66,14 +66,14 @@ def _md_inv(Md: sp.MatrixBase) -> sp.Matrix:
 
 
 def _tidy(expr: sp.Expr) -> sp.Expr:
-    """Cosmetic simplification under a small time budget (the certificate never relies on it)."""
-    try:
-        with time_limit(0.5):
-            expr = sp.cancel(expr)
-        with time_limit(0.3):
-            return sp.simplify(expr)
-    except BudgetExceeded:
-        return expr
+    """``cancel``: one rational normal form (the certificate never relies on it).
+
+    Deterministic on purpose: the form of J2 becomes the generated law's form (its common subexpressions, its
+    last bits).  A wall-clock budget choosing between forms (``simplify`` under 0.3 s, ``cancel`` under 0.5 s)
+    made the acrobot's and the pendubot's law depend on the machine's load; ``cancel`` costs what the other
+    ``cancel`` calls of the design do (0.3 s for the pendubot), ``simplify`` up to 30 s.
+    """
+    return sp.cancel(expr)
 
 
 def J2_from_alphas(model: MechanicalModel, Md: sp.MatrixBase, alphas: Sequence[Sequence[sp.Expr]]) -> sp.ImmutableMatrix:
