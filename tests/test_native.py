@@ -260,7 +260,9 @@ def test_second_process_loads_from_the_disk_cache(planar_loop, tmp_path):
         "d = potential_shaping(get_model('planar-ucdr'), [3.0, -3.5, None], invariants='chi_psi', gains=0.1, Kv=3.0)\n"
         "c = IDAPBCController(compile_design(d), InputBounds.create(2, [1.0, 1.0], [60.0, 60.0], input_kind='tension'))\n"
         "loop = compile_closed_loop(c)\n"
-        "from idapbc.sim import _kernel as k\ns = loop.module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG, k.SW_SIG)[0].stats\nprint(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
+        "from idapbc.sim import _kernel as k\nfrom idapbc.sim import _native\n"
+        "s = _native._numba_compiled(loop.module, '_rhs', k.RHS_SIG).stats\n"
+        "print(len(s.cache_hits), len(s.cache_misses), loop.path)\n"
     )
     # the numba backend (the llvm one's object cache: tests/test_llvm.py)
     env = dict(os.environ, IDAPBC_NATIVE_BACKEND="numba")

@@ -111,9 +111,26 @@ def native_backend() -> str:
     return name
 
 
+_NUMBA: dict[tuple[str, str], Any] = {}  # (generated module, function) -> numba's compiled function
+
+
+def _numba_compiled(module: ModuleType, name: str, sig: Any) -> Any:
+    """The generated module's function ``name`` compiled by numba with ``sig`` (numba caches the machine code
+    beside the module, keyed by its file), once per process."""
+    key = (str(module.__file__), name)
+    if key not in _NUMBA:
+        import numba as nb
+
+        _NUMBA[key] = nb.njit(sig, cache=True, error_model="numpy")(getattr(module, name))
+    return _NUMBA[key]
+
+
 def _numba_functions(module: ModuleType) -> tuple[Any, ...]:
+    """rhs, observe, lengths, (no general rhs), switch, jump compiled by numba: the fallback of llvmlite."""
     k = _kernel
-    rhs, observe, lengths, switch, jump = module.numba_functions(k.RHS_SIG, k.OBS_SIG, k.LEN_SIG, k.SW_SIG)
+    rhs, observe, lengths, switch, jump = (_numba_compiled(module, name, sig) for name, sig in (
+        ("_rhs", k.RHS_SIG), ("_observe", k.OBS_SIG), ("_lengths", k.LEN_SIG), ("_switch", k.SW_SIG),
+        ("_jump", k.SW_SIG)))
     return (k.function_value(rhs, k.RHS_SIG), k.function_value(observe, k.OBS_SIG), k.function_value(lengths, k.LEN_SIG),
             None,  # the general rhs: compiled at its first use (_general_rhs)
             k.function_value(switch, k.SW_SIG), k.function_value(jump, k.SW_SIG))
@@ -212,7 +229,7 @@ def _general_rhs(module: ModuleType, path: Path, backend: str) -> Any:
                 _GENERAL[str(path)] = None  # numba's, below
         if _GENERAL[str(path)] is not None:
             return _GENERAL[str(path)]
-    return k.function_value(module.rhs_full(k.RHS_SIG), k.RHS_SIG)
+    return k.function_value(_numba_compiled(module, "_rhs_full", k.RHS_SIG), k.RHS_SIG)
 
 
 _GENERAL: dict[str, Any] = {}  # module path -> llvmlite's general rhs (None: the translator failed)
@@ -317,7 +334,7 @@ class NativeLoop:
         number of mode switches.
 
         ``general``: the right-hand side for a held input or plant parameters that differ from the controller's
-        (``module.rhs_full(RHS_SIG)``, compiled at its first use); else the lean one (``module.rhs``).
+        (``module._rhs_full``, compiled at its first use); else the lean one (``module._rhs``).
         """
         cache = self.__dict__.setdefault("_fns", {})
         if general not in cache:
