@@ -22,7 +22,9 @@ webdriver = pytest.importorskip("selenium.webdriver", reason="the Selenium clien
 
 from idapbc.reproduce import run_studies, select_studies, write_report  # noqa: E402
 
-FIGURES = ["7.4", "7.7", "7.15", "7.16"]  # not reproduced; a cable robot (geometry, animation); a schematic; a benchmark
+# a law with an observer; a cable robot (geometry, animation); a schematic; a benchmark; the printed law beside the
+# corrected one (Theorem 4 on the ARAS cam: 3-D geometry, animation, overlays)
+FIGURES = ["7.4", "7.7", "7.15", "7.16", "7.30"]
 
 
 @pytest.fixture(scope="module")
@@ -73,9 +75,36 @@ def test_report_loads_every_image_without_console_errors(report, browser):
     links = browser.execute_script("return Array.from(document.querySelectorAll('a[href^=\"#\"]')).map(a => a.getAttribute('href'))")
     ids = set(browser.execute_script("return Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
     assert {h[1:] for h in links} <= ids  # every in-page link lands
+    shot = _artifacts() / "report-screenshot.png"
+    assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
+
+
+def _artifacts():
     artifacts = Path(os.environ.get("IDAPBC_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))
     artifacts.mkdir(parents=True, exist_ok=True)
-    shot = artifacts / "report-screenshot.png"
+    return artifacts
+
+
+def test_a_reader_sees_animations_units_overlays_and_a_sticky_table_of_contents(report, browser):
+    _open(browser, report)
+    gifs = browser.execute_script("return Array.from(document.images).filter(i => i.src.startsWith('data:image/gif'))"
+                                  ".map(i => [i.naturalWidth, i.getBoundingClientRect().width])")
+    assert gifs and all(nat >= 640 and shown >= 640 for nat, shown in gifs), gifs  # legible: 640 px wide, not shrunk
+    toc = browser.find_element("css selector", "nav.toc")
+    assert toc.value_of_css_property("position") == "sticky"
+    hrefs = [a.get_attribute("href").split("#")[1] for a in toc.find_elements("css selector", "a")]
+    assert ["fig-" + f.replace(".", "-") for f in FIGURES] == [h for h in hrefs if h.startswith("fig-")]
+    browser.execute_script("document.getElementById('fig-7-30').scrollIntoView()")
+    top = browser.execute_script("return document.querySelector('nav.toc').getBoundingClientRect().top")
+    assert abs(top) < 1  # still on screen at the top after scrolling to a section
+    backs = browser.execute_script("return document.querySelectorAll('section a.top[href=\"#top\"]').length")
+    assert backs == len(FIGURES)
+    units = browser.execute_script("return Array.from(document.querySelectorAll('#fig-7-30 td .unit')).map(e => e.textContent)")
+    assert "N" in units and "m" in units
+    side = browser.execute_script("return document.querySelector('#fig-7-30 .side').innerText")
+    assert "printed" in side and "differs" in side and "ju-optimal-stall" in side
+    browser.execute_script("document.querySelector('#fig-7-30 .side').scrollIntoView()")
+    shot = _artifacts() / "report-side-by-side.png"
     assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
 
 

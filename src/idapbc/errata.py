@@ -10,6 +10,9 @@ entry that explains it).  Its ``status`` is derived from its ``evidence`` (never
 * ``unverified`` -- found by the review of Chapters 5-7 (``CHAPTERS-5-7.md`` Sec. 4), with the reviewer's
   confidence; no test of this package decides it yet (an evidence item marked ``partial`` covers part of it).
 
+Findings of this package's own runs (``source`` ``idapbc``: the printed law beside the corrected one in
+``idapbc reproduce``, bounds that do not certify what the thesis says) always carry the test that measures them.
+
 ``tests/test_errata_evidence.py`` fails when an evidence test named here does not exist.
 
 Equation and line numbers refer to the thesis (Harandi, *Passivity Based Control of
@@ -37,6 +40,7 @@ __all__ = ["ERRATA", "STATUSES", "Erratum", "Evidence", "for_figure", "format_er
 STATUSES = ("confirmed", "refuted", "unverified")
 REFERENCE = "REFERENCE.md"
 REVIEW = "CHAPTERS-5-7.md Sec. 4"
+PACKAGE = "idapbc"  # a finding of this package's runs (the printed law run beside the corrected one), with its test
 
 
 @dataclass(frozen=True)
@@ -74,8 +78,10 @@ class Erratum:
     def __post_init__(self) -> None:
         if self.kind not in ("typo", "finding", "wrong-result"):
             raise ValueError(f"erratum {self.id}: kind must be 'typo', 'finding' or 'wrong-result', got {self.kind!r}")
-        if self.source not in (REFERENCE, REVIEW):
-            raise ValueError(f"erratum {self.id}: source must be {REFERENCE!r} or {REVIEW!r}")
+        if self.source not in (REFERENCE, REVIEW, PACKAGE):
+            raise ValueError(f"erratum {self.id}: source must be {REFERENCE!r}, {REVIEW!r} or {PACKAGE!r}")
+        if self.source == PACKAGE and not any(e.test != REFERENCE for e in self.evidence):
+            raise ValueError(f"erratum {self.id}: a finding of this package needs the test that measures it")
         object.__setattr__(self, "figures", tuple(self.figures))
         ev = tuple(self.evidence)
         if self.source == REFERENCE and not any(e.test == REFERENCE for e in ev):
@@ -113,6 +119,12 @@ def _t(name: str, verdict: str = "confirms", note: str = "") -> Evidence:
 
 
 _S = REVIEW
+
+
+def _F(id_: str, where: str, printed: str, correct: str, **kw: object) -> Erratum:
+    """A finding of this package's runs (source ``idapbc``; its evidence is the test that measures it)."""
+    return Erratum(id_, where, printed, correct, source=PACKAGE, kind="finding", **kw)  # type: ignore[arg-type]
+
 
 ERRATA: tuple[Erratum, ...] = (
     # ---- corrections (typos), checked with SymPy
@@ -252,6 +264,44 @@ ERRATA: tuple[Erratum, ...] = (
     Erratum("spidercrane-md", "SpiderCrane (7.1.4) Md22 / Vd", "k1 l3 cos^2 th + k3; (1 - cos th) in the x argument",
             "unverified; the pair fails (2.17) for every model variant tried (the package substitutes its B.3 design)",
             source=_S, confidence="low (needs [131])", figures=("7.19", "7.20")),
+    # ---- findings of this package's runs: the printed law beside the corrected one (idapbc reproduce), bounds
+    _F("ju-optimal-stall", "Theorem 3 (5.41), Theorem 4 (5.43): J_u = J_u* applied in full",
+       "u = u_A + u_J* with the optimum J_u* of (5.41) keeps the inputs in the bounds and converges",
+       "u_J* in full cancels the restoring force as y_d -> 0 (sigma* -> 0, u -> u_A): with sgn smoothed (delta = "
+       "0.01) the ARAS cam of Fig. 7.30 stops 0.189 m from q* (t = 10 s) and the SpiderCrane of Fig. 7.20 0.193 "
+       "from q* (t = 60 s) while still leaving [-3, 3] x [22, 28] (Fx in [-4.54, 8.14], Fy in [18.90, 31.74]); with "
+       "the exact sgn the integration stops (max_steps) at t = 0.57 s / 0.33 s.  The studies apply the least "
+       "workless part lam u_J* that fits (ju = \"minimal\"), which converges", figures=("7.20", "7.30"),
+       evidence=(_t("test_errata_findings.py::test_printed_optimal_ju_stalls_short_of_the_target"),)),
+    _F("fig-7.11-x-drift", "Sec. 7.1.2, Fig. 7.11 (plain IDA-PBC, m + 10 %, b + 1 %)",
+       "only a steady-state error in y", "with the printed k1 = 0.1 the 1 % anchor error leaves an x-force "
+       "mismatch that the saturating restoring force k1 tanh(x - x*) <= 0.1 N cannot hold: x drifts away, x - x* = "
+       "3.4 m at 50 s, 5.6 m at 200 s, 7.34 m at 600 s and still growing, and the requested tensions run from -148.5 "
+       "to +155.9 N (the adaptive run of Fig. 7.12 ends 0.079 off q*: b^ moves while the robot moves)", figures=("7.11",),
+       evidence=(_t("test_errata_findings.py::test_fig_7_11_plain_law_lets_x_drift"),)),
+    _F("fig-7.12-b-at-rest", "Prop. 4 (6.22), Fig. 7.12", "all the errors of stabilisation converge to zero",
+       "b^' = gamma2 w^T (dG/db) u with w = (x', y', beta z') vanishes whenever the robot is at rest: b is not "
+       "identifiable at rest: b^ moves only as fast as the robot, ends at 3.0276 (plant 3.03) and x keeps an error "
+       "(|q(T) - q*| = 0.079 at 600 s)",
+       figures=("7.12",), evidence=(_t("test_errata_findings.py::test_fig_7_12_b_is_not_identifiable_at_rest"),)),
+    _F("remark7-switch-level", "Remark 7 / (7.13), Fig. 7.17 (two-phase VTOL)",
+       "phase 1 brings the state where the bound (7.13) of the IDA-PBC fits the limits |u1 - g| <= 10, |u2| <= 10",
+       "the switch of the study happens at Hd = 95.8 (t = 3.44 s); on {Vd - Vd* <= 95.8} at rest the IDA-PBC "
+       "itself requests |u1 - g| up to 48 and |u2| up to 23, so no bound (7.13) over that level certifies the limits: "
+       "the limits are met by the run, not guaranteed by the rule", figures=("7.17",),
+       evidence=(_t("test_errata_findings.py::test_two_phase_switch_level_is_not_certified_by_7_13"),)),
+    _F("prop7-curl", "Prop. 7 (6.35)-(6.36), Fig. 7.21 (pendubot)",
+       "the Lyapunov function with the integral of F = M Md^-1 G (grad_a V(q) - grad_a V(q*))",
+       "F is not curl-free on the pendubot design (curl at q* = -2.96 for d = 25): the integral is path dependent, "
+       "no function of q; the package carries it as a controller state (gravity_integral)", figures=("7.21",),
+       evidence=(_t("test_errata_findings.py::test_prop7_integrand_is_not_curl_free"),)),
+    _F("remark5-planar-lower", "Remark 5 (5.16) with the gains of Sec. 7.1.1 (L2152)",
+       "'k3 and k4 together with Kv shall be chosen based on Remark 5 such that positive tension in cables are ensured'",
+       "for the gains of Fig. 7.2 (k3 = k4 = 0.1, Kv = 3 I2, from (4, -2, 0)) the lower bound (5.16) over the Hd(t0) "
+       "set is negative (-61.9 N, -77.7 N: the velocity terms alone are 44 N), so Remark 5 does not certify positive "
+       "tension for them; the runs' tensions stay positive (about 5 N, Figs. 7.1-7.2): the bound is conservative",
+       figures=("7.1", "7.2"),
+       evidence=(_t("test_errata_findings.py::test_remark5_lower_bound_is_negative_for_the_planar_gains"),)),
 )
 
 _BY_ID = {e.id: e for e in ERRATA}

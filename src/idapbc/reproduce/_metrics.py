@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,7 +43,7 @@ import numpy as np
 from idapbc.errors import ScenarioError
 from idapbc.viz import hd_behaviour, target_segments
 
-__all__ = ["Measurement", "measure", "measurement"]
+__all__ = ["Measurement", "measure", "measurement", "metric_unit"]
 
 
 @dataclass(frozen=True)
@@ -197,3 +197,58 @@ def _measure(name: str, traj: Any, config: Mapping[str, Any], compiled: Any) -> 
                 raise _Unmeasurable(f"{name[len(prefix):]} starts on its target (the ratio is undefined)")
             return float(np.max(np.abs(e[tail])) / abs(e[0]))
     raise ScenarioError(f"unknown metric {name!r} (see idapbc.reproduce._metrics)")
+
+
+_COUNTS = {"sign_changes_": "sign changes"}
+_WORKSPACE_UNITS = {"theta_abs_max": "rad", "theta_abs_mid": "rad", "theta_abs_near_anchor": "rad",
+                    "feasible_points": "grid points"}
+
+
+def metric_unit(name: str, traj: Any = None, model: Any = None) -> str:
+    """The unit of a metric's value, from the run's model (``"m"``, ``"N"``, ``"s"``; ``"1 = yes, 0 = no"`` for a
+    flag, ``"ratio"`` for a dimensionless one; ``""`` when the model gives no unit).
+
+    Examples
+    --------
+    >>> metric_unit("leg1_settling_time"), metric_unit("requested_bounds_exceeded:0,0:1,1"), metric_unit("feasible_points")
+    ('s', '1 = yes, 0 = no', 'grid points')
+    """
+    m = re.fullmatch(r"leg\d+_(.+)", name)
+    base = m.group(1) if m else name
+    if base in _WORKSPACE_UNITS:
+        return _WORKSPACE_UNITS[base]
+    if base.startswith("settling_time"):
+        return "s"
+    if re.fullmatch(r"(requested_)?bounds_exceeded:.+", base) or base == "hd_non_increasing":
+        return "1 = yes, 0 = no"
+    if base.startswith("tail_ratio_"):
+        return "ratio"
+    if base.startswith("sign_changes_"):
+        return "sign changes"
+    if traj is None:
+        return ""
+    from idapbc.viz import trajectory_units
+
+    su = trajectory_units(traj, model)
+    names = list(traj.shown[0])
+
+    def joined(units: Sequence[str], what: str) -> str:
+        distinct = list(dict.fromkeys(u for u in units if u))
+        if len(distinct) == 1 and all(units):
+            return distinct[0]
+        return f"{what} {', '.join(distinct)}" if distinct else ""
+
+    if base == "final_error":
+        return joined(su.q, "norm over")
+    if re.fullmatch(r"(min|max|max_abs)_(requested_)?input(_first_[0-9.]+s)?", base):
+        return joined(su.u, "inputs in")
+    if base in ("max_p_norm",) or base.startswith("c_p_"):
+        return joined(su.p, "norm over")
+    if base == "Hd_drop":
+        return su.energy
+    if base == "final_lengths_error":
+        return "m"
+    for prefix in ("final_abs_error_", "max_abs_error_", "tail_amplitude_", "tail_mean_abs_error_"):
+        if base.startswith(prefix) and base[len(prefix):] in names:
+            return su.q[names.index(base[len(prefix):])]
+    return ""

@@ -17,11 +17,12 @@ from typing import Any
 from idapbc import errata
 from idapbc.errors import ScenarioError
 
-__all__ = ["Check", "Study", "law_available", "load_studies", "select_studies"]
+__all__ = ["Check", "Overlay", "Study", "law_available", "load_studies", "select_studies"]
 
 PLAIN_LAW = "ida-pbc"
 _OPS = ("<=", ">=", "<", ">", "between")
 _KINDS = ("simulation", "workspace", "schematic")
+_OVERLAY_KINDS = ("printed", "compared")
 SOURCES = ("thesis", "REFERENCE.md", "physics")  # where an expected value may come from
 
 
@@ -37,6 +38,19 @@ class Check:
     why: str = ""
     erratum: str | None = None
     source: str = ""   # where the expected value comes from: "thesis ...", "REFERENCE.md ..." or "physics ..."
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """A run drawn in the same axes as the study's (see ``studies.toml``): its printed form or a compared run."""
+
+    label: str
+    kind: str                       # "printed": the law as printed (``set`` on the study's overrides); "compared"
+    set: tuple[str, ...] = ()       # printed: overrides on top of the study's
+    figure: str = ""                # compared: the study whose run is drawn
+    erratum: str | None = None      # the erratum that explains the difference
+    note: str = ""
+    cannot_run: str = ""            # printed: why the printed form cannot run (then it is not run)
 
 
 @dataclass(frozen=True)
@@ -60,6 +74,7 @@ class Study:
     modified: str = ""   # the law or design differs from the printed one (corrected, substituted): said in the verdict
     show_bounds: tuple[tuple[float, ...], ...] = ()   # (lower, upper) drawn on the input plot (limits of the thesis)
     checks: tuple[Check, ...] = field(default_factory=tuple)
+    overlay: tuple[Overlay, ...] = ()
 
     @property
     def anchor(self) -> str:
@@ -75,6 +90,27 @@ class Study:
 def _study(raw: dict[str, Any], where: str) -> Study:
     problems: list[str] = []
     known = set(Study.__dataclass_fields__) - {"checks"} | {"check"}
+    overlays = []
+    for j, o in enumerate(raw.get("overlay", [])):
+        w = f"{where} overlay {j + 1}"
+        bad = sorted(set(o) - set(Overlay.__dataclass_fields__))
+        if bad:
+            problems.append(f"{w}: unknown key(s) {bad}")
+        if o.get("kind") not in _OVERLAY_KINDS:
+            problems.append(f"{w}: kind {o.get('kind')!r} is not one of {list(_OVERLAY_KINDS)}")
+        if not o.get("label"):
+            problems.append(f"{w}: needs label = \"...\"")
+        if o.get("kind") == "printed" and not (o.get("set") or o.get("cannot_run")):
+            problems.append(f"{w}: a printed form needs set = [...] (its overrides) or cannot_run = \"why\"")
+        if o.get("kind") == "compared" and not o.get("figure"):
+            problems.append(f"{w}: a compared run needs figure = \"7.N\" (the study whose run is drawn)")
+        if o.get("erratum"):
+            try:
+                errata.get(o["erratum"])
+            except KeyError as exc:
+                problems.append(f"{w}: {exc.args[0]}")
+        if not bad:
+            overlays.append(Overlay(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in o.items()}))
     unknown = sorted(set(raw) - known)
     if unknown:
         problems.append(f"{where}: unknown key(s) {unknown}")
@@ -115,10 +151,10 @@ def _study(raw: dict[str, Any], where: str) -> Study:
             problems.append(f"{where}: {exc.args[0]}")
     if problems:
         raise ScenarioError(problems, header="the study registry (idapbc/reproduce/studies.toml) is invalid")
-    body = {k: (tuple(v) if isinstance(v, list) else v) for k, v in raw.items() if k != "check"}
+    body = {k: (tuple(v) if isinstance(v, list) else v) for k, v in raw.items() if k not in ("check", "overlay")}
     if "show_bounds" in body:
         body["show_bounds"] = tuple(tuple(float(x) for x in row) for row in body["show_bounds"])
-    return Study(**body, checks=tuple(checks))
+    return Study(**body, checks=tuple(checks), overlay=tuple(overlays))
 
 
 @lru_cache(maxsize=1)
@@ -131,6 +167,10 @@ def load_studies() -> tuple[Study, ...]:
     dup = sorted({f for f in figs if figs.count(f) > 1})
     if dup:
         raise ScenarioError(f"the study registry lists figure(s) {dup} twice")
+    bad = [f"study {s.figure} overlay {o.label!r}: figure {o.figure!r} is not in the registry"
+           for s in studies for o in s.overlay if o.figure and o.figure not in figs]
+    if bad:
+        raise ScenarioError(bad, header="the study registry (idapbc/reproduce/studies.toml) is invalid")
     return studies
 
 

@@ -17,11 +17,21 @@ Verdicts:
 
 A missed ``[expected]`` value whose source is the thesis is a differing check of the study, not a failure.
 A study run with a modified or substituted law or design (``modified`` in the registry) says so in its reason.
+
+Overlays (``[[study.overlay]]``): a study's *printed* form (the law as the thesis prints it, where the study runs a
+corrected or modified one) is run too, checked against the same claims (its own verdict), and drawn in the same axes
+as the study's run; a printed form that cannot run says why.  *Compared* runs (another study's) are drawn with it.
+
+Studies run in worker processes (``jobs``, default: the cores available), grouped by shared run; each run is
+independent and deterministic, so the results equal those of the serial run (``jobs=1``).  Checks that refer to
+another study (``ref``) are evaluated after every study ran, in registry order.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -32,10 +42,10 @@ from typing import Any
 import numpy as np
 
 from idapbc import errata
-from idapbc._io import atomic_write_bytes, json_safe
+from idapbc._io import atomic_write_bytes, cache_dir, json_safe
 from idapbc.errors import CertificateError, IdapbcError, ModelError
-from idapbc.reproduce._metrics import Measurement, measurement
-from idapbc.reproduce._registry import PLAIN_LAW, Check, Study, law_available
+from idapbc.reproduce._metrics import Measurement, measurement, metric_unit
+from idapbc.reproduce._registry import PLAIN_LAW, Check, Overlay, Study, law_available
 
 __all__ = ["SUMMARY_VERDICTS", "VERDICTS", "StudyResult", "run_studies"]
 
@@ -57,6 +67,12 @@ class StudyResult:
     certificate: str = ""
     expectations: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    overlays: list[dict[str, Any]] = field(default_factory=list)  # printed forms and compared runs (label, verdict, ...)
+    # measured, not yet concluded (the checks are evaluated once every study ran: ``ref`` checks need the others)
+    values: dict[str, Measurement] | None = None
+    units: dict[str, str] = field(default_factory=dict)
+    expectation_checks: list[dict[str, Any]] = field(default_factory=list)
+    unproved: list[str] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form (``figure``, ``scenario``, ``verdict``, ``metrics``, ...)."""
@@ -66,11 +82,12 @@ class StudyResult:
                           "reason": self.reason, "parameters": self.parameters,
                           "metrics": self.metrics, "checks": self.checks, "expectations": self.expectations,
                           "errata": [e.id for e in _errata_of(s)], "seconds": round(self.seconds, 3),
-                          "files": {k: str(v) for k, v in self.images.items()}})
+                          "overlays": self.overlays, "files": {k: str(v) for k, v in self.images.items()}})
 
 
 def _errata_of(study: Study) -> list[errata.Erratum]:
-    ids = list(dict.fromkeys([*study.errata, *(c.erratum for c in study.checks if c.erratum)]))
+    ids = list(dict.fromkeys([*study.errata, *(c.erratum for c in study.checks if c.erratum),
+                              *(o.erratum for o in study.overlay if o.erratum)]))
     return [errata.get(i) for i in ids]
 
 
@@ -97,12 +114,14 @@ def _compare_censored(op: str, at_least: float, value: Any) -> bool | None:
     return False if at_least >= value[1] else None  # between
 
 
-def _evaluate(study: Study, values: Mapping[str, Measurement], done: Mapping[str, StudyResult]) -> list[dict[str, Any]]:
+def _evaluate(study: Study, values: Mapping[str, Measurement], done: Mapping[str, StudyResult],
+              units: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
     rows = []
     for c in study.checks:
         mv = values.get(c.metric, Measurement(None, "not measured by this kind of study"))
         x = mv.value
         row: dict[str, Any] = {"text": c.text, "thesis": _thesis_text(c), "metric": c.metric, "measured": x,
+                               "unit": (units or {}).get(c.metric, ""),
                                "source": c.source or (f"Fig. {c.ref} as measured in this run" if c.ref else "")}
         if mv.at_least is not None:
             row["measured_at_least"] = mv.at_least
@@ -206,43 +225,59 @@ def _expectation_rows(config: Mapping[str, Any], expectations: Mapping[str, Any]
     return out
 
 
+RunKey = tuple[str, tuple[str, ...]]
+
+
+def _key(study: Study, extra: Sequence[str] = ()) -> RunKey:
+    return (study.scenario, (*study.overrides(), *extra))
+
+
 class _Runs:
-    """Scenario runs shared by studies with the same scenario and overrides (7.13/7.14, 7.22/7.23)."""
+    """Scenario runs shared by studies with the same scenario and overrides (7.13/7.14, 7.22/7.23), in one process."""
 
     def __init__(self, extra: Sequence[str] = ()) -> None:
         self.extra = list(extra)  # certificate options for every study (idapbc reproduce --budget ...)
-        self.cache: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
-        self.pictures: dict[tuple[str, tuple[str, ...]], dict[str, Path]] = {}  # geometry and animation, drawn once per run
+        self.cache: dict[RunKey, tuple[Any, Any]] = {}
+        self.pictures: dict[RunKey, dict[str, Path]] = {}  # geometry and animation, drawn once per run
 
-    def get(self, study: Study) -> tuple[Any, Any]:
+    def get(self, key: RunKey) -> tuple[Any, Any]:
         from idapbc.scenarios import load_scenario
 
-        key = (study.scenario, tuple(study.overrides()))
         if key not in self.cache:
-            scenario = load_scenario(study.scenario, [*key[1], *self.extra] or None)
+            scenario = load_scenario(key[0], [*key[1], *self.extra] or None)
             self.cache[key] = (scenario, scenario.run())
         return self.cache[key]
 
 
-def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res: StudyResult,
-                    done: Mapping[str, StudyResult]) -> None:
+_SUMMARY_METRICS = ("final_error", "settling_time", "min_input", "max_input", "min_requested_input", "max_requested_input")
+
+
+def _measure_all(study: Study, scenario: Any, traj: Any) -> tuple[dict[str, Measurement], dict[str, str]]:
+    compiled = scenario.compiled if hasattr(scenario, "compiled") else None
+    values = {c.metric: measurement(c.metric, traj, scenario.config, compiled) for c in study.checks}
+    for name in _SUMMARY_METRICS:
+        values.setdefault(name, measurement(name, traj, scenario.config))
+    return values, {k: metric_unit(k, traj, scenario.model) for k in values}
+
+
+def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res: StudyResult) -> Any:
+    """Run (or reuse) the study's scenario, measure, draw; the checks are concluded later (:func:`_conclude`).
+    Returns the trajectory (for the overlays), or None when the study is not concluded by its run."""
     from idapbc.viz import animate, plot_geometry, plot_trajectory
 
-    scenario, traj = runs.get(study)
+    key = _key(study)
+    scenario, traj = runs.get(key)
     applied = traj.meta.get("law", PLAIN_LAW)
     if applied != study.law:  # never report one law's run as another's
         res.verdict = "not reproduced"
         res.reason = (f"law `{study.law}` ({study.law_ref}) is accepted by the scenario loader but this run applied "
                       f"`{applied}`" + (" (simulation.legs runs do not take [controller] law yet)"
                                         if "legs" in scenario.config.get("simulation", {}) else ""))
-        return
+        return None
     res.parameters = _parameters(scenario.config, study, getattr(scenario, "controller", None)
                                  if study.law != PLAIN_LAW else None)
     res.certificate = scenario.certificate.summary()
-    compiled = scenario.compiled if hasattr(scenario, "compiled") else None
-    values = {c.metric: measurement(c.metric, traj, scenario.config, compiled) for c in study.checks}
-    for name in ("final_error", "settling_time", "min_input", "max_input", "min_requested_input", "max_requested_input"):
-        values.setdefault(name, measurement(name, traj, scenario.config))
+    values, res.units = _measure_all(study, scenario, traj)
     res.metrics = {k: v.value for k, v in values.items()}
     res.metrics["stop_reason"] = traj.metrics.get("stop_reason")
     res.expectations = _expectation_rows(scenario.config, traj.metrics.get("expectations", {}))
@@ -253,7 +288,6 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
                                       bounds=bounds).items():
         res.images[name] = path
     if scenario.model.input_kind == "tension":
-        key = (study.scenario, tuple(study.overrides()))
         pics = runs.pictures.setdefault(key, {})
         if "geometry" not in pics:
             try:
@@ -261,10 +295,9 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
             except ModelError:
                 pass
         if animations and "animation" not in pics:
-            pics["animation"] = animate(traj, d / "animation.gif", model=scenario.model, max_frames=48, dpi=64,
-                                        title=f"Fig. {study.figure}")
+            pics["animation"] = animate(traj, d / "animation.gif", model=scenario.model, max_frames=ANIMATION_FRAMES,
+                                        dpi=80, title=f"Fig. {study.figure}")
         res.images.update(pics)
-    res.checks = _evaluate(study, values, done)
     missed = {k: e for k, e in res.expectations.items() if not e.get("ok")}
     if missed and not study.set:  # an unmodified scenario: its [expected] values apply to this run
         physics = [k for k, e in missed.items() if not str(e.get("source", "")).startswith("thesis")]
@@ -272,20 +305,66 @@ def _run_simulation(study: Study, runs: _Runs, out: Path, animations: bool, res:
             res.verdict = "failed"
             res.reason = (f"the scenario {scenario.name!r} missed its own expectations "
                           + ", ".join(f"{k} ({missed[k].get('source') or 'no source'})" for k in physics))
-            return
+            return traj
         for k, e in missed.items():  # a thesis value the run does not meet: a differing check of the study
-            res.checks.append({"text": f"the scenario's [expected] {k}", "thesis": f"{k} {_fmt(e.get('limit'))}",
-                               "metric": f"expected.{k}", "measured": e.get("value"), "source": e.get("source", ""),
-                               "ok": False, "verdict": "differs", "why": "", "erratum": None})
-    _verdict(res)
+            res.expectation_checks.append({"text": f"the scenario's [expected] {k}", "thesis": f"{k} {_fmt(e.get('limit'))}",
+                                           "metric": f"expected.{k}", "measured": e.get("value"), "unit": "",
+                                           "source": e.get("source", ""), "ok": False, "verdict": "differs", "why": "",
+                                           "erratum": None})
     cert = scenario.certificate
     if cert.status == "accepted unproved":  # run and drawn (--accept-unproved), but its design is not proved
+        res.unproved = [c.name for c in cert.unproved]
+    res.values = values
+    return traj
+
+
+ANIMATION_FRAMES = 40  # evenly spaced in time; 640 px wide (8 in at 80 dpi)
+
+
+def _conclude(res: StudyResult, done: Mapping[str, StudyResult]) -> None:
+    """Evaluate the checks of a measured study (``ref`` checks against ``done``) and give its verdict."""
+    if res.values is None:
+        return
+    res.checks = _evaluate(res.study, res.values, done, res.units) + list(res.expectation_checks)
+    _verdict(res)
+    if res.unproved is not None:
         res.verdict = "failed"
-        res.reason = (f"the design is accepted unproved (--accept-unproved): {', '.join(c.name for c in cert.unproved)} "
+        res.reason = (f"the design is accepted unproved (--accept-unproved): {', '.join(res.unproved)} "
                       f"not proved; the figures are drawn from its run" + (f"; {res.reason}" if res.reason else ""))
 
 
-def _verdict(res: StudyResult) -> None:
+def _run_printed(study: Study, ov: Overlay, runs: _Runs) -> tuple[dict[str, Any], Any]:
+    """The printed form of a study (``ov.set`` on top of the study's overrides): measured on the study's checks."""
+    row: dict[str, Any] = {"label": ov.label, "kind": ov.kind, "erratum": ov.erratum or None, "note": ov.note,
+                           "set": list(ov.set)}
+    if ov.cannot_run:
+        row.update(verdict="cannot run", reason=ov.cannot_run)
+        return row, None
+    sub = StudyResult(study=study, verdict="failed")
+    try:
+        scenario, traj = runs.get(_key(study, ov.set))
+        sub.values, sub.units = _measure_all(study, scenario, traj)
+    except (IdapbcError, ArithmeticError, ValueError, RuntimeError, OSError) as exc:
+        row.update(verdict="failed", reason=f"{type(exc).__name__}: {exc}")
+        return row, None
+    row.update(values=sub.values, units=sub.units, stop_reason=traj.metrics.get("stop_reason"),
+               t_end=float(traj.t[-1]))
+    return row, traj
+
+
+def _conclude_overlay(study: Study, row: dict[str, Any], done: Mapping[str, StudyResult]) -> None:
+    values = row.pop("values", None)
+    units = row.pop("units", {})
+    if values is None:
+        return
+    sub = StudyResult(study=study, verdict="failed", values=values, units=units)
+    sub.checks = _evaluate(study, values, done, units)
+    _verdict(sub, printed=True)
+    row.update(verdict=sub.verdict, reason=sub.reason, checks=sub.checks,
+               metrics={k: v.value for k, v in values.items()})
+
+
+def _verdict(res: StudyResult, *, printed: bool = False) -> None:
     """``differs`` if a check fails, else ``inconclusive`` if one was not measured or none was evaluated, else
     ``reproduced``; the reason names the failing and the unmeasured checks (and a modified law)."""
     bad = [r for r in res.checks if r["ok"] is False]
@@ -303,7 +382,7 @@ def _verdict(res: StudyResult) -> None:
     else:
         res.verdict = "reproduced"
     parts.extend(f"not measured: {r['text']} ({r.get('unmeasured', r['verdict'])})" for r in open_)
-    if res.study.modified and res.verdict in ("reproduced", "differs", "inconclusive"):
+    if res.study.modified and not printed and res.verdict in ("reproduced", "differs", "inconclusive"):
         parts.append(f"run with a modified law/design: {res.study.modified}")
     res.reason = "; ".join(parts)
 
@@ -343,11 +422,11 @@ def _run_workspace(study: Study, out: Path, res: StudyResult) -> None:
               "theta_abs_near_anchor": Measurement(float(np.max(near)) if near.size else None, none + " next to the anchors"),
               "feasible_points": Measurement(float(ok.sum()))}
     res.metrics = {k: v.value for k, v in values.items()}
+    res.units = {k: metric_unit(k) for k in values}
     path = out / study.anchor / "manifold.png"
     plot_equilibrium_manifold(wm, path, title=f"Fig. {study.figure}: theta* on the manifold (3.14), a = {model.params['a']:g}, b = {b:g}")
     res.images["manifold"] = path
-    res.checks = _evaluate(study, values, {})
-    _verdict(res)
+    res.values = values
 
 
 def _run_schematic(study: Study, out: Path, res: StudyResult) -> None:
@@ -364,64 +443,214 @@ def _run_schematic(study: Study, out: Path, res: StudyResult) -> None:
     res.reason = "a drawing of the model (no numeric claim to check)"
 
 
+def _run_one(study: Study, runs: _Runs, out: Path, animations: bool) -> tuple[StudyResult, Any, dict[str, Any]]:
+    """One study in this process: its result, its trajectory (or None) and those of its printed forms."""
+    start = time.perf_counter()
+    res = StudyResult(study=study, verdict="failed")
+    law_ok, why = law_available(study.law)
+    traj = None
+    printed: dict[str, Any] = {}
+    try:
+        if study.missing:
+            res.verdict = "not reproduced"
+            res.reason = f"not built yet: {study.missing}" + (
+                "" if law_ok else f"; law `{study.law}` ({study.law_ref}) not built yet")
+        elif not law_ok:
+            res.verdict = "not reproduced"
+            res.reason = f"law `{study.law}` ({study.law_ref}) not built yet (the scenario loader: {why})"
+        elif study.kind == "workspace":
+            _run_workspace(study, out, res)
+        elif study.kind == "schematic":
+            _run_schematic(study, out, res)
+        else:
+            traj = _run_simulation(study, runs, out, animations, res)
+            for ov in study.overlay:
+                if ov.kind == "printed":
+                    row, ptraj = _run_printed(study, ov, runs)
+                    res.overlays.append(row)
+                    if ptraj is not None:
+                        printed[ov.label] = ptraj
+                else:
+                    res.overlays.append({"label": ov.label, "kind": ov.kind, "figure": ov.figure,
+                                         "erratum": ov.erratum or None, "note": ov.note})
+    except CertificateError as exc:  # the law is built, its design is not certified: a failure, never "not reproduced"
+        res.verdict = "failed"
+        res.reason = f"the design is not certified: {exc}"
+        res.values = None
+    except (IdapbcError, ArithmeticError, ValueError, RuntimeError, OSError) as exc:
+        res.values = None
+        if study.law != PLAIN_LAW and isinstance(exc, IdapbcError) and (study.law in str(exc) or "controller" in str(exc)):
+            # the loader knows the law's name but not (yet) this use of it: not built for this study
+            res.verdict = "not reproduced"
+            res.reason = f"law `{study.law}` ({study.law_ref}) not usable here yet: {exc}"
+        else:
+            res.verdict = "failed"
+            res.reason = f"{type(exc).__name__}: {exc}"
+            res.metrics.setdefault("traceback", traceback.format_exc(limit=6))
+    res.seconds = time.perf_counter() - start
+    return res, traj, printed
+
+
+def _job(studies: Sequence[Study], out: Path, animations: bool, extra: Sequence[str],
+         keep: frozenset[str] = frozenset()) -> list[tuple[StudyResult, Any, dict[str, Any]]]:
+    """The studies that share a run, in one process (a worker's unit of work); the trajectories of the figures in
+    ``keep`` (drawn in an overlay) are returned with their results."""
+    runs = _Runs(extra)
+    out_ = []
+    for s in studies:
+        res, traj, printed = _run_one(s, runs, out, animations)
+        out_.append((res, traj if s.figure in keep else None, printed))
+    return out_
+
+
+def _jobs_of(studies: Sequence[Study]) -> list[list[Study]]:
+    """Studies grouped by the run they share (scenario and overrides), first-seen order."""
+    groups: dict[Any, list[Study]] = {}
+    for s in studies:
+        k = _key(s) if s.kind == "simulation" and s.scenario and not s.missing else ("study", s.figure)
+        groups.setdefault(k, []).append(s)
+    return list(groups.values())
+
+
+_TIMINGS = "reproduce-seconds.json"  # the last run's seconds per figure: longest jobs first (never changes a result)
+
+
+def _timings() -> dict[str, float]:
+    try:
+        return {str(k): float(v) for k, v in json.loads((cache_dir() / _TIMINGS).read_text()).items()}
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _save_timings(results: Sequence[StudyResult]) -> None:
+    known = _timings()
+    known.update({r.study.figure: round(r.seconds, 3) for r in results})
+    try:
+        text = json.dumps(known, indent=1, sort_keys=True).encode()
+        atomic_write_bytes(cache_dir() / _TIMINGS, lambda fh: fh.write(text))
+    except OSError:
+        pass  # a read-only cache: the next run schedules in registry order
+
+
+def _cost_hint(study: Study) -> float:
+    """A rough cost of a study without a recorded time (scheduling only: the longest first): a multi-leg cable-robot
+    run (geometry, animation) costs most, a long horizon more than a short one."""
+    if study.kind != "simulation" or study.missing or not study.scenario:
+        return 10.0 if study.kind == "workspace" else 1.0
+    import tomllib
+    from importlib import resources
+
+    try:
+        raw = tomllib.loads((resources.files("idapbc.scenarios") / "data" / f"{study.scenario}.toml").read_text())
+    except (OSError, ValueError):
+        return 5.0
+    sim = raw.get("simulation", {})
+    legs = sim.get("legs") or []
+    horizon = sum(float(leg.get("t_final", 0.0)) for leg in legs) if legs else float(sim.get("t_final", 10.0))
+    return 5.0 + 10.0 * len(legs) + horizon / 100.0
+
+
+def default_jobs() -> int:
+    """Worker processes of :func:`run_studies` by default: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _overlay_pictures(res: StudyResult, trajs: Mapping[str, Any], printed: Mapping[str, Any], out: Path) -> None:
+    """Draw the study's run and its overlays (printed forms, compared runs) in the same axes."""
+    from idapbc.viz import plot_comparison
+
+    main = trajs.get(res.study.figure)
+    if main is None or not res.overlays:
+        return
+    groups = (("printed", "printed", "as run (corrected / modified)"), ("compared", "compared", f"Fig. {res.study.figure}"))
+    for kind, tag, main_label in groups:
+        rows = [o for o in res.overlays if o["kind"] == kind]
+        runs, labels = [main], [f"{main_label}: {res.study.law}"]
+        for o in rows:
+            tr = printed.get(o["label"]) if kind == "printed" else trajs.get(o.get("figure") or "")
+            if tr is not None:
+                runs.append(tr)
+                labels.append(("printed: " if kind == "printed" else "") + o["label"])
+        if len(runs) < 2:
+            continue
+        title = f"Fig. {res.study.figure}: " + ("printed vs as run" if kind == "printed" else " vs ".join(labels))
+        for name, path in plot_comparison(runs, labels, out / res.study.anchor / f"overlay-{tag}", title=title).items():
+            res.images[f"{kind} overlay: {name}"] = path
+
+
+def _progress_line(k: int, n: int, res: StudyResult, stream: Any) -> None:
+    state = "measured" if res.values is not None else res.verdict  # measured: concluded once every study ran (refs)
+    print(f"reproduce [{k:2d}/{n}] Fig. {res.study.figure:5s} {state:15s} {res.seconds:6.2f} s", file=stream, flush=True)
+
+
 def run_studies(studies: Sequence[Study], out: str | Path, *, animations: bool = True, progress: bool = True,
-                on_result: Callable[[StudyResult], None] | None = None, overrides: Sequence[str] = ()) -> list[StudyResult]:
-    """Run ``studies`` in order; each study's failure is recorded and the others still run.
+                on_result: Callable[[StudyResult], None] | None = None, overrides: Sequence[str] = (),
+                jobs: int | None = None) -> list[StudyResult]:
+    """Run ``studies``; each study's failure is recorded and the others still run.  Results in registry order.
 
     Parameters
     ----------
     studies : from :func:`idapbc.reproduce.select_studies`
     out : directory for the figures (``fig-7-N/*.png``, ``animation.gif``)
     animations : write (and embed) an animation for cable-robot studies
-    progress : show a progress bar (tqdm, on stderr)
-    on_result : called after each study
+    progress : print a progress line per study as it finishes (on stderr)
+    on_result : called after each study (in registry order, once all ran)
     overrides : ``certificate.*`` entries (e.g. ``certificate.budget=...``) for every study's scenario
+    jobs : worker processes (default :func:`default_jobs`); ``1`` runs in this process.  The results do not depend
+        on it (each run is independent; ``ref`` checks are evaluated at the end).
     """
-    from tqdm import tqdm
-
     out = Path(out)
-    runs = _Runs(overrides)
+    studies = list(studies)
+    groups = _jobs_of(studies)
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    stream = sys.stderr
+    n = len(studies)
+    finished: dict[str, tuple[StudyResult, Any, dict[str, Any]]] = {}
+    keep = frozenset({s.figure for s in studies if s.overlay} | {o.figure for s in studies for o in s.overlay if o.figure})
+
+    def collect(batch: list[tuple[StudyResult, Any, dict[str, Any]]]) -> None:
+        for item in batch:
+            finished[item[0].study.figure] = item
+            if progress:
+                _progress_line(len(finished), n, item[0], stream)
+
+    if jobs == 1 or len(groups) == 1:
+        for g in groups:
+            collect(_job(g, out, animations, overrides, keep))
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        import idapbc.scenarios
+        import idapbc.viz  # noqa: F401 - imported once here, before the workers fork (not once per worker)
+
+        known = _timings()
+        order = sorted(groups, key=lambda g: -sum(known.get(s.figure) or _cost_hint(s) for s in g))  # longest first
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(jobs, len(groups)), mp_context=ctx) as pool:
+            futures = [pool.submit(_job, g, out, animations, list(overrides), keep) for g in order]
+            for fut in as_completed(futures):
+                collect(fut.result())
     done: dict[str, StudyResult] = {}
     results = []
-    bar = tqdm(list(studies), desc="reproduce", unit="study", disable=not progress, leave=False)
-    for study in bar:
-        bar.set_postfix_str(f"Fig. {study.figure}")
-        start = time.perf_counter()
-        res = StudyResult(study=study, verdict="failed")
-        law_ok, why = law_available(study.law)
-        try:
-            if study.missing:
-                res.verdict = "not reproduced"
-                res.reason = f"not built yet: {study.missing}" + (
-                    "" if law_ok else f"; law `{study.law}` ({study.law_ref}) not built yet")
-            elif not law_ok:
-                res.verdict = "not reproduced"
-                res.reason = f"law `{study.law}` ({study.law_ref}) not built yet (the scenario loader: {why})"
-            elif study.kind == "workspace":
-                _run_workspace(study, out, res)
-            elif study.kind == "schematic":
-                _run_schematic(study, out, res)
-            else:
-                _run_simulation(study, runs, out, animations, res, done)
-        except CertificateError as exc:  # the law is built, its design is not certified: a failure, never "not reproduced"
-            res.verdict = "failed"
-            res.reason = f"the design is not certified: {exc}"
-        except (IdapbcError, ArithmeticError, ValueError, RuntimeError, OSError) as exc:
-            if study.law != PLAIN_LAW and isinstance(exc, IdapbcError) and (study.law in str(exc) or "controller" in str(exc)):
-                # the loader knows the law's name but not (yet) this use of it: not built for this study
-                res.verdict = "not reproduced"
-                res.reason = f"law `{study.law}` ({study.law_ref}) not usable here yet: {exc}"
-            else:
-                res.verdict = "failed"
-                res.reason = f"{type(exc).__name__}: {exc}"
-                res.metrics.setdefault("traceback", traceback.format_exc(limit=6))
-        res.seconds = time.perf_counter() - start
-        done[study.figure] = res
+    for s in studies:  # registry order: a ref check names an earlier study
+        res, _, _ = finished[s.figure]
+        _conclude(res, done)
+        for row in res.overlays:
+            _conclude_overlay(s, row, done)
+        done[s.figure] = res
         results.append(res)
+    trajs = {f: item[1] for f, item in finished.items() if item[1] is not None}
+    for res in results:
+        start = time.perf_counter()
+        _overlay_pictures(res, trajs, finished[res.study.figure][2], out)
+        res.seconds += time.perf_counter() - start
         if on_result is not None:
             on_result(res)
-    bar.close()
+    _save_timings(results)
     text = json.dumps([r.to_dict() for r in results], indent=2).encode()
     atomic_write_bytes(out / "report.json", lambda fh: fh.write(text))
     return results
-

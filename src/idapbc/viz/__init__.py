@@ -11,6 +11,7 @@ from idapbc.viz._plots import (
     resolve_model,
     save_figure,
     target_segments,
+    trajectory_units,
     trajectory_velocities,
 )
 from idapbc.viz._roa import plot_roa
@@ -19,4 +20,4 @@ from idapbc.viz._workspace import plot_equilibrium_manifold, plot_workspace
 
 __all__ = ["PANELS", "Mechanism", "SignalUnits", "animate", "hd_behaviour", "mechanism_for", "plot_comparison", "plot_equilibrium_manifold",
            "plot_geometry", "plot_overview", "plot_roa", "plot_trajectory", "plot_workspace", "quantity_label", "resolve_model", "save_figure",
-           "signal_units", "target_segments", "trajectory_velocities"]
+           "signal_units", "target_segments", "trajectory_units", "trajectory_velocities"]

@@ -6,6 +6,10 @@ Pillow, within a frame budget (default 60 frames) so that a long run stays fast.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import io
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from PIL import Image
 
-from idapbc._io import atomic_write_bytes
+from idapbc._io import atomic_write_bytes, cache_dir
 from idapbc.viz._mechanism import Mechanism, mechanism_for
 from idapbc.viz._plots import _bounds, plt, resolve_model, save_figure, target_segments
 
@@ -34,7 +38,7 @@ def _axes(mech: Mechanism, fig: Any) -> Any:
         ax = fig.add_subplot(111)
         ax.set_xlabel(mech.axis_names[0])
         ax.set_ylabel(mech.axis_names[1])
-        ax.set_aspect("equal", adjustable="box")
+        ax.set_aspect("equal", adjustable="datalim")  # the axes fill their space: no empty bands
         ax.grid(True, alpha=0.3)
     return ax
 
@@ -53,9 +57,9 @@ def _limits(ax: Any, mech: Mechanism, ext: np.ndarray) -> None:
         ax.set_xlim(c[0] - r, c[0] + r)
         ax.set_ylim(c[1] - r, c[1] + r)
         ax.set_zlim(c[2] - r, c[2] + r)
-    else:
-        ax.set_xlim(*ext[0])
-        ax.set_ylim(*ext[1])
+    else:  # auto=None: the equal aspect may widen one range (adjustable="datalim") without a warning
+        ax.set_xlim(*ext[0], auto=None)
+        ax.set_ylim(*ext[1], auto=None)
 
 
 def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
@@ -68,28 +72,90 @@ def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
     return edges
 
 
+WORKSPACE_RESOLUTION = 31  # grid points per axis of the shaded static workspace (a picture: 31 x 31 is smooth enough)
+
+
+def _snap(lo: float, hi: float) -> tuple[float, float]:
+    """``[lo, hi]`` widened to multiples of a round step (a quarter of a power of ten below the span), so that
+    pictures of nearby runs of one robot share their workspace grid (computed once per process)."""
+    span = max(hi - lo, 1e-9)
+    step = 10.0 ** math.floor(math.log10(span)) / 4
+    return math.floor(lo / step) * step, math.ceil(hi / step) * step
+
+
+_WORKSPACES: dict[Any, tuple[Any, np.ndarray]] = {}
+
+
+def _static_workspace(model: Any, names: Sequence[str], ranges: Sequence[tuple[float, float]], lo: Sequence[float],
+                      hi: Sequence[float]) -> tuple[Any, np.ndarray]:
+    """``(grid, feasible)`` of the static workspace (``statics(model).workspace``) for the picture, cached in this
+    process and on disk (``cache_dir()/workspace``, keyed by the model's name, parameters and G, the statics code,
+    the grid and the bounds: the same picture is never solved twice)."""
+    from idapbc.model import statics
+
+    params = tuple(sorted((str(k), repr(v)) for k, v in (getattr(model, "params", None) or {}).items()))
+    key = (model.name, params, tuple(names), tuple(ranges), tuple(lo), tuple(hi), WORKSPACE_RESOLUTION)
+    if key in _WORKSPACES:
+        return _WORKSPACES[key]
+    path = None
+    try:
+        source = Path(inspect.getfile(statics)).read_bytes()  # the statics code is part of the cache key
+        digest = hashlib.sha256(repr((key, str(getattr(model, "G", "")), source)).encode())
+        path = cache_dir() / "workspace" / f"{digest.hexdigest()[:32]}.npz"
+        with np.load(path) as data:
+            found = ((data["g0"], data["g1"]), data["feasible"])
+    except (OSError, ValueError, KeyError, AttributeError, TypeError):
+        found = None
+    if found is None:
+        wm = statics(model).workspace(list(names), ranges=list(ranges), resolution=WORKSPACE_RESOLUTION,
+                                      lower=list(lo), upper=list(hi))
+        found = ((np.asarray(wm.grid[0]), np.asarray(wm.grid[1])), np.asarray(wm.feasible, dtype=bool))
+        if path is not None:
+            try:
+                buf = io.BytesIO()
+                np.savez(buf, g0=found[0][0], g1=found[0][1], feasible=found[1])
+                atomic_write_bytes(path, lambda fh: fh.write(buf.getvalue()))
+            except OSError:
+                pass  # a read-only cache: solved again next time
+    if len(_WORKSPACES) > 16:
+        _WORKSPACES.clear()
+    _WORKSPACES[key] = found
+    return found
+
+
 def _workspace(ax: Any, model: Any, mech: Mechanism, bounds: tuple[Any, Any], ext: np.ndarray) -> str:
     """Shade the static workspace (planar cable robots) or outline the model's domain box (spatial); say which."""
     if mech.anchors is None:
         return ""
     names = list(model.coordinate_names)
     if mech.dim == 2:
-        from idapbc.model import statics
-
         lo = [0.0 if v is None else v for v in bounds[0]]
         hi = [np.inf if v is None else v for v in bounds[1]]
         try:
-            wm = statics(model).workspace(names[:2], ranges=[tuple(ext[0]), tuple(ext[1])], resolution=41, lower=lo, upper=hi)
+            (g0, g1), feasible = _static_workspace(model, names[:2], [_snap(*ext[0]), _snap(*ext[1])], lo, hi)
         except Exception as exc:  # noqa: BLE001 - the picture stays useful without the workspace
             return f"static workspace not computed ({exc})"
-        g0, g1 = wm.grid
-        ax.contourf(g0, g1, wm.feasible.T.astype(float), levels=[0.5, 1.5], colors=["tab:green"], alpha=0.18)
+        ax.contourf(g0, g1, feasible.T.astype(float), levels=[0.5, 1.5], colors=["tab:green"], alpha=0.18)
         ax.plot([], [], color="tab:green", alpha=0.4, lw=8, label="static workspace (tensions in bounds)")
         return "green: static workspace, equilibria with tensions in the bounds"
     dom = np.array(model.domain[:3], dtype=float)[list(mech.perm or (0, 1, 2))]
     for k, e in enumerate(_box_edges(dom[:, 0], dom[:, 1])):
         ax.plot(e[:, 0], e[:, 1], e[:, 2], color="tab:green", ls="--", lw=0.8, label="workspace box (model domain)" if k == 0 else None)
     return "green box: the model's workspace domain"
+
+
+def _geometry_size(mech: Mechanism, ext: np.ndarray) -> tuple[float, float]:
+    """Figure size: a 3-D view is about square; a 2-D one (equal aspect) follows the extent's aspect ratio, so the
+    axes fill the figure (no empty bands), plus the legend's column."""
+    if mech.dim == 3:
+        return (9.0, 6.4)
+    dx, dy = float(ext[0][1] - ext[0][0]), float(ext[1][1] - ext[1][0])
+    aspect = dx / dy if dy > 0 else 1.0
+    height = 5.2
+    width = min(max(height * aspect, 3.6), 8.5)
+    if width == 8.5:  # a wide extent: lower the figure instead
+        height = max(8.5 / max(aspect, 1e-9), 2.8)
+    return (width + 3.0, height + 0.9)
 
 
 def plot_geometry(model: Any, traj: Trajectory | None = None, path: str | os.PathLike[str] | None = None, *,
@@ -120,7 +186,7 @@ def plot_geometry(model: Any, traj: Trajectory | None = None, path: str | os.Pat
     q0 = np.asarray(q0 if q0 is not None else (targets[0] if targets else np.zeros(model.n)), dtype=float)
     shown = [q0] + [t for t in targets if np.all(np.isfinite(t))]
     ext = mech.extent(np.vstack(shown + ([traj.q] if traj is not None else [])) if traj is not None else np.vstack(shown))
-    fig = plt.figure(figsize=(8.0, 5.6), layout="constrained")
+    fig = plt.figure(figsize=_geometry_size(mech, ext), layout="constrained")
     ax = _axes(mech, fig)
     note = _workspace(ax, model, mech, bounds, ext)
     for name, pts, style in mech.fixed:
@@ -140,14 +206,19 @@ def plot_geometry(model: Any, traj: Trajectory | None = None, path: str | os.Pat
     _limits(ax, mech, ext)
     name = title or (traj.meta.get("scenario") if traj is not None else None) or model.name
     fig.suptitle(f"{name}: geometry" + (f"\n{note}" if note else "") + (f"\n{mech.note}" if mech.note else ""), fontsize=10)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    handles, labels = ax.get_legend_handles_labels()
+    # a figure legend outside the axes: the constrained layout makes room for it (an axes legend of a 3-D plot is
+    # clipped by the canvas)
+    fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
+    if mech.dim == 3:
+        ax.set_box_aspect(None, zoom=0.92)
     if path is None:
         return fig
     return save_figure(fig, path)
 
 
 def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None, max_frames: int = 60, fps: float = 15.0,
-            dpi: int = 72, title: str | None = None) -> Path:
+            dpi: int = 80, title: str | None = None) -> Path:
     """Write an animated GIF of ``traj`` drawn as its mechanism (cable robot or benchmark system).
 
     Parameters
@@ -157,7 +228,7 @@ def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None
     model : MechanicalModel, optional (default: the catalog model the trajectory names)
     max_frames : frame budget; frames are evenly spaced in time (the GIF plays in ``frames / fps`` seconds)
     fps : frames per second of the GIF
-    dpi : resolution of the frames
+    dpi : resolution of the frames (the frame is 8 x 6.4 in: 640 x 512 pixels at the default 80)
     title : str, optional (default: the scenario's name)
     """
     if max_frames < 2:
@@ -170,9 +241,9 @@ def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None
     times = np.linspace(t[0], t[-1], min(max_frames, len(t)))
     qs = np.stack([np.interp(times, t, traj.q[:, i]) for i in range(traj.q.shape[1])], axis=1)
     ext = mech.extent(np.vstack([traj.q[:: max(1, len(t) // 200)], traj.q[-1:]]))
-    fig = plt.figure(figsize=(5.0, 4.0), dpi=dpi)
+    fig = plt.figure(figsize=(8.0, 6.4), dpi=dpi)
     ax = _axes(mech, fig)
-    fig.subplots_adjust(left=0.14, right=0.96, bottom=0.12, top=0.9)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.91)
     for _, pts, style in mech.fixed:
         _plot(ax, pts, style)
     segs = target_segments(traj)
@@ -186,7 +257,13 @@ def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None
     (trace,) = ax.plot(*([ref[:1, k] for k in range(mech.dim)]), color="0.4", lw=0.8)
     _limits(ax, mech, ext)
     name = title or traj.meta.get("scenario") or model.name
-    stamp = fig.suptitle("", fontsize=9)
+    stamp = fig.suptitle("", fontsize=13)
+    # blitting: the axes, anchors and targets are drawn once; each frame restores them and draws the moving parts
+    moving = [*lines.values(), trace, stamp]
+    for a in moving:
+        a.set_animated(True)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     frames: list[Image.Image] = []
     for k, (tk, q) in enumerate(zip(times, qs, strict=True)):
         for lname, pts, _ in mech.draw(q):
@@ -200,7 +277,9 @@ def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None
         else:
             trace.set_data(ref[: k + 1, 0], ref[: k + 1, 1])
         stamp.set_text(f"{name}   t = {tk:6.2f} s   (faded: target)")
-        fig.canvas.draw()
+        fig.canvas.restore_region(background)
+        for a in moving:
+            fig.draw_artist(a)
         rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
         frames.append(Image.fromarray(rgb).convert("P", palette=Image.Palette.ADAPTIVE, colors=48))
     plt.close(fig)
