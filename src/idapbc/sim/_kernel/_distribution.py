@@ -1,22 +1,19 @@
 """The tension distribution of redundantly actuated robots (m > n inputs) as the kernel's function value ``dist``,
-which the generated right-hand sides call: :func:`idapbc.model._distribution.distribute` (the one
-implementation) compiled by numba, and the entries of ``w`` it touches (which the lane code copies)."""
+which the generated right-hand sides call: :func:`idapbc.model.distribute` (the one implementation) compiled by
+numba, and the entries of ``w`` it touches (which the lane code copies).  The work vector's margin entry of the
+model's algorithm and of the generated code's layout (``idapbc.numeric.W_MARGIN``) are the same entry:
+``tests/test_distribution_agree.py`` checks it."""
 
 from __future__ import annotations
 
 import types
 
-from idapbc.model import _distribution as _model
-from idapbc.model._distribution import distribute_footprint
-from idapbc.numeric import W_MARGIN
+from idapbc.model import distribute as _model_distribute
+from idapbc.model import distribute_footprint
 from idapbc.sim._kernel._registry import _LEAF, _jit
 from idapbc.sim._kernel._types import DIST_SIG
 
 __all__ = ["distribute", "distribute_footprint"]
-
-if _model.W_MARGIN != W_MARGIN:  # pragma: no cover - the generated code's layout and the model's must agree
-    raise ImportError(f"idapbc.model._distribution.W_MARGIN is {_model.W_MARGIN}, the work vector's margin entry "
-                      f"is {W_MARGIN} (idapbc.numeric.W_MARGIN): make them equal")
 
 
 def _here(fn: types.FunctionType) -> types.FunctionType:
@@ -29,4 +26,4 @@ def _here(fn: types.FunctionType) -> types.FunctionType:
     return copy
 
 
-distribute = _jit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)(_here(_model.distribute))
+distribute = _jit(DIST_SIG, cache=True, error_model="numpy", **_LEAF)(_here(_model_distribute))
