@@ -34,10 +34,21 @@ import numpy as np
 import sympy as sp
 
 from idapbc.bounds._invariant import InvariantRegion
+from idapbc.bounds._solve import SolvedLaw, SolvedQuantity
 from idapbc.bounds._theorem2 import _numeric, _up
 from idapbc.design import Design
-from idapbc.expr import Budget, Enclosure, Progress, ScalarQuantity, UnsupportedExpression, maximize, minimize
-from idapbc.model import distribute_tensions, reference_tensions
+from idapbc.expr import (
+    Budget,
+    Enclosure,
+    Progress,
+    ScalarQuantity,
+    TaylorProgram,
+    UnsupportedExpression,
+    cse_program,
+    maximize,
+    minimize,
+)
+from idapbc.model import KINDS, distribute_tensions, reference_tensions, rotation_matrix
 
 __all__ = ["InputEnclosure", "enclose_inputs", "law_expressions", "sample_inputs"]
 
@@ -46,18 +57,54 @@ def _down(x: float) -> float:
     return -_up(-x)
 
 
-def law_expressions(design: Design, Kv: Any = None) -> tuple[list[sp.Expr], str]:
+def structured_G(design: Design) -> sp.Matrix:
+    """The input matrix with model parameters substituted, for a cable robot in its geometric form.
+
+    The builder stores ``l_i = sqrt(expanded |P - A_i + R B_i|^2)`` and ``G = -(dl/dq)^T`` expanded; its natural
+    interval extension loses the sum-of-squares structure (``x^2 - 2 a x cos(theta) + ...`` is far wider than
+    ``(x - a cos(theta))^2``).  Here ``c_i = P - A_i + R(angles) B_i`` and column ``i`` of ``G`` is
+    ``-(dc_i/dq)^T c_i / sqrt(c_i^T c_i)``: the same function (``R^T R = I``), checked at points of the workspace
+    (a model whose ``G`` is not its geometry's keeps its own).  Other models: ``G`` as stored.
+    """
+    model = design.model
+    _, num = _numeric(design)
+    G0 = num(model.G)
+    geo = getattr(model, "geometry", None) or {}
+    if not {"kind", "anchors", "attachments"} <= set(geo) or geo["kind"] not in KINDS:
+        return G0
+    dim, names = KINDS[geo["kind"]]
+    q = list(model.coordinates)
+    if [s.name for s in q] != list(names) or len(geo["anchors"]) != model.m:
+        return G0
+    P, Rm = sp.Matrix(q[:dim]), rotation_matrix(geo["kind"], q[dim:])
+    cols = []
+    for A, B in zip(geo["anchors"], geo["attachments"], strict=True):
+        c = P - num(sp.Matrix([sp.sympify(a) for a in A])) + Rm * num(sp.Matrix([sp.sympify(b) for b in B]))
+        cols.append(-(c.jacobian(q).T * c) / sp.sqrt((c.T * c)[0, 0]))
+    G = sp.Matrix.hstack(*cols)
+    box = np.asarray(model.domain if model.domain is not None else [(-1.0, 1.0)] * model.n, dtype=float)
+    f0, f1 = sp.lambdify(q, G0, "numpy"), sp.lambdify(q, G, "numpy")
+    for x in np.random.default_rng(0).uniform(box[:, 0], box[:, 1], (8, model.n)):
+        a, b = np.asarray(f0(*x), dtype=float), np.asarray(f1(*x), dtype=float)
+        if not np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.max(np.abs(a))))):
+            return G0
+    return G
+
+
+def law_expressions(design: Design, Kv: Any = None, *, parts: bool = False) -> tuple[list[Any], str]:
     """The IDA-PBC law as SymPy expressions of ``(q, p)`` (module docstring), model parameters substituted.
 
     Returns ``(exprs, kind)``: ``kind = "u"`` (``m`` inputs, ``m <= n``) or ``"force"`` (the ``n`` entries of the
-    generalized force ``f`` that the tension distribution turns into ``m > n`` tensions).
+    generalized force ``f`` that the tension distribution turns into ``m > n`` tensions).  ``G`` is
+    :func:`structured_G` (cable robots in their geometric form).  ``parts`` (``m <= n``): ``[G, r, damp]`` with
+    ``u = (G^T G)^-1 G^T r - damp`` instead (kind ``"parts"``).
     """
     model = design.model
     n, m = model.n, model.m
     _, num = _numeric(design)
     q, p = list(model.coordinates), sp.Matrix(model.momenta)
     Mi, Md, Mdi = num(model.M_inv), num(design.Md), num(design.Md_inv)
-    G, R, J2 = num(model.G), num(model.R), num(design.J2)
+    G, R, J2 = structured_G(design), num(model.R), num(design.J2)
     Kv = np.asarray(design.Kv if Kv is None else Kv, dtype=float)
     if Kv.ndim == 0:
         Kv = float(Kv) * np.eye(m)
@@ -79,6 +126,8 @@ def law_expressions(design: Design, Kv: Any = None) -> tuple[list[sp.Expr], str]
         return list(r - G * damp), "force"
     GtG = G.T * G
     inv = GtG.inv() if not (GtG.free_symbols & set(q)) else GtG.adjugate() / GtG.det()
+    if parts:
+        return [G, r, damp], "parts"
     return list(inv * G.T * r - damp), "u"
 
 
@@ -147,9 +196,28 @@ def _bounds_vec(x: Any, m: int, fill: float) -> np.ndarray:
     return np.broadcast_to(np.asarray(x, dtype=float), (m,)).copy()
 
 
+TAYLOR_WIDTH = 0.25
+"""Boxes whose widest side is at most this fraction of the set's box get the mean-value form as well (wider ones:
+the natural extension alone, which is as tight there and ``d + 1`` times cheaper)."""
+
+
+def _quantity(expr: sp.Expr, symbols: tuple[sp.Symbol, ...], label: str, box: Any, mean_value: bool) -> ScalarQuantity:
+    """The law's quantity: one symengine-CSE'd program, intersected with its mean-value form on small boxes
+    (forward-mode interval derivatives, :class:`~idapbc.expr.TaylorProgram`)."""
+    prog = cse_program([expr], symbols)
+    widths = np.array([b - a for a, b in box], dtype=float)
+    return ScalarQuantity(expr, symbols, label, program=TaylorProgram(prog, None if mean_value else TAYLOR_WIDTH, widths))
+
+
+def _solved(law: SolvedLaw, index: int, h: sp.Expr, whole: sp.Expr, symbols: tuple[sp.Symbol, ...], label: str,
+            box: Any) -> SolvedQuantity:
+    widths = np.array([b - a for a, b in box], dtype=float)
+    return SolvedQuantity(law, index, h, cse_program([whole], symbols), label, widths, TAYLOR_WIDTH)
+
+
 def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, lower: Any = None, upper: Any = None,
                    margin: float = 1.0, budget: Budget | None = None, mean_value: bool = True,
-                   progress: Progress | None = None) -> InputEnclosure:
+                   progress: Progress | None = None, structured: bool = True) -> InputEnclosure:
     """Guaranteed range of each input of the IDA-PBC law over ``region.state_region`` (module docstring).
 
     ``lower``/``upper``/``margin`` are the tension distribution's (only used when ``m > n``; default: tensions
@@ -174,7 +242,7 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
     K_of_q = sp.Float(region.level, 17) - (Vd - sp.Float(float(sp.N(Vd.xreplace(star), 30)), 17))
     linear = not (num_(design.J2).free_symbols & set(p)) and design.Md_equals_M
 
-    def enclose(expr: sp.Expr, label: str) -> tuple[float, float]:
+    def enclose(expr: sp.Expr, label: str, index: int | None = None) -> tuple[float, float]:
         nonlocal spent
         expr = sp.sympify(expr)
         if not (expr.free_symbols & set(sym)):
@@ -189,12 +257,19 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
                     raise UnsupportedExpression(f"{label} is not affine in p")
                 u0 = expr.xreplace({s: 0 for s in p})
                 spread = sp.sqrt(2 * K_of_q * (a.T * Md * a)[0, 0])
-                q_hi = ScalarQuantity(u0 + spread, q, label, mean_value)
-                q_lo = ScalarQuantity(u0 - spread, q, label, mean_value)
+                if solved is not None and index is not None:
+                    q_hi = _solved(solved[0], index, spread, u0 + spread, q, label, region.q_box)
+                    q_lo = _solved(solved[0], index, -spread, u0 - spread, q, label, region.q_box)
+                else:
+                    q_hi = _quantity(u0 + spread, q, label, region.q_box, mean_value)
+                    q_lo = _quantity(u0 - spread, q, label, region.q_box, mean_value)
                 hi = maximize(q_hi, region.region, budget, progress=progress)
                 lo = minimize(q_lo, region.region, budget, progress=progress)
+            elif solved is not None and index is not None:
+                quantity = _solved(solved[1], index, -solved[2][index], expr, sym, label, region.q_box + region.p_box)
             else:
-                quantity = ScalarQuantity(expr, sym, label, mean_value)
+                quantity = _quantity(expr, sym, label, region.q_box + region.p_box, mean_value)
+            if not linear:
                 hi = maximize(quantity, region.state_region, budget, progress=progress)
                 lo = minimize(quantity, region.state_region, budget, progress=progress)
         except UnsupportedExpression as exc:
@@ -204,14 +279,25 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
         spent += hi.evaluations + lo.evaluations
         return lo.bound, hi.bound
 
+    solved = None
+    if kind == "u" and structured:
+        # u = G^+ r - damp through its structure (idapbc.bounds._solve): G^+ r by Krawczyk on each box
+        (G, r, damp), _ = law_expressions(design, Kv, parts=True)
+        r0 = r.xreplace({s: 0 for s in p})
+        wq = np.array([b - a for a, b in region.q_box])
+        wx = np.array([b - a for a, b in region.q_box + region.p_box])
+        solved = (SolvedLaw(G, r0, q, wq, TAYLOR_WIDTH) if linear else None,
+                  None if linear else SolvedLaw(G, r, sym, wx, TAYLOR_WIDTH), damp)
+        notes.append("G^+ r enclosed through its structure on each box (Krawczyk on the normal equations, G and the "
+                     "residual by their mean-value forms), not by the expanded symbolic inverse")
     if kind == "u":
-        rng = [enclose(e, names[i]) for i, e in enumerate(exprs)]
+        rng = [enclose(e, names[i], i) for i, e in enumerate(exprs)]
         pieces = ("law",)
     else:
         lo_b = _bounds_vec(lower, m, 0.0 if model.input_kind == "tension" else -np.inf)
         hi_b = _bounds_vec(upper, m, np.inf)
         _, num = _numeric(design)
-        all_pieces = _pieces(num(model.G), sp.Matrix(exprs), lo_b, hi_b, margin)
+        all_pieces = _pieces(structured_G(design), sp.Matrix(exprs), lo_b, hi_b, margin)
         free = all_pieces[0][1]
         rng = [enclose(e, f"{names[i]} (no clamp)") for i, e in enumerate(free)]
         inside = all(a >= lo_b[i] and b <= hi_b[i] for i, (a, b) in enumerate(rng))

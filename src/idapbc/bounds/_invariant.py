@@ -30,7 +30,7 @@ import sympy as sp
 
 from idapbc.bounds._theorem2 import _numeric, _up
 from idapbc.design import Design
-from idapbc.expr import Budget, IntervalProgram, Progress, Region, RegionError, ScalarQuantity, maximize, minimize
+from idapbc.expr import Budget, IntervalProgram, Progress, Region, RegionError, ScalarQuantity, TaylorProgram, maximize, minimize
 
 __all__ = ["InvariantRegion", "hd_level", "invariant_region"]
 
@@ -180,7 +180,9 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     Vd = num(design.Vd)
     Vd_star = float(sp.N(Vd.xreplace(star), 30))
     shifted = Vd - sp.Float(Vd_star, 17)
-    prog = IntervalProgram([shifted], q)
+    # Vd - Vd* by its natural extension intersected with its mean-value form (forward-mode derivatives): the
+    # natural extension alone overestimates the sublevel set's extent by most of the search box on cable robots
+    prog = TaylorProgram(IntervalProgram([shifted], q))
     b = _start_box(design, starts, box)
     spent = 0
     grown = 0
@@ -215,7 +217,7 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     if grown:
         notes.append(f"the search box was grown {grown} times (the level reached the faces of the start box)")
     search = tuple((float(a), float(c)) for a, c in b)
-    reg = Region(q, search, shifted, level)
+    reg = Region(q, search, shifted, level, _prog=prog)
     paving = reg.paving(budget)
     qb = []
     for i, s in enumerate(q):
@@ -227,7 +229,7 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
         lo_i, hi_i = lo_i - 1e-12 * max(1.0, abs(lo_i)), hi_i + 1e-12 * max(1.0, abs(hi_i))
         qb.append((float(lo_i), float(hi_i)))
     q_box = tuple(qb)
-    region = Region(q, q_box, shifted, level)
+    region = Region(q, q_box, shifted, level, _prog=prog)
     well = minimize(ScalarQuantity(shifted, q, "Vd - Vd*"), region, budget, progress=progress)
     spent += well.evaluations
     if not np.isfinite(well.bound):
@@ -248,7 +250,7 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
         pb.append((-r, r))
     p_box = tuple(pb)
     Hd_shift = shifted + sp.Rational(1, 2) * (sp.Matrix(p).T * num(design.Md_inv) * sp.Matrix(p))[0, 0]
-    state_region = Region(q + p, q_box + p_box, Hd_shift, level)
+    state_region = Region(q + p, q_box + p_box, Hd_shift, level, _prog=TaylorProgram(IntervalProgram([Hd_shift], q + p)))
     return InvariantRegion(level=level, starts=starts, search_box=search, grown=grown, q_box=q_box, kinetic=kinetic,
                            inf_Vd=inf_vd, p_box=p_box, region=region, state_region=state_region, evaluations=spent,
                            notes=tuple(notes))

@@ -93,11 +93,13 @@ class Quantity:
 class ScalarQuantity(Quantity):
     """A scalar SymPy expression (``mean_value``: intersect with the mean-value form, :class:`MeanValueProgram`)."""
 
-    def __init__(self, expr: sp.Expr, symbols: Sequence[sp.Symbol], label: str = "", mean_value: bool = False) -> None:
+    def __init__(self, expr: sp.Expr, symbols: Sequence[sp.Symbol], label: str = "", mean_value: bool = False,
+                 program: Any = None) -> None:
         self.expr = sp.sympify(expr)
         self.symbols = tuple(symbols)
         self.label = label
-        self._prog = (MeanValueProgram if mean_value else IntervalProgram)([self.expr], self.symbols)
+        # ``program``: an evaluator of ``[expr]`` built already (e.g. a TaylorProgram over a symengine-CSE'd program)
+        self._prog = program if program is not None else (MeanValueProgram if mean_value else IntervalProgram)([self.expr], self.symbols)
 
     def interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b = self._prog(lo, hi)
@@ -179,7 +181,7 @@ class Region:
             raise RegionError(problems)
         object.__setattr__(self, "symbols", tuple(self.symbols))
         object.__setattr__(self, "box", tuple((float(a), float(b)) for a, b in box))
-        if self.constraint is not None:
+        if self.constraint is not None and self._prog is None:  # a given evaluator of [constraint] is kept
             object.__setattr__(self, "_prog", (MeanValueProgram if self.mean_value else IntervalProgram)([self.constraint], self.symbols))
 
     def constraint_interval(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -484,3 +484,219 @@ def symmetric_eigen_enclosure(lo: np.ndarray, hi: np.ndarray) -> tuple[Interval,
         min_hi = np.nextafter(cmin_hi + r, np.inf)
         max_lo = np.nextafter(cmax_lo - r, -np.inf)
         return ((min_lo, min_hi), (max_lo, max_hi), np.where(finite[:, None], eig, np.nan))
+
+
+# ----------------------------------------------------------------------------- mean-value form by forward-mode AD
+def _gadd(a: Interval | None, b: Interval | None) -> Interval | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return _add(a, b)
+
+
+def _gscale(f: Interval, g: Interval | None) -> Interval | None:
+    """``f * g`` with ``f`` of shape (N,) and the gradient ``g`` of shape (d, N)."""
+    return None if g is None else _mul((f[0][None, :], f[1][None, :]), g)
+
+
+def _sub1(a: Interval, b: Interval) -> Interval:
+    return _add(a, (-b[1], -b[0]))
+
+
+def _derivative(fn: type, x: Interval, val: Interval) -> Interval | None:
+    """An enclosure of ``fn'`` over the box ``x`` (``val`` encloses ``fn(x)``); None: not Lipschitz (``sign``)."""
+    one = (np.ones_like(x[0]), np.ones_like(x[0]))
+    if fn is sp.sin:
+        return _sin(x, _HALF_PI)
+    if fn is sp.cos:
+        s = _sin(x)
+        return -s[1], -s[0]
+    if fn is sp.tan:
+        return _add(one, _int_pow(val, 2))
+    if fn is sp.exp:
+        return val
+    if fn is sp.log:
+        return _recip(x)
+    if fn is sp.tanh:
+        return _sub1(one, _int_pow(val, 2))
+    if fn is sp.sinh:
+        return _even(np.cosh, 1.0)(x)
+    if fn is sp.cosh:
+        return _monotone(np.sinh)(x)
+    if fn is sp.sech:
+        t = _monotone(np.tanh, low_value=-1.0, high_value=1.0)(x)
+        m = _mul(val, t)
+        return -m[1], -m[0]
+    if fn is sp.asinh:
+        return _recip(_real_pow(_add(one, _int_pow(x, 2)), sp.Rational(1, 2)))
+    if fn is sp.atanh:
+        return _recip(_sub1(one, _int_pow(x, 2)))
+    if fn is sp.atan:
+        return _recip(_add(one, _int_pow(x, 2)))
+    if fn is sp.Abs:  # the generalized gradient: [-1, 1] where the box holds 0
+        lo, hi = x
+        zero = (lo <= 0) & (hi >= 0)
+        return np.where(zero, -1.0, np.sign(lo)), np.where(zero, 1.0, np.sign(hi))
+    return None
+
+
+class _NotLipschitz(Exception):
+    pass
+
+
+class TaylorProgram:
+    """The natural interval extension of an :class:`IntervalProgram` intersected with its mean-value form
+    ``f(c) + sum_k D_k f(X) (X_k - c_k)``, the derivative enclosures ``D_k f(X)`` by forward-mode automatic
+    differentiation over the program's common-subexpression DAG (interval arithmetic on (value, gradient) pairs,
+    every operation outward rounded), not by symbolic derivatives: one pass costs about ``d + 1`` natural ones.
+
+    ``min_width`` (relative to ``scale``, the first box's widths): the mean-value form is computed only on boxes
+    whose widest relative side is at most this (on wide boxes it is rarely tighter and costs ``d`` times more);
+    ``None``: on every box.  Valid for locally Lipschitz expressions; an expression with ``sign`` (not Lipschitz)
+    uses the natural extension alone.  Where ``f`` is undefined on part of a box its derivative enclosure is
+    unbounded and the natural extension decides.
+    """
+
+    def __init__(self, program: IntervalProgram, min_width: float | None = None, scale: np.ndarray | None = None) -> None:
+        self.program = program
+        self.symbols = program.symbols
+        self.size = program.size
+        self.min_width = min_width
+        self.scale = None if scale is None else np.asarray(scale, dtype=float)
+        try:
+            d = len(self.symbols)
+            z = np.zeros((1, d))
+            self._dual(z, z + 1.0)
+            self.smooth = True
+        except _NotLipschitz:
+            self.smooth = False
+
+    def gradient(self, lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval]:
+        """``((flo, fhi), (dlo, dhi))``: shapes (N, E) and (N, E, d)."""
+        return self._dual(np.atleast_2d(np.asarray(lo, float)), np.atleast_2d(np.asarray(hi, float)))
+
+    def _dual(self, lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval]:
+        N, d = lo.shape
+        shape = (N,)
+        prog = self.program
+        env: dict[sp.Basic, tuple[Interval, Interval | None]] = {}
+        for k, s in enumerate(prog.symbols):
+            g = np.zeros((d, N))
+            g[k] = 1.0
+            env[s] = ((lo[:, k], hi[:, k]), (g, g.copy()))
+        with np.errstate(all="ignore"):
+            for sym, expr in prog.replacements:
+                env[sym] = self._eval(expr, env, shape, d)
+            outs = [self._eval(e, env, shape, d) for e in prog.reduced]
+        E = len(outs)
+        flo = np.stack([o[0][0] for o in outs], axis=1) if E else np.zeros((N, 0))
+        fhi = np.stack([o[0][1] for o in outs], axis=1) if E else np.zeros((N, 0))
+        zero = np.zeros((d, N))
+        glo = np.stack([o[1][0] if o[1] is not None else zero for o in outs], axis=1) if E else np.zeros((d, 0, N))
+        ghi = np.stack([o[1][1] if o[1] is not None else zero for o in outs], axis=1) if E else np.zeros((d, 0, N))
+        return (flo, fhi), (np.transpose(glo, (2, 1, 0)), np.transpose(ghi, (2, 1, 0)))
+
+    def _eval(self, node: sp.Basic, env: dict, shape: tuple[int, ...], d: int) -> tuple[Interval, Interval | None]:
+        if node in env:
+            return env[node]
+        if node.is_Number or node in (sp.pi, sp.E):
+            val = float(node)
+            res: tuple[Interval, Interval | None] = (_const(val, shape, bool(node.is_Integer) and abs(val) < 2**53), None)
+        elif isinstance(node, sp.Add):
+            args = [self._eval(a, env, shape, d) for a in node.args]
+            v, g = args[0]
+            for av, ag in args[1:]:
+                v, g = _add(v, av), _gadd(g, ag)
+            res = (v, g)
+        elif isinstance(node, sp.Mul):
+            args = [self._eval(a, env, shape, d) for a in node.args]
+            v, g = args[0]
+            for av, ag in args[1:]:
+                g = _gadd(_gscale(v, ag), _gscale(av, g))
+                v = _mul(v, av)
+            res = (v, g)
+        elif isinstance(node, sp.Pow):
+            base, e = node.args
+            bv, bg = self._eval(base, env, shape, d)
+            if e.is_Integer:
+                n = int(e)
+                v = _int_pow(bv, n)
+                dv = _mul(_const(float(n), shape, True), _int_pow(bv, n - 1)) if n != 0 else None
+                res = (v, None if dv is None else _gscale(dv, bg))
+            elif e.is_number:
+                v = _real_pow(bv, e)
+                e_lo, e_hi = exponent_enclosure(e)
+                ce = _out(np.full(shape, e_lo), np.full(shape, e_hi))
+                em1 = sp.nsimplify(e) - 1 if isinstance(e, sp.Rational) else e - 1
+                res = (v, _gscale(_mul(ce, _real_pow(bv, em1)), bg))
+            else:  # x**y = exp(y log x): (x**y) (y' log x + y x' / x)
+                ev, eg = self._eval(e, env, shape, d)
+                lg = _FUNCTIONS[sp.log](bv)
+                v = _FUNCTIONS[sp.exp](_mul(ev, lg))
+                inner = _gadd(_gscale(lg, eg), _gscale(_mul(ev, _recip(bv)), bg))
+                res = (v, _gscale(v, inner))
+        elif isinstance(node, sp.Function) and type(node) in _FUNCTIONS:
+            av, ag = self._eval(node.args[0], env, shape, d)
+            v = _FUNCTIONS[type(node)](av)
+            if ag is None:
+                res = (v, None)
+            else:
+                dv = _derivative(type(node), av, v)
+                if dv is None:
+                    raise _NotLipschitz(type(node).__name__)
+                res = (v, _gscale(dv, ag))
+        else:
+            raise UnsupportedExpression(f"interval evaluation does not support {type(node).__name__}: {sp.sstr(node)[:80]}")
+        env[node] = res
+        return res
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
+        lo, hi = np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float))
+        if not self.smooth or self.size == 0 or lo.shape[0] == 0:
+            return self.program(lo, hi)
+        use = np.ones(lo.shape[0], bool)
+        if self.min_width is not None:
+            scale = self.scale if self.scale is not None else np.ones(lo.shape[1])
+            use = np.max((hi - lo) / np.where(scale > 0, scale, 1.0), axis=1) <= self.min_width
+        nlo, nhi = self.program(lo, hi) if not use.all() else (None, None)
+        if not use.any():
+            return nlo, nhi
+        ulo, uhi = lo[use], hi[use]
+        (flo, fhi), (Dlo, Dhi) = self._dual(ulo, uhi)
+        with np.errstate(all="ignore"):
+            c = np.minimum(np.maximum(0.5 * ulo + 0.5 * uhi, ulo), uhi)
+            clo, chi = self.program(c, c)
+            wlo, whi = _out(ulo - c, uhi - c)
+            acc = (clo, chi)
+            for k in range(ulo.shape[1]):
+                acc = _add(acc, _mul((Dlo[:, :, k], Dhi[:, :, k]), (wlo[:, k:k + 1], whi[:, k:k + 1])))
+            mlo, mhi = acc
+            ok = ~np.isnan(mlo) & ~np.isnan(mhi) & ~np.isnan(flo) & ~np.isnan(fhi)
+            rlo = np.where(ok, np.maximum(flo, mlo), flo)
+            rhi = np.where(ok, np.minimum(fhi, mhi), fhi)
+        if nlo is None:
+            return rlo, rhi
+        nlo, nhi = nlo.copy(), nhi.copy()
+        nlo[use], nhi[use] = rlo, rhi
+        return nlo, nhi
+
+
+def cse_program(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> IntervalProgram:
+    """An :class:`IntervalProgram` of ``exprs`` whose common subexpressions symengine found (SymPy's ``cse`` takes
+    seconds on a cable robot's law); SymPy's when symengine cannot convert an expression."""
+    from idapbc.expr._fast import from_symengine, to_symengine
+
+    exprs = [sp.sympify(e) for e in exprs]
+    try:
+        import symengine as se
+
+        conv, own = to_symengine([*exprs, *symbols])
+        reps, reduced = se.cse(list(conv[: len(exprs)]))
+        dummies = {a: sp.Dummy(f"cse{i}") for i, (a, _) in enumerate(reps)}
+        names = {**own, **{str(a): dm for a, dm in dummies.items()}}
+        memo: dict = {}
+        back = [(dummies[a], from_symengine(b, names, memo)) for a, b in reps]
+        return IntervalProgram([], symbols, cse=(back, [from_symengine(e, names, memo) for e in reduced]))
+    except (ImportError, TypeError, ValueError, RuntimeError, AttributeError, NotImplementedError, KeyError):
+        return IntervalProgram(exprs, symbols)
