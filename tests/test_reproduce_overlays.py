@@ -2,6 +2,9 @@
 contents, progress lines, and worker processes that do not change a result (issue 26)."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -100,3 +103,14 @@ def test_a_compared_study_not_run_is_said_so(tmp_path):
 def test_overlay_kinds_are_data_only():
     s = Study(figure="9.2", section="x", caption="c", claim="c", scenario="ball-beam")
     assert s.overlay == ()
+
+
+def test_bench_reproduce_prints_per_study_seconds_and_agrees_with_serial():
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "benchmarks/bench_reproduce.py", "--only", "7.15,7.16", "--no-animations",
+                          "--jobs", "2", "--compare-serial"], cwd=root, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    assert out["jobs"] == 2 and set(out["studies"]) == {"7.15", "7.16"} and out["serial"]["identical"] is True
+    assert out["studies"]["7.15"]["verdict"] == "not applicable" and out["total_seconds"] > 0 and out["cpu_seconds"] > 0
+    assert res.stderr.count("reproduce [") == 4  # a progress line per study, parallel and serial

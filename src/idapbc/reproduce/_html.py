@@ -22,6 +22,7 @@ body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; max-width:
 h1 { font-size: 1.6em; } h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; padding-bottom: .2em; margin-top: 2em; }
 table { border-collapse: collapse; margin: .6em 0; font-size: .9em; }
 th, td { border: 1px solid #ccc; padding: .25em .5em; text-align: left; vertical-align: top; }
+td { overflow-wrap: anywhere; } /* long test paths and code break inside the page width */
 th { background: #f2f2f2; }
 .v-reproduced { background: #e3f4e1; } .v-differs { background: #fff1cc; } .v-not-reproduced { background: #eee; }
 .v-inconclusive { background: #e4ecf7; } .v-not-applicable { background: #f4f4f4; color: #555; }

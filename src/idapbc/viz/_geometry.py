@@ -243,7 +243,11 @@ def animate(traj: Trajectory, path: str | os.PathLike[str], *, model: Any = None
     ext = mech.extent(np.vstack([traj.q[:: max(1, len(t) // 200)], traj.q[-1:]]))
     fig = plt.figure(figsize=(8.0, 6.4), dpi=dpi)
     ax = _axes(mech, fig)
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.91)
+    if mech.dim == 3:  # the 3-D box fills the frame (its default leaves wide empty margins)
+        fig.subplots_adjust(left=0.0, right=0.95, bottom=0.02, top=0.93)
+        ax.set_box_aspect(None, zoom=1.08)
+    else:
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.91)
     for _, pts, style in mech.fixed:
         _plot(ax, pts, style)
     segs = target_segments(traj)
