@@ -576,7 +576,7 @@ def _overlay_pictures(res: StudyResult, trajs: Mapping[str, Any], printed: Mappi
                 labels.append(("printed: " if kind == "printed" else "") + o["label"])
         if len(runs) < 2:
             continue
-        title = f"Fig. {res.study.figure}: " + ("printed vs as run" if kind == "printed" else " vs ".join(labels))
+        title = f"Fig. {res.study.figure}: " + ("printed vs as run" if kind == "printed" else "compared runs")
         for name, path in plot_comparison(runs, labels, out / res.study.anchor / f"overlay-{tag}", title=title).items():
             res.images[f"{kind} overlay: {name}"] = path
 
