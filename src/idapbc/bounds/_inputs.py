@@ -7,7 +7,7 @@ constraint ``Hd(q, p) - Hd(q*, 0) <= c`` and the box of :func:`~idapbc.bounds.in
 the set, not by a norm bound of it).  The law is the IDA-PBC law (2.15) with damping injection as the control
 layer implements it (``control/_laws.py``, ``ida_pbc_law``), with ``w = Md^-1 p``:
 
-    r = grad_q H - grad_q Hd + J2 w                                           (Md = M)
+    r = grad_q H - grad_q Hd + J2 w                                           (Md = M, w = M^-1 p)
     r = grad_q H + 1/2 R M^-1 p - Md M^-1 (grad_q Hd + 1/2 R w) + J2 w        (otherwise)
     u = (G^T G)^-1 G^T r - Kv G^T w                                           (m <= n)
 
@@ -26,6 +26,7 @@ the hull of every piece reachable by at most ``m - n`` clamps.
 from __future__ import annotations
 
 import itertools
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -91,28 +92,45 @@ def structured_G(design: Design) -> sp.Matrix:
     return G
 
 
+_LAWS: weakref.WeakKeyDictionary[Design, dict[tuple[Any, ...], tuple[list[Any], str]]] = weakref.WeakKeyDictionary()
+"""Per design, :func:`law_expressions`' results by ``(Kv, parts)``: one ``idapbc bounds`` run asks for the same law
+in the enclosure, the sample and the law check, and its symbolic ``(G^T G)^-1`` takes seconds for a cable robot."""
+
+
 def law_expressions(design: Design, Kv: Any = None, *, parts: bool = False) -> tuple[list[Any], str]:
     """The IDA-PBC law as SymPy expressions of ``(q, p)`` (module docstring), model parameters substituted.
 
     Returns ``(exprs, kind)``: ``kind = "u"`` (``m`` inputs, ``m <= n``) or ``"force"`` (the ``n`` entries of the
     generalized force ``f`` that the tension distribution turns into ``m > n`` tensions).  ``G`` is
     :func:`structured_G` (cable robots in their geometric form).  ``parts`` (``m <= n``): ``[G, r, damp]`` with
-    ``u = (G^T G)^-1 G^T r - damp`` instead (kind ``"parts"``).
+    ``u = (G^T G)^-1 G^T r - damp`` instead (kind ``"parts"``).  It is the law of ``control/_laws.py``
+    (``ida_pbc_law``) term for term, ``w = Md^-1 p`` included (``M^-1 p`` when ``Md = M``):
+    ``tests/test_bounds_law.py`` compares it with ``controller.evaluate`` at seeded states.  Computed once per
+    design, ``Kv`` and ``parts`` (the returned expressions are shared: do not mutate them).
     """
+    Kv = np.asarray(design.Kv if Kv is None else Kv, dtype=float)
+    key = (Kv.shape, tuple(Kv.ravel().tolist()), bool(parts))
+    per = _LAWS.setdefault(design, {})
+    if key not in per:
+        per[key] = _law_expressions(design, Kv, parts)
+    exprs, kind = per[key]
+    return list(exprs), kind
+
+
+def _law_expressions(design: Design, Kv: np.ndarray, parts: bool) -> tuple[list[Any], str]:
     model = design.model
     n, m = model.n, model.m
     _, num = _numeric(design)
     q, p = list(model.coordinates), sp.Matrix(model.momenta)
     Mi, Md, Mdi = num(model.M_inv), num(design.Md), num(design.Md_inv)
     G, R, J2 = structured_G(design), num(model.R), num(design.J2)
-    Kv = np.asarray(design.Kv if Kv is None else Kv, dtype=float)
     if Kv.ndim == 0:
         Kv = float(Kv) * np.eye(m)
     elif Kv.ndim == 1:
         Kv = np.diag(Kv)
     Kvm = sp.Matrix(Kv.tolist())
-    w = p if design.Md_equals_M else Mdi * p
     v = Mi * p
+    w = v if design.Md_equals_M else Mdi * p  # w = Md^-1 p = grad_p Hd (= M^-1 p when Md = M, not p)
     H = num(model.V) + (p.T * Mi * p)[0, 0] / 2
     gH = sp.Matrix([sp.diff(H, s) for s in q])
     gVd = num(design.grad_Vd)
@@ -124,10 +142,10 @@ def law_expressions(design: Design, Kv: Any = None, *, parts: bool = False) -> t
     damp = Kvm * G.T * w
     if m > n:
         return list(r - G * damp), "force"
+    if parts:  # before the symbolic inverse, which the structured route does not use
+        return [G, r, damp], "parts"
     GtG = G.T * G
     inv = GtG.inv() if not (GtG.free_symbols & set(q)) else GtG.adjugate() / GtG.det()
-    if parts:
-        return [G, r, damp], "parts"
     return list(inv * G.T * r - damp), "u"
 
 
