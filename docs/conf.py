@@ -94,7 +94,13 @@ def _summary(obj: object) -> str:
     if not doc:
         return _data_text(obj)
     first = doc.strip().split("\n\n")[0].replace("\n", " ")
-    return first if len(first) <= 160 else first[:157].rsplit(" ", 1)[0] + " ..."
+    if len(first) <= 160:
+        return first
+    cut = first[:157].rsplit(" ", 1)[0]
+    for mark in ("``", "`"):  # a cut inside inline markup would leave it open: cut before its start
+        if cut.count(mark) % 2:
+            cut = cut[: cut.rindex(mark)].rstrip()
+    return cut + " ..."
 
 
 def _data_text(obj: object) -> str:
