@@ -3,10 +3,10 @@
 import gc
 import sys
 
-# Building a scenario allocates millions of objects (SymPy's expressions, numba's typing tables); with CPython's
-# default thresholds (700, 10, 10) the cyclic collector ran ~410 times in a warm `idapbc run spidercam`
-# (0.16 s of its ~1 s) and ~615 times in a cold one (0.3 s).  The command owns its process: the youngest generation
-# collected every 50,000 allocations instead of 700 (the older ones as before), 5-8 collections, 0.06-0.1 s.
+# Building a scenario allocates millions of objects (SymPy's expressions, numba's typing tables), few of them in
+# cycles; with CPython's default thresholds (700, 10, 10) the cyclic collector runs hundreds of times over a short
+# command, a visible share of its time.  The command owns its process, so the youngest generation is collected
+# every 50,000 allocations (the older generations keep their default ratios): a handful of collections per command.
 GC_THRESHOLDS = (50_000, 20, 10)
 
 

@@ -10,18 +10,21 @@ input (saturated (5.48), tensions distributed for m > n) and ``z'``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
+from idapbc._cache import Memo
 from idapbc.control._bounds import InputBounds
 from idapbc.control._law_spec import LawBasis, make_program
 from idapbc.numeric import (
     CompiledDesign,
+    CompiledModel,
     ControllerProgram,
     StateLayout,
+    compile_model,
     controller_vector,
     load_program_module,
     py_distribute,
@@ -50,6 +53,8 @@ class Controller:
     bounds: InputBounds | None = None
     margin: float = 1.0  # redundant robots (m > n): reference tension above a one-sided bound (control/_redundant.py)
     compiled: CompiledDesign | None = None  # the compiled design the law was built from, if any
+    # built at first use: ("work", saturate) -> (module, work vector); "model" -> the compiled model (compiled_model)
+    _derived: Memo = field(default_factory=Memo, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         m = self.program.model
@@ -88,15 +93,23 @@ class Controller:
 
     def _work(self, saturate: bool = True) -> tuple[Any, np.ndarray]:
         """The generated module and a fresh work vector (the law writes its outputs into it)."""
-        cache = self.__dict__.setdefault("_works", {})
-        if saturate not in cache:
+        def build() -> tuple[Any, np.ndarray]:
             module, thc = self._generated
             assert self.bounds is not None
-            cache[saturate] = (module, work_vector(module, self.program, thc, self.program.model.param_values(),
-                                                   np.asarray(self.bounds.lower), np.asarray(self.bounds.upper),
-                                                   saturate and self.bounds.active, self.margin))
-        module, w = cache[saturate]
+            return module, work_vector(module, self.program, thc, self.program.model.param_values(),
+                                       np.asarray(self.bounds.lower), np.asarray(self.bounds.upper),
+                                       saturate and self.bounds.active, self.margin)
+
+        module, w = self._derived.get_or_compute(("work", bool(saturate)), build)
         return module, w.copy()
+
+    def compiled_model(self) -> CompiledModel:
+        """The law's model, compiled (built once): the compiled design's when the law was built from one of this
+        model, else compiled here (a measurement ``p^ = M_controller(q) q'`` needs the controller's M)."""
+        cd = self.compiled
+        if cd is not None and cd.model.model is self.program.model:
+            return cd.model
+        return self._derived.get_or_compute("model", lambda: compile_model(self.program.model))
 
     def _state(self, q: Any, p: Any, z: Any) -> np.ndarray:
         n, nz = self.program.model.n, self.program.nz

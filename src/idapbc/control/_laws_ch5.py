@@ -97,7 +97,7 @@ def _delta(params: Mapping[str, Any]) -> float:
 def _tanh(a: Any) -> sp.Expr:
     """``tanh`` of an argument clipped to [-20, 20]: the same double (tanh(20) rounds to 1), and the printed Python
     form ``1 - 2/(exp(2a) + 1)`` of :class:`idapbc.numeric._program.Printer` raises OverflowError for a > 354."""
-    # not evaluated: SymPy would compare a with +-20 (assumption queries, 0.2 s of a model's code generation)
+    # not evaluated: SymPy would compare a with +-20 (assumption queries, costly inside a model's code generation)
     return sp.tanh(sp.Max(-20, sp.Min(20, a, evaluate=False), evaluate=False))
 
 

@@ -50,7 +50,7 @@ __all__ = ["adaptive_mass_law", "adaptive_mb_law", "gravity_free_law", "joint_pd
 
 # ------------------------------------------------------------------------------------------------ helpers
 
-# ``m_plant`` / ``b_plant`` were analysis-only law parameters; the storage now reads the plant's own values
+# ``m_plant`` / ``b_plant`` are not law parameters: the storage reads the plant's own values (a law cannot know them)
 PLANT_KEYS = {f"{k}_plant": f"the storage reads the plant's {k} (pass it in plant_params, or plant.params in a scenario)"
               for k in ("m", "b")}
 

@@ -35,7 +35,7 @@ __all__ = [
     "stiffness_6_30",
     "target_from_lengths",
     "theorem1_design",
-    # issue 4: kinetic-energy shaping, benchmarks, SIDA-PBC
+    # kinetic-energy shaping, the benchmark designs, SIDA-PBC
     "J2Solution", "J2_from_alphas", "KineticResult", "Proposition1", "SidaEquivalent", "benchmark_design",
     "benchmark_variants", "check_proposition1", "constant_Md_possible", "damping_J2", "design_report",
     "format_design_report", "kinetic_family_design", "kinetic_procedure", "matching_equations", "pendubot_A4", "pendubot_A4_defects",

@@ -166,7 +166,7 @@ class Design:
         if Md.is_diagonal():
             return sp.ImmutableMatrix(sp.diag(*[1 / Md[i, i] for i in range(self.model.n)]))
         # adj(Md) / det(Md): SymPy's Md.inv() first verifies det != 0 with det.equals(0), an unbounded simplify
-        # (5 s of the cart-pole's certificate); the exact zero test here is counted (prove_zero's work budget, no simplify)
+        # that can dominate a certificate; the exact zero test here is counted (prove_zero's work budget, no simplify)
         det = Md.det(method="berkowitz")
         if det == 0 or prove_zero(det, budget=None, limits=ProofLimits(simplify_ops=0)).proved:
             raise ValueError("Matrix det == 0; not invertible.")

@@ -69,9 +69,9 @@ def _tidy(expr: sp.Expr) -> sp.Expr:
     """``cancel``: one rational normal form (the certificate never relies on it).
 
     Deterministic on purpose: the form of J2 becomes the generated law's form (its common subexpressions, its
-    last bits).  A wall-clock budget choosing between forms (``simplify`` under 0.3 s, ``cancel`` under 0.5 s)
-    made the acrobot's and the pendubot's law depend on the machine's load; ``cancel`` costs what the other
-    ``cancel`` calls of the design do (0.3 s for the pendubot), ``simplify`` up to 30 s.
+    last bits), so no choice between forms may depend on a wall-clock budget (the law would depend on the
+    machine's load).  ``cancel`` costs what the design's other ``cancel`` calls do; ``simplify`` can cost orders
+    of magnitude more.
     """
     return sp.cancel(expr)
 

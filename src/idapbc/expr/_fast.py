@@ -1,8 +1,8 @@
 """Fast derivatives and numeric functions of SymPy expressions, through symengine.
 
 SymPy's ``diff``, ``hessian`` and ``lambdify`` dominate the cost of building
-large models and designs (spidercam: the Hessians of the four cable lengths
-and their ``lambdify`` took 1.2 s; symengine does both in 15 ms).  These
+large models and designs (the spidercam's Hessians of the four cable lengths
+and their ``lambdify``); symengine does both far faster.  These
 helpers take and return SymPy objects (or NumPy callables) and fall back to
 SymPy for an expression symengine does not represent, so callers need not
 know which library did the work.  Numbers are the same to rounding (the
@@ -76,8 +76,8 @@ def from_symengine(e: Any, names: Any, memo: dict[Any, Any] | None = None) -> sp
     nodes (``exp``, ``log``, ``cosh``, ...) not re-evaluated.
 
     ``_sympy_()`` evaluates every function node again, and SymPy's ``exp``/``log`` evaluation asks assumption
-    questions of its argument (``Mod`` of the imaginary coefficient, ``is_nonnegative`` of ``cosh``) that cost
-    ~0.3 s per large model; symengine's result is already canonical.  ``memo`` keeps the shared sub-expressions
+    questions of its argument (``Mod`` of the imaginary coefficient, ``is_nonnegative`` of ``cosh``), costly on a
+    large model and needless: symengine's result is already canonical.  ``memo`` keeps the shared sub-expressions
     shared across calls.
     """
     memo = {} if memo is None else memo
@@ -186,7 +186,7 @@ def fast_hessian(expr: Any, variables: Sequence[sp.Symbol]) -> sp.ImmutableMatri
 def numpy_function(args: Sequence[sp.Symbol], expr: Any, *, hessian_of: Sequence[sp.Symbol] | None = None,
                    jacobian_of: Sequence[sp.Symbol] | None = None) -> Callable[..., Any]:
     """``f(*values)`` evaluating ``expr`` (a scalar or a matrix) in double precision: a float, or an array of the
-    matrix's shape.  symengine's ``Lambdify`` (no code printing, about 100 times faster to build than SymPy's
+    matrix's shape.  symengine's ``Lambdify`` (no code printing: much faster to build than SymPy's
     ``lambdify`` on a large model); SymPy's ``lambdify`` for an expression symengine does not represent.
 
     ``hessian_of``: evaluate the Hessian of the scalar ``expr`` in these variables instead; ``jacobian_of``: the
@@ -235,8 +235,8 @@ def numpy_function(args: Sequence[sp.Symbol], expr: Any, *, hessian_of: Sequence
 def fingerprint(obj: Any) -> str:
     """A stable digest of a SymPy object (or tuple, list, dict, NumPy array, None, number, function by its name):
     its tree, with symbols by name and given assumptions and numbers exactly, hashed node by node (shared subtrees
-    once).  About 50 times faster than ``srepr`` on large
-    models and independent of the process's history (a pickle is not: a symbol pickles its cache of derived
+    once): much faster than ``srepr`` on large
+    models, and independent of the process's history (a pickle is not: a symbol pickles its cache of derived
     assumptions)."""
     memo: dict[int, tuple[Any, bytes]] = {}  # by id, the object kept alive (a freed temporary's id is reused)
 

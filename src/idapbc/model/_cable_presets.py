@@ -97,8 +97,8 @@ def _source_key(name: str) -> str:
 
 
 def _disk_cached(name: str, build) -> MechanicalModel:  # noqa: ANN001
-    """A large preset from the cache directory (pickled; the spidercam's SymPy Jacobian and checks cost 0.5 s to
-    build, 0.04 s to load), built and stored when absent or unreadable."""
+    """A large preset from the cache directory (pickled: building its SymPy Jacobian and checks costs far more than
+    loading them), built and stored when absent or unreadable."""
     path = cache_dir() / f"idapbc_model_{name}_{_source_key(name)}.pickle"
     try:
         model = pickle.loads(path.read_bytes())  # noqa: S301  (our own cache, beside the generated code it executes)

@@ -8,11 +8,12 @@ G_perp is scaled); the inputs that hold an equilibrium are ``u = G^+ grad V``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 
+from idapbc._cache import Memo
 from idapbc.errors import EquilibriumError
 from idapbc.model._mechanical import MechanicalModel
 
@@ -25,20 +26,21 @@ class EquilibriumTools:
 
     model: MechanicalModel
     params: np.ndarray
+    # the lambdified functions, made at their first use: key "grad_V" or "G"
+    _fns: Memo = field(default_factory=Memo, init=False, repr=False, compare=False)
 
-    def _f(self, expr: sp.MatrixBase):  # noqa: ANN202
-        return sp.lambdify(list(self.model.coordinates) + list(self.model.parameters), expr, modules="numpy", cse=True)
+    def _f(self, name: str):  # noqa: ANN202
+        def make():  # noqa: ANN202
+            expr = self.model.grad_V if name == "grad_V" else self.model.G
+            return sp.lambdify(list(self.model.coordinates) + list(self.model.parameters), expr, modules="numpy", cse=True)
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_gradV", self._f(self.model.grad_V))
-        object.__setattr__(self, "_G", self._f(self.model.G))
-        object.__setattr__(self, "_Hess", self._f(sp.hessian(self.model.V, self.model.coordinates)))
+        return self._fns.get_or_compute(name, make)
 
     def grad_V(self, q: Sequence[float]) -> np.ndarray:
-        return np.asarray(self._gradV(*q, *self.params), dtype=float).reshape(-1)  # type: ignore[attr-defined]
+        return np.asarray(self._f("grad_V")(*q, *self.params), dtype=float).reshape(-1)
 
     def G(self, q: Sequence[float]) -> np.ndarray:
-        return np.asarray(self._G(*q, *self.params), dtype=float).reshape(self.model.n, self.model.m)  # type: ignore[attr-defined]
+        return np.asarray(self._f("G")(*q, *self.params), dtype=float).reshape(self.model.n, self.model.m)
 
     def static_inputs(self, q: Sequence[float]) -> np.ndarray:
         """Inputs that hold ``q`` at rest: least-squares solution of G u = grad V (NaN where G is undefined)."""
@@ -98,7 +100,7 @@ class EquilibriumTools:
         hi = np.array([model.domain[i][1] for i in free])
         starts = [0.5 * (lo + hi)] + [lo + (hi - lo) * rng.random(len(free)) for _ in range(24)]
         found: list[np.ndarray] = []
-        from scipy import optimize  # here: 0.3 s of import that a run from cached models does not need
+        from scipy import optimize  # here: a slow import that a run from cached models does not need
 
         for z0 in starts:
             sol = optimize.least_squares(fun, z0, xtol=1e-14, ftol=1e-14, gtol=1e-14)

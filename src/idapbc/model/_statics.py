@@ -114,7 +114,7 @@ class Statics:
     # V, grad V, G, l and its Jacobian drive SLSQP (forward kinematics) and give the design's constants: SymPy's
     # lambdify, whose rounding the designs were made with (symengine's differs in the last bits, which moves q* by
     # 1e-16 and a saturated run's step acceptance with it); each made at its first use.  The Hessians are only
-    # checked (signs of eigenvalues): symengine's, 80 times faster to make.
+    # checked (signs of eigenvalues), where the last bits do not matter: symengine's, much cheaper to make.
     def _lam(self, expr):  # noqa: ANN001, ANN202
         return sp.lambdify(self._args, expr, modules="numpy", cse=True)
 

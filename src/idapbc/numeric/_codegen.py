@@ -504,7 +504,7 @@ def _exec_header(module: ModuleType, path: Path) -> None:
     """The generated module's constants now (N, LAYOUT, ...), its Python functions at the first use of one.
 
     A compiled loop calls the machine code translated from the text; the Python functions serve the reference
-    route, ``evaluate`` and the numba fallback.  Compiling them was 3-7 ms of a median model's cold compile.
+    route, ``evaluate`` and the numba fallback, so a loop that uses none of them does not pay for compiling them.
     """
     text = path.read_text()
     cut = text.find("\ndef ")

@@ -10,7 +10,7 @@ systems with the compiled ``M``, ``Md`` and ``G`` at run time.
 The NumPy functions are generated at their first call (:class:`_Deferred`):
 the native closed loop (:mod:`idapbc.sim`) generates its own code from the
 design's expressions and never calls them, so building it does not pay for
-SymPy's printing of expressions it will not use (0.3-0.5 s for the spidercam).
+SymPy's printing of expressions it will not use (costly for a large model).
 """
 
 from __future__ import annotations

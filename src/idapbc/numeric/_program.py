@@ -31,6 +31,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 from sympy.printing.repr import ReprPrinter
 
+from idapbc._cache import Memo
 from idapbc.expr import from_symengine, rebuild_unevaluated, rename_unevaluated
 
 __all__ = ["ControllerProgram", "LawContext", "LawOutput", "Straight", "Switch", "gradient"]
@@ -104,8 +105,8 @@ def tanh_rewrite(expr: sp.Expr) -> sp.Expr:
 
 
 def gradient(expr: Any, variables: Sequence[sp.Symbol]) -> list[sp.Expr]:
-    """``[d expr / d v for v in variables]``, differentiated by symengine (three orders of magnitude faster than
-    SymPy on a large Vd: 0.6 s -> under 1 ms for the spidercam) and returned as SymPy expressions; SymPy itself
+    """``[d expr / d v for v in variables]``, differentiated by symengine (far faster than SymPy on a
+    large Vd such as the spidercam's) and returned as SymPy expressions; SymPy itself
     for an expression symengine does not represent."""
     try:
         import symengine as se
@@ -294,7 +295,7 @@ class LawContext:
         self._sub = sub
         self.q, self.p, self.z, self.t = list(q), list(p), list(z), t
         self._terms: dict[str, Any] | None = None
-        self._cache: dict[str, Any] = {}
+        self._derived: Memo = Memo()  # "v" (velocity), "gH" (grad_H): the program values, made once per context
 
     def sub(self, expr: Any) -> sp.Expr:
         return tanh_rewrite(rename(expr, self._sub))
@@ -346,17 +347,16 @@ class LawContext:
 
     def velocity(self) -> list[sp.Expr]:
         """``v = M^-1 p``."""
-        if "v" not in self._cache:
-            self._cache["v"] = self.prog.chol_solve(self.terms()["M"], self.p)
-        return self._cache["v"]
+        return self._derived.get_or_compute("v", lambda: self.prog.chol_solve(self.terms()["M"], self.p))
 
     def grad_H(self) -> list[sp.Expr]:
         """``grad_q H = grad V - 1/2 v^T dM/dq v``."""
-        if "gH" not in self._cache:
+        def build() -> list[sp.Expr]:
             T, v, n = self.terms(), self.velocity(), self.n
-            self._cache["gH"] = [self.prog.let(T["gV"][k] - sp.Rational(1, 2) * sum(
+            return [self.prog.let(T["gV"][k] - sp.Rational(1, 2) * sum(
                 v[i] * T["dM"][k][i, j] * v[j] for i in range(n) for j in range(n)), "g") for k in range(n)]
-        return self._cache["gH"]
+
+        return self._derived.get_or_compute("gH", build)
 
 
 _FLOAT_SREPR = re.compile(r"Float\('[^']*', precision=\d+\)")
@@ -365,13 +365,13 @@ _FLOAT_SREPR = re.compile(r"Float\('[^']*', precision=\d+\)")
 def _rebuild(node: sp.Basic, args: Sequence[Any]) -> sp.Basic:
     """``node`` with new arguments; a function node is not re-evaluated (a constant replaced by a symbol changes
     nothing SymPy's evaluation of ``exp``, ``log``, ``cosh`` would act on, and that evaluation's assumption queries
-    were 0.25 s of the spidercam's first lifting)."""
+    would dominate the lifting of a large design)."""
     return rebuild_unevaluated(node, args) if isinstance(node, sp.Function) else node.func(*args)
 
 
 class _MemoRepr(ReprPrinter):
     """``sympy.srepr`` with every sub-expression printed once: the masks of nested nodes share their children's
-    text (srepr of each node from scratch was quadratic in the depth: 0.05 s of the spidercam's lifting)."""
+    text (srepr of each node from scratch would be quadratic in the depth)."""
 
     def __init__(self) -> None:
         super().__init__()

@@ -179,5 +179,5 @@ def run_target(target: str, overrides: Sequence[str] | None, load: Any = load_sc
         sim["q0"] = [float(q + DEFAULT_RUN_OFFSET * (hi - lo)) for q, (lo, hi) in zip(design.target, first.model.domain, strict=True)]
         source += f", q0 = q* + {DEFAULT_RUN_OFFSET:.0%} of the domain's width"
     sc = Scenario(name=model.name, source=source, config={**config, "simulation": sim}, timings=first.timings)
-    sc.__dict__.update(model=first.model, design=design)  # built once: the first one's (q0 needs q*)
+    sc.preset(model=first.model, design=design)  # built once: the first one's (q0 needs q*)
     return sc

@@ -28,7 +28,7 @@ def _facts(sc: Any) -> dict[str, str]:
 def scenario_repr(sc: Any) -> str:
     """``Scenario('planar-ucdr', model='planar-ucdr', method='potential', target=[3, -3.5, -0.2618], ...)``."""
     facts = _facts(sc)
-    built = sc.__dict__.get("certificate")
+    built = sc.built("certificate")
     status = f", certificate={built.status!r}" if built is not None else ""
     body = ", ".join(f"{k}={v!r}" if k in ("model", "method") else f"{k}={v}" for k, v in facts.items())
     return f"{type(sc).__name__}({short(sc.name, 40)!r}, {body}{status})"
@@ -41,13 +41,13 @@ def scenario_html(sc: Any) -> str:
     rows = [("name", sc.name), ("source", sc.source)] + ([("description", desc)] if desc else [])
     rows += list(_facts(sc).items())
     raw: list[str] = []
-    design = sc.__dict__.get("design")
+    design = sc.built("design")
     if design is not None and hasattr(design, "Md") and hasattr(design, "Vd"):
         import sympy as sp
 
         rows += [("Md", latex_cell(sp.latex(design.Md))), ("Vd", latex_cell(sp.latex(design.Vd)))]
         raw += ["Md", "Vd"]
-    cert = sc.__dict__.get("certificate")
+    cert = sc.built("certificate")
     if cert is not None:
         rows.append(("certificate", cert.status))
     return html_table(f"{type(sc).__name__} {sc.name}", rows, raw=raw)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc._cache import Pieces
 from idapbc._io import read_toml
 from idapbc.control import InputBounds, PHController
 from idapbc.design import Certificate, PHDesign, certify_ph, ph_ida_design
@@ -74,7 +75,7 @@ def _select(config: Mapping[str, Any], base: Path | None) -> type | None:
 
 
 @dataclass(frozen=True, eq=False)
-class PHScenario:
+class PHScenario(Pieces):
     """A validated port-Hamiltonian scenario; pieces are built once and reused (like :class:`Scenario`)."""
 
     name: str

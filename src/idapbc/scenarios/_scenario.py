@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from idapbc._cache import Pieces
 from idapbc._io import parse_toml, read_text, resolve_source
 from idapbc.control import IDAPBCController, InputBounds, LawBasis, LawSpec, law_spec
 from idapbc.design import Certificate, Design, certify
@@ -93,11 +94,12 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] | Mapping[s
 
 
 @dataclass(frozen=True, eq=False)
-class Scenario:
+class Scenario(Pieces):
     """A validated scenario; its pieces are built once and reused.
 
     ``run()`` builds (on first use) model -> design -> certificate -> compile ->
-    controller, then simulates; a second ``run()`` costs only the integration.
+    controller, then simulates; a second ``run()`` costs only the integration.  Each piece is a cached
+    property; :meth:`built` says whether one has been built (``sc.built("certificate")``: the certificate or None).
     """
 
     name: str
@@ -218,7 +220,7 @@ class Scenario:
         sec = self._section("controller")
         law = sec.pop("law", "ida-pbc")
         # the adaptive laws' storage reads the plant's m, b (plant.params, else the model's): a controller.m_plant /
-        # b_plant (the former analysis-only keys) may only repeat that value
+        # b_plant would be a second source of the same number, so it is accepted only when it repeats that value
         truth = {**self.model.params, **self.plant[1]}
         for key, name in (("m_plant", "m"), ("b_plant", "b")):
             if key in sec:

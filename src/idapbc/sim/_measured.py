@@ -26,18 +26,6 @@ __all__ = ["measurement", "measured_states"]
 Measure = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _controller_model(controller: Any) -> CompiledModel:
-    cd = getattr(controller, "compiled", None)
-    if cd is not None and cd.model.model is controller.program.model:
-        return cd.model
-    from idapbc.numeric import compile_model
-
-    cache = controller.__dict__.setdefault("_measure_model", [])
-    if not cache:
-        cache.append(compile_model(controller.program.model))
-    return cache[0]
-
-
 def _same_structure(a: Any, b: Any) -> bool:
     return a is b or (tuple(a.coordinates) == tuple(b.coordinates) and tuple(a.parameter_symbols) == tuple(b.parameter_symbols)
                       and a.M == b.M)
@@ -54,7 +42,7 @@ def measurement(controller: Any, plant: CompiledModel | None, theta: np.ndarray)
             return None
         if not set(model.M.free_symbols) & set(model.parameter_symbols):
             return None  # M depends on no parameter: p^ = p exactly (as in the generated code)
-    cm = _controller_model(controller)
+    cm = controller.compiled_model()
     pm = plant if plant is not None else cm
 
     def measure(q: np.ndarray, p: np.ndarray) -> np.ndarray:

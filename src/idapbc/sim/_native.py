@@ -24,7 +24,7 @@ import hashlib
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from idapbc._cache import Memo
 from idapbc._io import atomic_write_bytes
 from idapbc.control import Controller
 from idapbc.errors import SimulationError, check_memory
@@ -319,6 +320,13 @@ class NativeLoop:
     functions: tuple[Any, ...] | None = None  # rhs, observe, lengths, general rhs as function values (compile_closed_loop)
     backend: str = "numba"  # what compiled them: "llvm" (sim/_llvm.py) or "numba"
     backend_note: str = ""  # why numba when llvm was asked for; llvm: "cached" (object code from disk), "loaded" (in this process)
+    # Built at first use.  _fns, _bundles: key ``general`` (bool, see _functions); _static: "thp0" (the controller's
+    # own plant parameters, compared by identity), "meta" (a run's meta entries that do not depend on the run);
+    # _runs: a run's options, keyed by the arguments of _run_options (the last 64 argument sets)
+    _fns: Memo = field(default_factory=Memo, init=False, repr=False, compare=False)
+    _bundles: Memo = field(default_factory=Memo, init=False, repr=False, compare=False)
+    _static: Memo = field(default_factory=Memo, init=False, repr=False, compare=False)
+    _runs: Memo = field(default_factory=lambda: Memo(maxsize=64), init=False, repr=False, compare=False)
 
     @property
     def model(self):  # noqa: ANN201
@@ -336,8 +344,7 @@ class NativeLoop:
         ``general``: the right-hand side for a held input or plant parameters that differ from the controller's
         (``module._rhs_full``, compiled at its first use); else the lean one (``module._rhs``).
         """
-        cache = self.__dict__.setdefault("_fns", {})
-        if general not in cache:
+        def build() -> tuple[Any, ...]:
             k = _kernel
             if self.functions is None:  # built by hand, not by compile_closed_loop: numba
                 object.__setattr__(self, "functions", _numba_functions(self.module))
@@ -345,22 +352,23 @@ class NativeLoop:
             rhs, observe, lengths, full, switch, jump = self.functions
             if general:
                 rhs = full if full is not None else _general_rhs(self.module, self.path, self.backend)
-            cache[general] = (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG), switch, jump,
-                              int(self.module.NSW))
-        return cache[general]
+            return (rhs, observe, lengths, k.function_value(k.distribute, k.DIST_SIG), switch, jump,
+                    int(self.module.NSW))
+
+        return self._fns.get_or_compute(bool(general), build)
 
     def _bundle(self, general: bool = False) -> tuple[Any, int]:
         """:meth:`_functions` as one kernel value (:class:`idapbc.sim._kernel.Functions`) and the number of switches."""
-        cache = self.__dict__.setdefault("_fns_bundle", {})
-        if general not in cache:
+        def build() -> tuple[Any, int]:
             *fns, nsw = self._functions(general)
-            cache[general] = (_kernel.make_functions(*fns), nsw)
-        return cache[general]
+            return _kernel.make_functions(*fns), nsw
+
+        return self._bundles.get_or_compute(bool(general), build)
 
     def _general(self, opts: Mapping[str, Any], thp: np.ndarray) -> bool:
         """Whether a run needs the general right-hand side (zero-order hold, or a plant that differs)."""
         assert self.thc is not None
-        if thp is self.__dict__.get("_thp0_v"):  # the controller's own parameters (the common case): no comparison
+        if thp is self._static.get("thp0"):  # the controller's own parameters (the common case): no comparison
             return bool(opts["period"] > 0.0)
         rows = np.atleast_2d(thp)
         return bool(opts["period"] > 0.0 or not np.all(rows == self.thc[:rows.shape[1]]))
@@ -532,64 +540,53 @@ class NativeLoop:
     def _seen(self, Y: np.ndarray, thp: np.ndarray) -> np.ndarray:
         """The run's states as the controller measured them (p^ = M_controller(q) q' for p when the plant's parameters
         differ; ``Y`` itself when they are the controller's)."""
-        if thp is self.__dict__.get("_thp0_v"):
+        if thp is self._static.get("thp0"):
             return Y
         return measured_states(measurement(self.controller, None, thp), Y, self.model.n)
 
     @property
     def _thp0(self) -> np.ndarray:
         """The plant's parameters when they are the controller's."""
-        d = self.__dict__
-        if "_thp0_v" not in d:
-            d["_thp0_v"] = plant_theta(self.model, None)
-        return d["_thp0_v"]
+        return self._static.get_or_compute("thp0", lambda: plant_theta(self.model, None))
 
     @property
     def _meta_static(self) -> dict[str, Any]:
         """The entries of a run's ``meta`` that do not depend on the run."""
-        d = self.__dict__
-        if "_meta_v" not in d:
+        def build() -> dict[str, Any]:
             program, model = self.controller.program, self.model
-            d["_meta_v"] = {
+            return {
                 "model": model.name, "controller_params": model.params,
                 "bounds": self.controller.bounds.to_dict() if self.controller.bounds is not None else None,
                 "design_method": None if program.design is None else program.design.method, "law": program.law,
                 "disturbance": {"matched": bool(self.module.HAS_MATCHED), "unmatched": bool(self.module.HAS_UNMATCHED)}}
-        return d["_meta_v"]
+
+        return self._static.get_or_compute("meta", build)
 
     def _run_options(self, t_final: float, samples: int | None, control_rate: float | None, noise: Any,
                      seed: int | None, box: Any, saturate: bool, rtol: float, atol: float,
                      method: str) -> dict[str, Any]:
-        """:meth:`_options` of a run, plus its noise table (seed None) and target, kept for the same arguments."""
+        """:meth:`_options` of a run, plus its noise table (seed None), target and work vectors (``"_work"``, see
+        :meth:`_work_cached`), kept for the same arguments (unhashable arguments: built for this run only)."""
         try:
             key = (float(t_final), samples, control_rate, frozen_value(noise), frozen_value(box), bool(saturate), float(rtol),
                    float(atol), method)
             hash(key)
         except (TypeError, ValueError):
             key = None
-        cache = self.__dict__.setdefault("_run_opts", {})
-        opts = cache.get(key) if key is not None else None
-        if opts is None:
+
+        def build() -> dict[str, Any]:
             opts = self._options(t_final, samples, control_rate, noise, None, box, saturate, rtol, atol, method)
             opts["noise"] = None if np.any(opts["sigma"] > 0) else self.noise(opts, None)  # noiseless: one table
             opts["target"] = np.ascontiguousarray(self.controller.program.target, dtype=float)
             opts["sigma_list"] = opts["sigma"].tolist()
-            if key is not None:
-                if len(cache) >= 64:
-                    cache.clear()
-                cache[key] = opts
-        return opts
+            opts["_work"] = Memo(maxsize=64)  # plant parameters (bytes) -> work vector
+            return opts
+
+        return build() if key is None else self._runs.get_or_compute(key, build)
 
     def _work_cached(self, opts: Mapping[str, Any], thp: np.ndarray) -> np.ndarray:
         """A fresh copy of the run's work vector (the kernel writes into it), built once per options and plant."""
-        cache = opts.setdefault("_work", {})
-        key = thp.tobytes()
-        w = cache.get(key)
-        if w is None:
-            if len(cache) >= 64:
-                cache.clear()
-            w = cache[key] = self.work(opts, thp)
-        return w.copy()
+        return opts["_work"].get_or_compute(thp.tobytes(), lambda: self.work(opts, thp)).copy()
 
     def run_batch(self, x0: np.ndarray, theta: np.ndarray, t_final: float, *, samples: int | None = None,
                   keep: int = 0, rtol: float = 1e-8, atol: float = 1e-10, control_rate: float | None = None,
