@@ -88,7 +88,7 @@ def test_errata_unknown_figure_and_no_match(capsys):
     assert "errata --figure 9.9: the thesis has no such figure" in err and "7.30" in err
     out, _ = _run(capsys, ["errata", "--status", "unverified", "--figure", "7.9"], status=0)
     assert out.startswith("no errata match status unverified and Fig. 7.9")
-    out, _ = _run(capsys, ["errata", "--figure", "7.2", "--json"], status=0)
+    out, _ = _run(capsys, ["errata", "--figure", "7.27", "--json"], status=0)  # a figure no erratum names
     assert json.loads(out) == []
     out, _ = _run(capsys, ["errata", "--figure", "Fig. 7.9"], status=0)
     assert "eq-4.14" in out or "confirmed" in out

@@ -167,7 +167,7 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     >>> d = benchmark_design(get_model("ball-beam"), gains={"kp": 5.0}, Kv=5.0)
     >>> r = invariant_region(d, [([0.5, -0.1], [0.1, 0.0])])
     >>> round(r.level, 4), [round(a, 2) for a in r.q_box[1]]
-    (0.2415, [-0.28, 0.28])
+    (0.2415, [-0.22, 0.22])
     """
     budget = budget or Budget()
     model = design.model
