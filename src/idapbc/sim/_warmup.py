@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from idapbc._io import atomic_write_bytes, cache_dir
+from idapbc.errors import SimulationError
 
 __all__ = ["SCOPES", "announce_kernel", "await_kernel", "kernel_graph", "kernel_stamp", "plan", "start_background",
            "warm_kernel"]
@@ -223,9 +224,10 @@ def default_jobs() -> int:
         try:
             jobs = int(env)
         except ValueError:
-            raise ValueError(f"IDAPBC_WARMUP_JOBS={env!r} is not a whole number of worker processes") from None
+            raise SimulationError(f"IDAPBC_WARMUP_JOBS={env!r} is not a whole number of worker processes; "
+                                  "set it to 1 or more, or unset it (default: the usable cores)") from None
         if jobs < 1:
-            raise ValueError(f"IDAPBC_WARMUP_JOBS={env!r}: give at least 1 worker process")
+            raise SimulationError(f"IDAPBC_WARMUP_JOBS={env!r}: give at least 1 worker process, or unset it")
         return jobs
     try:
         return max(1, len(os.sched_getaffinity(0)))
