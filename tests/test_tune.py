@@ -14,7 +14,7 @@ import pytest
 from idapbc.cli._main import main
 from idapbc.errors import ScenarioError
 from idapbc.scenarios import load_scenario
-from idapbc.scenarios._tune import GainRange, _lhs, free_gains, parse_gain_ranges, parse_limits, parse_region
+from idapbc.scenarios._tune import GainRange, _leg_box, _lhs, free_gains, parse_gain_ranges, parse_limits, parse_region
 
 
 def test_limits_region_and_gain_ranges_parse_or_name_the_problem():
@@ -40,6 +40,44 @@ def test_limits_region_and_gain_ranges_parse_or_name_the_problem():
         parse_gain_ranges(["kq=1:2"], sc)
     with pytest.raises(ScenarioError, match="LO < HI"):
         parse_gain_ranges(["Kv=2:1"], sc)
+
+
+def test_region_per_leg_syntax():
+    """``COORD=LO:HI`` applies to every leg (other coordinates at the leg's own start), ``COORD@K=LO:HI`` to leg K."""
+    names = ["x", "y", "theta"]
+    legs = [[0.73, -1.04, 0.0], [0.58, -0.914, -0.394]]
+    got = parse_region(["x=0.5:0.6", "y@1=-1:-0.9"], names, legs[0], legs)
+    assert got == {"legs": [[(0.5, 0.6), (-1.04, -1.04), (0.0, 0.0)], [(0.5, 0.6), (-1.0, -0.9), (-0.394, -0.394)]]}
+    assert parse_region(["theta@0=-0.1:0.1"], names, legs[0], legs) == {"legs": [[(0.73, 0.73), (-1.04, -1.04), (-0.1, 0.1)], None]}
+    assert parse_region(["x@1=0:1", "x=2:3"], names, legs[0], legs)["legs"][1][0] == (0.0, 1.0)  # a leg's own item wins
+    for bad, words in [(["x@2=0:1"], "legs 0 to 1"), (["x@a=0:1"], "LEG must be a leg number"), (["x=1:0"], "LO <= HI")]:
+        with pytest.raises(ScenarioError, match=words):
+            parse_region(bad, names, legs[0], legs)
+    with pytest.raises(ScenarioError, match="no legs"):
+        parse_region(["x@1=0:1"], names, legs[0])
+    assert (
+        _leg_box(None, 1) is None
+        and _leg_box([(0.0, 1.0)], 3) == [(0.0, 1.0)]
+        and _leg_box({"legs": [None, [(1.0, 2.0)]]}, 1) == [(1.0, 2.0)]
+    )
+
+
+@pytest.mark.slow
+def test_region_applies_to_the_leg_it_names():
+    """aras-ucdr (two legs): ``--region x@1=0.55:0.6`` raises leg 1's set level (its own start, leg 0's target at
+    rest: 1.744) to the region's (1.995) and leaves leg 0's (2.045, from simulation.q0) alone (one screened
+    candidate, the scenario's gains)."""
+    from idapbc.scenarios._bounds_study import _legs
+    from idapbc.scenarios._tune import evaluate_candidate
+
+    base = load_scenario("aras-ucdr")
+    starts = [s[0][0] for _, s, _ in _legs(base)]
+    spec = dict(scenario="aras-ucdr", overrides=[], gains={}, lower=[0.5, 0.5], upper=[20.0, 20.0], seed=0, samples=100, stage="screen")
+    own = evaluate_candidate(dict(spec, region=None))
+    boxed = evaluate_candidate(dict(spec, region=parse_region(["x@1=0.55:0.6"], list(base.model.coordinate_names), starts[0], starts)))
+    assert own["ok"] and boxed["ok"]
+    assert own["set_levels"][0] == pytest.approx(boxed["set_levels"][0]) == pytest.approx(2.0448, abs=1e-3)
+    assert own["set_levels"][1] == pytest.approx(1.7440, abs=1e-3) and boxed["set_levels"][1] == pytest.approx(1.9954, abs=1e-3)
 
 
 def test_gain_scale_and_latin_hypercube():
@@ -125,7 +163,7 @@ def _check_found(res, lower, upper, samples, seed=1):
     sim = res["config"]["simulation"]
     starts = [(sim["q0"], sim.get("p0", [0.0] * len(sim["q0"])))]
     if isinstance(res["region"], list):  # a --region box: the set through its starts, as tune bounded it
-        starts = _region_starts({"region": res["region"]}, sc.design, starts, True)
+        starts = _region_starts({"region": res["region"]}, sc.design, starts, 0)
     Q, P = _sample_set(sc.design, starts, samples, seed)
     assert Q.shape[0] == samples
     u_lo, u_hi = _dense_unsaturated_extremes(res["config"], None, list(zip(Q, P, strict=True)))

@@ -8,7 +8,7 @@ the bounds, gain selection) are in :mod:`idapbc.scenarios` (``bounds_study``, ``
 from idapbc.bounds._excursion import axis_excursions
 from idapbc.bounds._guaranteed import BoundsBudget, GuaranteedInputs, chain_range, guaranteed_inputs
 from idapbc.bounds._inputs import InputEnclosure, enclose_inputs, law_expressions, sample_inputs
-from idapbc.bounds._invariant import InvariantRegion, hd_level, invariant_region
+from idapbc.bounds._invariant import InvariantRegion, check_hd_decreases, hd_level, invariant_region, periodic_coordinates
 from idapbc.bounds._progress import BoundsProgress
 from idapbc.bounds._theorem2 import Theorem2Bounds, design_region, excursions, theorem2_bounds
 from idapbc.bounds._theorem3 import (
@@ -43,5 +43,5 @@ __all__ = [
     "enclose_inputs", "guaranteed_inputs", "hd_level", "invariant_region", "law_expressions", "sample_inputs",
     "Budget", "EigenQuantity", "axis_excursions", "KBar", "OptimalJu", "kbar_expressions", "kbar_scaling", "optimal_ju", "optimal_ju_expressions", "script_Y", "skew_from_vector", "Enclosure", "IntervalProgram", "MeanValueProgram", "Quantity", "Region", "RegionError", "ScalarQuantity",
     "Theorem2Bounds", "UnsupportedExpression", "design_region", "excursions", "maximize", "minimize",
-    "symmetric_eigen_enclosure", "theorem2_bounds",
+    "symmetric_eigen_enclosure", "theorem2_bounds", "check_hd_decreases", "periodic_coordinates",
 ]

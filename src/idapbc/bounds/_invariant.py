@@ -15,6 +15,20 @@ several initial states).  Its projection on ``q`` lies in ``{Vd - Vd* <= c}`` an
 3. **Its p-extent.**  With ``K = c - inf (Vd - Vd*)`` over ``q_box`` (``>= c``; the thesis assumes ``inf = 0``),
    ``|p_j| <= sqrt(2 K sup Md_jj)`` (the extreme of ``p_j`` on the ellipsoid ``p^T Md^-1 p <= 2K``).
 
+**Periodic angles.**  When ``M, V, G, Vd, Md`` (hence the law, and ``J2`` / ``Kv`` when they depend on ``q``) are
+``2 pi``-periodic in a coordinate ``q_i`` -- checked symbolically: ``q_i`` occurs only in ``sin``/``cos`` of integer
+multiples of itself plus terms free of it -- and the level reaches a face once the box is a period wide, the set is
+taken modulo ``2 pi``: ``q_i``'s interval is one whole period ``[q*_i - pi, q*_i + pi]`` and its faces need no proof.
+The closed loop's trajectory, reduced modulo ``2 pi`` in those coordinates, stays in the component of the reduced set
+that holds ``x0``; the box's remaining faces (proved above the level over the whole period) enclose it, and every
+function of the law takes the same values at a point and at its reduced representative, so an enclosure over the box
+is an enclosure along the trajectory.  Then ``Md^-1`` must be bounded over the set: a singular ``Md`` inside it
+(e.g. the gimbal lock of Euler angles) is refused with the point.
+
+**Hypothesis of the theorem.**  ``Hd' <= 0`` needs the matching equations (2.16)-(2.17); a Proposition 6 design
+(``Vd = Vdh``, closed loop (6.31)) leaves the unactuated gravity ``(I - G G^+) grad V`` uncompensated, so ``Hd`` can
+increase and no sublevel set of it is invariant: :func:`invariant_region` refuses it (:func:`check_hd_decreases`).
+
 Every number is an enclosure (outward rounded), never a sample maximum; the budget counts work, so the result is
 the same on every machine.
 """
@@ -44,7 +58,7 @@ from idapbc.expr import (
     minimize,
 )
 
-__all__ = ["InvariantRegion", "hd_level", "invariant_region"]
+__all__ = ["InvariantRegion", "check_hd_decreases", "hd_level", "invariant_region", "periodic_coordinates"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +68,8 @@ class InvariantRegion:
     ``level``: ``c`` (outward rounded); ``search_box``: the box whose faces were proved above the level;
     ``q_box``: the hull of the sublevel set's q-extent; ``kinetic``: ``K`` (``1/2 p^T Md^-1 p <= K``);
     ``p_box``: ``|p_j| <= sqrt(2 K sup Md_jj)``; ``region``: ``q_box`` ∩ ``{Vd - Vd* <= c}`` (q only);
-    ``state_region``: ``(q_box x p_box)`` ∩ ``{Hd - Hd* <= c}`` (q and p); ``evaluations``: work spent.
+    ``state_region``: ``(q_box x p_box)`` ∩ ``{Hd - Hd* <= c}`` (q and p); ``evaluations``: work spent;
+    ``periodic``: the coordinates taken modulo ``2 pi`` (their interval is one whole period).
     """
 
     level: float
@@ -69,12 +84,14 @@ class InvariantRegion:
     state_region: Region
     evaluations: int
     notes: tuple[str, ...] = field(default=())
+    periodic: tuple[str, ...] = field(default=())
 
     def to_dict(self) -> dict[str, Any]:
         return {"level": self.level, "starts": [{"q0": list(q), "p0": list(p)} for q, p in self.starts],
                 "search_box": [list(b) for b in self.search_box], "grown": self.grown,
                 "q_box": [list(b) for b in self.q_box], "kinetic_level": self.kinetic, "inf_Vd_minus_Vd_star": self.inf_Vd,
                 "p_box": [list(b) for b in self.p_box], "evaluations": self.evaluations, "notes": list(self.notes),
+                "periodic": list(self.periodic),
                 "set": "Hd(q, p) - Hd(q*, 0) <= level (the closed loop never leaves it: Hd' <= 0)"}
 
 
@@ -136,24 +153,88 @@ def _above_on(prog: IntervalProgram, lo0: np.ndarray, hi0: np.ndarray, level: fl
     return True, spent
 
 
-def _periodic_in(expr: sp.Expr, s: sp.Symbol) -> bool:
-    """Whether ``expr`` is ``2 pi``-periodic in ``s`` by its structure: ``s`` occurs only in ``sin``/``cos``
-    arguments ``k s + (terms free of s)`` with a nonzero integer ``k``."""
+def _periodic_in(expr: sp.Basic, s: sp.Symbol, memo: dict | None = None, *, free_ok: bool = False) -> bool:
+    """Whether ``expr`` depends on ``s`` and is ``2 pi``-periodic in it by its structure: ``s`` occurs only in
+    ``sin``/``cos`` arguments ``k s + (terms free of s)`` with a nonzero integer ``k`` (``free_ok``: an expression
+    free of ``s`` counts as periodic).  Sufficient, not necessary: ``tan(s)`` fails though it is pi-periodic."""
+    memo = {} if memo is None else memo
+    expr = sp.sympify(expr)
+    if not free_ok and s not in expr.free_symbols:
+        return False
 
     def ok(e: sp.Basic) -> bool:
         if s not in e.free_symbols:
             return True
+        if e in memo:
+            return memo[e]
         if isinstance(e, (sp.sin, sp.cos)):
             k = sp.diff(e.args[0], s)
-            if k.free_symbols or not k.is_number:
-                return False
-            kf = float(k)
-            return kf != 0 and kf == round(kf)
-        if e == s:
-            return False
-        return all(ok(a) for a in e.args)
+            r = bool(not k.free_symbols and k.is_number and float(k) != 0 and float(k) == round(float(k)))
+        elif e == s:
+            r = False
+        else:
+            r = all(ok(a) for a in e.args)
+        memo[e] = r
+        return r
 
-    return s in sp.sympify(expr).free_symbols and ok(sp.sympify(expr))
+    return ok(expr)
+
+
+def periodic_coordinates(design: Design) -> tuple[int, ...]:
+    """The coordinates in which the whole closed loop is ``2 pi``-periodic, checked symbolically on ``M, V, G``
+    (the model), ``Vd, Md`` and, when they depend on ``q``, ``J2`` and ``Kv`` (:func:`_periodic_in`); the IDA-PBC
+    law (2.15) and ``Hd`` are built from these alone, so they are periodic too."""
+    model = design.model
+    parts: list[sp.Basic] = [sp.Matrix(model.M), sp.sympify(model.V), sp.Matrix(model.G), sp.sympify(design.Vd),
+                             sp.Matrix(design.Md)]
+    if design.J2 is not None:
+        parts.append(sp.Matrix(design.J2))
+    if isinstance(design.Kv, sp.Basic):
+        parts.append(design.Kv)
+    out = []
+    for i, s in enumerate(model.coordinates):
+        memo: dict = {}
+        exprs = [e for part in parts for e in (part if isinstance(part, sp.MatrixBase) else [part])]
+        if all(_periodic_in(e, s, memo, free_ok=True) for e in exprs):
+            out.append(i)
+    return tuple(out)
+
+
+def check_hd_decreases(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]] = ()) -> None:
+    """Raise :class:`RegionError` (one line) when the design's closed loop is not (2.11), so ``Hd' <= 0`` fails.
+
+    A Proposition 6 design (``structure["prop6"]``: ``Vd = Vdh`` solves ``G_perp Md M^-1 grad Vd = 0`` only) has
+    the closed loop (6.31): ``Hd' = -p' Md^-1 G Kv G' Md^-1 p - p' M^-1 (I - G G^+) grad V``, of either sign where
+    the unactuated gravity ``(I - G G^+) grad V`` is not zero.  Its size at the first start is the witness."""
+    structure = design.structure if isinstance(design.structure, Mapping) else {}
+    if not structure.get("prop6"):
+        return
+    model = design.model
+    witness = ""
+    sub = dict(zip(model.parameter_symbols, model.param_values(), strict=True))
+    q = list(model.coordinates)
+    try:
+        fG = sp.lambdify(q, sp.Matrix(model.G).xreplace(sub), modules="numpy")
+        fV = sp.lambdify(q, [sp.diff(model.V, s).xreplace(sub) for s in q], modules="numpy")
+        star = np.asarray(design.target, dtype=float)
+        # deterministic points: the starts and q* +- 0.1 along each coordinate (the residual vanishes at q*)
+        pts = [np.asarray(q0, dtype=float) for q0, _ in starts] + [star + d * e for e in np.eye(model.n) for d in (0.1, -0.1)]
+        best = (0.0, None)
+        for x in pts:
+            G = np.asarray(fG(*x), dtype=float)
+            gV = np.asarray(fV(*x), dtype=float).reshape(-1)
+            r = float(np.linalg.norm(gV - G @ np.linalg.lstsq(G, gV, rcond=None)[0]))
+            if np.isfinite(r) and r > best[0]:
+                best = (r, x)
+        if best[1] is not None:
+            witness = f" (|(I - G G^+) grad V| = {best[0]:.4g} at q = {np.round(best[1], 4).tolist()})"
+    except (TypeError, ValueError, ZeroDivisionError, np.linalg.LinAlgError):
+        witness = ""
+    raise RegionError(
+        f"Theorem 2 needs Hd' <= 0 along the closed loop (the matching equations (2.16)-(2.17)); this Proposition 6 "
+        f"design (Vd = Vdh, closed loop (6.31)) leaves the unactuated gravity (I - G G^+) grad V uncompensated{witness}, "
+        "so Hd' = -p'Md^-1 G Kv G'Md^-1 p - p'M^-1 (I - G G^+) grad V can be positive and no sublevel set of Hd is "
+        "invariant (Prop. 6's Lyapunov function (6.32) needs Vn integrable); bound a design that solves (2.17)")
 
 
 def _start_box(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]],
@@ -227,6 +308,7 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     n = model.n
     q, p = tuple(model.coordinates), tuple(model.momenta)
     starts = tuple((tuple(float(v) for v in q0), tuple(float(v) for v in p0)) for q0, p0 in starts)
+    check_hd_decreases(design, starts)
     level = hd_level(design, starts)
     sub, num = _numeric(design)
     star = {s: sp.Float(v, 30) for s, v in zip(q, design.target, strict=True)}
@@ -240,10 +322,14 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     spent = 0
     grown = 0
     notes: list[str] = []
+    wrapped: list[int] = []  # coordinates taken modulo 2 pi (their interval is one whole period, no faces)
+    periodic: tuple[int, ...] | None = None  # checked symbolically once a face fails
     for attempt in range(grow + 1):
         failing = []
         before = spent
         for i in range(n):
+            if i in wrapped:
+                continue
             for side in (0, 1):
                 lo, hi = b[:, 0].copy(), b[:, 1].copy()
                 (lo if side else hi)[i] = b[i, side]
@@ -251,24 +337,31 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
                 spent += w
                 if ok is not True:
                     failing.append((i, side, ok))
+        faces = 2 * (n - len(wrapped))
         if progress is not None:
             progress({"label": f"Vd - Vd* > level on the faces (try {attempt + 1})", "sense": "proof", "round": attempt,
-                      "boxes": 2 * n - len(failing), "evaluations": spent - before, "bound": float(len(failing)),
+                      "boxes": faces - len(failing), "evaluations": spent - before, "bound": float(len(failing)),
                       "estimate": 0.0, "done": True})
         if not failing:
             break
-        # a face reached in a coordinate in which Vd is 2 pi-periodic, once the box spans a period: the translates
-        # of that point by 2 pi are in the set too, so no box holds it and growing cannot help
-        periodic = [(i, sd) for i, sd, ok in failing if ok is False and b[i, 1] - b[i, 0] >= 2 * np.pi
-                    and _periodic_in(shifted, q[i])]
-        if periodic:
-            names = sorted({model.coordinate_names[i] for i, _ in periodic})
-            where = ", ".join(f"{model.coordinate_names[i]} = {b[i, sd]:g}" for i, sd in periodic)
-            raise RegionError(f"the sublevel set of Hd through the initial state (level {level:.6g}) is unbounded in "
-                              f"{', '.join(names)}: Vd is 2 pi-periodic in {'them' if len(names) > 1 else 'it'} and the set "
-                              f"reaches the faces {where} of a box a period wide, so it holds every translate by 2 pi and no "
-                              "box encloses it; Theorem 2 needs a bounded set (a Vd that confines these coordinates, or a "
-                              "smaller initial energy)")
+        # a face reached in a coordinate in which the closed loop is 2 pi-periodic, once growing it would make the box
+        # a period wide: take that coordinate modulo 2 pi (one whole period; module docstring)
+        if periodic is None:
+            periodic = periodic_coordinates(design)
+        wrap = sorted({i for i, _, _ in failing if i in periodic and 2 * (b[i, 1] - b[i, 0]) >= 2 * np.pi})
+        for i in wrap:
+            t = float(design.target[i])
+            b[i] = (t - np.pi - 1e-9 * max(1.0, abs(t)), t + np.pi + 1e-9 * max(1.0, abs(t)))
+            wrapped.append(i)
+        failing = [f for f in failing if f[0] not in wrapped]
+        if wrap:
+            names = ", ".join(model.coordinate_names[i] for i in wrap)
+            notes.append(f"the set reaches a period's faces in {names}, in which M, V, G, Vd, Md and the law are 2 pi-periodic "
+                         f"(checked symbolically): taken modulo 2 pi, {'each' if len(wrap) > 1 else 'its'} interval is one "
+                         "whole period [q* - pi, q* + pi], which holds a representative of every point of the set")
+            grown += 1
+            if not failing:
+                continue
         if attempt == grow:
             where = ", ".join(f"{model.coordinate_names[i]} = {b[i, s]:g} ({'reached' if ok is False else 'not proved'})"
                               for i, s, ok in failing)
@@ -279,6 +372,10 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
         for i, side, _ in failing:
             b[i, side] += (width[i] if side else -width[i])
         grown += 1
+    else:  # the last try only wrapped coordinates: the faces of the new box were not proved again
+        raise RegionError(f"the sublevel set of Hd through the initial state (level {level:.6g}) is not proved "
+                          f"bounded: after growing the box {grow} times to {np.round(b, 6).tolist()} the faces were "
+                          "not proved again; give a region with --box or a smaller initial energy")
     if grown:
         notes.append(f"the search box was grown {grown} times (the level reached the faces of the start box)")
     search = tuple((float(a), float(c)) for a, c in b)
@@ -305,6 +402,8 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     if well.estimate < -1e-9 * max(1.0, level):
         notes.append(f"Vd dips below Vd(q*) in the sublevel set (by {-well.estimate:.4g}): the kinetic energy bound is "
                      f"{kinetic:.6g}, not the level {level:.6g}")
+    if wrapped:
+        spent += _md_inverse_bounded(design, num, region, budget)
     Md = num(design.Md)
     pb = []
     for j in range(n):
@@ -319,4 +418,25 @@ def invariant_region(design: Design, starts: Sequence[tuple[Sequence[float], Seq
     state_region = Region(q + p, q_box + p_box, Hd_shift, level, _prog=TaylorProgram(cse_program([Hd_shift], q + p)))
     return InvariantRegion(level=level, starts=starts, search_box=search, grown=grown, q_box=q_box, kinetic=kinetic,
                            inf_Vd=inf_vd, p_box=p_box, region=region, state_region=state_region, evaluations=spent,
-                           notes=tuple(notes))
+                           notes=tuple(notes), periodic=tuple(model.coordinate_names[i] for i in sorted(wrapped)))
+
+
+def _md_inverse_bounded(design: Design, num: Any, region: Region, budget: Budget) -> int:
+    """``sup Md^-1[j, j]`` over the set, proved finite; else one line with the point where ``Md`` is (nearly)
+    singular.  A whole period of an angle may reach a singularity of ``Md`` the box around ``q*`` avoided (the gimbal
+    lock of Euler angles at beta = +-pi/2).  Returns the work spent."""
+    model = design.model
+    q = tuple(model.coordinates)
+    Minv = num(design.Md_inv)
+    spent = 0
+    for j in range(model.n):
+        enc = maximize(ScalarQuantity(Minv[j, j], q, f"Md^-1[{j},{j}]"), region, budget)
+        spent += enc.evaluations
+        if not np.isfinite(enc.bound):
+            where = ", ".join(f"{c} = {v:.4g}" for c, v in zip(model.coordinate_names, enc.argbest, strict=True)) \
+                if getattr(enc, "argbest", None) is not None else "unknown"
+            raise RegionError(f"the set, taken modulo 2 pi, reaches a singularity of Md (Md^-1[{j},{j}] is unbounded over it; "
+                              f"largest value found {enc.estimate:.4g} at {where}), e.g. the gimbal lock of Euler angles: "
+                              "the momentum and the law have no bound there (start with less energy, or use coordinates "
+                              "without the singularity)")
+    return spent

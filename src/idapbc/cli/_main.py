@@ -709,7 +709,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="input limits: LO:HI for every input, or LO1:HI1,...,LOm:HIm (e.g. 1:60 N)")
     p_tu.add_argument("--region", action="append", metavar="COORD=LO:HI",
                       help="initial configurations at rest (a box; other coordinates at q0; repeatable or comma-separated); "
-                           "default the scenario's initial state(s)")
+                           "with simulation.legs COORD=LO:HI applies to every leg (other coordinates at the leg's start) "
+                           "and COORD@LEG=LO:HI to leg LEG only (from 0); default the scenario's initial state(s)")
     p_tu.add_argument("--gains", action="append", metavar="NAME=LO:HI",
                       help="the free gains and their ranges (e.g. k3=0.01:1,Kv=0.5:5); default every number of [design] "
                            "and design.gains over [v/10, 4v]")

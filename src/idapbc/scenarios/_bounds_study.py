@@ -97,6 +97,14 @@ def _applicable(scenario: Any) -> None:
     if law != "ida-pbc":
         raise BoundsNotApplicable(f"{scenario.name}: law {law!r} is not the IDA-PBC law (2.15) with damping injection that "
                                   "Theorem 2 bounds (its closed loop need not keep Hd' <= 0, or its input has other terms)")
+    if dict(scenario.config.get("design", {})).get("method") == "prop6":  # closed loop (6.31): Hd' <= 0 fails
+        from idapbc.bounds import check_hd_decreases
+        from idapbc.expr import RegionError
+
+        try:
+            check_hd_decreases(scenario.design, [_initial_state(scenario)])
+        except RegionError as exc:
+            raise BoundsNotApplicable(f"{scenario.name}: {exc}") from None
 
 
 class BoundsNotApplicable(ScenarioError):

@@ -126,28 +126,67 @@ def parse_limits(text: str, m: int, names: Sequence[str]) -> tuple[list[float], 
     return lo, hi
 
 
-def parse_region(specs: Sequence[str], names: Sequence[str], q0: Sequence[float]) -> list[tuple[float, float]] | None:
-    """``["x=3.5:4.5,y=-2.5:-1.5", ...]`` -> a box of initial configurations (other coordinates at ``q0``)."""
+def parse_region(
+    specs: Sequence[str], names: Sequence[str], q0: Sequence[float], leg_starts: Sequence[Sequence[float]] | None = None
+) -> list[tuple[float, float]] | dict[str, list[list[tuple[float, float]] | None]] | None:
+    """``["x=3.5:4.5,y=-2.5:-1.5", ...]`` -> a box of initial configurations at rest (other coordinates at ``q0``).
+
+    With ``leg_starts`` (one start configuration per leg of ``simulation.legs``), ``COORD=LO:HI`` applies to every
+    leg and ``COORD@K=LO:HI`` to leg ``K`` only (numbered from 0, as ``leg 0``, ``leg 1``); a leg's other coordinates
+    stay at its own start, and a leg no item names keeps its own start (``None``).  Returns ``{"legs": [box or
+    None, ...]}`` then, a box (or None) without legs."""
     items = [s.strip() for spec in specs for s in str(spec).split(",") if s.strip()]
     if not items:
         return None
-    box = [(float(v), float(v)) for v in q0]
+    starts = [list(q0)] if leg_starts is None else [list(q) for q in leg_starts]
+    boxes: list[list[tuple[float, float]] | None] = [None] * len(starts)
+    parsed = []
     for item in items:
         name, sep, rng = item.partition("=")
         a, sep2, b = rng.partition(":")
+        name, at, leg_text = name.strip().partition("@")
         name = name.strip()
         if not sep or not sep2:
-            raise ScenarioError(f"--region {item!r}: expected COORD=LO:HI, e.g. {names[0]}=3.5:4.5")
+            raise ScenarioError(f"--region {item!r}: expected COORD=LO:HI (every leg) or COORD@LEG=LO:HI, e.g. {names[0]}=3.5:4.5")
         if name not in names:
             raise ScenarioError(f"--region {item!r}: unknown coordinate {name!r}; the coordinates are {list(names)}")
+        leg = None
+        if at:
+            try:
+                leg = int(leg_text)
+            except ValueError:
+                leg = -1
+            if not 0 <= leg < len(starts):
+                have = f"legs 0 to {len(starts) - 1}" if leg_starts is not None else "no legs (only @0)"
+                raise ScenarioError(f"--region {item!r}: LEG must be a leg number; the scenario has {have}")
         try:
             x, y = float(a), float(b)
         except ValueError:
             raise ScenarioError(f"--region {item!r}: LO and HI must be numbers") from None
         if not (math.isfinite(x) and math.isfinite(y)) or x > y:
             raise ScenarioError(f"--region {item!r}: need finite LO <= HI")
-        box[list(names).index(name)] = (x, y)
-    return box
+        parsed.append((list(names).index(name), leg, (x, y)))
+    for general in (True, False):  # every-leg items first, then a leg's own items override them
+        for i, leg, rng_ in parsed:
+            if (leg is None) != general:
+                continue
+            for k in range(len(starts)) if leg is None else [leg]:
+                if boxes[k] is None:
+                    boxes[k] = [(float(v), float(v)) for v in starts[k]]
+                boxes[k][i] = rng_
+    if leg_starts is None:
+        return boxes[0]
+    return {"legs": boxes}
+
+
+def _leg_box(region: Any, leg: int) -> list[tuple[float, float]] | None:
+    """The box of initial configurations of leg ``leg``: ``region`` is None, a box (every leg) or ``{"legs": [...]}``."""
+    if not region:
+        return None
+    if isinstance(region, Mapping):
+        legs = region.get("legs") or []
+        return legs[leg] if leg < len(legs) else None
+    return region
 
 
 def _get(config: Mapping[str, Any], key: str) -> Any:
@@ -260,12 +299,12 @@ def _candidate_scenario(spec: Mapping[str, Any]) -> Scenario:
 
 
 def _region_starts(
-    spec: Mapping[str, Any], design: Any, leg_starts: list[tuple[list[float], list[float]]], first: bool
+    spec: Mapping[str, Any], design: Any, leg_starts: list[tuple[list[float], list[float]]], leg: int = 0
 ) -> list[tuple[list[float], list[float]]]:
-    """The starts whose Hd level defines the invariant set: a leg's own, or for a ``--region`` box its corners at
-    rest and a state at q* whose kinetic energy is an upper bound of ``Vd - Vd*`` over the box."""
-    box = spec.get("region")
-    if not box or not first:
+    """The starts whose Hd level defines leg ``leg``'s invariant set: the leg's own, or for its ``--region`` box the
+    box's corners at rest and a state at q* whose kinetic energy is an upper bound of ``Vd - Vd*`` over the box."""
+    box = _leg_box(spec.get("region"), int(leg))
+    if not box:
         return leg_starts
     import itertools
 
@@ -397,6 +436,7 @@ def evaluate_candidate(spec: Mapping[str, Any]) -> dict[str, Any]:
     ``region`` (a box of initial q, or None), ``seed``, ``stage`` (``"screen"`` or ``"verify"``) and, for
     ``verify``, ``bounds_budget`` (None: the default :class:`~idapbc.bounds.BoundsBudget`).
     """
+    from idapbc.bounds import hd_level
     from idapbc.sim import linearize_closed_loop
 
     out: dict[str, Any] = {"gains": dict(spec["gains"]), "stage": spec["stage"]}
@@ -410,6 +450,7 @@ def evaluate_candidate(spec: Mapping[str, Any]) -> dict[str, Any]:
         guaranteed_lo, guaranteed_hi = np.full(lo.size, math.inf), np.full(lo.size, -math.inf)
         proved, evaluations, level, uncontrollable = True, 0, [], 0
         settle_starts: list[tuple[list[float], list[float]]] = []
+        set_levels: list[float] = []
         for k, (leg, starts, _origin) in enumerate(legs):
             design = leg.design
             cert = leg.certificate
@@ -419,7 +460,8 @@ def evaluate_candidate(spec: Mapping[str, Any]) -> dict[str, Any]:
             rate, fixed = _rate(lin)
             rates.append(rate)
             uncontrollable = max(uncontrollable, fixed)
-            region_starts = _region_starts(spec, design, [(list(a), list(b)) for a, b in starts], k == 0)
+            region_starts = _region_starts(spec, design, [(list(a), list(b)) for a, b in starts], k)
+            set_levels.append(float(hd_level(design, region_starts)))  # the level of the leg's invariant set
             if spec["stage"] == "screen":
                 Q, P = _sample_set(design, region_starts, int(spec.get("samples", SCREEN_SAMPLES)), int(spec.get("seed", 0)))
                 U = np.array([np.asarray(ctrl.unsaturated(a, b), float) for a, b in zip(Q, P, strict=True)])
@@ -445,7 +487,7 @@ def evaluate_candidate(spec: Mapping[str, Any]) -> dict[str, Any]:
                 guaranteed_hi = np.maximum(guaranteed_hi, np.asarray(res.upper, float))
                 level.append(float(res.region.level))
             if k == 0:
-                box = spec.get("region")
+                box = _leg_box(spec.get("region"), 0)
                 if box:
                     rng = np.random.default_rng(int(spec.get("seed", 0)))
                     b = np.asarray(box, float)
@@ -469,6 +511,7 @@ def evaluate_candidate(spec: Mapping[str, Any]) -> dict[str, Any]:
             rates=rates,
             settling_time=settling,
             runs_completed=completed,
+            set_levels=set_levels,
         )
         if spec["stage"] == "screen":
             fin = bool(np.all(np.isfinite(sampled_lo)) and np.all(np.isfinite(sampled_hi)))
@@ -576,7 +619,9 @@ def tune(
     names = list(model.input_names or [f"u{i + 1}" for i in range(model.m)])
     lower, upper = parse_limits(limits, model.m, names)
     sim = dict(base.config.get("simulation", {}))
-    box = parse_region(region, list(model.coordinate_names), list(sim.get("q0", base.design.target)))
+    q0 = list(sim.get("q0", base.design.target))
+    leg_starts = [s[0][0] for _, s, _ in _legs(base)] if sim.get("legs") else None
+    box = parse_region(region, list(model.coordinate_names), q0, leg_starts)
     free = parse_gain_ranges(gains, base)
     thesis = {g.key: g.value for g in free}
     common = {
@@ -749,6 +794,10 @@ def tuned_toml(res: Mapping[str, Any]) -> str:
             f"from initial configurations at rest in the box {res['region']} (idapbc tune --region); idapbc bounds of "
             "this file bounds the set through simulation.q0, p0"
             if isinstance(res["region"], list)
+            else "from initial configurations at rest in the boxes "
+            + "; ".join(f"leg {k}: {'its own start' if b is None else b}" for k, b in enumerate(res["region"]["legs"]))
+            + " (idapbc tune --region); idapbc bounds of this file bounds the sets through each leg's start"
+            if isinstance(res["region"], Mapping)
             else "from simulation.q0, p0 (per leg)"
         )
     )
