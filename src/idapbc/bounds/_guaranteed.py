@@ -19,6 +19,7 @@ import numpy as np
 from idapbc.bounds._inputs import InputEnclosure, enclose_inputs
 from idapbc.bounds._invariant import InvariantRegion, invariant_region
 from idapbc.bounds._theorem2 import Theorem2Bounds, theorem2_bounds
+from idapbc.bounds._tighten import tighten_region
 from idapbc.design import Design
 from idapbc.errors import IdapbcError
 from idapbc.expr import Budget, Progress
@@ -123,6 +124,8 @@ def guaranteed_inputs(design: Design, starts: Sequence[tuple[Sequence[float], Se
     """
     budget = budget or BoundsBudget()
     region = invariant_region(design, starts, box=box, budget=budget.region, face_work=budget.face_work, progress=progress)
+    # the extents searched again inside the first box, |p_j| per q (bounds/_tighten.py): never wider, often far tighter
+    region = tighten_region(design, region, budget=budget.region, progress=progress)
     direct = enclose_inputs(design, region, Kv=Kv, lower=lower, upper=upper, margin=margin, budget=budget.direct,
                             mean_value=False, progress=progress)
     notes = list(region.notes) + list(direct.notes)

@@ -331,7 +331,8 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
     sym = q + p
     _, num_ = _numeric(design)
     Md = num_(design.Md)
-    linear = not (num_(design.J2).free_symbols & set(p)) and design.Md_equals_M
+    # affine in p (checked on the law itself: Md = M, or Md and M constant, with J2 free of p): a search over q
+    linear = all(not (sp.sympify(g).free_symbols & set(p)) for e in exprs for g in fast_gradient(e, p))
     zero_p = {s: 0 for s in p}
 
     # the affine-in-p route: u = u0(q) + a(q)^T p is extreme over {1/2 p^T Md^-1 p <= K(q)} at u0 +- t |a|_Md with
@@ -455,7 +456,7 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
     lower_out = tuple(_down(a) if np.isfinite(a) else -np.inf for a, _ in rng)
     upper_out = tuple(_up(b) if np.isfinite(b) else np.inf for _, b in rng)
     if linear:
-        notes.append("the law is affine in p (Md = M, J2 independent of p): each extreme over the set is "
+        notes.append("the law is affine in p (checked on its expressions): each extreme over the set is "
                      "u0(q) +- t sqrt(a(q)^T Md a(q)) with t^2 / 2 + Vd - Vd* <= c (t = sqrt(2 K(q)) at the extreme), "
                      "enclosed over (q, t)")
     converged = all(e.converged for e in encs.values())
