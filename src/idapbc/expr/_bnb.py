@@ -41,7 +41,7 @@ from idapbc.errors import IdapbcError
 from idapbc.expr._interval import IntervalProgram, MeanValueProgram, symmetric_eigen_enclosure
 
 __all__ = ["Budget", "EigenQuantity", "Enclosure", "Progress", "Quantity", "Region", "RegionError", "ScalarQuantity", "VectorQuantity", "bound_all",
-           "maximize", "minimize"]
+           "default_workers", "maximize", "minimize"]
 
 
 class RegionError(IdapbcError):
@@ -273,16 +273,20 @@ sense of the search) and ``done`` (True on the last call)."""
 
 
 def maximize(quantity: Quantity, region: Region, budget: Budget | None = None,
-             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None) -> Enclosure:
+             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None,
+             workers: int | None = None) -> Enclosure:
     """Guaranteed upper bound (and an attained estimate) of ``sup quantity`` over ``region``.
 
     ``progress`` (optional) is called once per branch-and-bound round (see :data:`Progress`); it never changes the
-    result."""
-    return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label, progress)
+    result.  ``workers``: processes that evaluate each round's boxes (default :func:`default_workers`; the result is
+    the same for every number)."""
+    return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label, progress,
+                   workers)
 
 
 def minimize(quantity: Quantity, region: Region, budget: Budget | None = None,
-             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None) -> Enclosure:
+             paving: tuple[np.ndarray, np.ndarray] | None = None, progress: Progress | None = None,
+             workers: int | None = None) -> Enclosure:
     """Guaranteed lower bound (and an attained estimate) of ``inf quantity`` over ``region`` (``progress``: as in
     :func:`maximize`, with the bound and estimate of the infimum)."""
 
@@ -291,14 +295,105 @@ def minimize(quantity: Quantity, region: Region, budget: Budget | None = None,
         return -b, -a
 
     enc = _search(neg_interval, lambda x: -quantity.point(x), region, budget or Budget(), paving, "inf", quantity.label,
-                  progress)
+                  progress, workers)
     return Enclosure(-enc.bound, -enc.estimate, enc.argbest, enc.converged, "inf", enc.boxes, enc.evaluations, enc.seconds,
                      enc.label, enc.stopped_by)
 
 
+_TASKS: dict[int, Callable[..., Any]] = {}
+"""Box evaluations a worker process may run, by key: registered before the pool forks, so the workers inherit
+them (nothing is pickled but the boxes and the results)."""
+
+MIN_PARALLEL = 256
+"""A round splits its boxes among the workers only when it has at least this many (fewer: in process)."""
+
+
+def default_workers() -> int:
+    """Worker processes of one branch and bound: ``IDAPBC_WORKERS`` when set, else ``min(2, cpu_count)``."""
+    import os
+
+    env = os.environ.get("IDAPBC_WORKERS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise RegionError(f"IDAPBC_WORKERS = {env!r}: expected a positive integer (1: no worker processes)") from None
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def _run_task(args: tuple[int, tuple[np.ndarray, ...]]) -> Any:
+    key, arrays = args
+    return _TASKS[key](*arrays)
+
+
+class _Chunks:
+    """``fn(*arrays)`` on row blocks of the arrays, in ``workers`` forked processes when there are enough rows.
+
+    Every box is evaluated by itself (element-wise interval arithmetic), so the blocks' results, concatenated in
+    order, are the serial ones bit for bit: the same enclosure with 1 or 2 workers.  The pool is forked lazily, at
+    the first round with :data:`MIN_PARALLEL` boxes; where processes cannot be forked (a daemonic worker, no
+    ``fork``) everything runs in process."""
+
+    def __init__(self, fn: Callable[..., Any], workers: int | None) -> None:
+        self.fn = fn
+        self.workers = default_workers() if workers is None else max(1, int(workers))
+        self.key = id(self)
+        self.pool: Any = None
+
+    def __call__(self, *arrays: np.ndarray) -> list[Any]:
+        N = arrays[0].shape[0]
+        if self.workers > 1 and N >= MIN_PARALLEL and self.pool is None:
+            self._start()
+        if self.pool is None or N < MIN_PARALLEL:
+            return [self.fn(*arrays)]
+        cuts = np.linspace(0, N, self.workers + 1).astype(int)
+        parts = [(self.key, tuple(a[cuts[i]:cuts[i + 1]] for a in arrays)) for i in range(self.workers)]
+        return self.pool.map(_run_task, parts, chunksize=1)
+
+    def _start(self) -> None:
+        import multiprocessing as mp
+
+        _TASKS[self.key] = self.fn
+        try:
+            self.pool = mp.get_context("fork").Pool(self.workers)
+        except (AssertionError, OSError, ValueError):  # a daemonic process, or no fork on this platform
+            self.workers = 1
+            self.pool = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+        _TASKS.pop(self.key, None)
+
+
+def _constraint_split(region: Region, lo: np.ndarray, hi: np.ndarray, known: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(keep, whole, centre_in)`` per box: ``keep`` the box may meet the region (constraint's lower bound <= level),
+    ``whole`` the box lies in it entirely (upper bound <= level: so do its sub-boxes, which need no constraint
+    evaluation: ``known``), ``centre_in`` its centre is in the region (a point evaluation only where undecided)."""
+    N = lo.shape[0]
+    if region.constraint is None or region._prog is None:
+        ones = np.ones(N, bool)
+        return ones, ones, ones
+    keep, whole = known.copy(), known.copy()
+    todo = np.flatnonzero(~known)
+    if todo.size:
+        clo, chi = region.constraint_interval(lo[todo], hi[todo])
+        keep[todo] = clo <= region.level  # NaN (undefined on the whole box) and > level are dropped
+        whole[todo] = chi <= region.level
+    centre = whole.copy()
+    open_ = np.flatnonzero(keep & ~whole)
+    if open_.size:
+        c = 0.5 * lo[open_] + 0.5 * hi[open_]
+        centre[open_] = region.contains(c)
+    return keep, whole, centre
+
+
 def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]], point: Callable[[np.ndarray], np.ndarray],
             region: Region, budget: Budget, paving: tuple[np.ndarray, np.ndarray] | None, sense: str, label: str,
-            progress: Progress | None = None) -> Enclosure:
+            progress: Progress | None = None, workers: int | None = None) -> Enclosure:
     start = time.perf_counter()
     box = np.asarray(region.box)
     width0 = np.where(box[:, 1] > box[:, 0], box[:, 1] - box[:, 0], 1.0)
@@ -306,66 +401,78 @@ def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
     evaluations = 0
     best, arg = -np.inf, None
 
-    def evaluate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        nonlocal best, arg, evaluations
-        clo, _ = region.constraint_interval(lo, hi)
-        keep = clo <= region.level
-        lo, hi = lo[keep], hi[keep]
+    def block(lo: np.ndarray, hi: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, ...]:
+        keep, whole, inside = _constraint_split(region, lo, hi, known)
+        lo, hi, whole, inside = lo[keep], hi[keep], whole[keep], inside[keep]
         _, fhi = interval(lo, hi)
         fhi = np.where(np.isnan(fhi), np.inf, fhi)
         c = 0.5 * lo + 0.5 * hi
-        inside = region.contains(c) if region.constraint is not None else np.ones(c.shape[0], bool)
         vals = point(c)
         vals = np.where(inside & np.isfinite(vals), vals, -np.inf)
+        return lo, hi, fhi, vals, whole
+
+    chunks = _Chunks(block, workers)
+
+    def evaluate(lo: np.ndarray, hi: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, ...]:
+        nonlocal best, arg, evaluations
+        parts = chunks(lo, hi, known)
+        lo, hi, fhi, vals, whole = (np.concatenate([p[i] for p in parts]) for i in range(5))
         evaluations += 2 * lo.shape[0]
         if vals.size and vals.max() > best:
             j = int(np.argmax(vals))
-            best, arg = float(vals[j]), tuple(float(v) for v in c[j])
-        return lo, hi, fhi, vals
+            best, arg = float(vals[j]), tuple(float(v) for v in 0.5 * lo[j] + 0.5 * hi[j])
+        return lo, hi, fhi, vals, whole
 
-    lo, hi, fhi, _ = evaluate(lo, hi)
-    if lo.shape[0] == 0:
-        raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
-    converged = False
-    stopped_by = "max_rounds"
-    sign = 1.0 if sense == "sup" else -1.0
+    def loop(lo: np.ndarray, hi: np.ndarray) -> Enclosure:
+        lo, hi, fhi, _, whole = evaluate(lo, hi, np.zeros(lo.shape[0], bool))
+        if lo.shape[0] == 0:
+            raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
+        converged = False
+        stopped_by = "max_rounds"
+        sign = 1.0 if sense == "sup" else -1.0
 
-    def report(k: int, upper: float, done: bool) -> None:
-        if progress is not None:
-            progress({"label": label, "sense": sense, "round": k, "boxes": int(lo.shape[0]), "evaluations": evaluations,
-                      "bound": sign * upper, "estimate": sign * best, "done": done})
+        def report(k: int, upper: float, done: bool) -> None:
+            if progress is not None:
+                progress({"label": label, "sense": sense, "round": k, "boxes": int(lo.shape[0]), "evaluations": evaluations,
+                          "bound": sign * upper, "estimate": sign * best, "done": done})
 
-    for k in range(budget.max_rounds):
-        keep = fhi >= best
-        lo, hi, fhi = lo[keep], hi[keep], fhi[keep]
-        upper = float(fhi.max())
-        report(k, upper, False)
-        scale = max([abs(v) for v in (best, upper) if np.isfinite(v)], default=0.0)
-        tol = max(budget.abs_tol, budget.rel_tol * scale)
-        if np.isfinite(best) and np.isfinite(upper) and upper - best <= tol:
-            converged, stopped_by = True, "converged"
-            break
-        if lo.shape[0] > budget.max_pool:
-            stopped_by = "max_pool"
-            break
-        if evaluations >= budget.max_evaluations:
-            stopped_by = "max_evaluations"
-            break
-        if budget.seconds is not None and time.perf_counter() - start > budget.seconds:
-            stopped_by = "seconds"
-            break
-        cand = np.flatnonzero(fhi > best + tol)
-        if cand.size > budget.batch:
-            cand = cand[np.argpartition(-fhi[cand], budget.batch)[: budget.batch]]
-        rest = np.ones(lo.shape[0], bool)
-        rest[cand] = False
-        nlo, nhi = _bisect(lo[cand], hi[cand], width0)
-        nlo, nhi, nf, _ = evaluate(nlo, nhi)
-        lo, hi, fhi = np.concatenate([lo[rest], nlo]), np.concatenate([hi[rest], nhi]), np.concatenate([fhi[rest], nf])
-    upper = float(fhi.max()) if fhi.size else best
-    report(budget.max_rounds, upper, True)
-    return Enclosure(upper, best, arg, converged, sense, int(lo.shape[0]), evaluations, time.perf_counter() - start, label,
-                     stopped_by)
+        for k in range(budget.max_rounds):
+            keep = fhi >= best
+            lo, hi, fhi, whole = lo[keep], hi[keep], fhi[keep], whole[keep]
+            upper = float(fhi.max())
+            report(k, upper, False)
+            scale = max([abs(v) for v in (best, upper) if np.isfinite(v)], default=0.0)
+            tol = max(budget.abs_tol, budget.rel_tol * scale)
+            if np.isfinite(best) and np.isfinite(upper) and upper - best <= tol:
+                converged, stopped_by = True, "converged"
+                break
+            if lo.shape[0] > budget.max_pool:
+                stopped_by = "max_pool"
+                break
+            if evaluations >= budget.max_evaluations:
+                stopped_by = "max_evaluations"
+                break
+            if budget.seconds is not None and time.perf_counter() - start > budget.seconds:
+                stopped_by = "seconds"
+                break
+            cand = np.flatnonzero(fhi > best + tol)
+            if cand.size > budget.batch:
+                cand = cand[np.argpartition(-fhi[cand], budget.batch)[: budget.batch]]
+            rest = np.ones(lo.shape[0], bool)
+            rest[cand] = False
+            nlo, nhi = _bisect(lo[cand], hi[cand], width0)
+            nlo, nhi, nf, _, nw = evaluate(nlo, nhi, np.concatenate([whole[cand], whole[cand]]))
+            lo, hi, fhi = np.concatenate([lo[rest], nlo]), np.concatenate([hi[rest], nhi]), np.concatenate([fhi[rest], nf])
+            whole = np.concatenate([whole[rest], nw])
+        upper = float(fhi.max()) if fhi.size else best
+        report(budget.max_rounds, upper, True)
+        return Enclosure(upper, best, arg, converged, sense, int(lo.shape[0]), evaluations, time.perf_counter() - start, label,
+                         stopped_by)
+
+    try:
+        return loop(lo, hi)
+    finally:
+        chunks.close()
 
 
 class VectorQuantity(Quantity):
@@ -391,7 +498,7 @@ class VectorQuantity(Quantity):
 
 def bound_all(quantity: VectorQuantity, objectives: Sequence[tuple[int, str]], region: Region,
               budget: Budget | None = None, paving: tuple[np.ndarray, np.ndarray] | None = None,
-              progress: Progress | None = None, label: str = "") -> list[Enclosure]:
+              progress: Progress | None = None, label: str = "", workers: int | None = None) -> list[Enclosure]:
     """Guaranteed bounds of several objectives over ``region`` in one branch and bound with one shared pool of boxes.
 
     ``objectives``: ``(column, "sup" | "inf")`` pairs of ``quantity``'s columns; the result has one
@@ -402,6 +509,9 @@ def bound_all(quantity: VectorQuantity, objectives: Sequence[tuple[int, str]], r
     (it holds no extremum); each round splits, for every
     objective not yet converged, its worst boxes (``budget.batch`` shared among them), along the relatively widest
     side.  ``evaluations`` of every enclosure is the shared work (box evaluations: interval + centre value).
+    Sub-boxes of a box inside the region entirely need no constraint evaluation; centres are evaluated only where the
+    box straddles the region's boundary.  ``workers``: processes that evaluate each round's boxes (default
+    :func:`default_workers`); every box is evaluated by itself, so the result is the same for every number.
     """
     budget = budget or Budget()
     start = time.perf_counter()
@@ -419,90 +529,104 @@ def bound_all(quantity: VectorQuantity, objectives: Sequence[tuple[int, str]], r
     arg: list[tuple[float, ...] | None] = [None] * K
     dropped = np.full(K, -np.inf)
 
-    def evaluate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        nonlocal evaluations
-        clo, _ = region.constraint_interval(lo, hi)
-        keep = clo <= region.level
-        lo, hi = lo[keep], hi[keep]
+    def block(lo: np.ndarray, hi: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, ...]:
+        keep, whole, inside = _constraint_split(region, lo, hi, known)
+        lo, hi, whole, inside = lo[keep], hi[keep], whole[keep], inside[keep]
         if not lo.shape[0]:
-            return lo, hi, np.zeros((0, K))
+            return lo, hi, np.zeros((0, K)), np.zeros((0, K)), whole
         flo, fhi = quantity.interval(lo, hi)
         with np.errstate(invalid="ignore"):
             U = np.where(sign > 0, fhi[:, cols], -flo[:, cols])
         U = np.where(np.isnan(U), np.inf, U)
-        c = 0.5 * lo + 0.5 * hi
-        inside = region.contains(c) if region.constraint is not None else np.ones(c.shape[0], bool)
-        with np.errstate(invalid="ignore"):
-            V = np.asarray(quantity.point(c), dtype=float)[:, cols] * sign
-        V = np.where(inside[:, None] & np.isfinite(V), V, -np.inf)
+        V = np.full((lo.shape[0], K), -np.inf)
+        at = np.flatnonzero(inside)  # values only at centres in the region (the others would be dropped anyway)
+        if at.size:
+            c = 0.5 * lo[at] + 0.5 * hi[at]
+            with np.errstate(invalid="ignore"):
+                Vc = np.asarray(quantity.point(c), dtype=float)[:, cols] * sign
+            V[at] = np.where(np.isfinite(Vc), Vc, -np.inf)
+        return lo, hi, U, V, whole
+
+    chunks = _Chunks(block, workers)
+
+    def evaluate(lo: np.ndarray, hi: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        nonlocal evaluations
+        parts = chunks(lo, hi, known)
+        lo, hi, U, V, whole = (np.concatenate([p[i] for p in parts]) for i in range(5))
         evaluations += 2 * lo.shape[0]
+        if not lo.shape[0]:
+            return lo, hi, U, whole
         j = np.argmax(V, axis=0)
         for k in np.flatnonzero(V[j, np.arange(K)] > best):
             best[k] = float(V[j[k], k])
-            arg[k] = tuple(float(v) for v in c[j[k]])
-        return lo, hi, U
+            arg[k] = tuple(float(v) for v in 0.5 * lo[j[k]] + 0.5 * hi[j[k]])
+        return lo, hi, U, whole
 
-    lo, hi, U = evaluate(lo, hi)
-    if lo.shape[0] == 0:
-        raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
-    converged = np.zeros(K, bool)
-    stopped = "max_rounds"
-    upper = np.full(K, np.inf)
-    tol = np.full(K, budget.abs_tol)
+    try:
+        lo, hi, U, whole = evaluate(lo, hi, np.zeros(lo.shape[0], bool))
+        if lo.shape[0] == 0:
+            raise RegionError(f"the region is empty: no point of the box {list(region.box)} has constraint <= {region.level:g}")
+        converged = np.zeros(K, bool)
+        stopped = "max_rounds"
+        upper = np.full(K, np.inf)
+        tol = np.full(K, budget.abs_tol)
 
-    def report(k: int, done: bool) -> None:
-        if progress is None:
-            return
-        open_ = np.flatnonzero(~converged)
-        w = int(open_[np.argmax(upper[open_] - best[open_])]) if open_.size else 0
-        progress({"label": label or quantity.label, "sense": f"{K} bounds, worst {labels[w]}", "round": k,
-                  "boxes": int(lo.shape[0]), "evaluations": evaluations, "bound": float(sign[w] * upper[w]),
-                  "estimate": float(sign[w] * best[w]), "done": done})
+        def report(k: int, done: bool) -> None:
+            if progress is None:
+                return
+            open_ = np.flatnonzero(~converged)
+            w = int(open_[np.argmax(upper[open_] - best[open_])]) if open_.size else 0
+            progress({"label": label or quantity.label, "sense": f"{K} bounds, worst {labels[w]}", "round": k,
+                      "boxes": int(lo.shape[0]), "evaluations": evaluations, "bound": float(sign[w] * upper[w]),
+                      "estimate": float(sign[w] * best[w]), "done": done})
 
-    for k in range(budget.max_rounds):
-        upper = np.maximum(np.max(U, axis=0), np.maximum(dropped, best))
-        scale = np.maximum(np.where(np.isfinite(best), np.abs(best), 0.0), np.where(np.isfinite(upper), np.abs(upper), 0.0))
-        tol = np.maximum(budget.abs_tol, budget.rel_tol * scale)
+        for k in range(budget.max_rounds):
+            upper = np.maximum(np.max(U, axis=0), np.maximum(dropped, best))
+            scale = np.maximum(np.where(np.isfinite(best), np.abs(best), 0.0), np.where(np.isfinite(upper), np.abs(upper), 0.0))
+            tol = np.maximum(budget.abs_tol, budget.rel_tol * scale)
+            converged = np.isfinite(best) & np.isfinite(upper) & (upper - best <= tol)
+            useful = U > (best + tol)[None, :]  # worth splitting for that objective
+            drop = np.all(U < best[None, :], axis=1)  # cannot hold any extremum: below every attained value
+            if drop.any():
+                dropped = np.maximum(dropped, np.max(U[drop], axis=0))
+                lo, hi, U, useful, whole = lo[~drop], hi[~drop], U[~drop], useful[~drop], whole[~drop]
+            report(k, False)
+            if converged.all():
+                stopped = "converged"
+                break
+            if lo.shape[0] > budget.max_pool:
+                stopped = "max_pool"
+                break
+            if evaluations >= budget.max_evaluations:
+                stopped = "max_evaluations"
+                break
+            if budget.seconds is not None and time.perf_counter() - start > budget.seconds:
+                stopped = "seconds"
+                break
+            todo = np.flatnonzero(~converged)
+            quota = max(1, budget.batch // max(1, todo.size))
+            chosen = np.zeros(lo.shape[0], bool)
+            for j in todo:
+                cand = np.flatnonzero(useful[:, j])
+                if cand.size > quota:
+                    cand = cand[np.argpartition(-U[cand, j], quota)[:quota]]
+                chosen[cand] = True
+            if not chosen.any():  # nothing left to split (every open objective is attained up to rounding)
+                stopped = "converged"
+                break
+            nlo, nhi = _bisect(lo[chosen], hi[chosen], width0)
+            nlo, nhi, nU, nw = evaluate(nlo, nhi, np.concatenate([whole[chosen], whole[chosen]]))
+            lo, hi, U = np.concatenate([lo[~chosen], nlo]), np.concatenate([hi[~chosen], nhi]), np.concatenate([U[~chosen], nU])
+            whole = np.concatenate([whole[~chosen], nw])
+        upper = np.maximum(np.max(U, axis=0) if U.shape[0] else np.full(K, -np.inf), np.maximum(dropped, best))
         converged = np.isfinite(best) & np.isfinite(upper) & (upper - best <= tol)
-        useful = U > (best + tol)[None, :]  # worth splitting for that objective
-        drop = np.all(U < best[None, :], axis=1)  # cannot hold any extremum: below every attained value
-        if drop.any():
-            dropped = np.maximum(dropped, np.max(U[drop], axis=0))
-            lo, hi, U, useful = lo[~drop], hi[~drop], U[~drop], useful[~drop]
-        report(k, False)
-        if converged.all():
-            stopped = "converged"
-            break
-        if lo.shape[0] > budget.max_pool:
-            stopped = "max_pool"
-            break
-        if evaluations >= budget.max_evaluations:
-            stopped = "max_evaluations"
-            break
-        if budget.seconds is not None and time.perf_counter() - start > budget.seconds:
-            stopped = "seconds"
-            break
-        todo = np.flatnonzero(~converged)
-        quota = max(1, budget.batch // max(1, todo.size))
-        chosen = np.zeros(lo.shape[0], bool)
-        for j in todo:
-            cand = np.flatnonzero(useful[:, j])
-            if cand.size > quota:
-                cand = cand[np.argpartition(-U[cand, j], quota)[:quota]]
-            chosen[cand] = True
-        if not chosen.any():  # nothing left to split (every open objective is attained up to rounding)
-            stopped = "converged"
-            break
-        nlo, nhi = _bisect(lo[chosen], hi[chosen], width0)
-        nlo, nhi, nU = evaluate(nlo, nhi)
-        lo, hi, U = np.concatenate([lo[~chosen], nlo]), np.concatenate([hi[~chosen], nhi]), np.concatenate([U[~chosen], nU])
-    upper = np.maximum(np.max(U, axis=0) if U.shape[0] else np.full(K, -np.inf), np.maximum(dropped, best))
-    converged = np.isfinite(best) & np.isfinite(upper) & (upper - best <= tol)
-    report(budget.max_rounds, True)
-    seconds = time.perf_counter() - start
-    out = []
-    for j in range(K):
-        b, e = float(sign[j] * upper[j]), float(sign[j] * best[j])
-        out.append(Enclosure(b, e, arg[j], bool(converged[j]), objectives[j][1], int(lo.shape[0]), evaluations, seconds,
-                             labels[j], "converged" if converged[j] else stopped))
-    return out
+        report(budget.max_rounds, True)
+        seconds = time.perf_counter() - start
+        out = []
+        for j in range(K):
+            b, e = float(sign[j] * upper[j]), float(sign[j] * best[j])
+            out.append(Enclosure(b, e, arg[j], bool(converged[j]), objectives[j][1], int(lo.shape[0]), evaluations, seconds,
+                                 labels[j], "converged" if converged[j] else stopped))
+        return out
+    finally:
+        chunks.close()
