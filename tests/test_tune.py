@@ -222,3 +222,37 @@ def test_tune_planar_ucdr_from_a_region_near_the_target_is_certified_and_simulat
     assert res["chosen"] is not None and res["chosen"]["gains"] == {"design.Kv": 2.65626}
     assert res["chosen"]["rate"] == pytest.approx(0.5533, abs=1e-3)
     _check_found(res, [1.0, 1.0], [60.0, 60.0], samples=60)
+
+
+def test_the_best_fitting_verified_candidate_is_chosen(monkeypatch):
+    """A stand-in for the candidate evaluation (planar-ucdr's Kv the only gain): the fast gains (Kv > 3) have a
+    loose enclosure, so the measured overestimate makes the search skip the scenario's own gains (Kv = 3, rate 0.3)
+    and verify a slow one that fits (rate < 0.03); the scenario's gains, verified last, fit too and are faster:
+    they are the answer, not the first fitting candidate."""
+    import idapbc.scenarios._tune as t
+
+    def fake(spec):
+        kv = spec["gains"]["design.Kv"]
+        rate = 0.3 if kv == 3.0 else (kv / 10 if kv > 3 else kv / 100)
+        sampled = [[19.0, 21.0]] * 2 if kv < 3 else [[14.0, 26.0]] * 2
+        out = {
+            "gains": dict(spec["gains"]),
+            "stage": spec["stage"],
+            "ok": True,
+            "rate": rate,
+            "certificate": ["certified"],
+            "settling_time": 10.0,
+            "runs_completed": True,
+            "seconds": 0.0,
+        }
+        if spec["stage"] == "screen":
+            return out | {"sampled": sampled, "sampled_margin": float(min(a - 1.0 for a, _ in sampled))}
+        g = [[8.0, 32.0]] * 2 if kv == 3.0 else ([[-20.0, 60.0]] * 2 if kv > 3 else [[17.0, 23.0]] * 2)
+        margin = min(min(a - 1.0, 60.0 - b) for a, b in g)
+        return out | {"proved": True, "evaluations": 1, "level": [1.0], "guaranteed": g, "margin": margin, "fits": margin >= 0}
+
+    monkeypatch.setattr(t, "evaluate_candidate", fake)
+    res = t.tune("planar-ucdr", "1:60", gains=["Kv=0.5:20"], budget=6, verify=3, seed=0)
+    kvs = [v["gains"]["design.Kv"] for v in res["verifications"]]
+    assert kvs[0] > 3 and kvs[1] < 3 and kvs[2] == 3.0  # loose fast one, slow fitting one, then the scenario's
+    assert res["found"] and res["chosen"]["gains"] == {"design.Kv": 3.0} and res["chosen"]["rate"] == 0.3

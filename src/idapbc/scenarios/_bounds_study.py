@@ -213,6 +213,7 @@ def bounds_study(scenario: Scenario, box_specs: Sequence[str] = (), *, simulate:
                "level": res.region.level, "q_box": [list(b) for b in res.region.q_box],
                "p_box": [list(b) for b in res.region.p_box], "kinetic_level": res.region.kinetic,
                "search_box": [list(b) for b in res.region.search_box], "pieces": list(res.direct.pieces),
+               "periodic": list(getattr(res.region, "periodic", ())),
                "evaluations": res.evaluations, "converged": res.direct.converged, "seconds": seconds,
                "samples": smp["points"], "seed": seed, "law_check": check, "notes": list(res.notes),
                "chain_details": None if res.chain_bounds is None else

@@ -724,6 +724,11 @@ def tune(
             thesis_verify = evaluator.map([dict(common, gains=thesis, stage="verify")], done)[0]
             thesis_verify["sampled"] = order[0].get("sampled")
             verified.append(thesis_verify)
+        # the answer is the best verified candidate that fits (the scenario's own gains, verified last, may beat the
+        # first fitting one: the overestimate measured on one candidate made the search skip them)
+        fitting = [v for v in verified if v.get("fits") and (min_rate is None or v["rate"] >= min_rate)]
+        if fitting:
+            chosen = max(fitting, key=lambda v: v["rate"] if min_rate is None else v["margin"])
     finally:
         bar.close()
         evaluator.close()
