@@ -35,6 +35,7 @@ import numpy as np
 import sympy as sp
 
 from idapbc.bounds._invariant import InvariantRegion
+from idapbc.bounds._pointmass import pointmass_applies, pointmass_pseudo_inverse
 from idapbc.bounds._solve import SolvedLaw
 from idapbc.bounds._structure import structured_Vd
 from idapbc.bounds._theorem2 import _numeric, _up
@@ -149,6 +150,9 @@ def _law_expressions(design: Design, Kv: np.ndarray, parts: bool) -> tuple[list[
     GtG = G.T * G
     if not (GtG.free_symbols & set(q)):
         return list(GtG.inv() * G.T * r - damp), "u"
+    pm = pointmass_pseudo_inverse(design, r, num)  # point-mass cable robots: minors affine in P (bounds/_pointmass.py)
+    if pm is not None:
+        return [a - b for a, b in zip(pm, damp, strict=True)], "u"
     return _least_squares(G, r, damp), "u"
 
 
@@ -418,6 +422,7 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
 
     solved = None
     damp: Any = None
+    structured = structured and not pointmass_applies(design)  # its law's own form is tighter (_pointmass.py)
     if kind == "u" and structured:
         # u = G^+ r - damp through its structure (idapbc.bounds._solve): G^+ r by Krawczyk on each box, with the
         # damping term (or the momentum spread) in the same program
