@@ -18,6 +18,7 @@ import numpy as np
 
 from idapbc.bounds._inputs import InputEnclosure, enclose_inputs
 from idapbc.bounds._invariant import InvariantRegion, invariant_region
+from idapbc.bounds._pointmass import pointmass_applies
 from idapbc.bounds._theorem2 import Theorem2Bounds, theorem2_bounds
 from idapbc.bounds._tighten import tighten_region
 from idapbc.design import Design
@@ -98,6 +99,15 @@ class GuaranteedInputs:
                 "converged": self.direct.converged, "notes": list(self.notes)}
 
 
+def _intersect(a: InputEnclosure, b: InputEnclosure) -> InputEnclosure:
+    """The intersection of two enclosures of the same inputs (each bound the tighter of the two)."""
+    encs = {**a.enclosures, **{f"{k} (over (q, t))": e for k, e in b.enclosures.items()}}
+    return replace(a, lower=tuple(max(x, y) for x, y in zip(a.lower, b.lower, strict=True)),
+                   upper=tuple(min(x, y) for x, y in zip(a.upper, b.upper, strict=True)), enclosures=encs,
+                   evaluations=a.evaluations + b.evaluations, converged=a.converged or b.converged,
+                   notes=(*a.notes, "intersected with the same search over (q, t), t = sqrt(2 K(q)) a coordinate"))
+
+
 def guaranteed_inputs(design: Design, starts: Sequence[tuple[Sequence[float], Sequence[float]]], *, Kv: Any = None,
                       lower: Any = None, upper: Any = None, margin: float = 1.0, box: Sequence[Sequence[float]] | None = None,
                       budget: BoundsBudget | None = None, progress: Progress | None = None) -> GuaranteedInputs:
@@ -128,6 +138,12 @@ def guaranteed_inputs(design: Design, starts: Sequence[tuple[Sequence[float], Se
     region = tighten_region(design, region, budget=budget.region, progress=progress)
     direct = enclose_inputs(design, region, Kv=Kv, lower=lower, upper=upper, margin=margin, budget=budget.direct,
                             mean_value=False, progress=progress)
+    if pointmass_applies(design) and any("affine in p" in note for note in direct.notes):
+        # a point-mass cable robot's law is cheap: also search over (q, t), t = sqrt(2 K(q)) a coordinate (tighter
+        # where the momentum spread dominates, looser on large sets); both are enclosures, so their intersection is
+        lifted = enclose_inputs(design, region, Kv=Kv, lower=lower, upper=upper, margin=margin, budget=budget.direct,
+                                mean_value=False, progress=progress, lift=True)
+        direct = _intersect(direct, lifted)
     notes = list(region.notes) + list(direct.notes)
     lo, hi = list(direct.lower), list(direct.upper)
     chain = chain_res = None
