@@ -35,12 +35,26 @@ class BoundsBudget:
     ``region``: each extent and ``sup Md_jj`` of the invariant set; ``direct``: the one shared search of every
     input's ``inf`` and ``sup`` (and every distribution piece's), the per-name work cap of the law's enclosure;
     ``chain``: each constant of Theorem 2 (``None``: skip the chain); ``face_work``: each face proof.
+    ``chain_varying_GtG``: also compute the chain when ``G^T G`` depends on ``q`` (cable robots).  Off by default:
+    there Theorem 2's constants are suprema of the symbolic ``adj(G^T G) / det(G^T G)``, whose interval programs
+    cost 3-50x the direct enclosure (aras-cam: 107 of its 118 s CPU), and on the built-ins they were 10-100x wider
+    than the direct range (aras-ucdr T1 [-584, 1426] vs [-19.9, 43.4] N, spatial-ucdr [-29, 71] vs [12.0, 22.2] N,
+    planar-ucdr unproved), so the intersection was always the direct range.
     """
 
     region: Budget = field(default_factory=lambda: Budget(rel_tol=2e-3, max_evaluations=20_000))
     direct: Budget = field(default_factory=lambda: Budget(rel_tol=1e-2, max_evaluations=100_000))
     chain: Budget | None = field(default_factory=lambda: Budget(rel_tol=1e-2, max_evaluations=6_000))
     face_work: int = 20_000
+    chain_varying_GtG: bool = False
+
+
+def _varying_GtG(design: Design) -> bool:
+    from idapbc.bounds._theorem2 import _numeric
+
+    _, num = _numeric(design)
+    G = num(design.model.G)
+    return bool((G.T * G).free_symbols & set(design.model.coordinates))
 
 
 def chain_range(res: Theorem2Bounds) -> tuple[list[float], list[float]]:
@@ -148,7 +162,13 @@ def guaranteed_inputs(design: Design, starts: Sequence[tuple[Sequence[float], Se
     lo, hi = list(direct.lower), list(direct.upper)
     chain = chain_res = None
     work = region.evaluations + direct.evaluations
-    if budget.chain is not None and design.model.m <= design.model.n:
+    run_chain = budget.chain is not None and design.model.m <= design.model.n
+    if run_chain and not budget.chain_varying_GtG and _varying_GtG(design):
+        run_chain = False
+        notes.append("the chain of constants (5.9)/(5.15)/(5.16) was not computed: G^T G depends on q, so its constants "
+                     "bound the symbolic (G^T G)^-1 (on the built-in cable robots 10-100x wider than the direct range, "
+                     "at 3-50x its cost); BoundsBudget(chain_varying_GtG=True) computes it")
+    if run_chain:
         # the chain of constants over the same q-box, from the most energetic start
         q0, p0 = region.starts[0]
         if len(region.starts) > 1:

@@ -36,7 +36,7 @@ import sympy as sp
 
 from idapbc.bounds._invariant import InvariantRegion
 from idapbc.bounds._pointmass import pointmass_applies, pointmass_pseudo_inverse
-from idapbc.bounds._solve import SolvedLaw
+from idapbc.bounds._solve import SolvedLaw, _float_function
 from idapbc.bounds._structure import structured_Vd
 from idapbc.bounds._theorem2 import _numeric, _up
 from idapbc.design import Design
@@ -181,8 +181,10 @@ def _least_squares(G: sp.Matrix, r: sp.Matrix, damp: sp.Matrix) -> list[sp.Expr]
         return list(GtG.adjugate() / GtG.det() * G.T * r - damp)
 
 
-def _pieces(G: sp.Matrix, f: sp.Matrix, lower: np.ndarray, upper: np.ndarray, margin: float) -> list[tuple[str, list[sp.Expr]]]:
-    """Every smooth piece of the tension distribution with at most ``m - n`` clamps (module docstring).
+def _pieces(G: sp.Matrix, f: sp.Matrix, lower: np.ndarray, upper: np.ndarray, margin: float
+            ) -> list[tuple[str, list[sp.Expr], tuple[tuple[int, float], ...]]]:
+    """Every smooth piece of the tension distribution with at most ``m - n`` clamps (module docstring):
+    ``(label, tensions, clamps)``, ``clamps`` the ``(cable, bound)`` pairs held at a bound.
 
     The linear algebra runs in symengine (``x`` by Cramer's rule: ``x_i = det(A_i) / det(A)``, ``A = G_F G_F^T``);
     SymPy's matrix division of a cable robot's ``G`` takes minutes per piece."""
@@ -196,7 +198,7 @@ def _pieces(G: sp.Matrix, f: sp.Matrix, lower: np.ndarray, upper: np.ndarray, ma
     fs = se.DenseMatrix(n, 1, conv[n * m:])
     memo: dict[Any, Any] = {}
     ref = reference_tensions(lower, upper, margin)
-    out: list[tuple[str, list[sp.Expr]]] = []
+    out: list[tuple[str, list[sp.Expr], tuple[tuple[int, float], ...]]] = []
     for k in range(0, m - n + 1):
         for S in itertools.combinations(range(m), k):
             choices = [[(a, float(b)) for b in (lower[a], upper[a]) if np.isfinite(b)] for a in S]
@@ -218,8 +220,90 @@ def _pieces(G: sp.Matrix, f: sp.Matrix, lower: np.ndarray, upper: np.ndarray, ma
                 for idx, j in enumerate(F):
                     u[j] = from_symengine(se.RealDouble(base[j]) + corr[idx, 0], own, memo)
                 label = "free" if not fixed else ", ".join(f"u{a + 1} = {b:g}" for a, b in fixed)
-                out.append((label, u))
+                out.append((label, u, tuple(fixed)))
     return out
+
+
+class _Distribution:
+    """Which pieces of the tension distribution can be its value on a box, and the distribution at points.
+
+    The algorithm (``model/_distribution.py``) computes the unclamped piece, then, while a free tension leaves its
+    bounds, clamps the most violated one (at most ``m - n`` times).  So a piece with clamp set ``S`` is *reached* on
+    a box only if, for some cable ``a`` of ``S``, the piece ``S - {a}`` is reached there and its tension ``a`` can
+    pass the bound ``a`` is clamped at by at least the least violation of every other free tension there (the
+    algorithm clamps the most violated one); it is the *result* only if, besides, it is the
+    last clamp (``|S| = m - n``) or its free tensions can all be inside their bounds (where the result is that
+    piece, its tensions are inside them: the enclosure is intersected with the bounds).  On each box the
+    distribution is in the hull of the results' enclosures; pieces that cannot be the result there are left out
+    (enclosing every piece over the whole set, as a superset of where it is active, was 12-14x the sampled range on
+    planar-point-3).
+    """
+
+    def __init__(self, pieces: list[tuple[str, list[sp.Expr], tuple[tuple[int, float], ...]]], n: int, m: int,
+                 lower: np.ndarray, upper: np.ndarray) -> None:
+        self.n, self.m, self.P = n, m, len(pieces)
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        keys = {frozenset(fx): k for k, (_, _, fx) in enumerate(pieces)}
+        self.depth = np.array([len(fx) for _, _, fx in pieces])
+        self.clamped = np.zeros((self.P, m), bool)
+        self.bound = np.zeros((self.P, m))
+        self.child = np.full((self.P, m, 2), -1, dtype=int)
+        self.parents: list[list[tuple[int, int, int]]] = [[] for _ in pieces]
+        for k, (_, _, fx) in enumerate(pieces):
+            for a, b in fx:
+                self.clamped[k, a], self.bound[k, a] = True, b
+                side = 0 if b == self.lower[a] else 1
+                par = keys[frozenset(x for x in fx if x[0] != a)]
+                self.parents[k].append((par, a, side))
+                self.child[par, a, side] = k
+
+    def hull(self, Rlo: np.ndarray, Rhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Rlo``, ``Rhi`` (N, P, m): every piece's tensions enclosed on N boxes -> the distribution's (N, m)."""
+        N, m = Rlo.shape[0], self.m
+        Rlo, Rhi = np.where(np.isnan(Rlo), -np.inf, Rlo), np.where(np.isnan(Rhi), np.inf, Rhi)
+        reach = np.zeros((N, self.P), bool)
+        reach[:, 0] = True
+        out_lo, out_hi = np.full((N, m), np.inf), np.full((N, m), -np.inf)
+        with np.errstate(invalid="ignore"):
+            # each piece's violations of the bounds: their largest (vmax) and least (vmin) values on the box
+            vmax = np.stack([self.lower - Rlo, Rhi - self.upper])  # (2, N, P, m): below lower / above upper
+            vmax = np.where(np.isnan(vmax), np.inf, vmax)
+            vmin = np.maximum(self.lower - Rhi, Rlo - self.upper)
+            vmin = np.where(np.isnan(vmin), -np.inf, vmin)
+        for k in np.argsort(self.depth, kind="stable"):
+            for par, a, side in self.parents[k]:
+                # a is clamped at that bound only where it is violated, and the most of the parent's free tensions
+                passes = vmax[side, :, par, a] > 0.0
+                for b in np.flatnonzero(~self.clamped[par]):
+                    if b != a:
+                        passes &= vmax[side, :, par, a] >= vmin[:, par, b]
+                reach[:, k] |= reach[:, par] & passes
+            lo_k, hi_k = Rlo[:, k], Rhi[:, k]
+            if self.depth[k] < self.m - self.n:  # the result here only where its tensions are inside the bounds
+                lo_k, hi_k = np.maximum(lo_k, self.lower), np.minimum(hi_k, self.upper)
+                ok = reach[:, k] & np.all(lo_k <= hi_k, axis=1)
+            else:
+                ok = reach[:, k]
+            out_lo = np.where(ok[:, None], np.minimum(out_lo, lo_k), out_lo)
+            out_hi = np.where(ok[:, None], np.maximum(out_hi, hi_k), out_hi)
+        return out_lo, out_hi
+
+    def select(self, U: np.ndarray) -> np.ndarray:
+        """``U`` (N, P, m): every piece's tensions at N points -> the distribution there (the algorithm's choices)."""
+        N = U.shape[0]
+        rows = np.arange(N)
+        cur = np.zeros(N, dtype=int)
+        with np.errstate(invalid="ignore"):
+            for _ in range(self.m - self.n):
+                u = U[rows, cur]
+                viol = np.where(self.clamped[cur], -np.inf, np.maximum(self.lower - u, u - self.upper))
+                which = np.argmax(viol, axis=1)
+                go = viol[rows, which] > 0.0
+                uw = u[rows, which]
+                side = np.where(self.lower[which] - uw > uw - self.upper[which], 0, 1)
+                nxt = self.child[cur, which, side]
+                cur = np.where(go & (nxt >= 0), nxt, cur)
+        return U[rows, cur]
 
 
 @dataclass(frozen=True)
@@ -285,6 +369,10 @@ class _LawQuantity(VectorQuantity):
                  mean_value: bool, solved: SolvedLaw | None = None) -> None:
         self.whole = _program(columns, symbols, box, mean_value)
         self.solved = solved
+        self.k = len(columns)
+        # values at centres: the columns in floating point, or (structured) the normal equations solved at the point
+        # plus each column's explicit term; the interval routes below when symengine cannot convert
+        self._float = _float_function(columns, symbols) if solved is None else solved.float_parts()
         super().__init__(self._enclose, self._value, symbols, labels)
 
     def _enclose(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,6 +385,8 @@ class _LawQuantity(VectorQuantity):
         return a, b
 
     def _value(self, x: np.ndarray) -> np.ndarray:
+        if self._float is not None:
+            return self._float(x)
         # at a point Krawczyk's enclosure is a few ulps wide: far cheaper than the expanded expression
         if self.solved is not None:
             a, b, ok = self.solved(x, x)
@@ -420,13 +510,115 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
             out[k] = (e.bound, b) if side == 0 else (a, e.bound)
         return out
 
+    def search_distribution(all_pieces: list[tuple[str, list[sp.Expr], tuple[tuple[int, float], ...]]],
+                            lo_b: np.ndarray, hi_b: np.ndarray) -> list[tuple[float, float]]:
+        """``(inf, sup)`` of each tension of the distribution itself (:class:`_Distribution`), one shared search."""
+        nonlocal spent
+        dist = _Distribution(all_pieces, n, m, lo_b, hi_b)
+        cols: list[sp.Expr] = []
+        where_lo = np.full((dist.P, m), -1, dtype=int)
+        where_hi = np.full((dist.P, m), -1, dtype=int)
+        u0s: list[sp.Expr] = []
+        grads: list[list[sp.Expr]] = []
+        for k, (_, u, fx) in enumerate(all_pieces):
+            fixed = {a for a, _ in fx}
+            for j, e in enumerate(u):
+                if j in fixed:
+                    continue
+                e = sp.sympify(e)
+                if linear:  # u = u0(q) + a(q)^T p: over the set's p at q, u0 +- sqrt(2 K(q) a^T Md a) (no lift here)
+                    a_ = sp.Matrix(fast_gradient(e, p))
+                    if a_.free_symbols & set(p):
+                        raise UnsupportedExpression("the law is not affine in p")
+                    u0, spread = e.xreplace(zero_p), sp.sqrt(2 * K_of_q * (a_.T * Md * a_)[0, 0])
+                    where_lo[k, j], where_hi[k, j] = len(cols), len(cols) + 1
+                    cols += [u0 - spread, u0 + spread]
+                    u0s.append(u0)
+                    grads.append(list(a_))
+                else:
+                    where_lo[k, j] = where_hi[k, j] = len(cols)
+                    cols.append(e)
+        free_at = np.argwhere(where_lo >= 0)  # (piece, tension) of each free entry, in column order
+        if linear:
+            symbols, box, where_ = (q, region.q_box, q_region)
+        else:
+            symbols, box, where_ = sym, region.q_box + region.p_box, region.state_region
+        law = _LawQuantity(cols, symbols, [str(c) for c in range(len(cols))], box, mean_value, None)
+        base = np.where(dist.clamped, dist.bound, 0.0)
+
+        def enclose(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            flo, fhi = law.interval(lo, hi)
+            N = lo.shape[0]
+            Rlo, Rhi = np.broadcast_to(base, (N, dist.P, m)).copy(), np.broadcast_to(base, (N, dist.P, m)).copy()
+            Rlo[:, free_at[:, 0], free_at[:, 1]] = flo[:, where_lo[free_at[:, 0], free_at[:, 1]]]
+            Rhi[:, free_at[:, 0], free_at[:, 1]] = fhi[:, where_hi[free_at[:, 0], free_at[:, 1]]]
+            a, b = dist.hull(Rlo, Rhi)
+            return np.repeat(a, 2, axis=1), np.repeat(b, 2, axis=1)
+
+        def pieces_at(E: np.ndarray) -> np.ndarray:
+            """(N, entries) values of the free entries -> (N, P, m) every piece's tensions."""
+            U = np.broadcast_to(base, (E.shape[0], dist.P, m)).copy()
+            U[:, free_at[:, 0], free_at[:, 1]] = E
+            return U
+
+        if linear:
+            # values at points (q, p) of the set: at each centre q, p = 0 and p in the extreme directions of the
+            # unclamped tensions (+-t Md a / |a|_Md, t = sqrt(2 K(q))), the distribution evaluated there (every
+            # piece is affine in the same force, so these directions span the ones that matter; estimates only)
+            E = len(u0s)
+            ffl = _float_function([*u0s, *[g for row in grads for g in row], K_of_q, *list(Md)], q)
+            lead = np.flatnonzero(free_at[:, 0] == 0)  # the unclamped piece's entries
+
+            def value(x: np.ndarray) -> np.ndarray:
+                N = x.shape[0]
+                if ffl is None or N == 0:
+                    return np.full((N, 2 * m), np.nan)
+                v = ffl(x)
+                u0, A = v[:, :E], v[:, E:E + E * n].reshape(N, E, n)
+                t = np.sqrt(np.maximum(2.0 * v[:, E + E * n], 0.0))
+                Mdm = v[:, E + E * n + 1:].reshape(N, n, n)
+                with np.errstate(all="ignore"):
+                    MA = np.einsum("nij,nej->nei", Mdm, A[:, lead])
+                    nrm = np.sqrt(np.maximum(np.einsum("nei,nei->ne", A[:, lead], MA), 0.0))
+                    dirn = np.where((nrm > 0)[:, :, None], MA / np.where(nrm > 0, nrm, 1.0)[:, :, None], 0.0)
+                    P = np.concatenate([dirn, -dirn, np.zeros((N, 1, n))], axis=1) * t[:, None, None]
+                    Ue = u0[:, None, :] + np.einsum("nei,nci->nce", A, P)  # (N, C, E): entries at each candidate p
+                C = P.shape[1]
+                D = dist.select(pieces_at(Ue.reshape(N * C, E))).reshape(N, C, m)
+                with np.errstate(all="ignore"):
+                    D = np.where(np.isfinite(D), D, np.nan)
+                    out = np.empty((N, 2 * m))
+                    out[:, 0::2], out[:, 1::2] = np.nanmin(D, axis=1), np.nanmax(D, axis=1)
+                return out
+        else:
+            def value(x: np.ndarray) -> np.ndarray:
+                vals = law.point(x)
+                D = dist.select(pieces_at(vals[:, where_lo[free_at[:, 0], free_at[:, 1]]]))
+                return np.repeat(D, 2, axis=1)
+
+        labels = [f"{names[j]} ({s})" for j in range(m) for s in ("inf", "sup")]
+        quantity = VectorQuantity(enclose, value, symbols, labels)
+        objectives = [(2 * j + side, sense) for j in range(m) for side, sense in ((0, "inf"), (1, "sup"))]
+        encl = bound_all(quantity, objectives, where_, budget, progress=progress, label=f"distribution of {m} tensions")
+        spent += encl[0].evaluations
+        out = []
+        for j in range(m):
+            e_lo, e_hi = encl[2 * j], encl[2 * j + 1]
+            encs[f"inf {names[j]} (distribution)"], encs[f"sup {names[j]} (distribution)"] = e_lo, e_hi
+            out.append((e_lo.bound, e_hi.bound))
+        return out
+
     solved = None
     damp: Any = None
     structured = structured and not pointmass_applies(design)  # its law's own form is tighter (_pointmass.py)
     if kind == "u" and structured:
+        (G, r, damp), _ = law_expressions(design, Kv, parts=True)
+        # a constant G^T G (cart-pole, acrobot, ...): the law's (G^T G)^-1 is a number matrix already, and Krawczyk's
+        # step would only repeat it on every box
+        structured = bool((G.T * G).free_symbols & set(q))
+    if kind == "u" and structured:
         # u = G^+ r - damp through its structure (idapbc.bounds._solve): G^+ r by Krawczyk on each box, with the
         # damping term (or the momentum spread) in the same program
-        (G, r, damp), _ = law_expressions(design, Kv, parts=True)
         solved = (G, r.xreplace(zero_p) if linear else r)
         notes.append("G^+ r enclosed through its structure on each box (Krawczyk on the normal equations, the first-order "
                      "term Y s + h as one program with its mean-value form), not by the expanded symbolic inverse")
@@ -446,14 +638,11 @@ def enclose_inputs(design: Design, region: InvariantRegion, *, Kv: Any = None, l
                 notes.append("the unclamped distribution is proved inside the tension bounds on the whole set: no clamp "
                              "is ever active, so it is the distribution")
             else:
-                pieces = tuple(lab for lab, _ in all_pieces)
-                entries = [(f"{names[i]} ({label})", e, None) for label, u in all_pieces[1:] for i, e in enumerate(u)]
-                more = search(entries, None)
-                for k, (a, b) in enumerate(more):
-                    i = k % m
-                    rng[i] = (min(rng[i][0], a), max(rng[i][1], b))
-                notes.append(f"the unclamped distribution may leave the tension bounds: the range is the hull of "
-                             f"{len(all_pieces)} pieces (every clamp set of at most m - n = {m - n} cables)")
+                pieces = tuple(lab for lab, _, _ in all_pieces)
+                rng = search_distribution(all_pieces, lo_b, hi_b)
+                notes.append(f"the unclamped distribution may leave the tension bounds: on each box the range is the "
+                             f"hull of the pieces (of {len(all_pieces)}, every clamp set of at most m - n = {m - n} "
+                             f"cables) that can be the distribution's value there")
     except UnsupportedExpression as exc:
         notes.append(f"not enclosed: {exc}")
         rng = [(-np.inf, np.inf)] * m

@@ -19,7 +19,7 @@ spread ``+- sqrt(2 K a^T Md a)``) is an explicit expression without the inverse.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,30 @@ def _sum(terms: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.nda
     for a, b in terms[1:]:
         lo, hi = _out(lo + a, hi + b)
     return lo, hi
+
+
+def _float_function(exprs: list[sp.Expr], symbols: tuple[sp.Symbol, ...]) -> Callable[[np.ndarray], np.ndarray] | None:
+    """``x (N, d) -> values (N, k)`` in floating point (symengine's ``Lambdify`` with common subexpressions): the
+    branch and bound's values at box centres, which are estimates (points of the set), never bounds, so they need
+    no outward rounding.  ``None`` where symengine cannot convert an expression."""
+    try:
+        import symengine as se
+
+        from idapbc.expr import to_symengine
+
+        conv, _ = to_symengine([*exprs, *symbols])
+        fn = se.Lambdify(list(conv[len(exprs):]), list(conv[: len(exprs)]), cse=True)
+        probe = np.asarray(fn(np.zeros((2, len(symbols)))), dtype=float)
+        if probe.shape != (2, len(exprs)):
+            return None
+    except (ImportError, TypeError, ValueError, RuntimeError, AttributeError, NotImplementedError, KeyError):
+        return None
+
+    def f(x: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            return np.asarray(fn(np.ascontiguousarray(x, dtype=float)), dtype=float).reshape(x.shape[0], len(exprs))
+
+    return f
 
 
 class SolvedLaw:
@@ -82,6 +106,32 @@ class SolvedLaw:
         self.A = TaylorProgram(cse_program(list(G.T * G), self.symbols), taylor_width, widths)
         self.Gr = IntervalProgram([*list(G), *list(r)], self.symbols)
         self._cache: tuple[bytes, Any] | None = None
+        self._parts = (list(G), list(r), [e for _, e in hs])
+
+    def float_parts(self) -> Any:
+        """``x (N, d) -> (N, k)``: the columns at points in floating point (``G``, ``r``, ``h`` by symengine's
+        ``Lambdify``, the normal equations solved per point): estimates at box centres, never bounds.  ``None``
+        where symengine cannot convert an expression."""
+        G, r, hs = self._parts
+        fn = _float_function([*G, *r, *hs], self.symbols)
+        if fn is None:
+            return None
+        n, m, index = self.n, self.m, self.index
+
+        def f(x: np.ndarray) -> np.ndarray:
+            N = x.shape[0]
+            v = fn(x)
+            with np.errstate(all="ignore"):
+                Gc, rc, hc = v[:, : n * m].reshape(N, n, m), v[:, n * m: n * m + n], v[:, n * m + n:]
+                A = np.einsum("nki,nkj->nij", Gc, Gc)
+                b = np.einsum("nki,nk->ni", Gc, rc)
+                good = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
+                good &= np.abs(np.linalg.det(np.where(good[:, None, None], A, np.eye(m)))) > 1e-300
+                u = np.linalg.solve(np.where(good[:, None, None], A, np.eye(m)), np.where(good[:, None], b, 0.0)[:, :, None])[:, :, 0]
+                out = u[:, index] + hc
+            return np.where(good[:, None], out, np.nan)
+
+        return f
 
     def __call__(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(lo, hi, ok)`` of the columns: shapes (N, k), (N, k), (N,); ``ok`` False where Krawczyk's test failed."""

@@ -278,8 +278,8 @@ def maximize(quantity: Quantity, region: Region, budget: Budget | None = None,
     """Guaranteed upper bound (and an attained estimate) of ``sup quantity`` over ``region``.
 
     ``progress`` (optional) is called once per branch-and-bound round (see :data:`Progress`); it never changes the
-    result.  ``workers``: processes that evaluate each round's boxes (default :func:`default_workers`; the result is
-    the same for every number)."""
+    result.  ``workers``: processes that evaluate each round's boxes (default 1; the result is the same for every
+    number)."""
     return _search(quantity.interval, quantity.point, region, budget or Budget(), paving, "sup", quantity.label, progress,
                    workers)
 
@@ -351,14 +351,18 @@ class _Chunks:
         return self.pool.map(_run_task, parts, chunksize=1)
 
     def _start(self) -> None:
+        import gc
         import multiprocessing as mp
 
         _TASKS[self.key] = self.fn
+        gc.freeze()  # the collector of a worker would otherwise write to (and so copy) every page of the heap
         try:
             self.pool = mp.get_context("fork").Pool(self.workers)
         except (AssertionError, OSError, ValueError):  # a daemonic process, or no fork on this platform
             self.workers = 1
             self.pool = None
+        finally:
+            gc.unfreeze()
 
     def close(self) -> None:
         if self.pool is not None:
@@ -411,7 +415,9 @@ def _search(interval: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.nd
         vals = np.where(inside & np.isfinite(vals), vals, -np.inf)
         return lo, hi, fhi, vals, whole
 
-    chunks = _Chunks(block, workers)
+    # one objective's searches are short (the invariant set's extents, Theorem 2's constants): forking a pool for
+    # each costs more than it saves (the workers copy the pages they touch), so they run in process unless asked
+    chunks = _Chunks(block, 1 if workers is None else workers)
 
     def evaluate(lo: np.ndarray, hi: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, ...]:
         nonlocal best, arg, evaluations
