@@ -7,7 +7,13 @@ from idapbc.model import (
 from idapbc.model._annihilator import clear_row_denominators, left_annihilator
 from idapbc.model._cable import KINDS, CableRobot, rotation_matrix
 from idapbc.model._catalog import get_model, list_models, planar_ucdr_robot, register_model
-from idapbc.model._distribution import distribute, distribute_footprint, distribute_tensions, reference_tensions
+from idapbc.model._distribution import (
+    distribute,
+    distribute_footprint,
+    distribute_tensions,
+    reference_tensions,
+    work_layout,
+)
 from idapbc.model._equilibrium import EquilibriumTools, equilibrium_tools
 from idapbc.model._files import MODEL_FILE_LOADERS, load_model_file, register_model_file
 from idapbc.model._mechanical import MechanicalModel, momentum_symbols
@@ -21,6 +27,7 @@ __all__ = [
     "distribute_footprint",
     "distribute_tensions",
     "reference_tensions",
+    "work_layout",
     "KINDS",
     "MODEL_FILE_LOADERS",
     "CableRobot",

@@ -21,20 +21,18 @@ clamp.  When no clamp sequence meets the bounds the last solution is
 returned and the saturation (5.47) clips it; where ``G`` loses rank the result
 is NaN (a simulation then stops with ``non_finite``).
 
-The algorithm is written twice here, in one module, for two callers:
+The algorithm is written once, as :func:`distribute`, on a flat work vector in the generated code's calling
+convention (plain Python that numba accepts), and every user runs that function:
 
-* :func:`distribute`, on a flat work vector in the generated code's calling
-  convention, is the simulation's: the compiled closed loop's ``dist`` is this
-  function compiled by numba (:mod:`idapbc.sim._kernel._distribution`), and
-  the C export's port (:mod:`idapbc.numeric._export_c`) is held to it bit for
-  bit by ``tests/test_distribution_agree.py``;
-* :func:`distribute_tensions`, with NumPy's linear algebra on ``(G, f)``, is the
-  designs' and certificates' (the constants of Theorem 1 are static tensions).
-  Its sums run in another order (matrix products), so it agrees with
-  :func:`distribute` to rounding, not bit for bit; the designs of the built-in
-  scenarios were made with it, which is why it is not replaced by
-  :func:`distribute` (their constants would move by an ulp, and every number
-  of their runs with them).
+* the simulation: the compiled closed loop's ``dist`` is it compiled by numba
+  (:mod:`idapbc.sim._kernel._distribution`), the Python route (``Controller.evaluate``, SciPy) runs it as
+  Python;
+* the C export: :mod:`idapbc.numeric._export_c` prints it as C99 from its own source
+  (:mod:`idapbc.numeric._pyfunc` reads the function's syntax tree into the statement IR, the C printer prints
+  that), so the exported C computes the same bits;
+* the designs, certificates and bounds: :func:`distribute_tensions` packs ``(G, f, bounds, margin)`` into a work
+  vector in the layout of :func:`work_layout` and calls it (the same IEEE operations in the same order as the
+  compiled and the printed function: ``tests/test_distribution_agree.py`` checks the three bit for bit).
 """
 
 from __future__ import annotations
@@ -43,7 +41,7 @@ import math
 
 import numpy as np
 
-__all__ = ["distribute", "distribute_footprint", "distribute_tensions", "reference_tensions"]
+__all__ = ["distribute", "distribute_footprint", "distribute_tensions", "reference_tensions", "work_layout"]
 
 _PIVOT = 1e-12  # a pivot below this fraction of the largest diagonal entry means the free columns lost rank
 W_MARGIN = 2  # the work vector's entry of the reference's distance from a one-sided bound (idapbc.numeric.W_MARGIN)
@@ -174,35 +172,27 @@ def distribute_footprint(n: int, m: int, oG: int, of: int, olo: int, ohi: int, o
     return sorted(reads), sorted({*range(ouu, ouu + m), *scratch})
 
 
-def _solve_free(G: np.ndarray, f: np.ndarray, u: np.ndarray, free: np.ndarray) -> np.ndarray | None:
-    """``u`` with its free entries replaced by the nearest-to-``u`` solution of ``G u = f`` (None if rank lost)."""
-    n = G.shape[0]
-    r = f - G @ u
-    A = G[:, free] @ G[:, free].T
-    # unrolled L D L^T (no pivoting): distribute's algorithm, with NumPy's sums (the same to rounding)
-    L = np.eye(n)
-    D = np.zeros(n)
-    scale = max(float(np.max(np.diag(A))), 1e-300)
-    for j in range(n):
-        D[j] = A[j, j] - np.sum(L[j, :j] ** 2 * D[:j])
-        if not D[j] > _PIVOT * scale:
-            return None
-        for i in range(j + 1, n):
-            L[i, j] = (A[i, j] - np.sum(L[i, :j] * L[j, :j] * D[:j])) / D[j]
-    y = np.zeros(n)
-    for i in range(n):
-        y[i] = r[i] - np.dot(L[i, :i], y[:i])
-    x = np.zeros(n)
-    for i in range(n - 1, -1, -1):
-        x[i] = y[i] / D[i] - np.dot(L[i + 1:, i], x[i + 1:])
-    out = u.copy()
-    out[free] = u[free] + G[:, free].T @ x
-    return out
+def work_layout(n: int, m: int) -> tuple[int, tuple[int, int, int, int, int, int]]:
+    """The size of a work vector holding one problem for :func:`distribute`, and the offsets
+    ``(oG, of, olo, ohi, ouu, os_)`` of its arguments: the margin at ``W_MARGIN``, then ``G`` (row-major), ``f``,
+    the bounds, the tensions and the scratch (:func:`distribute_tensions` and the C export's wrapper use it)."""
+    oG = W_MARGIN + 1
+    of = oG + n * m
+    olo = of + n
+    ohi = olo + m
+    ouu = ohi + m
+    os_ = ouu + m
+    return os_ + n * n + 2 * n + 2 * m, (oG, of, olo, ohi, ouu, os_)
 
 
 def distribute_tensions(G: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                         margin: float = 1.0) -> np.ndarray:
-    """``u`` with ``G u = f`` nearest to the reference tensions, clamped into the bounds (module docstring).
+    """``u`` with ``G u = f`` nearest to the reference tensions, clamped into the bounds (module docstring):
+    :func:`distribute` run as Python on a work vector of :func:`work_layout` (a list of floats).
+
+    With no more inputs than coordinates (``m <= n``) there is nothing to distribute: ``u`` is the least-squares
+    solution (NumPy's ``lstsq``; the static tensions of a fully constrained robot's certificate).  The simulation
+    never distributes then.
 
     Parameters
     ----------
@@ -224,21 +214,12 @@ def distribute_tensions(G: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: 
     n, m = G.shape
     if m <= n:
         return np.linalg.lstsq(G, f, rcond=None)[0]
-    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-    base = reference_tensions(lo, hi, margin)  # reference for free entries, bound for fixed ones
-    free = np.ones(m, dtype=bool)
-    best = _solve_free(G, f, base, free)
-    if best is None:  # G lost rank at this configuration: no tensions produce f
-        return np.full(m, np.nan)
-    for _ in range(m - n):
-        viol = np.where(free, np.maximum(lo - best, best - hi), -np.inf)
-        a = int(np.argmax(viol))
-        if not viol[a] > 0.0:
-            break
-        base[a] = lo[a] if lo[a] - best[a] > best[a] - hi[a] else hi[a]
-        free[a] = False
-        nxt = _solve_free(G, f, base, free)
-        if nxt is None:
-            break
-        best = nxt
-    return best
+    size, (oG, of, olo, ohi, ouu, os_) = work_layout(n, m)
+    w = [0.0] * size
+    w[W_MARGIN] = float(margin)
+    w[oG:of] = G.reshape(-1).tolist()
+    w[of:olo] = f.reshape(n).tolist()
+    w[olo:ohi] = np.broadcast_to(np.asarray(lower, dtype=float), (m,)).tolist()
+    w[ohi:ouu] = np.broadcast_to(np.asarray(upper, dtype=float), (m,)).tolist()
+    distribute(w, n, m, oG, of, olo, ohi, ouu, os_)
+    return np.array(w[ouu:ouu + m])

@@ -719,8 +719,9 @@ def work_vector(module: ModuleType, program: ControllerProgram, thc: np.ndarray,
 
 
 def py_distribute(w: np.ndarray, n: int, m: int, oG: int, of: int, olo: int, ohi: int, ouu: int, os_: int) -> None:
-    """The tension distribution for the Python route, with the kernel's calling convention
-    (:func:`idapbc.model.distribute_tensions`, the algorithm the kernel compiles)."""
+    """The tension distribution for the Python route, with the kernel's calling convention:
+    :func:`idapbc.model.distribute_tensions`, which runs :func:`idapbc.model.distribute` (the function the kernel
+    compiles) as Python on a compact copy of the entries it reads (the same bits)."""
     from idapbc.model import distribute_tensions
 
     G = np.asarray(w[oG:oG + n * m]).reshape(n, m)

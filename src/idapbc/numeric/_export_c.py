@@ -6,9 +6,10 @@ to the statement IR by the same :class:`~idapbc.numeric._ir.Lowerer` and
 printed by the IR's C printer (:mod:`idapbc.numeric._c_printer`, so the law
 computes the bits the Python route computes), and after them what the loop
 applies after a law:
-the tension distribution for more inputs than coordinates (the algorithm of
-:func:`idapbc.model.distribute_tensions` and of the compiled kernel, ported to
-C inside the file), the saturation (5.48), the projection of the controller
+the tension distribution for more inputs than coordinates
+(:func:`idapbc.model.distribute`, the function the kernel compiles and the
+Python route runs, printed as C from its own source: :func:`distribution_c`),
+the saturation (5.48), the projection of the controller
 state onto its box.  Every run-time value (the model's parameters, the design's
 lifted constants, the law's parameters, the bounds and the reference margin)
 is baked in as a ``static const double`` array, so the pair needs only libm::
@@ -30,12 +31,14 @@ import numpy as np
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
-from idapbc.numeric._c_printer import CExpr, c_lines, c_literal
-from idapbc.numeric._codegen import _Gen, controller_vector
+import idapbc.model
+from idapbc.numeric._c_printer import CExpr, c_function, c_lines, c_literal
+from idapbc.numeric._codegen import W_MARGIN, _Gen, controller_vector
 from idapbc.numeric._llvm import Unsupported
 from idapbc.numeric._program import ControllerProgram, Printer
+from idapbc.numeric._pyfunc import function_ir
 
-__all__ = ["C_FILES", "CPrinter", "generate_c"]
+__all__ = ["C_FILES", "CPrinter", "distribution_c", "generate_c"]
 
 C_FILES = ("idapbc_law.h", "idapbc_law.c")
 
@@ -313,6 +316,12 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
         ]
     header += ["", "#ifdef __cplusplus", "}", "#endif", "", f"#endif  /* {guard} */", ""]
 
+    dist_text = ""
+    if distributed:  # printed before the helpers are listed: it calls idapbc_max
+        try:
+            dist_text = distribution_c(n, m, pr.expr)
+        except Unsupported as exc:
+            raise ValueError(f"cannot export to C: the tension distribution: {exc}") from exc
     src = [*head, '#include "idapbc_law.h"', "", "#include <math.h>", ""]
     for helper in pr.expr.helpers():
         src += [helper, ""]
@@ -329,130 +338,49 @@ def generate_c(program: ControllerProgram, lower: Sequence[float], upper: Sequen
         src += ["/* upper input bounds */", *_array("idapbc_upper", hi, u_names), ""]
     if distributed:
         src += [f"static const double idapbc_margin = {_c_double(margin)};  /* reference above a one-sided bound */",
-                "", _DISTRIBUTE, ""]
+                "", dist_text, ""]
     src += ["void idapbc_law(double t, const double *q, const double *p, const double *z, double *u, double *zdot)",
             "{", "    (void)t;", "    (void)q;", "    (void)p;", "    (void)z;", "    (void)zdot;",
             *law_body, *body, "}", *switch_fns, ""]
     return {C_FILES[0]: "\n".join(header), C_FILES[1]: "\n".join(src)}
 
 
-# The tension distribution of idapbc.model._distribution / idapbc.sim._kernel.distribute: u with G u = f nearest the
-# reference tensions, the most violated tension fixed at its bound and the rest recomputed, at most m - n times.
-_DISTRIBUTE = r"""/* u = base + G_F^T (G_F G_F^T)^-1 (f - G base) on the free entries into out; 0 (out untouched) if rank lost */
-static int idapbc_solve_free(const double *G, const double *f, const double *base, const int *is_free, double *out)
-{
-    double A[IDAPBC_NQ * IDAPBC_NQ];
-    double y[IDAPBC_NQ];
-    double x[IDAPBC_NQ];
-    double scale = 0.0;
-    int i, j, k, a;
-    for (i = 0; i < IDAPBC_NQ; ++i) {
-        double acc = f[i];
-        for (a = 0; a < IDAPBC_NU; ++a)
-            acc -= G[i * IDAPBC_NU + a] * base[a];
-        y[i] = acc;
-    }
-    for (i = 0; i < IDAPBC_NQ; ++i) {
-        for (j = 0; j <= i; ++j) {
-            double acc = 0.0;
-            for (a = 0; a < IDAPBC_NU; ++a)
-                if (is_free[a])
-                    acc += G[i * IDAPBC_NU + a] * G[j * IDAPBC_NU + a];
-            A[i * IDAPBC_NQ + j] = acc;
-        }
-        if (A[i * IDAPBC_NQ + i] > scale)
-            scale = A[i * IDAPBC_NQ + i];
-    }
-    if (!(scale > 1e-300))
-        scale = 1e-300;
-    /* L D L^T in place (L strictly below the diagonal, D on it) */
-    for (j = 0; j < IDAPBC_NQ; ++j) {
-        double d = A[j * IDAPBC_NQ + j];
-        for (k = 0; k < j; ++k)
-            d -= A[j * IDAPBC_NQ + k] * A[j * IDAPBC_NQ + k] * A[k * IDAPBC_NQ + k];
-        if (!(d > 1e-12 * scale))
-            return 0;
-        A[j * IDAPBC_NQ + j] = d;
-        for (i = j + 1; i < IDAPBC_NQ; ++i) {
-            double acc = A[i * IDAPBC_NQ + j];
-            for (k = 0; k < j; ++k)
-                acc -= A[i * IDAPBC_NQ + k] * A[j * IDAPBC_NQ + k] * A[k * IDAPBC_NQ + k];
-            A[i * IDAPBC_NQ + j] = acc / d;
-        }
-    }
-    for (i = 0; i < IDAPBC_NQ; ++i) {
-        double acc = y[i];
-        for (k = 0; k < i; ++k)
-            acc -= A[i * IDAPBC_NQ + k] * y[k];
-        y[i] = acc;
-    }
-    for (i = IDAPBC_NQ - 1; i >= 0; --i) {
-        double acc = y[i] / A[i * IDAPBC_NQ + i];
-        for (k = i + 1; k < IDAPBC_NQ; ++k)
-            acc -= A[k * IDAPBC_NQ + i] * x[k];
-        x[i] = acc;
-    }
-    for (a = 0; a < IDAPBC_NU; ++a) {
-        double v = base[a];
-        if (is_free[a])
-            for (i = 0; i < IDAPBC_NQ; ++i)
-                v += G[i * IDAPBC_NU + a] * x[i];
-        out[a] = v;
-    }
-    return 1;
-}
+def distribution_c(n: int, m: int, expr: CExpr) -> str:
+    """The C of the tension distribution for ``n`` coordinates and ``m`` inputs: :func:`idapbc.model.distribute`
+    printed from its own source (:func:`~idapbc.numeric._pyfunc.function_ir`, then
+    :func:`~idapbc.numeric._c_printer.c_function` with ``expr``, which records the helpers it calls), and
+    ``idapbc_distribute(G, f, u)``, which packs ``G``, ``f``, the bounds and the margin into a work vector in the
+    layout of :func:`idapbc.model.work_layout` (as :func:`idapbc.model.distribute_tensions` does), calls it and
+    copies the tensions out.  The file defines ``idapbc_lower``, ``idapbc_upper`` and ``idapbc_margin`` before it.
 
-/* tensions u with G u = f nearest the reference (mid-range, or a one-sided bound +- margin, or 0), the most
- * violated one fixed at its bound and the rest recomputed while one leaves its bounds (at most NU - NQ times);
- * NaN where G loses rank */
-static void idapbc_distribute(const double *G, const double *f, double *u)
-{
-    double base[IDAPBC_NU];
-    double best[IDAPBC_NU];
-    int is_free[IDAPBC_NU];
-    int a, it;
-    for (a = 0; a < IDAPBC_NU; ++a) {
-        const double lo = idapbc_lower[a];
-        const double hi = idapbc_upper[a];
-        if (isfinite(lo) && isfinite(hi))
-            base[a] = 0.5 * (lo + hi);
-        else if (isfinite(lo))
-            base[a] = lo + idapbc_margin;
-        else if (isfinite(hi))
-            base[a] = hi - idapbc_margin;
-        else
-            base[a] = 0.0;
-        is_free[a] = 1;
-    }
-    if (!idapbc_solve_free(G, f, base, is_free, best)) {
-        for (a = 0; a < IDAPBC_NU; ++a)
-            u[a] = NAN;
-        return;
-    }
-    for (it = 0; it < IDAPBC_NU - IDAPBC_NQ; ++it) {
-        double worst = 0.0;
-        int which = -1;
-        for (a = 0; a < IDAPBC_NU; ++a) {
-            if (is_free[a]) {
-                const double below = idapbc_lower[a] - best[a];
-                const double above = best[a] - idapbc_upper[a];
-                const double v = (above > below) ? above : below;
-                if (v > worst) {
-                    worst = v;
-                    which = a;
-                }
-            }
-        }
-        if (which < 0)
-            break;
-        if (idapbc_lower[which] - best[which] > best[which] - idapbc_upper[which])
-            base[which] = idapbc_lower[which];
-        else
-            base[which] = idapbc_upper[which];
-        is_free[which] = 0;
-        if (!idapbc_solve_free(G, f, base, is_free, best))
-            break;
-    }
-    for (a = 0; a < IDAPBC_NU; ++a)
-        u[a] = best[a];
-}"""
+    Raises :class:`Unsupported` when the function uses a construct outside the printed subset."""
+    fn = function_ir(idapbc.model.distribute, ["w"])
+    size, offsets = idapbc.model.work_layout(n, m)
+    oG, of, olo, ohi, ouu, _ = offsets
+    wrapper = [
+        "/* u with G u = f nearest the reference tensions (mid-range, a one-sided bound +- margin, or 0), the most",
+        " * violated one fixed at its bound and the rest recomputed while one leaves its bounds (at most NU - NQ",
+        " * times); NaN where G loses rank.  The algorithm is idapbc.model.distribute, printed above from its Python",
+        " * source, on a work vector: the margin, G (row-major), f, the bounds, the tensions, scratch. */",
+        "static void idapbc_distribute(const double *G, const double *f, double *u)",
+        "{",
+        f"    double w[{size}];",
+        "    int k;",
+        f"    for (k = 0; k < {size}; ++k)",
+        "        w[k] = 0.0;",
+        f"    w[{W_MARGIN}] = idapbc_margin;",
+        f"    for (k = 0; k < {n * m}; ++k)",
+        f"        w[{oG} + k] = G[k];",
+        f"    for (k = 0; k < {n}; ++k)",
+        f"        w[{of} + k] = f[k];",
+        f"    for (k = 0; k < {m}; ++k) {{",
+        f"        w[{olo} + k] = idapbc_lower[k];",
+        f"        w[{ohi} + k] = idapbc_upper[k];",
+        "    }",
+        f"    idapbc_distribute_w(w, {n}, {m}, {', '.join(str(o) for o in offsets)});",
+        f"    for (k = 0; k < {m}; ++k)",
+        f"        u[k] = w[{ouu} + k];",
+        "}",
+    ]
+    head = "/* idapbc.model.distribute, printed from its Python source by idapbc.numeric._pyfunc */"
+    return "\n".join([head, *c_function(fn, expr, "idapbc_distribute_w"), "", *wrapper])

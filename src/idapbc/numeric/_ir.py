@@ -19,9 +19,19 @@ its Python text with :mod:`marshal` and read back without SymPy)::
     ("dist", array, ints)       dist(array, *ints): the tension distribution, in place
     ("ret", e or None)          return e
 
+and, in procedures read from Python source (:mod:`idapbc.numeric._pyfunc`, the tension
+distribution :func:`idapbc.model.distribute`; printed by the Python and C printers, not the
+LLVM one: the kernel's distribution is numba's)::
+
+    ("sti", array, i, e)        array[i] = e, the index i an (integer) expression
+    ("for", v, start, stop, step, body)
+                                for v in range(start, stop, step): body  (step a non-zero int)
+    ("break",)                  break (out of the innermost for)
+
     ("c", value)                a constant (int, float or bool)
     ("n", name)                 a bound name or argument
     ("l", array, k)             array[k]
+    ("li", array, i)            array[i], the index i an (integer) expression
     ("u", op, a)                -a, not a
     ("b", op, a, b)             a op b for op in + - * / ** %
     ("cmp", op, a, b)           a op b for op in < <= > >= == !=
@@ -354,6 +364,8 @@ def _py(t: Tree) -> tuple[str, int]:  # noqa: C901 - one dispatch over the node 
         return t[1], 9
     if kind == "l":
         return f"{t[1]}[{t[2]}]", 9
+    if kind == "li":
+        return f"{t[1]}[{python_expr(t[2])}]", 9
     if kind == "u":
         if t[1] == "-":
             a, p = _py(t[2])
@@ -401,6 +413,14 @@ def python_lines(body: Sequence[Tree], depth: int = 1) -> list[str]:
             out.append(f"{pad}{st[1]} = {python_expr(st[2])}")
         elif kind == "st":
             out.append(f"{pad}{st[1]}[{st[2]}] = {python_expr(st[3])}")
+        elif kind == "sti":
+            out.append(f"{pad}{st[1]}[{python_expr(st[2])}] = {python_expr(st[3])}")
+        elif kind == "for":
+            bounds = ", ".join(python_expr(e) for e in st[2:4]) + ("" if st[4] == 1 else f", {st[4]}")
+            out.append(f"{pad}for {st[1]} in range({bounds}):")
+            out += python_lines(st[5], depth + 1) or [f"{pad}    pass"]
+        elif kind == "break":
+            out.append(f"{pad}break")
         elif kind == "if":
             out.append(f"{pad}if {python_expr(st[1])}:")
             out += python_lines(st[2], depth + 1) or [f"{pad}    pass"]

@@ -8,7 +8,6 @@ same entry: ``tests/test_distribution_agree.py`` checks it."""
 from __future__ import annotations
 
 import ctypes
-import types
 from functools import cache
 from typing import Any
 
@@ -22,23 +21,12 @@ from idapbc.sim._kernel._types import DIST_SIG
 __all__ = ["distribute", "distribute_cfunc", "distribute_footprint", "distribute_value"]
 
 
-def _here(fn: types.FunctionType) -> types.FunctionType:
-    """``fn`` (its code and globals) as a function of this module, its code the model's."""
-    copy = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
-    copy.__module__ = __name__
-    copy.__qualname__ = fn.__qualname__
-    copy.__doc__ = fn.__doc__
-    return copy
-
-
-_DISTRIBUTE = _here(_model_distribute)  # what numba compiles (tests/test_distribution_agree.py checks its code)
-
-
 @cache
 def distribute_cfunc() -> Any:
-    """The model's function compiled by numba on the ``double*`` ``w`` (``numba.cfunc``, cached by numba: compiled
-    once per installation, at its first use or by ``idapbc warmup``)."""
-    return nb.cfunc(DIST_SIG, cache=True, error_model="numpy", **_LEAF)(_DISTRIBUTE)
+    """The model's function compiled by numba on the ``double*`` ``w`` (``numba.cfunc``, cached by numba next to
+    the model's source, keyed on that file: compiled once per installation, at its first use or by
+    ``idapbc warmup``)."""
+    return nb.cfunc(DIST_SIG, cache=True, error_model="numpy", **_LEAF)(_model_distribute)
 
 
 @cache
