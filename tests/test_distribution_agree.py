@@ -136,7 +136,9 @@ def test_the_work_vector_entry_of_the_margin_is_the_generated_codes():
 
 
 def test_the_kernel_compiles_the_models_function():
-    assert K.distribute_cfunc().__wrapped__ is distribute
+    # the package's function (a doctest run may import a second copy of the module: compare with the package's)
+    assert K.distribute_cfunc().__wrapped__ is idapbc.model.distribute
+    assert idapbc.model.distribute.__code__.co_code == distribute.__code__.co_code
     assert K.distribute_value().__wrapper_address__() == K.distribute_cfunc().address
 
 

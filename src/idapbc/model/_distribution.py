@@ -56,10 +56,11 @@ def reference_tensions(lower: np.ndarray, upper: np.ndarray, margin: float = 1.0
 
 
 def distribute(w, n, m, oG, of, olo, ohi, ouu, os_):  # noqa: ANN001, ANN201 - numba compiles it as it is
-    """The tension distribution on a work vector (the module docstring's algorithm), the simulation's: compiled
-    by numba as the kernel's ``dist`` (:mod:`idapbc.sim._kernel._distribution`), and plain Python as well (on an
-    array or a list of floats: the same IEEE arithmetic), so it uses only what both accept (scalars, indexing,
-    ``math``).
+    """The tension distribution on a work vector (the module docstring's algorithm), the only one: compiled by
+    numba as the kernel's ``dist`` (:mod:`idapbc.sim._kernel._distribution`), run as plain Python (on an array or
+    a list of floats: the same IEEE arithmetic; :func:`distribute_tensions`) and printed as C by the export from
+    this source, so it is written in the subset all three accept (scalars, indexing, ``for``/``range``, ``if``,
+    ``math``; the list is :mod:`idapbc.numeric._pyfunc`'s, which refuses anything else at export time).
 
     ``G`` (n x m) is row-major at ``w[oG:]``, ``f`` at ``w[of:]``, the bounds at ``w[olo:]``, ``w[ohi:]``, the
     margin at ``w[W_MARGIN]``; the tensions are written to ``w[ouu:ouu + m]``, which holds the base vector

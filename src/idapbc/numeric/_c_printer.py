@@ -12,6 +12,10 @@ Python's semantics where C's differ, so the C export computes the numbers the Py
 The helpers the printed text calls (``idapbc_min``, ``idapbc_max``, ``idapbc_pymod``) are static functions the
 caller puts before the code: :meth:`CExpr.helpers` lists the ones used.
 
+:func:`c_lines` prints a law's straight-line statements (every name a ``double``); :func:`c_function` prints a
+procedure read from Python source (:mod:`idapbc.numeric._pyfunc`: loops, integer indices, bools) as a ``static
+void`` function, each name given the one C type of the values Python assigns to it (refused when it holds two).
+
 Not expressible bit-for-bit with libm: ``math.hypot``, ``math.gamma`` and ``math.lgamma`` are CPython's own
 implementations, not libm's, so C's ``hypot``/``tgamma``/``lgamma`` (printed for them, as the LLVM printer calls
 them) may differ in the last bits; ``math.factorial`` has no C counterpart (:class:`Unsupported`).  Where Python
