@@ -45,9 +45,16 @@ def test_the_python_text_and_the_ir_give_the_same_machine_code(program):
 
 
 def test_the_ir_beside_the_module_is_checked_against_its_text(program, tmp_path):
-    _, path, _ = load_program_module(program, directory=tmp_path)
-    ir = load_module_ir(path)
+    _, loaded, _ = load_program_module(program, directory=tmp_path)
+    ir = load_module_ir(loaded)
     assert ir == generate_module(program)[1]
+    # corrupt a copy: a module loaded earlier in this process keeps its path in the shared cache, whose files
+    # other tests in the same worker still read
+    path = tmp_path / "copy" / loaded.name
+    path.parent.mkdir()
+    path.write_bytes(loaded.read_bytes())
+    path.with_suffix(".ir").write_bytes(loaded.with_suffix(".ir").read_bytes())
+    assert load_module_ir(path) == ir
     blob = path.with_suffix(".ir").read_bytes()
     path.with_suffix(".ir").write_bytes(bytes(32) + blob[32:])  # the digest of another text
     with pytest.raises(Unsupported, match="not that of its text"):
