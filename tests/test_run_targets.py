@@ -130,3 +130,24 @@ def test_a_port_hamiltonian_model_file_is_pointed_at_a_scenario_file(verb, capsy
     code, out, err = _cli(capsys, verb, "ph.toml")
     assert code == 2 and err.count("\n") == 1 and "internal error" not in err  # was an AttributeError for design
     assert 'a [port-hamiltonian] model is designed and run from a scenario file: [model] file = "ph.toml"' in err
+
+
+@pytest.mark.parametrize("name", ["aras-ucdr-damped", "spatial-ucdr-damped"])
+def test_every_listed_cable_model_gets_a_design(name, capsys):
+    """A catalog model without a scenario and without a registered design (the damped cable robots, m < n) gets
+    Theorem 1 at the equilibrium nearest its domain's centre: certified, and its run keeps the cables taut."""
+    sc = run_target(name, None)
+    d = sc.design
+    assert d.method.startswith("theorem1"), d.method
+    q = [float(v) for v in d.target]
+    from idapbc.model import equilibrium_tools
+
+    tools = equilibrium_tools(sc.model)
+    assert tools.residual(q) < 1e-9  # an equilibrium
+    assert min(tools.static_inputs(q)) > 0  # taut at rest
+    assert any("nearest the centre" in n for n in d.notes)
+    code, out, err = _cli(capsys, "run", name, "--set", "simulation.t_final=2", "--json")
+    res = json.loads(out)
+    assert code == 0, err
+    assert res["ok"] and all(c["ok"] for c in res["certificate"].values())
+    assert min(res["min_input"]) > 0 and res["stop_reason"] == "completed"

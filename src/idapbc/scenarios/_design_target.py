@@ -50,6 +50,16 @@ def _most_tensioned(model: Any, points: int = 7) -> list[float]:
     return best_q
 
 
+def _central_equilibrium(model: Any) -> list[float]:
+    """A default target for an underactuated cable robot (m < n: the equilibria form a manifold of dimension m,
+    which a grid misses): the equilibrium nearest the centre of its domain (override with
+    ``--set design.target=[...]``, null entries solved)."""
+    from idapbc.model import equilibrium_tools
+
+    centre = [0.5 * (lo + hi) for lo, hi in model.domain]
+    return [float(v) for v in equilibrium_tools(model).nearest(centre)]
+
+
 def _is_scenario_file(path: Path) -> bool:
     data = read_toml(path, str(path), ScenarioError)
     return any(k in data for k in ("scenario", "design", "simulation"))
@@ -112,6 +122,8 @@ def _default_design(model: Any) -> dict[str, Any]:
             base["variant"] = next(iter(variants))
     elif model.input_kind == "tension" and model.m >= model.n:
         base = {"method": "theorem1", "gains": {"k": 5.0}, "Kv": 5.0, "target": _most_tensioned(model)}
+    elif model.input_kind == "tension":  # underactuated: Theorem 1's Vd at the equilibrium nearest the domain's centre
+        base = {"method": "theorem1", "gains": {"k": 5.0}, "Kv": 5.0, "target": _central_equilibrium(model)}
     else:
         base = {"method": "kinetic"}
     return base
@@ -121,7 +133,9 @@ def _noted_target(design: Any, base: Mapping[str, Any], table: Mapping[str, Any]
     """The design with a note saying where its default target came from (when the target is the default one)."""
     if "target" in base and table.get("target") == base["target"]:
         note = ("target: the point of a 7^n grid over the domain whose smallest static tension is largest "
-                "(choose another with --set design.target=[...])")
+                "(choose another with --set design.target=[...])") if design.model.m >= design.model.n else (
+                "target: the equilibrium nearest the centre of the domain (choose another with "
+                "--set design.target=[...], null entries solved)")
         design = dataclasses.replace(design, notes=[*design.notes, note])
     return design
 
