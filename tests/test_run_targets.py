@@ -50,6 +50,7 @@ def test_run_a_system_file_exits_2_without_a_design_and_runs_with_the_readme_one
     code, out, err = _cli(capsys, "run", "slider3.toml")
     assert code == 2 and "unknown table" not in err
     assert err.count("\n") == 1 and 'method = "kinetic" needs a full target q*' in err  # the message 'design' gives
+    assert "--set 'design.target=[0, 0, 0]'" in err  # and how to fix it
     code, out, err = _cli(capsys, "run", "slider3.toml", *README_DESIGN, "--set", "simulation.q0=[0.2,0.1,-0.1]", "--json")
     assert code == 0, err
     rep = json.loads(out)

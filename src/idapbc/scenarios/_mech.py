@@ -86,7 +86,9 @@ _register_catalog_names()
 def _kinetic(model: MechanicalModel, section: Mapping[str, Any], source: str) -> Design:
     target = section.get("target")
     if target is None or any(t is None for t in target) or len(target) != model.n:
-        raise ScenarioError(f"{source}: method = \"kinetic\" needs a full target q* ({model.n} numbers, no nulls)")
+        raise ScenarioError(f"{source}: method = \"kinetic\" needs a full target q* ({model.n} numbers, no nulls): "
+                            f"give one, e.g. --set 'design.target=[{', '.join('0' for _ in range(model.n))}]' "
+                            f"({', '.join(model.coordinate_names)}), an equilibrium of the model")
     if "Vd" not in section:
         return _kinetic_family(model, section, source, target)
     symbols = {s.name: s for s in (*model.coordinates, *model.parameters)}
