@@ -43,7 +43,6 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import sympy as sp
-from sympy.core.mul import _keep_coeff
 from sympy.printing.precedence import PRECEDENCE, precedence
 
 from idapbc.numeric._llvm import Unsupported, fold_power
@@ -135,6 +134,43 @@ _CONSTANTS = {"Pi": math.pi, "Exp1": math.e}
 _REL = {"==": "==", "!=": "!=", "<": "<", "<=": "<=", ">": ">", ">=": ">="}
 
 
+# functions the printer prints through a rewrite to others (SymPy's CodePrinter: the rewrite's target, then the
+# functions it also needs); a rewrite is taken when the printer prints all of them
+_REWRITES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "cot": ("tan", ()), "csc": ("sin", ()), "sec": ("cos", ()), "acot": ("atan", ()), "acsc": ("asin", ()),
+    "asec": ("acos", ()), "coth": ("exp", ()), "csch": ("exp", ()), "sech": ("exp", ()), "acoth": ("log", ()),
+    "acsch": ("log", ()), "asech": ("log", ()), "catalan": ("gamma", ()), "fibonacci": ("sqrt", ()),
+    "lucas": ("sqrt", ()), "beta": ("gamma", ()), "sinc": ("sin", ("Piecewise",)), "Mod": ("floor", ()),
+    "factorial": ("gamma", ()), "factorial2": ("gamma", ("Piecewise",)), "subfactorial": ("uppergamma", ()),
+    "RisingFactorial": ("gamma", ("Piecewise",)), "FallingFactorial": ("gamma", ("Piecewise",)),
+    "binomial": ("gamma", ()), "frac": ("floor", ()), "Max": ("Piecewise", ()), "Min": ("Piecewise", ()),
+    "Heaviside": ("Piecewise", ()), "erf2": ("erf", ()), "erfc": ("erf", ()), "Li": ("li", ()), "Ei": ("li", ()),
+    "dirichlet_eta": ("zeta", ()), "riemann_xi": ("zeta", ("gamma",)), "SingularityFunction": ("Piecewise", ()),
+}
+
+
+def _positive(coeff: sp.Number, rest: sp.Expr) -> sp.Expr:
+    """``coeff*rest`` for a positive number ``coeff`` and the factors ``rest`` of ``e.as_coeff_Mul()``, built as
+    SymPy's printer builds it (``-e`` without its sign): not distributed over a sum, the number first."""
+    if rest is sp.S.One:
+        return coeff
+    if coeff is sp.S.One:
+        return rest
+    if rest.is_Add:
+        return sp.Mul(coeff, rest, evaluate=False)
+    if rest.is_Mul:
+        factors = list(rest.args)
+        if factors[0].is_Number:
+            factors[0] *= coeff
+            if factors[0] == 1:
+                factors.pop(0)
+        else:
+            factors.insert(0, coeff)
+        return sp.Mul(*factors, evaluate=False)
+    m = coeff * rest
+    return sp.Mul(coeff, rest, evaluate=False) if m.is_Number and not rest.is_Number else m
+
+
 class _Lowering:
     """SymPy -> IR tree, following :class:`~idapbc.numeric._program.Printer` construct by construct (the
     parenthesization rules of SymPy's ``StrPrinter``/``CodePrinter``/``PythonCodePrinter``)."""
@@ -221,13 +257,20 @@ class _Lowering:
             known = pr.known_functions.get(name)
             if isinstance(known, str):
                 return False, ("call", known, tuple(self.tree(a) for a in e.args))
-            rewrite = pr._rewriteable_functions.get(name)
-            if rewrite is not None and pr._can_print(rewrite[0]) and all(pr._can_print(f) for f in rewrite[1]):
+            rewrite = _REWRITES.get(name)
+            if rewrite is not None and all(self.can_print(f) for f in (rewrite[0], *rewrite[1])):
                 return False, ("p", self.tree(e.rewrite(rewrite[0])))
         raise Unsupported(f"no IR for {name} ({e})")
 
+    def can_print(self, name: str) -> bool:
+        """The printer prints function ``name``: a known function or its own ``_print_<name>`` method."""
+        return name in self.printer.known_functions or getattr(self.printer, f"_print_{name}", None) is not None
+
     def add(self, e: sp.Add) -> tuple[bool, Tree]:
-        terms = self.printer._as_ordered_terms(e)
+        order = self.printer.order
+        if order == "old":
+            raise Unsupported("the printer's order 'old' (lower() follows the default order)")
+        terms = list(e.args) if order == "none" else e.as_ordered_terms(order=order)
         level = precedence(e)
         parts: list[tuple[bool, Tree]] = []
         for term in terms:
@@ -247,7 +290,7 @@ class _Lowering:
         c, rest = e.as_coeff_Mul()
         minus = bool(c < 0)
         if minus:
-            e = _keep_coeff(-c, rest)
+            e = _positive(-c, rest)
         args = e.as_ordered_factors() if self.printer.order not in ("old", "none") else sp.Mul.make_args(e)
         num: list[sp.Basic] = []
         den: list[sp.Basic] = []
