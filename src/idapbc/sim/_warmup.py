@@ -23,12 +23,12 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
-from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
 from idapbc._io import atomic_write_bytes, cache_dir
 from idapbc.errors import SimulationError
+from idapbc.sim._kernel_cache import kernel_digest
 
 __all__ = ["SCOPES", "announce_kernel", "await_kernel", "kernel_graph", "kernel_stamp", "plan", "start_background",
            "warm_kernel"]
@@ -41,22 +41,12 @@ _RUN_ENTRIES = ("run_one_f", "outputs_at_f", "sample_errors", "make_functions")
 SCOPES = ("run", "all")
 
 
-def _kernel_sources() -> list[Path]:
-    return sorted(_SIM.rglob("*.py"))  # the kernel and whatever it is split into: every source of sim/
-
-
 def kernel_stamp(scope: str = "all") -> Path:
-    """The stamp of this installation's compiled kernel functions of ``scope`` (in :func:`idapbc._io.cache_dir`)."""
+    """The stamp of this installation's compiled kernel functions of ``scope`` (in :func:`idapbc._io.cache_dir`),
+    named by the digest of the kernel's sources (:func:`idapbc.sim._kernel_cache.kernel_digest`)."""
     if scope not in SCOPES:
         raise ValueError(f"scope must be one of {list(SCOPES)}, got {scope!r}")
-    try:
-        numba = metadata.version("numba")
-    except metadata.PackageNotFoundError:  # pragma: no cover - numba is a dependency
-        numba = "?"
-    parts = [scope.encode(), numba.encode(), sys.version.encode()]
-    for source in _kernel_sources():
-        parts += [str(source.resolve()).encode(), source.read_bytes()]
-    digest = hashlib.sha256(b"\x00".join(parts)).hexdigest()[:16]
+    digest = hashlib.sha256(f"{scope}\x00{kernel_digest()}".encode()).hexdigest()[:16]
     return cache_dir() / f"idapbc_kernel_{scope}_{digest}.ok"
 
 

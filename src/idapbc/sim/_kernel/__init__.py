@@ -39,6 +39,7 @@ Status codes: 0 reached t_final, 1 non-finite state, 2 cable slack, 3 left the b
 """
 
 from idapbc.numeric import layout
+from idapbc.sim import _kernel_cache
 from idapbc.sim._kernel._batch import BATCH_CHUNK, run_batch, start_run
 from idapbc.sim._kernel._distribution import distribute, distribute_cfunc, distribute_footprint, distribute_value
 from idapbc.sim._kernel._dop853 import D8_NF, D8_NS, D8_NSE, dense853, error853, prepare_dense853, stages853
@@ -109,3 +110,7 @@ __all__ = ["A_COUNT", "A_E0", "A_EF", "A_HD0", "A_HDP", "A_HINC", "A_OUT", "A_SE
            "locate_switch", "probe_switch", "step45",
            "make_functions", "observe_at", "outputs_at", "outputs_at_f", "prepare_dense853", "ready", "ready_all",
            "record", "run_batch", "run_filippov", "run_filippov_f", "run_one", "run_one_f", "settle", "sample_errors", "sample_input", "stages853", "start_run"]
+
+# numba's cache of the kernel is keyed on each function's own file: dropped here, before any compile or load,
+# when any source of the kernel changed since it was written (idapbc.sim._kernel_cache)
+_kernel_cache.fresh(d for d, _ in _DECLARED.values())
