@@ -32,7 +32,7 @@ def test_the_run_scope_is_closed_under_calls_and_leaves_the_batch_drivers_out():
     for node in run:
         assert set(graph[node]) <= set(run), node
     short = {k.rsplit(":", 1)[1] for k in run}
-    assert {"run_one_f", "outputs_at_f", "sample_errors", "make_functions"} <= short
+    assert {"run_one_f", "outputs_at_f", "sample_errors", "make_functions", "run_filippov_f"} <= short
     assert not short & {"run_batch", "lanes_batch", "lane_group"}
     assert _warmup.scope_functions("all") == list(graph)
 
