@@ -35,8 +35,9 @@ __all__ = ["SCOPES", "announce_kernel", "await_kernel", "kernel_graph", "kernel_
 
 _SIM = Path(__file__).parent
 # the entry points of each scope: "run" is what one simulation needs (the single-run driver, its outputs at the
-# samples, the sample metrics, the Filippov driver of exact-sign laws); "all" is every kernel function.  Both also compile the tension distribution the
-# kernel is handed (a numba.cfunc, not one of the kernel's dispatchers: warm_kernel makes it after them)
+# samples, the sample metrics, the Filippov driver of exact-sign laws); "all" is every kernel function.  Both also
+# compile the tension distribution the kernel is handed (a numba.cfunc, not one of the kernel's dispatchers:
+# warm_kernel makes it after them)
 _RUN_ENTRIES = ("run_one_f", "outputs_at_f", "sample_errors", "make_functions", "run_filippov_f")
 SCOPES = ("run", "all")
 
