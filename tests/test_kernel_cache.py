@@ -72,6 +72,8 @@ def test_a_changed_digest_removes_the_kernel_files_once_and_keeps_the_others(tmp
     (tmp_path / names[0]).write_bytes(b"y")  # written again by numba under the same digest: kept
     assert KC.drop_stale(fake, "aaaa", stems) == [] and (tmp_path / names[0]).is_file()
     assert [p.name for p in KC.drop_stale(fake, "bbbb", stems)] == [names[0]]
+    # functions without numba's cache (plain Python under NUMBA_DISABLE_JIT=1): nothing to check
+    assert KC.drop_stale([lambda x: x, SimpleNamespace(stats=SimpleNamespace(cache_path=None))], "c", stems) == []
 
 
 _CALLEE = "import numba\n\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + {add}\n"

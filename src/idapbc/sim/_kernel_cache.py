@@ -127,7 +127,8 @@ def drop_stale(dispatchers: Iterable[Any], digest: str, stems: Iterable[str]) ->
     starting together (pytest-xdist's workers, ``idapbc warmup``'s) remove the files at most once; a process that
     finds a file gone compiles (numba treats a missing cache file as a miss)."""
     prefixes = tuple(f"{stem}." for stem in stems)
-    directories = sorted({Path(d.stats.cache_path) for d in dispatchers})
+    paths = {getattr(getattr(d, "stats", None), "cache_path", None) for d in dispatchers}
+    directories = sorted(Path(p) for p in paths if p)  # none without numba's cache (NUMBA_DISABLE_JIT, cache off)
     removed: list[Path] = []
     for directory in directories:
         target = directory / DIGEST_FILE
