@@ -47,7 +47,9 @@ def test_the_kernel_sources_are_its_modules_and_those_it_takes_names_from():
     # the tableaux, SWITCH_PROBES, the work vector's W_* offsets and the model's tension distribution (re-exported
     # by their packages): numba freezes them into the machine code
     assert {"idapbc/sim/_tableaux.py", "idapbc/sim/_options.py", "idapbc/numeric/_codegen.py", "idapbc/model/_distribution.py"} <= rel
-    assert "idapbc/sim/_native.py" not in rel and "idapbc/sim/_warmup.py" not in rel  # no kernel code there
+    assert (
+        "idapbc/sim/_kernel_cache.py" not in rel and "idapbc/sim/_native.py" not in rel and "idapbc/sim/_warmup.py" not in rel
+    )  # no kernel code there
     assert _warmup.kernel_stamp("run").name.startswith("idapbc_kernel_run_")
     assert _warmup.kernel_stamp("run") != _warmup.kernel_stamp("all")
 

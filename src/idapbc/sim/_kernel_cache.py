@@ -90,6 +90,7 @@ def kernel_sources(root: Path | None = None) -> list[Path]:
             for name in names or ("",):
                 found = _defining(module, name, root, seen) if name else [_module_file(module, root)]
                 files.update(f for f in found if f is not None)
+    files.discard(root / "idapbc" / "sim" / "_kernel_cache.py")  # this module: no kernel code
     return sorted(files)
 
 
