@@ -18,9 +18,10 @@ violated one clamped at its bound, at most ``m - n`` times) is piecewise smooth:
 
     u_F = u_ref,F + G_F^T (G_F G_F^T)^-1 (f - G_S b_S - G_F u_ref,F),     u_S = b_S.
 
-Each piece is enclosed over the whole set (a superset of where it is active); when the unclamped piece is proved
-to stay inside the bounds, no clamp ever happens and it alone is the distribution.  Otherwise the enclosure is
-the hull of every piece reachable by at most ``m - n`` clamps.
+When the unclamped piece is proved to stay inside the bounds, no clamp ever happens and it alone is the
+distribution.  Otherwise one search bounds the distribution itself: on each box the hull of the pieces that can be
+its value there (:class:`_Distribution`: reached by the algorithm's clamps, and inside the bounds where it stops
+early), the values at box centres the algorithm's own choice of piece.
 """
 
 from __future__ import annotations
