@@ -41,13 +41,15 @@ def pointmass_applies(design: Design) -> bool:
 
 
 def pointmass_pseudo_inverse(design: Design, r: sp.Matrix, num: Any) -> list[sp.Expr] | None:
-    """``G^+ r`` (``m`` SymPy expressions) of a point-mass cable robot with ``m <= n`` cables (module docstring), or
+    """``G^+ r`` (``m`` SymPy expressions) of a point-mass cable robot with ``m < n`` cables (module docstring), or
     ``None`` when the model is not one (or its stored ``G`` is not its geometry's).  ``num`` substitutes the model's
     parameter values (:func:`idapbc.bounds._theorem2._numeric`)."""
     model = design.model
     n, m = model.n, model.m
     geo = getattr(model, "geometry", None) or {}
-    if geo.get("kind") not in _POINT_KINDS or _POINT_KINDS[geo["kind"]] != n or m > n or m < 1:
+    # m = n (aras-cam's 3 cables): not used; its natural extension at points made aras-cam's search several times
+    # slower than Krawczyk's (measured: > 12 min CPU against 153 s), so square G keeps the structured route
+    if geo.get("kind") not in _POINT_KINDS or _POINT_KINDS[geo["kind"]] != n or m >= n or m < 1:
         return None
     anchors, attach = geo.get("anchors"), geo.get("attachments") or [[0] * n] * m
     if anchors is None or len(anchors) != m or len(attach) != m:
