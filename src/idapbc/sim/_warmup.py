@@ -103,15 +103,27 @@ def kernel_graph() -> dict[str, tuple[str, ...]]:
     from idapbc.sim import _kernel
 
     declared = {id(d): d for d, _ in _kernel._DECLARED.values()}
+
+    def calls(fn: Any, kinds: set[int], seen: set[int]) -> set[str]:
+        # the declared functions fn's code names, also through the generic functions and the field hooks it calls
+        # (compiled into their caller, for the kinds of field the caller names: :mod:`._kernel._fields`)
+        found: set[str] = set()
+        for name in _names(fn.__code__):
+            value = fn.__globals__.get(name)
+            if id(value) in declared:
+                found.add(_key(value))
+            elif id(value) not in seen and (hasattr(value, "py_func") or hasattr(value, "impls")):
+                seen.add(id(value))
+                impls = [i for k, i in value.impls if id(k) in kinds] if hasattr(value, "impls") else [value.py_func]
+                for inner in impls:
+                    found |= calls(inner, kinds, seen)
+        return found
+
     graph: dict[str, tuple[str, ...]] = {}
     for d in declared.values():
         fn = d.py_func
-        callees = []
-        for name in sorted(_names(fn.__code__)):
-            value = fn.__globals__.get(name)
-            if id(value) in declared and value is not d:
-                callees.append(_key(value))
-        graph[_key(d)] = tuple(callees)
+        kinds = {id(fn.__globals__.get(name)) for name in _names(fn.__code__)}
+        graph[_key(d)] = tuple(sorted(calls(fn, kinds, {id(d)}) - {_key(d)}))
     return graph
 
 

@@ -29,9 +29,11 @@ The kernel is split by job, as diffrax splits its solvers; each module imports t
 * :mod:`._loop`: calls of the generated functions (the law at a point, output samples, the zero-order hold);
 * :mod:`._distribution`: the tension distribution, :func:`idapbc.model._distribution.distribute` compiled as a
   ``numba.cfunc``;
-* the drivers: :mod:`._scalar` (one run, either method), :mod:`._batch` (runs in parallel),
-  :mod:`._lanes` (DOP853 batches in lanes, SIMD across runs), :mod:`._filippov` (one run of an exact-sign law:
-  Filippov's solution with sliding modes).
+* :mod:`._fields`: what a vector field does where the fields differ (its stages, mode switches, samples, metrics);
+* the drivers: :mod:`._driver` (the one loop of a single run, on any field: events, mode switches, hold,
+  samples, metrics), :mod:`._scalar` (one run on the loop's own field, either method), :mod:`._filippov` (one
+  run of an exact-sign law: Filippov's field with sliding modes), :mod:`._batch` (runs in parallel),
+  :mod:`._lanes` (DOP853 batches in lanes, SIMD across runs).
 
 Both integrators take the same steps and right-hand-side evaluations as ``solve_ivp`` with the same method.
 Status codes: 0 reached t_final, 1 non-finite state, 2 cable slack, 3 left the box, 4 step size too small,
@@ -42,9 +44,10 @@ from idapbc.numeric import layout
 from idapbc.sim._kernel._batch import BATCH_CHUNK, run_batch, start_run
 from idapbc.sim._kernel._distribution import distribute, distribute_cfunc, distribute_footprint, distribute_value
 from idapbc.sim._kernel._dop853 import D8_NF, D8_NS, D8_NSE, dense853, error853, prepare_dense853, stages853
-from idapbc.sim._kernel._dopri5 import DP, RK_A, RK_B, RK_C, RK_E, dense, step45
+from idapbc.sim._kernel._dopri5 import DP, RK_A, RK_B, RK_C, RK_E, attempt45, dense
+from idapbc.sim._kernel._driver import drive
 from idapbc.sim._kernel._events import crossings, event_margin, event_value, locate_event, locate_switch, probe_switch
-from idapbc.sim._kernel._filippov import MAX_SIGNS, init_modes, run_filippov, run_filippov_f, settle
+from idapbc.sim._kernel._filippov import MAX_SIGNS, FilippovField, init_modes, run_filippov, run_filippov_f, settle
 from idapbc.sim._kernel._lanes import lane_group, lanes_batch
 from idapbc.sim._kernel._loop import law_at, observe_at, outputs_at, record, sample_input
 from idapbc.sim._kernel._methods import METHODS, interpolate
@@ -70,7 +73,7 @@ from idapbc.sim._kernel._metrics import (
                                          sample_errors,
 )
 from idapbc.sim._kernel._registry import _DECLARED, _LEAF, FunctionValue, _jit, entry, ready, ready_all
-from idapbc.sim._kernel._scalar import FUNCTIONS_T, Functions, make_functions, outputs_at_f, run_one, run_one_f
+from idapbc.sim._kernel._scalar import FUNCTIONS_T, Functions, Plain, make_functions, outputs_at_f, run_one, run_one_f
 from idapbc.sim._kernel._step_size import MAX_FACTOR, MIN_FACTOR, SAFETY, initial_step
 from idapbc.sim._kernel._types import (
                                          _A,
@@ -106,6 +109,6 @@ __all__ = ["A_COUNT", "A_E0", "A_EF", "A_HD0", "A_HDP", "A_HINC", "A_OUT", "A_SE
            "_LEAF", "_jit", "accumulate", "accumulate_at", "accumulate_point", "crossings", "dense", "dense853",
            "distribute", "distribute_cfunc", "distribute_footprint", "distribute_value", "entry", "error853", "event_margin", "event_value", "finish",
            "init_modes", "initial_step", "interpolate", "lane_group", "lanes_batch", "law_at", "layout", "locate_event",
-           "locate_switch", "probe_switch", "step45",
+           "locate_switch", "probe_switch", "attempt45", "drive", "FilippovField", "Plain",
            "make_functions", "observe_at", "outputs_at", "outputs_at_f", "prepare_dense853", "ready", "ready_all",
            "record", "run_batch", "run_filippov", "run_filippov_f", "run_one", "run_one_f", "settle", "sample_errors", "sample_input", "stages853", "start_run"]

@@ -1,17 +1,18 @@
-"""Dormand-Prince 5(4) (SciPy ``RK45``): its tableau (data, :mod:`idapbc.sim._tableaux`), one step attempt and the
-quartic interpolant."""
+"""Dormand-Prince 5(4) (SciPy ``RK45``): its tableau (data, :mod:`idapbc.sim._tableaux`), one step attempt on any
+field (:mod:`._fields`) and the quartic interpolant."""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numba import types as nt
 
 from idapbc.sim import _tableaux
-from idapbc.sim._kernel._loop import _stage
+from idapbc.sim._kernel._fields import stage
 from idapbc.sim._kernel._registry import _LEAF, _jit
-from idapbc.sim._kernel._types import _A, _A2, _B, _F, DIST_T, RHS_T
+from idapbc.sim._kernel._types import _A, _A2, _F
 
-__all__ = ["DP", "RK_A", "RK_B", "RK_C", "RK_E", "dense", "step45"]
+__all__ = ["DP", "RK_A", "RK_B", "RK_C", "RK_E", "attempt45", "dense"]
 
 RK_A = np.ascontiguousarray(_tableaux.RK45_A, dtype=float)
 RK_B = np.ascontiguousarray(_tableaux.RK45_B, dtype=float)
@@ -35,11 +36,11 @@ def dense(y_old, K, h, s, out):
         out[i] = y_old[i] + h * acc
 
 
-@_jit(nt.Tuple((_F, _B))(RHS_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A, _F, _F), cache=True, error_model="numpy",
-      **_LEAF)
-def step45(rhs, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol):
-    """One RK45 step attempt (SciPy ``rk_step``): stages into K[0:7] (K[6] = f(t + h, y_new)), y_new, and
-    ``(RMS error norm, whether y_new and f_new are finite)`` (the norm is not taken when they are not)."""
+@njit(cache=True, error_model="numpy", **_LEAF)
+def attempt45(fld, t, y, f, h, K, y_new, ytmp, w, rtol, atol):
+    """One RK45 step attempt (SciPy ``rk_step``) on the field ``fld`` (:mod:`._fields`; compiled for each kind of
+    field): stages into K[0:7] (K[6] = the field at (t + h, y_new)), y_new, and ``(RMS error norm, whether y_new
+    and the last stage are finite)`` (the norm is not taken when they are not)."""
     NX = y.shape[0]
     for i in range(NX):
         K[0, i] = f[i]
@@ -50,14 +51,14 @@ def step45(rhs, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol):
                 for r in range(s):
                     acc += RK_A[s, r] * K[r, i]
                 ytmp[i] = y[i] + h * acc
-            _stage(rhs, dist, t + RK_C[s] * h, ytmp, w, K, s)
+            stage(fld, t + RK_C[s] * h, ytmp, w, K, s)
         else:
             for i in range(NX):
                 acc = 0.0
                 for r in range(6):
                     acc += RK_B[r] * K[r, i]
                 y_new[i] = y[i] + h * acc
-            _stage(rhs, dist, t + h, y_new, w, K, 6)
+            stage(fld, t + h, y_new, w, K, 6)
     finite = True
     err = 0.0
     for i in range(NX):

@@ -1,16 +1,17 @@
 """Terminal events (cable slack, leaving the box) and the controller's mode switches: their margins, sign
-changes, and where in a step they happen (bisection on the method's interpolant)."""
+changes, and where in a step they happen (bisection on the method's interpolant, on any field: :mod:`._fields`)."""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numba import types as nt
 
 from idapbc.numeric import W_LO
-from idapbc.sim._kernel._loop import law_at
+from idapbc.sim._kernel._fields import event_law, margins
 from idapbc.sim._kernel._methods import interpolate
 from idapbc.sim._kernel._registry import _LEAF, _jit
-from idapbc.sim._kernel._types import _A, _A2, _B, _F, _I, DIST_T, RHS_T, SW_T
+from idapbc.sim._kernel._types import _A, _B, _F, _I
 from idapbc.sim._options import SWITCH_PROBES
 
 __all__ = ["crossings", "event_margin", "event_value", "locate_event", "locate_switch", "probe_switch"]
@@ -56,19 +57,17 @@ def crossings(now, old, nsw, flags):
     return any_
 
 
-@_jit(_F(_I, RHS_T, DIST_T, _B, _A, _A2, _A2, _F, _A, _A, _A, _I, _A, _B, _A, _A, _B), cache=True, error_model="numpy",
-      **_LEAF)
-def locate_event(method, rhs, dist, held, y, K, F, h, w, ytmp, scratch, nm, lo_slack, check_slack, box_lo, box_hi,
+@njit(cache=True, error_model="numpy", **_LEAF)
+def locate_event(fld, method, held, t, y, K, F, h, w, ytmp, scratch, nm, lo_slack, check_slack, box_lo, box_hi,
                  use_box):
-    """The fraction of the step (from y, length h) where a terminal event's margin goes negative: bisection on the
-    method's interpolant, 60 halvings (the law at each point unless the input is held)."""
+    """The fraction of the step (from (t, y), length h) where a terminal event's margin goes negative: bisection on
+    the method's interpolant, 60 halvings (the applied input at each point from :func:`._fields.event_law`)."""
     a_s = 0.0
     b_s = 1.0
     for _ in range(60):
         mid = 0.5 * (a_s + b_s)
         interpolate(method, y, K, F, h, mid, ytmp)
-        if not held:
-            law_at(rhs, dist, ytmp, w, scratch)
+        event_law(fld, held, t + mid * h, ytmp, w, scratch)
         gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
         if gm < 0.0:
             b_s = mid
@@ -77,29 +76,28 @@ def locate_event(method, rhs, dist, held, y, K, F, h, w, ytmp, scratch, nm, lo_s
     return b_s
 
 
-@_jit(nt.Tuple((_B, _F))(_I, SW_T, _F, _A, _A2, _A2, _F, _A, _A, _I, _A, _A, _A), cache=True, error_model="numpy",
-      **_LEAF)
-def probe_switch(method, switch, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags):
-    """A mode switch's margin that dips below 0 and back within the step: ``(found, fraction of the first probe
-    point of SWITCH_PROBES where one is below)``, else ``(False, 1.0)``."""
+@njit(cache=True, error_model="numpy", **_LEAF)
+def probe_switch(fld, method, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags):
+    """A mode switch's margin (:func:`._fields.margins`) that dips below 0 and back within the step: ``(found,
+    fraction of the first probe point of SWITCH_PROBES where one is below)``, else ``(False, 1.0)``."""
     for j in range(1, SWITCH_PROBES):
         s_p = j / SWITCH_PROBES
         interpolate(method, y, K, F, h, s_p, ytmp)
-        switch(t + s_p * h, ytmp.ctypes, w.ctypes, sw_mid.ctypes)
+        margins(fld, t + s_p * h, ytmp, w, sw_mid)
         if crossings(sw_mid, sw_old, nsw, sw_flags):
             return True, s_p
     return False, 1.0
 
 
-@_jit(_F(_I, SW_T, _F, _A, _A2, _A2, _F, _A, _A, _I, _A, _A, _A, _F), cache=True, error_model="numpy", **_LEAF)
-def locate_switch(method, switch, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags, b_s):
+@njit(cache=True, error_model="numpy", **_LEAF)
+def locate_switch(fld, method, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_mid, sw_flags, b_s):
     """The fraction of the step where the first mode switch fires, by bisection on [0, b_s] (a switch has crossed
     at b_s), 60 halvings."""
     a_s = 0.0
     for _ in range(60):
         mid = 0.5 * (a_s + b_s)
         interpolate(method, y, K, F, h, mid, ytmp)
-        switch(t + mid * h, ytmp.ctypes, w.ctypes, sw_mid.ctypes)
+        margins(fld, t + mid * h, ytmp, w, sw_mid)
         if crossings(sw_mid, sw_old, nsw, sw_flags):
             b_s = mid
         else:

@@ -27,27 +27,42 @@ effect on the field (its input saturated on both sides) cuts no step.  The state
 ``2 alpha - 1`` in the sliding channels' entries.  ``counts`` returns (crossings, sliding entries, sliding exits,
 steps taken while a channel slides).
 
-Not here: a zero-order hold (a sampled sign law runs on :func:`run_one`, whose mode switches track the sign at
-the samples) and DOP853 (this driver integrates with the RK45 tableau and step control of :func:`step45`).
+The loop is :func:`._driver.drive` on :class:`FilippovField` (the hooks of :mod:`._fields` below).  Not here: a
+zero-order hold (a sampled sign law runs on :func:`run_one`, whose mode switches track the sign at the samples) and
+DOP853 (the field is integrated with RK45's tableau, :func:`._dopri5.attempt45`, and step control).
 """
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import types as nt
 
-from idapbc.numeric import W_HELD
-from idapbc.sim._kernel._dopri5 import RK_A, RK_B, RK_C, RK_E, dense
-from idapbc.sim._kernel._events import event_value
-from idapbc.sim._kernel._loop import record
+from idapbc.sim._kernel._driver import drive
+from idapbc.sim._kernel._events import crossings
+from idapbc.sim._kernel._fields import (
+    accepted,
+    crossing,
+    event_law,
+    field,
+    implements,
+    jump,
+    margins,
+    metrics_at,
+    metrics_point,
+    prepare,
+    prepare_row,
+    stage,
+    start,
+)
+from idapbc.sim._kernel._methods import interpolate
 from idapbc.sim._kernel._metrics import accumulate
 from idapbc.sim._kernel._registry import _LEAF, _jit
 from idapbc.sim._kernel._scalar import FUNCTIONS_T
-from idapbc.sim._kernel._step_size import initial_step, step_control
 from idapbc.sim._kernel._types import _A, _A2, _B, _F, _I, _IA, DIST_T, LEN_T, OBS_T, RHS_T, SW_T
-from idapbc.sim._options import SWITCH_PROBES
 
-__all__ = ["FD_STEP", "MAX_SIGNS", "SLIDE_TOL", "init_modes", "run_filippov", "run_filippov_f", "settle"]
+__all__ = ["FD_STEP", "MAX_SIGNS", "SLIDE_TOL", "FilippovField", "init_modes", "run_filippov", "run_filippov_f", "settle"]
 
 FD_STEP = 1e-6  # the central difference's step along v, relative to max(1, |x|_inf) / |v|_inf
 MAX_SIGNS = 4  # sign channels of one law (2^4 vertex fields per evaluation while all slide)
@@ -306,45 +321,129 @@ def init_modes(rhs, switch, dist, t, x, w, nsg, mode, XB, FK, swa, swb, AM, idx,
     settle(rhs, switch, dist, t, x, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
 
 
-@_jit(
-    nt.Tuple((_F, _B))(RHS_T, SW_T, DIST_T, _F, _A, _A, _F, _A2, _A, _A, _A, _F, _F, _I, _A, _A2, _A2, _A, _A, _A2, _IA, _A),
-    cache=True,
-    error_model="numpy",
-    **_LEAF,
+FilippovField = namedtuple(
+    "FilippovField", ["rhs", "dist", "switch", "nsg", "mode", "XB", "FK", "swa", "swb", "AM", "idx", "sol", "counts", "ys"]
 )
-def _step45f(rhs, switch, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol, nsg, mode, XB, FK, swa, swb, AM, idx, sol):
-    """:func:`step45` on the Filippov vector field (:func:`_frhs`)."""
+FilippovField.__doc__ = """A sign law's Filippov field (:mod:`._fields`): the loop's functions, the channels' modes, the scratch of
+:func:`settle` and the mode counts."""
+
+
+@implements(stage, FilippovField)
+def _stage_filippov(fld, t, x, w, K, s):
+    _frhs(fld.rhs, fld.switch, fld.dist, t, x, w, K[s], fld.nsg, fld.mode, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+
+
+@implements(field, FilippovField)
+def _field_filippov(fld, t, x, w, out):
+    _frhs(fld.rhs, fld.switch, fld.dist, t, x, w, out, fld.nsg, fld.mode, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+
+
+@implements(start, FilippovField)
+def _start_filippov(fld, t, y, w):
+    init_modes(fld.rhs, fld.switch, fld.dist, t, y, w, fld.nsg, fld.mode, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+    for k in range(fld.nsg):
+        if fld.mode[k] == 0.0:
+            fld.counts[1] += 1
+
+
+@implements(margins, FilippovField)
+def _margins_filippov(fld, t, x, w, out):
+    _margins(fld.rhs, fld.switch, fld.dist, t, x, w, fld.nsg, fld.mode, out, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+
+
+@implements(event_law, FilippovField)
+def _event_law_filippov(fld, held, t, x, w, scratch):
+    _frhs(fld.rhs, fld.switch, fld.dist, t, x, w, scratch, fld.nsg, fld.mode, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+
+
+@implements(accepted, FilippovField)
+def _accepted_filippov(fld):
+    for k in range(fld.nsg):
+        if fld.mode[k] == 0.0:
+            fld.counts[3] += 1
+            break
+
+
+@implements(crossing, FilippovField)
+def _crossing_filippov(fld, method, t, y, K, F, h, w, ytmp, nsw, sw_old, sw_new, sw_mid, sw_flags, b_s, t_stop, t_new, y_new):
+    # a surface crossed (mode +-1) or alpha leaving [0, 1] (sliding); a sign without effect cuts no step
+    nsg = fld.nsg
     NX = y.shape[0]
-    for i in range(NX):
-        K[0, i] = f[i]
-    for s in range(1, 7):
-        if s < 6:
-            for i in range(NX):
-                acc = 0.0
-                for r in range(s):
-                    acc += RK_A[s, r] * K[r, i]
-                ytmp[i] = y[i] + h * acc
-            _frhs(rhs, switch, dist, t + RK_C[s] * h, ytmp, w, K[s], nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-        else:
-            for i in range(NX):
-                acc = 0.0
-                for r in range(6):
-                    acc += RK_B[r] * K[r, i]
-                y_new[i] = y[i] + h * acc
-            _frhs(rhs, switch, dist, t + h, y_new, w, K[6], nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-    finite = True
-    err = 0.0
-    for i in range(NX):
-        acc = 0.0
-        for r in range(7):
-            acc += RK_E[r] * K[r, i]
-        e = h * acc / (atol + max(abs(y[i]), abs(y_new[i])) * rtol)
-        err += e * e
-        if not (np.isfinite(y_new[i]) and np.isfinite(K[6, i])):
-            finite = False
-    if not finite:
-        return err, False
-    return np.sqrt(err / NX), True
+    interpolate(method, y, K, F, h, b_s, ytmp)
+    margins(fld, t + b_s * h, ytmp, w, sw_mid)
+    crossings(sw_mid, sw_old, nsw, sw_flags)
+    inert = True
+    for k in range(nsg):
+        if sw_flags[k] != 0.0 and (
+            fld.mode[k] == 0.0
+            or _effect(fld.rhs, fld.dist, t + b_s * h, ytmp, w, nsg, k, fld.XB) > INERT
+            or _effect(fld.rhs, fld.dist, t_new, y_new, w, nsg, k, fld.XB) > INERT
+        ):
+            inert = False
+    if inert:  # the sign has no effect there (e.g. its input saturated): the step stands, the mode follows s
+        for k in range(nsg):
+            if sw_flags[k] != 0.0:
+                fld.mode[k] = -fld.mode[k]
+                y_new[NX - nsg + k] = fld.mode[k]
+                fld.counts[0] += 1
+        margins(fld, t_new, y_new, w, sw_new)
+        fld.rhs(t_new, y_new.ctypes, w.ctypes, K[6].ctypes, fld.dist)  # the field after the flip (the same, up to INERT)
+        return False
+    return t + b_s * h < t_stop  # before any terminal event (found again after the change of mode)
+
+
+@implements(prepare, FilippovField)
+def _prepare_filippov(fld, t, x, w):
+    settle(fld.rhs, fld.switch, fld.dist, t, x, w, fld.nsg, fld.mode, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol)
+
+
+@implements(prepare_row, FilippovField)
+def _prepare_row_filippov(fld, t, Y, k, w):
+    prepare(fld, t, Y[k], w)
+
+
+@implements(metrics_point, FilippovField)
+def _metrics_point_filippov(fld, t, x, w, scratch, observe, nm, macc, target, band):
+    fld.rhs(t, x.ctypes, w.ctypes, scratch.ctypes, fld.dist)  # the law at x (the sliding channels' sigma) into w
+    accumulate(macc, t, x, w, nm, target, band, observe(x.ctypes, w.ctypes, fld.dist))
+
+
+@implements(metrics_at, FilippovField)
+def _metrics_at_filippov(fld, held, t, x, w, scratch, observe, nm, macc, target, band):
+    ys = fld.ys
+    for i in range(x.shape[0]):
+        ys[i] = x[i]
+    prepare(fld, t, ys, w)
+    metrics_point(fld, t, ys, w, scratch, observe, nm, macc, target, band)
+
+
+@implements(jump, FilippovField)
+def _jump_filippov(fld, stream, t, x, y, w, flags, scratch, observe, nm, macc, target, band):
+    nsg = fld.nsg
+    mode = fld.mode
+    counts = fld.counts
+    prepare(fld, t, x, w)
+    iz = x.shape[0] - nsg
+    for k in range(nsg):
+        if flags[k] == 0.0:
+            continue
+        if mode[k] == 0.0:  # alpha left [0, 1]: the flow leaves the surface to the side sign(sigma)
+            mode[k] = 1.0 if x[iz + k] > 0.0 else -1.0
+            counts[2] += 1
+        else:  # the surface is reached: slide if both sides point into it, else cross
+            old = mode[k]
+            mode[k] = 0.0
+            if _try_slide(
+                fld.rhs, fld.switch, fld.dist, t, x, w, nsg, mode, k, -old, fld.XB, fld.FK, fld.swa, fld.swb, fld.AM, fld.idx, fld.sol
+            ):
+                counts[1] += 1
+            else:
+                counts[0] += 1
+    for i in range(y.shape[0]):
+        y[i] = x[i]
+    prepare(fld, t, y, w)
+    if stream:  # the metrics after the change of mode (the new sigma)
+        metrics_point(fld, t, y, w, scratch, observe, nm, macc, target, band)
 
 
 _ARGS = (_I, _I, _A, _A, _A, _B, _A, _A, _B, _A, _F, _F, _I, _A, _A, _F, _A, _A2, _A2, _A2, _A, _A2, _IA)
@@ -381,236 +480,60 @@ def run_filippov(
     L,
     counts,
 ):
-    """Integrate one closed loop of a sign law (module docstring) with RK45's tableau and SciPy's step control;
-    outputs and metrics as :func:`run_one` with ``stream`` (no zero-order hold); returns (status, n_out, nfev,
-    nsteps) and the mode counts in ``counts``."""
+    """Integrate one closed loop of a sign law (module docstring): :func:`._driver.drive` on its Filippov field with
+    RK45's tableau and SciPy's step control; outputs and metrics as :func:`run_one` with ``stream`` (no zero-order
+    hold); returns (status, n_out, nfev, nsteps) and the mode counts in ``counts``."""
     NX = x0.shape[0]
-    K = np.zeros((7, NX))
-    XB = np.zeros((6, NX))
-    FK = np.zeros((1 << MAX_SIGNS, NX))
     nsw_a = max(nsg, 1)
-    swa = np.zeros(nsw_a + 8)
-    swb = np.zeros(nsw_a + 8)
-    AM = np.zeros((1 << MAX_SIGNS, 5 + MAX_SIGNS))
-    idx = np.zeros(nsw_a, dtype=np.int64)
-    sol = np.zeros(nsw_a)
-    mode = np.zeros(nsw_a)
-    g_old = np.zeros(nsw_a)
-    g_new = np.zeros(nsw_a)
-    g_mid = np.zeros(nsw_a)
-    flags = np.zeros(nsw_a)
-    y = x0.copy()
-    y_new = np.zeros(NX)
-    ytmp = np.zeros(NX)
-    ys = np.zeros(NX)
-    f = np.zeros(NX)
-    dxs = np.zeros(NX)
     for c in range(4):
         counts[c] = 0
-    t_final = t_eval[t_eval.shape[0] - 1]
-    t = t_eval[0]
-    w[W_HELD] = 0.0
-    nfev = 0
-    nsteps = 0
-    n_out = 0
-    status = 0
-    init_modes(rhs, switch, dist, t, y, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-    for k in range(nsg):
-        if mode[k] == 0.0:
-            counts[1] += 1
-    _frhs(rhs, switch, dist, t, y, w, f, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-    nfev += 1
-    for i in range(NX):
-        if not (np.isfinite(f[i]) and np.isfinite(y[i])):
-            status = 1
-    ev_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
-    if status == 0 and ev_old < 0.0:
-        status = which
-    # a margin below 0 (a channel just off its surface on the wrong side by rounding) arms once it is >= 0
-    _margins(rhs, switch, dist, t, y, w, nsg, mode, g_old, XB, FK, swa, swb, AM, idx, sol)
-    _frhs(rhs, switch, dist, t, y, w, dxs, nsg, mode, XB, FK, swa, swb, AM, idx, sol)  # the law at y into w
-    accumulate(macc, t, y, w, nm, target, band, observe(y.ctypes, w.ctypes, dist))
-    j_eval = 0
-    while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t:
-        record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], y, w, dxs, T, Y, U, UU, HD, L)
-        n_out += 1
-        j_eval += 1
-    if status != 0:
-        return status, n_out, nfev, nsteps
-    h_abs = initial_step(rhs, dist, t, t_final, y, f, w, K, ytmp, rtol, atol, 4)
-    nfev += 1
-    expo = -1.0 / 5.0
-    while t < t_final:
-        if nsteps >= max_steps:
-            status = 5
-            break
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs < min_step:
-            h_abs = min_step
-        accepted = False
-        rejected = False
-        h = 0.0
-        t_new = t
-        while not accepted:
-            if h_abs < min_step:
-                status = 4
-                break
-            t_new = t + h_abs
-            if t_new - t_final > 0.0:
-                t_new = t_final
-            h = t_new - t
-            h_abs = abs(h)
-            err, finite = _step45f(rhs, switch, dist, t, y, f, h, K, y_new, ytmp, w, rtol, atol, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            nfev += 6
-            if not finite:
-                status = 1
-                break
-            accepted, h_abs = step_control(err, h_abs, rejected, expo)
-            rejected = not accepted
-        if status != 0:
-            break
-        nsteps += 1
-        for k in range(nsg):
-            if mode[k] == 0.0:
-                counts[3] += 1
-                break
-        # terminal events on the Filippov flow (the law at y_new is in w: the last stage)
-        ev_new, which = event_value(y_new, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
-        t_stop = t_new
-        if ev_new < 0.0 <= ev_old:
-            a_s = 0.0
-            b_s = 1.0
-            for _ in range(60):
-                mid = 0.5 * (a_s + b_s)
-                dense(y, K, h, mid, ytmp)
-                _frhs(rhs, switch, dist, t + mid * h, ytmp, w, dxs, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-                gm, wm = event_value(ytmp, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
-                if gm < 0.0:
-                    b_s = mid
-                else:
-                    a_s = mid
-            t_stop = t + b_s * h
-            status = which
-        # the sign channels: a surface crossed (mode +-1) or alpha leaving [0, 1] (sliding)
-        switched = False
-        s_sw = 1.0
-        _margins(rhs, switch, dist, t_new, y_new, w, nsg, mode, g_new, XB, FK, swa, swb, AM, idx, sol)
-        hit = False
-        for k in range(nsg):
-            hit = hit or g_new[k] < 0.0 <= g_old[k]
-        b_s = 1.0
-        if not hit:  # a dip below 0 that begins and ends inside the step: probe the interpolant
-            for jp in range(1, SWITCH_PROBES):
-                s_p = jp / SWITCH_PROBES
-                dense(y, K, h, s_p, ytmp)
-                _margins(rhs, switch, dist, t + s_p * h, ytmp, w, nsg, mode, g_mid, XB, FK, swa, swb, AM, idx, sol)
-                for k in range(nsg):
-                    hit = hit or g_mid[k] < 0.0 <= g_old[k]
-                if hit:
-                    b_s = s_p
-                    break
-        if hit:
-            a_s = 0.0
-            for _ in range(60):
-                mid = 0.5 * (a_s + b_s)
-                dense(y, K, h, mid, ytmp)
-                _margins(rhs, switch, dist, t + mid * h, ytmp, w, nsg, mode, g_mid, XB, FK, swa, swb, AM, idx, sol)
-                fired = False
-                for k in range(nsg):
-                    fired = fired or g_mid[k] < 0.0 <= g_old[k]
-                if fired:
-                    b_s = mid
-                else:
-                    a_s = mid
-            dense(y, K, h, b_s, ytmp)
-            _margins(rhs, switch, dist, t + b_s * h, ytmp, w, nsg, mode, g_mid, XB, FK, swa, swb, AM, idx, sol)
-            inert = True
-            for k in range(nsg):
-                flags[k] = 1.0 if g_mid[k] < 0.0 <= g_old[k] else 0.0
-                if flags[k] != 0.0 and (
-                    mode[k] == 0.0
-                    or _effect(rhs, dist, t + b_s * h, ytmp, w, nsg, k, XB) > INERT
-                    or _effect(rhs, dist, t_new, y_new, w, nsg, k, XB) > INERT
-                ):
-                    inert = False
-            if inert:  # the sign has no effect there (e.g. its input saturated): the step stands, the mode follows s
-                for k in range(nsg):
-                    if flags[k] != 0.0:
-                        mode[k] = -mode[k]
-                        y_new[NX - nsg + k] = mode[k]
-                        counts[0] += 1
-                _margins(rhs, switch, dist, t_new, y_new, w, nsg, mode, g_new, XB, FK, swa, swb, AM, idx, sol)
-                rhs(t_new, y_new.ctypes, w.ctypes, K[6].ctypes, dist)  # the field after the flip (the same, up to INERT)
-            elif t + b_s * h < t_stop:  # before any terminal event (found again after the change of mode)
-                switched = True
-                s_sw = b_s
-                t_stop = t + b_s * h
-                status = 0
-        while j_eval < t_eval.shape[0] and t_eval[j_eval] <= t_stop:
-            dense(y, K, h, (t_eval[j_eval] - t) / h, ytmp)
-            settle(rhs, switch, dist, t_eval[j_eval], ytmp, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            record(rhs, observe, lengths, dist, nm, n_out, t_eval[j_eval], ytmp, w, dxs, T, Y, U, UU, HD, L)
-            n_out += 1
-            j_eval += 1
-        if status != 0:
-            dense(y, K, h, (t_stop - t) / h, ytmp)
-            settle(rhs, switch, dist, t_stop, ytmp, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            if n_out == 0 or T[n_out - 1] < t_stop:
-                record(rhs, observe, lengths, dist, nm, n_out, t_stop, ytmp, w, dxs, T, Y, U, UU, HD, L)
-                n_out += 1
-            rhs(t_stop, ytmp.ctypes, w.ctypes, dxs.ctypes, dist)
-            accumulate(macc, t_stop, ytmp, w, nm, target, band, observe(ytmp.ctypes, w.ctypes, dist))
-            break
-        if switched:  # the state at the change of mode, the new modes, and a restart of the stages there
-            dense(y, K, h, s_sw, ytmp)
-            settle(rhs, switch, dist, t_stop, ytmp, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            iz = NX - nsg
-            for k in range(nsg):
-                if flags[k] == 0.0:
-                    continue
-                if mode[k] == 0.0:  # alpha left [0, 1]: the flow leaves the surface to the side sign(sigma)
-                    mode[k] = 1.0 if ytmp[iz + k] > 0.0 else -1.0
-                    counts[2] += 1
-                else:  # the surface is reached: slide if both sides point into it, else cross
-                    old = mode[k]
-                    mode[k] = 0.0
-                    if _try_slide(rhs, switch, dist, t_stop, ytmp, w, nsg, mode, k, -old, XB, FK, swa, swb, AM, idx, sol):
-                        counts[1] += 1
-                    else:
-                        counts[0] += 1
-            for i in range(NX):
-                y[i] = ytmp[i]
-            settle(rhs, switch, dist, t_stop, y, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            t = t_stop
-            _frhs(rhs, switch, dist, t, y, w, f, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-            nfev += 1
-            ev_old, which = event_value(y, w, nm, lo_slack, check_slack, box_lo, box_hi, use_box)
-            accumulate(macc, t, y, w, nm, target, band, observe(y.ctypes, w.ctypes, dist))
-            if ev_old < 0.0:
-                status = which
-                break
-            # unclamped: a channel that left its surface (margin ~ -rounding) arms once its margin is >= 0
-            _margins(rhs, switch, dist, t, y, w, nsg, mode, g_old, XB, FK, swa, swb, AM, idx, sol)
-            continue
-        ev_old = ev_new
-        t = t_new
-        for i in range(NX):
-            y[i] = y_new[i]
-            f[i] = K[6, i]
-        for k in range(nsg):
-            g_old[k] = g_new[k]
-        for i in range(NX):  # the law at y (with the sliding channels' sigma) into w, for the metrics
-            ys[i] = y[i]
-        settle(rhs, switch, dist, t, ys, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-        rhs(t, ys.ctypes, w.ctypes, dxs.ctypes, dist)
-        accumulate(macc, t, ys, w, nm, target, band, observe(ys.ctypes, w.ctypes, dist))
-    if (status == 1 or status == 4 or status == 5) and (n_out == 0 or T[n_out - 1] < t):
-        for i in range(NX):
-            ys[i] = y[i]
-        settle(rhs, switch, dist, t, ys, w, nsg, mode, XB, FK, swa, swb, AM, idx, sol)
-        record(rhs, observe, lengths, dist, nm, n_out, t, ys, w, dxs, T, Y, U, UU, HD, L)
-        n_out += 1
-    return status, n_out, nfev, nsteps
+    fld = FilippovField(
+        rhs,
+        dist,
+        switch,
+        nsg,
+        np.zeros(nsw_a),
+        np.zeros((6, NX)),
+        np.zeros((1 << MAX_SIGNS, NX)),
+        np.zeros(nsw_a + 8),
+        np.zeros(nsw_a + 8),
+        np.zeros((1 << MAX_SIGNS, 5 + MAX_SIGNS)),
+        np.zeros(nsw_a, dtype=np.int64),
+        np.zeros(nsw_a),
+        counts,
+        np.zeros(NX),
+    )
+    return drive(
+        0,
+        fld,
+        observe,
+        lengths,
+        nsg,
+        nm,
+        x0,
+        w,
+        lo_slack,
+        check_slack,
+        box_lo,
+        box_hi,
+        use_box,
+        0.0,
+        np.zeros((1, NX)),
+        t_eval,
+        rtol,
+        atol,
+        max_steps,
+        True,
+        macc,
+        target,
+        band,
+        T,
+        Y,
+        U,
+        UU,
+        HD,
+        L,
+    )
 
 
 @_jit(nt.UniTuple(_I, 4)(FUNCTIONS_T, *_ARGS), cache=True, error_model="numpy")
