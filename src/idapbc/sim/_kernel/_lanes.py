@@ -17,7 +17,7 @@ from numba import types as nt
 
 from idapbc.numeric import W_HELD
 from idapbc.sim._kernel._batch import start_run
-from idapbc.sim._kernel._dop853 import D8_NF, D8_NS, D8_NSE, _stages_lanes, dense853, error_terms, prepare_dense853
+from idapbc.sim._kernel._dop853 import _A8, _B8, _C8, D8_NF, D8_NS, D8_NSE, dense853, error_terms, prepare_dense853
 from idapbc.sim._kernel._events import event_margin, event_value
 from idapbc.sim._kernel._metrics import NACC, accumulate, accumulate_at, finish
 from idapbc.sim._kernel._registry import _LEAF, _jit
@@ -29,10 +29,82 @@ __all__ = ["lane_advance", "lane_dense", "lane_finish", "lane_group", "lane_size
 
 @_jit(nt.void(LANE_T, DIST_T, _A, _A, _A, _A, _A2, _A, _A, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
 def lane_stages(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV, HJ):
-    """:func:`stages853` for every lane (its own t and h; HJ scratch: the step of each entry's lane), written out
-    from the tableau (:func:`._dop853._stages_source`).  Flat loops over entry and lane: 30-45 % faster than nested
-    ones (measured), the same operations."""
-    _stages_lanes(rhsv, dist, TS, Y, F0, H, K, YNEW, YTMP, W, TV, HJ)
+    """:func:`stages853` for every lane (its own t and h; HJ scratch: the step of each entry's lane).  Flat loops
+    over entry and lane: 30-45 % faster than nested ones (measured), the same operations."""
+    L = LANES
+    NXL = Y.shape[0]
+    for j in range(NXL):
+        K[0, j] = F0[j]
+        HJ[j] = H[j % L]
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[1, 0] * K[0, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[1] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[1].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[2, 0] * K[0, j] + _A8[2, 1] * K[1, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[2] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[2].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[3, 0] * K[0, j] + _A8[3, 2] * K[2, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[3] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[3].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[4, 0] * K[0, j] + _A8[4, 2] * K[2, j] + _A8[4, 3] * K[3, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[4] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[4].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[5, 0] * K[0, j] + _A8[5, 3] * K[3, j] + _A8[5, 4] * K[4, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[5] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[5].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[6, 0] * K[0, j] + _A8[6, 3] * K[3, j] + _A8[6, 4] * K[4, j] +
+                _A8[6, 5] * K[5, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[6] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[6].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[7, 0] * K[0, j] + _A8[7, 3] * K[3, j] + _A8[7, 4] * K[4, j] +
+                _A8[7, 5] * K[5, j] + _A8[7, 6] * K[6, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[7] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[7].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[8, 0] * K[0, j] + _A8[8, 3] * K[3, j] + _A8[8, 4] * K[4, j] +
+                _A8[8, 5] * K[5, j] + _A8[8, 6] * K[6, j] + _A8[8, 7] * K[7, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[8] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[8].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[9, 0] * K[0, j] + _A8[9, 3] * K[3, j] + _A8[9, 4] * K[4, j] +
+                _A8[9, 5] * K[5, j] + _A8[9, 6] * K[6, j] + _A8[9, 7] * K[7, j] + _A8[9, 8] * K[8, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[9] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[9].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[10, 0] * K[0, j] + _A8[10, 3] * K[3, j] + _A8[10, 4] * K[4, j] +
+                _A8[10, 5] * K[5, j] + _A8[10, 6] * K[6, j] + _A8[10, 7] * K[7, j] + _A8[10, 8] * K[8, j] +
+                        _A8[10, 9] * K[9, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[10] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[10].ctypes, dist)
+    for j in range(NXL):
+        YTMP[j] = Y[j] + (_A8[11, 0] * K[0, j] + _A8[11, 3] * K[3, j] + _A8[11, 4] * K[4, j] +
+                _A8[11, 5] * K[5, j] + _A8[11, 6] * K[6, j] + _A8[11, 7] * K[7, j] + _A8[11, 8] * K[8, j] +
+                        _A8[11, 9] * K[9, j] + _A8[11, 10] * K[10, j]) * HJ[j]
+    for lane in range(L):
+        TV[lane] = TS[lane] + _C8[11] * H[lane]
+    rhsv(TV.ctypes, YTMP.ctypes, W.ctypes, K[11].ctypes, dist)
+    for j in range(NXL):
+        YNEW[j] = Y[j] + HJ[j] * (_B8[0] * K[0, j] + _B8[5] * K[5, j] + _B8[6] * K[6, j] + _B8[7] * K[7, j] +
+                _B8[8] * K[8, j] + _B8[9] * K[9, j] + _B8[10] * K[10, j] + _B8[11] * K[11, j])
+    for lane in range(L):
+        TV[lane] = TS[lane] + H[lane]
+    rhsv(TV.ctypes, YNEW.ctypes, W.ctypes, K[12].ctypes, dist)
 
 
 @_jit(nt.void(_A2, _A, _A, _A, _F, _F, _A, _A, _A, _A), cache=True, error_model="numpy", **_LEAF)
