@@ -127,10 +127,17 @@ def to_symengine(exprs: Sequence[Any]) -> tuple[list[Any], dict[str, sp.Symbol]]
     out = []
     for e in exprs:
         e = sp.sympify(e)
+        dummies = {}
         for s in e.free_symbols:
             if own.setdefault(s.name, s) != s:
                 raise TypeError(f"two symbols named {s.name!r}")
-        out.append(se.sympify(e))
+            if isinstance(s, sp.Dummy):
+                dummies[s] = sp.Symbol(s.name)
+        # a Dummy would become a symengine Dummy hashed by its index, and SymPy draws the indices' base at random
+        # per process: sums' term order, the common subexpressions and so the rounding of every program built on
+        # them would change between processes and between two builds in one process (issue 25).  By name instead
+        # (unique among these expressions: checked above; from_symengine maps the name back to the Dummy).
+        out.append(se.sympify(rename_unevaluated(e, dummies) if dummies else e))
     return out, own
 
 
