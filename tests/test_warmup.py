@@ -32,8 +32,11 @@ def test_the_run_scope_is_closed_under_calls_and_leaves_the_batch_drivers_out():
     for node in run:
         assert set(graph[node]) <= set(run), node
     short = {k.rsplit(":", 1)[1] for k in run}
-    assert {"run_one_f", "outputs_at_f", "sample_errors", "make_functions", "run_filippov_f"} <= short
-    assert not short & {"run_batch", "lanes_batch", "lane_group"}
+    assert {"run_one_f", "outputs_at_f", "sample_errors", "make_functions"} <= short
+    # a smooth law's first run compiles neither the batch drivers nor the Filippov driver ("all" has them)
+    assert not short & {"run_batch", "lanes_batch", "lane_group", "run_filippov_f", "run_filippov"}
+    everything = {k.rsplit(":", 1)[1] for k in _warmup.scope_functions("all")}
+    assert {"run_filippov_f", "lane_group"} <= everything
     assert _warmup.scope_functions("all") == list(graph)
 
 

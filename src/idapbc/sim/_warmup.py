@@ -34,11 +34,13 @@ __all__ = ["SCOPES", "announce_kernel", "await_kernel", "kernel_graph", "kernel_
            "warm_kernel"]
 
 _SIM = Path(__file__).parent
-# the entry points of each scope: "run" is what one simulation needs (the single-run driver, its outputs at the
-# samples, the sample metrics, the Filippov driver of exact-sign laws); "all" is every kernel function.  Both also
-# compile the tension distribution the kernel is handed (a numba.cfunc, not one of the kernel's dispatchers:
-# warm_kernel makes it after them)
-_RUN_ENTRIES = ("run_one_f", "outputs_at_f", "sample_errors", "make_functions", "run_filippov_f")
+# the entry points of each scope: "run" is what one simulation of a smooth law needs (the single-run driver, its
+# outputs at the samples, the sample metrics), which the first `idapbc run` compiles in the background while it
+# designs; "all" is every kernel function (the batch and lane drivers, and the Filippov driver of exact-sign laws,
+# which would more than double the first run's compile: 33 -> 79 s CPU for planar-ucdr's first run when it was
+# in "run").  Both also compile the tension distribution the kernel is handed (a numba.cfunc, not one of the
+# kernel's dispatchers: warm_kernel makes it after them)
+_RUN_ENTRIES = ("run_one_f", "outputs_at_f", "sample_errors", "make_functions")
 SCOPES = ("run", "all")
 
 
